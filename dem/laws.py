@@ -1,0 +1,64 @@
+"""Pure contact-law functions (one contact, scalars in and out), PFC-compatible.
+
+The force kernels in :mod:`dem.kernels` map these over the pair lists. Conventions for a
+contact between body i and body j (a particle or a wall):
+
+* ``n`` is the unit normal from i towards j, ``t = (-n_y, n_x)``;
+* ``overlap`` δ > 0 means the bodies overlap;
+* ``vn`` = dδ/dt (approach speed), ``vt`` = tangential velocity of j relative to i at the
+  contact point, ``wrel`` = ω_j − ω_i;
+* returned ``fn`` is the normal force on j (compression positive; i gets −fn·n),
+  ``fs`` the shear force on i along +t (j gets −fs·t), ``mr`` the rolling moment on i.
+
+Laws (Itasca PFC 6 documentation, contact models ``linear``, ``linearcbond``, ``rrlinear``):
+
+* linear: Fn = kn·δ + 2β·√(m_eff·kn)·vn (dashpot, full mode), Fs += ks·vt·dt with
+  |Fs| ≤ fric·kn·δ (Coulomb slip on the linear part);
+* linear contact bond: while bonded the contact carries tension and its shear force is not
+  limited by friction; it breaks for good when the tensile normal force reaches
+  ``f_tens`` (forces are then zeroed) or when |Fs| reaches ``f_shear`` (it then becomes a
+  frictional contact);
+* rolling resistance: M += kr·wrel·dt, |M| ≤ rr_fric·R̄·Fn.
+"""
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(inline="always", cache=True)
+def linear_bond_rolling(overlap, vn, vt, wrel, dt, kn, ks, c_visc, fric, kr, m_limit_per_fn,
+                        f_tens, f_shear, fs, mr, bonded):
+    """One contact update. Returns (fn, fs, mr, bonded, fn_linear).
+
+    ``c_visc`` is the dashpot coefficient 2β√(m_eff·kn); ``m_limit_per_fn`` = rr_fric·R̄
+    (0 with ``kr`` = 0 switches rolling resistance off); ``f_tens``/``f_shear`` are bond
+    strengths as forces (strength × contact section A).
+    """
+    if overlap <= 0.0 and not bonded:
+        return 0.0, 0.0, 0.0, False, 0.0
+    fn_lin = kn * overlap
+    if bonded and -fn_lin >= f_tens:
+        # tensile failure: the bond and all forces are gone for good
+        return 0.0, 0.0, 0.0, False, 0.0
+    fs = fs + ks * vt * dt
+    if bonded and abs(fs) >= f_shear:
+        bonded = False
+        if overlap <= 0.0:
+            return 0.0, 0.0, 0.0, False, 0.0
+    if not bonded:
+        limit = fric * fn_lin
+        if fs > limit:
+            fs = limit
+        elif fs < -limit:
+            fs = -limit
+    if kr > 0.0:
+        mr = mr + kr * wrel * dt
+        mlim = m_limit_per_fn * max(fn_lin, 0.0)
+        if mr > mlim:
+            mr = mlim
+        elif mr < -mlim:
+            mr = -mlim
+    else:
+        mr = 0.0
+    fn = fn_lin + c_visc * vn
+    return fn, fs, mr, bonded, fn_lin

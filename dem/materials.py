@@ -1,0 +1,170 @@
+"""Contact micro-parameters with PFC names, and the pair table the kernels read.
+
+A :class:`Material` describes one kind of particle (or wall). Contacts between two
+materials use the *pair table* built by :class:`Materials`; the mixing rule for a contact
+between materials ``a`` and ``b`` is
+
+* ``emod``: harmonic mean ``2·Ea·Eb/(Ea+Eb)`` — two half-springs in series, which gives
+  back ``E`` when both sides are the same material;
+* ``kratio``: arithmetic mean;
+* ``fric``, ``rr_fric``, ``cb_tens``, ``cb_shears``, ``dp_nratio``: the smaller of the two
+  (the weaker side governs slip, rolling and bond failure).
+
+Any pair can be overridden explicitly with :meth:`Materials.set_pair` (for instance the
+pile–soil friction of a jacking run).
+
+Units: ``emod``, ``cb_tens``, ``cb_shears`` in Pa; ``density`` in kg/m³ (2D discs of
+1 m thickness, so mass per metre = ρ·π·r²).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+#: Names of the per-pair parameters, in the order of the pair table's first axis.
+PAIR_FIELDS = ("emod", "kratio", "fric", "rr_fric", "cb_tens", "cb_shears", "dp_nratio")
+
+
+def _check(name: str, value: float, low: float, high: float = math.inf,
+           low_open: bool = False, owner: str = "Material") -> float:
+    value = float(value)
+    bad_low = value <= low if low_open else value < low
+    if not math.isfinite(value) or bad_low or value > high:
+        lo = f"> {low}" if low_open else f">= {low}"
+        hi = "" if high == math.inf else f" and <= {high}"
+        raise ValueError(f"{owner}.{name} = {value!r} is out of range: allowed {lo}{hi}")
+    return value
+
+
+@dataclass(frozen=True)
+class Material:
+    """One contact material (PFC ``linear`` / ``linearcbond`` / ``rrlinear`` parameters).
+
+    Attributes
+    ----------
+    name: label used in messages and outputs.
+    density: particle density ρ (kg/m³); unused for walls.
+    emod: effective modulus E* (Pa); kn = A·E*/L with A = 2·min(r1, r2)·1 m, L = r1 + r2
+        (ball–wall: A = 2·r, L = r), as in PFC's deformability method.
+    kratio: normal-to-shear stiffness ratio kn/ks (> 0).
+    fric: Coulomb friction coefficient (>= 0).
+    rr_fric: rolling-resistance coefficient (>= 0; 0 switches rolling resistance off);
+        kr = ks·R̄², |M| <= rr_fric·R̄·Fn with R̄ = r1·r2/(r1 + r2) (ball–wall: R̄ = r).
+    cb_tens, cb_shears: contact-bond strengths as stresses on the contact section A (Pa);
+        0 means the material never bonds.
+    damp: local (non-viscous) damping coefficient of particles of this material.
+    dp_nratio: normal viscous damping ratio β of the contact dashpot (0 <= β < 1).
+    """
+
+    name: str = "default"
+    density: float = 2650.0
+    emod: float = 1.0e8
+    kratio: float = 1.0
+    fric: float = 0.5
+    rr_fric: float = 0.0
+    cb_tens: float = 0.0
+    cb_shears: float = 0.0
+    damp: float = 0.7
+    dp_nratio: float = 0.0
+
+    def __post_init__(self):
+        owner = f"Material[{self.name!r}]"
+        _check("density", self.density, 0.0, low_open=True, owner=owner)
+        _check("emod", self.emod, 0.0, low_open=True, owner=owner)
+        _check("kratio", self.kratio, 0.0, low_open=True, owner=owner)
+        _check("fric", self.fric, 0.0, owner=owner)
+        _check("rr_fric", self.rr_fric, 0.0, owner=owner)
+        _check("cb_tens", self.cb_tens, 0.0, owner=owner)
+        _check("cb_shears", self.cb_shears, 0.0, owner=owner)
+        _check("damp", self.damp, 0.0, 1.0, owner=owner)
+        _check("dp_nratio", self.dp_nratio, 0.0, 0.999, owner=owner)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Materials:
+    """Ordered material table; particles and walls refer to entries by index."""
+
+    items: list[Material] = field(default_factory=list)
+    overrides: dict[tuple[int, int], dict[str, float]] = field(default_factory=dict)
+
+    def add(self, material: Material) -> int:
+        if not isinstance(material, Material):
+            raise TypeError(f"Materials.add expects a Material, got {type(material).__name__}")
+        self.items.append(material)
+        return len(self.items) - 1
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> Material:
+        return self.items[index]
+
+    def index(self, name: str) -> int:
+        for i, m in enumerate(self.items):
+            if m.name == name:
+                return i
+        raise ValueError(f"unknown material {name!r}; known: {[m.name for m in self.items]}")
+
+    def set_pair(self, a: int, b: int, **params: float) -> None:
+        """Override mixed parameters for contacts between materials ``a`` and ``b``."""
+        for idx in (a, b):
+            self.check_id(idx, "Materials.set_pair material")
+        for key, value in params.items():
+            if key not in PAIR_FIELDS:
+                raise ValueError(f"Materials.set_pair: unknown parameter {key!r}; allowed {PAIR_FIELDS}")
+            low_open = key in ("emod", "kratio")
+            _check(key, value, 0.0, low_open=low_open, owner="Materials.set_pair")
+        key = (min(a, b), max(a, b))
+        self.overrides.setdefault(key, {}).update({k: float(v) for k, v in params.items()})
+
+    def check_id(self, idx: int, what: str) -> None:
+        if not (0 <= int(idx) < len(self.items)):
+            raise ValueError(f"{what} = {idx} is unknown: allowed 0..{len(self.items) - 1}")
+
+    def mixed(self, a: int, b: int) -> dict[str, float]:
+        ma, mb = self.items[a], self.items[b]
+        out = {
+            "emod": 2.0 * ma.emod * mb.emod / (ma.emod + mb.emod),
+            "kratio": 0.5 * (ma.kratio + mb.kratio),
+            "fric": min(ma.fric, mb.fric),
+            "rr_fric": min(ma.rr_fric, mb.rr_fric),
+            "cb_tens": min(ma.cb_tens, mb.cb_tens),
+            "cb_shears": min(ma.cb_shears, mb.cb_shears),
+            "dp_nratio": min(ma.dp_nratio, mb.dp_nratio),
+        }
+        out.update(self.overrides.get((min(a, b), max(a, b)), {}))
+        return out
+
+    def pair_table(self) -> np.ndarray:
+        """Array of shape (len(PAIR_FIELDS), n, n) with the mixed parameters."""
+        n = len(self.items)
+        if n == 0:
+            raise ValueError("Materials is empty: add at least one Material")
+        table = np.zeros((len(PAIR_FIELDS), n, n))
+        for a in range(n):
+            for b in range(n):
+                mix = self.mixed(a, b)
+                for f, name in enumerate(PAIR_FIELDS):
+                    table[f, a, b] = mix[name]
+        return table
+
+    def damp_array(self) -> np.ndarray:
+        return np.array([m.damp for m in self.items], dtype=np.float64)
+
+    def to_json(self) -> dict:
+        return {
+            "items": [m.to_dict() for m in self.items],
+            "overrides": [[a, b, p] for (a, b), p in self.overrides.items()],
+        }
+
+    @classmethod
+    def from_json(cls, data: dict) -> "Materials":
+        mats = cls([Material(**d) for d in data["items"]])
+        for a, b, p in data.get("overrides", []):
+            mats.set_pair(int(a), int(b), **p)
+        return mats

@@ -1,0 +1,1 @@
+"""jackdem pipeline: site model, pile jacking, field data, comparison, reports, CLI."""
