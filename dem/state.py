@@ -54,7 +54,7 @@ class Particles:
             raise ValueError(f"Particles.pos[{bad}] = {pos[bad].tolist()} is not finite")
         if n and not np.all(radius > 0):
             bad = int(np.argmin(radius > 0))
-            raise ValueError(f"Particles.radius[{bad}] = {radius[bad]!r} is out of range: allowed > 0")
+            raise ValueError(f"Particles.radius[{bad}] = {float(radius[bad])!r} is out of range: allowed > 0")
         if n and (material.min() < 0 or material.max() >= len(materials)):
             bad = int(np.argmax((material < 0) | (material >= len(materials))))
             raise ValueError(
@@ -77,7 +77,7 @@ class Particles:
         radius = _f64(radius, (self.n,))
         if not np.all(radius > 0):
             bad = int(np.argmin(radius > 0))
-            raise ValueError(f"Particles.radius[{bad}] = {radius[bad]!r} is out of range: allowed > 0")
+            raise ValueError(f"Particles.radius[{bad}] = {float(radius[bad])!r} is out of range: allowed > 0")
         density = np.array([m.density for m in materials.items])[self.material]
         self.radius[:] = radius
         self.mass[:] = density * np.pi * radius**2

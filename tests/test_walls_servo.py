@@ -1,0 +1,32 @@
+"""Force balance on walls: settled column, servo-controlled platen."""
+import numpy as np
+import pytest
+
+from dem import Material, Materials
+from dem.generate import TOP, SizeDistribution, gravity_deposition, radius_expansion
+
+
+def test_settled_column_bottom_reaction_equals_weight():
+    mats = Materials()
+    soil = mats.add(Material("soil", density=2650, emod=5e7, kratio=1.5, fric=0.5))
+    smooth = mats.add(Material("smooth wall", emod=5e7, fric=0.0))  # no wall friction: no silo
+    sim = gravity_deposition((0, 0, 0.12, 0.3), 300, SizeDistribution.uniform(0.003, 0.0045),
+                             soil, mats, seed=5, wall_material=smooth, ratio=1e-5)
+    weight = float(np.sum(sim.particles.mass) * 9.81)
+    assert sim.unbalanced_force_ratio() < 1e-5
+    assert -sim.group_force(0)[1] == pytest.approx(weight, rel=0.005)
+
+
+def test_servo_holds_target_wall_stress():
+    mats = Materials()
+    soil = mats.add(Material("soil", density=2650, emod=5e7, kratio=1.5, fric=0.5))
+    width = 0.1
+    sim = radius_expansion((0, 0, width, 0.2), 0.18, SizeDistribution.uniform(0.002, 0.003),
+                           soil, mats, seed=2)
+    target = 100e3 * width  # 100 kPa on the top platen
+    sim.set_servo(TOP, target, direction=(0, -1), vmax=0.05)
+    sim.cycle(6000)
+    samples = []
+    sim.cycle(2000, callback=lambda s: samples.append(s.group_force(TOP)[1]), every=20)
+    assert np.mean(samples) == pytest.approx(target, rel=0.01)
+    assert np.max(np.abs(np.array(samples) / target - 1)) < 0.05
