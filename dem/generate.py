@@ -156,7 +156,7 @@ def radius_expansion(box, porosity: float, sizes: SizeDistribution, material: in
     particles = Particles.create(pos, radius * start, material, gen_mats)
     walls = box_walls(x0, y0, x1, y1, wall_material, gen_mats)
     sim = Simulation(particles, walls, gen_mats, gravity=(0.0, 0.0), threads=threads,
-                     skin=0.2 * float(radius.mean()))
+                     skin=0.4 * float(radius.mean()))
     for s in range(1, stages + 1):
         factor = start + (1.0 - start) * s / stages
         # ident keeps the link to the sampled radius across spatial sorting

@@ -21,10 +21,15 @@ from .laws import linear_bond_rolling
 OK, NEEDS_REBUILD, ERR_NAN, ERR_SPEED, ERR_ESCAPE = 0, 1, 2, 3, 4
 # rows of the pair table (see materials.PAIR_FIELDS)
 T_EMOD, T_KRATIO, T_FRIC, T_RR, T_CBT, T_CBS, T_BETA = range(7)
+GUARD_EVERY = 10  # steps between blow-up checks
 T_INV_KRATIO = 7  # appended by Simulation: 1/kratio, to save a division per contact
 
 
-@njit(parallel=True, cache=True)
+# fast-math without the no-NaN/no-inf assumptions, so blow-up checks still see NaNs
+FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+@njit(parallel=True, cache=True, fastmath=FAST)
 def pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                 pp_start, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out):
     """Particle–particle contact forces into per-pair slots.
@@ -109,7 +114,7 @@ def closest_on_segment(px, py, ax, ay, bx, by):
     return ax + s * ex, ay + s * ey
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FAST)
 def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                 p1, p2, wgroup, wmaterial, group_vel,
                 pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn):
@@ -211,17 +216,15 @@ def _damped(f, v, damp):
     return f
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=FAST)
 def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, damp_mat,
-                     dt, gx, gy, inertia_scale, domain,
+                     dt, gx, gy, inertia_scale,
                      pp_start, pp_out, in_start, in_pair,
-                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos,
-                     chunk_disp2, chunk_bad, chunk_code):
+                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2):
     """Gather per-particle forces, apply gravity and local damping, advance one step.
 
-    Writes the unbalanced force/torque (before damping) to ``force``/``torque``, the
-    largest squared displacement since the last rebuild per chunk, and the first particle
-    that blew up (NaN, more than a quarter radius per step, or outside ``domain``).
+    Writes the unbalanced force/torque (before damping) to ``force``/``torque`` and the
+    largest squared displacement since the last rebuild per chunk of particles.
     """
     n = radius.shape[0]
     nchunk = chunk_disp2.shape[0]
@@ -229,8 +232,6 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
         lo = c * n // nchunk
         hi = (c + 1) * n // nchunk
         dmax = 0.0
-        bad = -1
-        code = 0
         for i in range(lo, hi):
             fx = 0.0
             fy = 0.0
@@ -278,20 +279,35 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
             d2 = ex * ex + ey * ey
             if d2 > dmax:
                 dmax = d2
-            if bad < 0:
-                r = radius[i]
-                if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(vx + vy + w)):
-                    bad = i
-                    code = 2
-                elif (vx * vx + vy * vy) * dt * dt > 0.0625 * r * r:
-                    bad = i
-                    code = 3
-                elif x < domain[0] or y < domain[1] or x > domain[2] or y > domain[3]:
-                    bad = i
-                    code = 4
         chunk_disp2[c] = dmax
-        chunk_bad[c] = bad
-        chunk_code[c] = code
+
+
+@njit(parallel=True, cache=True)  # no fast-math: NaN tests must stay exact
+def find_blowup(pos, vel, spin, radius, dt, domain, chunk_bad, chunk_code):
+    """First particle per chunk that blew up: NaN/inf (2), more than a quarter radius per
+    step (3), or outside ``domain`` (4). Writes -1 where a chunk is healthy."""
+    n = radius.shape[0]
+    nchunk = chunk_bad.shape[0]
+    for c in prange(nchunk):
+        chunk_bad[c] = -1
+        chunk_code[c] = 0
+        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
+            x = pos[i, 0]
+            y = pos[i, 1]
+            vx = vel[i, 0]
+            vy = vel[i, 1]
+            r = radius[i]
+            code = 0
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(vx + vy + spin[i])):
+                code = ERR_NAN
+            elif (vx * vx + vy * vy) * dt * dt > 0.0625 * r * r:
+                code = ERR_SPEED
+            elif x < domain[0] or y < domain[1] or x > domain[2] or y > domain[3]:
+                code = ERR_ESCAPE
+            if code:
+                chunk_bad[c] = i
+                chunk_code[c] = code
+                break
 
 
 @njit(cache=True)
@@ -338,16 +354,20 @@ def run_steps(nsteps, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp
                     pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn)
         accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, group_force, group_stiffness)
         gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, damp_mat,
-                         dt, gx, gy, inertia_scale, domain,
+                         dt, gx, gy, inertia_scale,
                          pp_start, pp_out, in_start, in_pair,
-                         pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos,
-                         chunk_disp2, chunk_bad, chunk_code)
+                         pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2)
         servo_update(dt, group_force, group_stiffness, group_vel, servo_on, servo_target,
                      servo_dir, servo_alpha, servo_vmax)
         wall_d2 = move_walls(dt, p1, p2, wgroup, group_vel, ref_p1)
-        for c in range(chunk_bad.shape[0]):
-            if chunk_bad[c] >= 0:
-                return chunk_code[c], s + 1, chunk_bad[c]
-        if chunk_disp2.max() > half_skin2 or wall_d2 > half_skin2:
+        rebuild = chunk_disp2.max() > half_skin2 or wall_d2 > half_skin2
+        # a blow-up spreads NaN or runs away within a few steps, so checking every
+        # GUARD_EVERY steps (and before every return) is enough and keeps the loop lean
+        if rebuild or (s + 1) % GUARD_EVERY == 0 or s + 1 == nsteps:
+            find_blowup(pos, vel, spin, radius, dt, domain, chunk_bad, chunk_code)
+            for c in range(chunk_bad.shape[0]):
+                if chunk_bad[c] >= 0:
+                    return chunk_code[c], s + 1, chunk_bad[c]
+        if rebuild:
             return NEEDS_REBUILD, s + 1, -1
     return OK, nsteps, -1

@@ -39,12 +39,26 @@ def bin_particles(pos, cell_size, xmin, ymin, ncx, ncy):
     return cell_of, cell_start, items
 
 
+@njit(cache=True)
+def _bounds(pos, radius):
+    xmin = ymin = np.inf
+    xmax = ymax = -np.inf
+    rmax = 0.0
+    for i in range(pos.shape[0]):
+        xmin = min(xmin, pos[i, 0])
+        xmax = max(xmax, pos[i, 0])
+        ymin = min(ymin, pos[i, 1])
+        ymax = max(ymax, pos[i, 1])
+        rmax = max(rmax, radius[i])
+    return xmin, ymin, xmax, ymax, rmax
+
+
 def grid_for(pos: np.ndarray, radius: np.ndarray, skin: float):
     """Cell grid covering the particles: (cell_size, xmin, ymin, ncx, ncy)."""
     n = pos.shape[0]
-    cell = 2.0 * float(radius.max()) + skin
-    xmin, ymin = pos.min(axis=0) - cell
-    xmax, ymax = pos.max(axis=0) + cell
+    xmin, ymin, xmax, ymax, rmax = _bounds(pos, radius)
+    cell = 2.0 * rmax + skin
+    xmin, ymin, xmax, ymax = xmin - cell, ymin - cell, xmax + cell, ymax + cell
     ncx = max(1, int(math.ceil((xmax - xmin) / cell)))
     ncy = max(1, int(math.ceil((ymax - ymin) / cell)))
     # a few huge cells are better than millions of empty ones for sparse systems
@@ -188,10 +202,10 @@ def _scan_walls(pos, radius, skin, p1, p2, counts, offsets, out_w, fill):
             counts[i] = cnt
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def _carry_wall_history(new_start, new_w, old_start, old_w, old_fs, old_mr, new_fs, new_mr):
     n = new_start.shape[0] - 1
-    for i in range(n):
+    for i in prange(n):
         for k in range(new_start[i], new_start[i + 1]):
             for q in range(old_start[i], old_start[i + 1]):
                 if old_w[q] == new_w[k]:
@@ -256,7 +270,5 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
         if k == 0.0:
             a = material[i]
             k = table[0, a, a] * (1.0 + 3.0 / table[1, a, a])
-        dt = math.sqrt(mass_in[i] / k)
-        if dt < best:
-            best = dt
+        best = min(best, math.sqrt(mass_in[i] / k))
     return best

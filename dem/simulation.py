@@ -52,7 +52,7 @@ class Simulation:
     dt: fixed timestep (s); ``None`` recomputes ``safety`` × sqrt(m/Σk) at every
         neighbour rebuild. A fixed dt above the stability bound stops with a clear error.
     safety: timestep safety factor for automatic dt (0 < safety <= 1).
-    skin: Verlet skin (m); default 0.2 × mean radius.
+    skin: Verlet skin (m); default 0.4 × mean radius.
     density_scale: inertial mass factor (>= 1) for quasi-static runs; gravity keeps using
         the real mass. dt grows by √density_scale.
     domain: (xmin, ymin, xmax, ymax) outside which a particle counts as escaped; default
@@ -103,7 +103,7 @@ class Simulation:
                 raise ValueError(f"Simulation.dt = {self.dt!r} is out of range: allowed > 0")
             self._dt_fixed = True
         if self.skin is None:
-            self.skin = 0.2 * float(p.radius.mean()) if p.n else 1e-3
+            self.skin = 0.4 * float(p.radius.mean()) if p.n else 1e-3
         if not (self.skin > 0):
             raise ValueError(f"Simulation.skin = {self.skin!r} is out of range: allowed > 0")
         if self.domain is None:
