@@ -167,15 +167,21 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
 
 
 @njit(cache=True)
-def accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, group_force, group_stiffness):
-    """Sum the reaction on every wall group (serial, fixed order: deterministic)."""
+def accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, wall_force, group_force,
+                     group_stiffness):
+    """Sum the reaction on every wall segment and group (serial, fixed order)."""
+    wall_force[:, :] = 0.0
     group_force[:, :] = 0.0
     group_stiffness[:] = 0.0
     for k in range(pw_w.shape[0]):
-        g = wgroup[pw_w[k]]
-        group_force[g, 0] -= pw_fx[k]
-        group_force[g, 1] -= pw_fy[k]
-        group_stiffness[g] += pw_kn[k]
+        w = pw_w[k]
+        wall_force[w, 0] -= pw_fx[k]
+        wall_force[w, 1] -= pw_fy[k]
+        group_stiffness[wgroup[w]] += pw_kn[k]
+    for w in range(wall_force.shape[0]):
+        g = wgroup[w]
+        group_force[g, 0] += wall_force[w, 0]
+        group_force[g, 1] += wall_force[w, 1]
 
 
 @njit(cache=True)
@@ -333,7 +339,7 @@ def move_walls(dt, p1, p2, wgroup, group_vel, ref_p1):
 @njit(cache=True)
 def run_steps(nsteps, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp_mat,
               pos, vel, spin, radius, mass, inertia, material, fixity,
-              p1, p2, wgroup, wmaterial, group_vel, group_force, group_stiffness,
+              p1, p2, wgroup, wmaterial, wall_force, group_vel, group_force, group_stiffness,
               servo_on, servo_target, servo_dir, servo_alpha, servo_vmax,
               pp_start, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, in_start, in_pair,
               pw_start, pw_w, pw_fs, pw_mr, pw_fn, ref_pos, ref_p1,
@@ -352,7 +358,8 @@ def run_steps(nsteps, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp
         wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                     p1, p2, wgroup, wmaterial, group_vel,
                     pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn)
-        accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, group_force, group_stiffness)
+        accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, wall_force, group_force,
+                         group_stiffness)
         gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, damp_mat,
                          dt, gx, gy, inertia_scale,
                          pp_start, pp_out, in_start, in_pair,

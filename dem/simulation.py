@@ -254,6 +254,12 @@ class Simulation:
         s.on[group], s.target[group], s.direction[group] = 1, float(target_force), d / norm
         s.alpha[group], s.vmax[group] = alpha, vmax
 
+    def wall_force(self, segment: int) -> np.ndarray:
+        """Force (N/m) the particles exerted on one wall segment during the last step."""
+        if not (0 <= int(segment) < self.walls.n):
+            raise ValueError(f"wall segment = {segment} is unknown: allowed 0..{self.walls.n - 1}")
+        return self.walls.wall_force[segment].copy()
+
     def group_force(self, group: int) -> np.ndarray:
         """Force (N/m) the particles exerted on wall ``group`` during the last step."""
         self.walls.check_group(group)
@@ -328,7 +334,8 @@ class Simulation:
             nsteps, self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
             domain, self._table, self._damp,
             p.pos, p.vel, p.spin, p.radius, p.mass, p.inertia, p.material, p.fixity,
-            w.p1, w.p2, w.group, w.material, w.group_vel, w.group_force, w.group_stiffness,
+            w.p1, w.p2, w.group, w.material, w.wall_force, w.group_vel, w.group_force,
+            w.group_stiffness,
             s.on, s.target, s.direction, s.alpha, s.vmax,
             c.pp_start, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn, c.in_start, c.in_pair,
             c.pw_start, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,

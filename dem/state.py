@@ -95,15 +95,17 @@ class Walls:
     """Rigid line segments with rounded ends, grouped into rigid bodies.
 
     ``p1``, ``p2``: (nw, 2) end points; ``group``: (nw,) body id; ``material``: (nw,).
-    Per group (ng,): ``group_vel`` (ng, 2) prescribed or servo velocity and
-    ``group_force`` (ng, 2), the force the particles exert on the body during the last
-    step, which makes every group a measuring device.
+    ``wall_force`` (nw, 2) is the force the particles exerted on each segment during the
+    last step (a pile's outer face, tip and inner face measure separately). Per group
+    (ng,): ``group_vel`` (ng, 2) prescribed or servo velocity and ``group_force`` (ng, 2),
+    the summed force on the body, which makes every group a measuring device.
     """
 
     p1: np.ndarray
     p2: np.ndarray
     group: np.ndarray
     material: np.ndarray
+    wall_force: np.ndarray
     group_vel: np.ndarray
     group_force: np.ndarray
     group_stiffness: np.ndarray
@@ -111,7 +113,8 @@ class Walls:
     @classmethod
     def empty(cls) -> "Walls":
         return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int64),
-                   np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+                   np.zeros(0, np.int64), np.zeros((0, 2)), np.zeros((0, 2)),
+                   np.zeros((0, 2)), np.zeros(0))
 
     @property
     def n(self) -> int:
@@ -139,6 +142,7 @@ class Walls:
         self.p2 = np.vstack([self.p2, seg[:, 1]])
         self.group = np.concatenate([self.group, np.full(k, gid, np.int64)])
         self.material = np.concatenate([self.material, np.full(k, material, np.int64)])
+        self.wall_force = np.vstack([self.wall_force, np.zeros((k, 2))])
         self.group_vel = np.vstack([self.group_vel, np.zeros((1, 2))])
         self.group_force = np.vstack([self.group_force, np.zeros((1, 2))])
         self.group_stiffness = np.concatenate([self.group_stiffness, np.zeros(1)])

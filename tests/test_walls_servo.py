@@ -30,3 +30,26 @@ def test_servo_holds_target_wall_stress():
     sim.cycle(2000, callback=lambda s: samples.append(s.group_force(TOP)[1]), every=20)
     assert np.mean(samples) == pytest.approx(target, rel=0.01)
     assert np.max(np.abs(np.array(samples) / target - 1)) < 0.05
+
+
+def test_density_scaling_keeps_real_weight_and_segment_forces_add_up():
+    from dem import Simulation, Walls
+
+    mats = Materials()
+    soil = mats.add(Material("soil", density=2650, emod=5e7, kratio=1.5, fric=0.5))
+    smooth = mats.add(Material("smooth wall", emod=5e7, fric=0.0))
+    sim = gravity_deposition((0, 0, 0.12, 0.3), 300, SizeDistribution.uniform(0.003, 0.0045),
+                             soil, mats, seed=5, wall_material=smooth, ratio=1e-5)
+    # replace the floor by a two-segment body: its segments must add up to the group
+    walls = Walls.empty()
+    walls.add_group([((0, 0), (0.06, 0)), ((0.06, 0), (0.12, 0))], smooth, mats)
+    for g in (1, 2, 3):
+        walls.add_group([(tuple(sim.walls.p1[g]), tuple(sim.walls.p2[g]))], smooth, mats)
+    scaled = Simulation(sim.particles, walls, mats, gravity=sim.gravity, density_scale=100.0,
+                        skin=sim.skin, domain=sim.domain)
+    assert scaled.relax(ratio=1e-5, max_steps=100_000)
+    weight = float(np.sum(sim.particles.mass) * 9.81)  # real mass, not the scaled one
+    assert -scaled.group_force(0)[1] == pytest.approx(weight, rel=0.005)
+    parts = scaled.wall_force(0) + scaled.wall_force(1)
+    assert np.allclose(parts, scaled.group_force(0), rtol=1e-12, atol=1e-9)
+    assert scaled.dt == pytest.approx(10.0 * sim.dt, rel=0.3)  # dt grows by √100
