@@ -177,7 +177,11 @@ class Simulation:
         self._update_timestep()
 
     def _spatial_sort(self) -> None:
-        """Reorder particles by cell so that neighbours sit close in memory."""
+        """Reorder particles by cell so that neighbours sit close in memory.
+
+        Only called at the start of :meth:`rebuild`: the pair rows and history are remapped
+        here, the incidence lists are left stale because the rebuild replaces them.
+        """
         p, c = self.particles, self.contacts
         order = spatial_order(p.pos, p.radius, self.skin)
         inv = np.empty_like(order)
