@@ -241,14 +241,24 @@ class Simulation:
         self.servo.on[group] = 0
         self.walls.group_vel[group] = (vx, vy)
 
-    def set_servo(self, group: int, target_force: float, direction, alpha: float = 0.5,
-                  vmax: float = 1.0) -> None:
+    def set_servo(self, group: int, target_force: float | None = None, direction=(0.0, -1.0),
+                  alpha: float = 0.5, vmax: float = 1.0,
+                  target_stress: float | None = None) -> None:
         """Servo wall ``group`` along ``direction`` (into the sample) to a compressive
-        force ``target_force`` (N per metre of thickness; stress × wall length)."""
+        force ``target_force`` (N per metre of thickness), or to ``target_stress`` (Pa)
+        times the group's current segment length. Call again to update the target (for
+        instance when a platen's loaded length changes)."""
         self.walls.check_group(group)
+        if (target_force is None) == (target_stress is None):
+            raise ValueError("set_servo needs exactly one of target_force (N/m) and "
+                             "target_stress (Pa)")
+        if target_stress is not None:
+            seg = self.walls.segments_of(group)
+            length = float(np.sum(np.hypot(*(self.walls.p2[seg] - self.walls.p1[seg]).T)))
+            target_force = float(target_stress) * length
         d = np.asarray(direction, dtype=np.float64)
-        norm = float(np.hypot(*d))
-        if d.shape != (2,) or norm == 0:
+        norm = float(np.hypot(*d)) if d.shape == (2,) else 0.0
+        if norm == 0:
             raise ValueError(f"servo direction = {direction!r} must be a non-zero 2-vector")
         if not (0 < alpha <= 1):
             raise ValueError(f"servo alpha = {alpha!r} is out of range: allowed (0, 1]")

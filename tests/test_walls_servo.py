@@ -24,7 +24,8 @@ def test_servo_holds_target_wall_stress():
     sim = radius_expansion((0, 0, width, 0.2), 0.18, SizeDistribution.uniform(0.002, 0.003),
                            soil, mats, seed=2)
     target = 100e3 * width  # 100 kPa on the top platen
-    sim.set_servo(TOP, target, direction=(0, -1), vmax=0.05)
+    sim.set_servo(TOP, target_stress=100e3, direction=(0, -1), vmax=0.05)
+    assert sim.servo.target[TOP] == pytest.approx(target)
     sim.cycle(6000)
     samples = []
     sim.cycle(2000, callback=lambda s: samples.append(s.group_force(TOP)[1]), every=20)
