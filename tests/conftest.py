@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from dem import Material, Materials, Particles, Simulation, Walls
+from dem import Material, Materials, Particles, Simulation
 
 
 def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gravity=(0, 0)):
