@@ -16,7 +16,8 @@ import numpy as np
 
 from .materials import Material, Materials
 from .simulation import Simulation
-from .state import Particles, Walls
+from .generate import box_walls
+from .state import Particles
 
 
 def dense_shear_packing(n: int, seed: int = 0, radius: float = 0.005,
@@ -38,10 +39,7 @@ def dense_shear_packing(n: int, seed: int = 0, radius: float = 0.005,
                              damp=0.7))
     width = (ncol + 0.5) * spacing
     height = ((nrow - 1) * math.sqrt(3) / 2 + 1.0) * spacing
-    walls = Walls.empty()
-    for seg in ([(0, 0), (width, 0)], [(width, 0), (width, height)],
-                [(width, height), (0, height)], [(0, height), (0, 0)]):
-        walls.add_group([seg], soil, mats)
+    walls = box_walls(0.0, 0.0, width, height, soil, mats)  # groups: bottom, right, top, left
     particles = Particles.create(np.column_stack([x, y]), r, soil, mats)
     sim = Simulation(particles, walls, mats, gravity=(0.0, 0.0), threads=threads,
                      sort_every=20)

@@ -126,6 +126,15 @@ class Materials:
         if not (0 <= int(idx) < len(self.items)):
             raise ValueError(f"{what} = {idx} is unknown: allowed 0..{len(self.items) - 1}")
 
+    def check_ids(self, ids: np.ndarray, what: str) -> None:
+        """Every entry of ``ids`` must name a material; the error gives the first bad one."""
+        ids = np.asarray(ids)
+        bad = (ids < 0) | (ids >= len(self.items))
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(f"{what}[{k}] = {ids[k]} is an unknown material: "
+                             f"allowed 0..{len(self.items) - 1}")
+
     def mixed(self, a: int, b: int) -> dict[str, float]:
         ma, mb = self.items[a], self.items[b]
         out = {

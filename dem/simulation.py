@@ -86,12 +86,8 @@ class Simulation:
         p, w = self.particles, self.walls
         if w is None:
             self.walls = w = Walls.empty()
-        for idx in np.unique(w.material):
-            self.materials.check_id(int(idx), "Walls.material")
-        if p.n and (p.material.min() < 0 or p.material.max() >= len(self.materials)):
-            bad = int(np.argmax((p.material < 0) | (p.material >= len(self.materials))))
-            raise ValueError(f"Particles.material[{bad}] = {p.material[bad]} is an unknown "
-                             f"material: allowed 0..{len(self.materials) - 1}")
+        self.materials.check_ids(w.material, "Walls.material")
+        self.materials.check_ids(p.material, "Particles.material")
         self.gravity = (float(self.gravity[0]), float(self.gravity[1]))
         if not (0.0 < self.safety <= 1.0):
             raise ValueError(f"Simulation.safety = {self.safety!r} is out of range: allowed (0, 1]")

@@ -55,11 +55,7 @@ class Particles:
         if n and not np.all(radius > 0):
             bad = int(np.argmin(radius > 0))
             raise ValueError(f"Particles.radius[{bad}] = {float(radius[bad])!r} is out of range: allowed > 0")
-        if n and (material.min() < 0 or material.max() >= len(materials)):
-            bad = int(np.argmax((material < 0) | (material >= len(materials))))
-            raise ValueError(
-                f"Particles.material[{bad}] = {material[bad]} is an unknown material: "
-                f"allowed 0..{len(materials) - 1}")
+        materials.check_ids(material, "Particles.material")
         density = np.array([m.density for m in materials.items])[material] if n else np.zeros(0)
         mass = density * np.pi * radius**2
         inertia = 0.5 * mass * radius**2
