@@ -1,0 +1,229 @@
+"""Numerical biaxial test (the 2D counterpart of the paper's triaxial test, Sec. 4.1.2).
+
+Protocol: the generated specimen is consolidated isotropically by four servo walls to σ3;
+for bonded soils the contact bonds are installed at that state; then both platens move
+inward at half the loading rate each while the side walls keep servoing σ3. Axial strain,
+volumetric (area) strain, σ1, σ3 and q = σ1 − σ3 are recorded from wall positions and
+forces until a strain limit or until q has dropped well past its peak.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from dem import Simulation
+from dem.errors import SimulationError
+
+from .specimen import (BOTTOM, LEFT, RIGHT, SOIL, TOP, SoilSample, box_size, make_specimen,
+                       porosity, wall_stresses)
+
+SERVO_INTEGRAL_GAIN = 0.05  # fraction of the σ3 error added to the side-wall target per call
+_INTO = {BOTTOM: (0.0, 1.0), RIGHT: (-1.0, 0.0), TOP: (0.0, -1.0), LEFT: (1.0, 0.0)}
+
+
+@dataclass(frozen=True)
+class LoadingSettings:
+    """How a lab test is driven.
+
+    rate: platen closing speed (m/s); the paper's 0.02 m/s is the default (Sec. 4.1.3).
+    density_scale: inertial mass factor for quasi-static speed-up (1: off).
+    max_strain: stop the biaxial test at this axial strain.
+    post_peak_drop: stop once q has fallen to this fraction of its peak, at least
+        ``post_peak_strain`` of axial strain after the peak.
+    record_strain: axial-strain interval between recorded rows.
+    consolidation_tol: relative σ3 error allowed at the end of consolidation.
+    ratio: unbalanced-force ratio that counts as equilibrium.
+    """
+
+    rate: float = 0.02
+    density_scale: float = 1.0
+    max_strain: float = 0.08
+    post_peak_drop: float = 0.85
+    post_peak_strain: float = 0.02
+    record_strain: float = 1e-3
+    consolidation_tol: float = 0.01
+    ratio: float = 2e-3
+    max_consolidation_steps: int = 200_000
+
+    def __post_init__(self):
+        checks = [("rate", self.rate, 1e-5, 5.0), ("density_scale", self.density_scale, 1.0, 1e6),
+                  ("max_strain", self.max_strain, 1e-3, 0.5),
+                  ("post_peak_drop", self.post_peak_drop, 0.0, 1.0),
+                  ("post_peak_strain", self.post_peak_strain, 0.0, 0.5),
+                  ("record_strain", self.record_strain, 1e-5, 0.05),
+                  ("consolidation_tol", self.consolidation_tol, 1e-4, 0.2),
+                  ("ratio", self.ratio, 1e-6, 0.5)]
+        for name, value, lo, hi in checks:
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"LoadingSettings.{name} = {value!r} is out of range: "
+                                 f"allowed {lo}..{hi}")
+
+
+@dataclass
+class BiaxialResult:
+    """One biaxial test: the curve (kPa, strains compression positive) and its summary."""
+
+    sigma3_kPa: float
+    curve: pd.DataFrame
+    q_peak_kPa: float
+    strain_at_peak: float
+    porosity_consolidated: float
+    bonds: int
+    broken_bonds: int
+    max_inertial_number: float
+    sigma3_max_error: float
+    seconds: float
+    steps: int
+    info: dict = field(default_factory=dict)
+
+    @property
+    def sigma1_peak_kPa(self) -> float:
+        return self.sigma3_kPa + self.q_peak_kPa
+
+
+def _servo_all(sim: Simulation, sigma: float, walls=(BOTTOM, RIGHT, TOP, LEFT),
+               vmax: float = 0.5) -> None:
+    width, height = box_size(sim)
+    for g in walls:
+        span = width if g in (BOTTOM, TOP) else height
+        sim.set_servo(g, target_force=sigma * span, direction=_INTO[g], alpha=0.3, vmax=vmax)
+
+
+def consolidate(sim: Simulation, sigma3: float, settings: LoadingSettings,
+                walls=(BOTTOM, RIGHT, TOP, LEFT)) -> int:
+    """Servo ``walls`` to the stress ``sigma3`` (Pa) until each is within the tolerance and
+    the specimen is in equilibrium. Returns the steps used."""
+    tol = settings.consolidation_tol
+    start = sim.step
+    sim.rebuild()
+    # servo speed cap: fast enough to consolidate in a few thousand steps, slow enough not
+    # to ram the packing (a hundredth of a radius per step)
+    vmax = 0.01 * float(sim.particles.radius.min()) / sim.dt if sim.dt else 0.5
+
+    def converged(s: Simulation) -> bool:
+        _servo_all(s, sigma3, walls, vmax)  # spans change as walls move
+        axial, lateral = wall_stresses(s)
+        errors = []
+        if TOP in walls:
+            errors.append(abs(axial - sigma3))
+        if RIGHT in walls:
+            errors.append(abs(lateral - sigma3))
+        return max(errors) < tol * sigma3 and s.unbalanced_force_ratio() < settings.ratio
+
+    _servo_all(sim, sigma3, walls, vmax)
+    sim.cycle(settings.max_consolidation_steps, callback=converged, every=100)
+    if not converged(sim):
+        axial, lateral = wall_stresses(sim)
+        raise SimulationError(
+            f"consolidation to {sigma3 / 1e3:.1f} kPa did not converge in "
+            f"{settings.max_consolidation_steps} steps (axial {axial / 1e3:.2f} kPa, lateral "
+            f"{lateral / 1e3:.2f} kPa, unbalanced ratio {sim.unbalanced_force_ratio():.2e})")
+    return sim.step - start
+
+
+def inertial_number(strain_rate: float, diameter: float, density: float,
+                    pressure: float) -> float:
+    """I = γ̇·d·√(ρ/p) (GDR MiDi 2004); < 10⁻³ is quasi-static."""
+    if pressure <= 0:
+        return math.inf
+    return strain_rate * diameter * math.sqrt(density / pressure)
+
+
+def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings | None = None,
+                seed: int = 0, specimen: Simulation | None = None, threads: int | None = 1,
+                progress=None) -> BiaxialResult:
+    """Run one biaxial test at confining stress ``sigma3_kPa``.
+
+    ``specimen`` is a generated, unconsolidated specimen (from
+    :func:`calib.specimen.make_specimen`); it is generated from ``sample`` and ``seed``
+    when not given. The specimen object is modified in place.
+    """
+    settings = settings or LoadingSettings()
+    if not (math.isfinite(sigma3_kPa) and 1.0 <= sigma3_kPa <= 10_000.0):
+        raise ValueError(f"sigma3 = {sigma3_kPa!r} kPa is out of range: allowed 1..10000")
+    t0 = time.perf_counter()
+    sim = specimen if specimen is not None else make_specimen(sample, seed, threads=threads)
+    sim.threads = threads
+    sim.density_scale = float(settings.density_scale)
+    sim.rebuild()  # sets the automatic timestep for the scaled mass
+    sigma3 = sigma3_kPa * 1e3
+    consolidate(sim, sigma3, settings)
+    n_consolidated = porosity(sim)
+    bonds = sim.install_bonds(gap=1e-9 * sample.rmin, materials=[SOIL]) if sample.bonded else 0
+    lost_before = sim.lost_bonds
+
+    width0, height0 = box_size(sim)
+    for g in (RIGHT, LEFT):
+        sim.set_servo(g, target_force=sigma3 * height0, direction=_INTO[g], alpha=0.3,
+                      vmax=settings.rate * 5)
+    half = 0.5 * settings.rate
+    steps_start = sim.step
+
+    rows = []
+    state = {"peak": 0.0, "peak_strain": 0.0, "imax": 0.0, "err": 0.0, "sum": np.zeros(3),
+             "bias": 0.0}
+    rho = sample.material.density * settings.density_scale
+    diameter = sample.mean_diameter
+    # steps between recorded rows: record_strain of axial strain at the closing rate
+    every = max(1, int(round(settings.record_strain * height0 / settings.rate / sim.dt)))
+    servo_every = max(1, min(every, 20))
+    # the platens speed up over the first recording interval: a sudden start sends a
+    # stress wave through the (possibly density-scaled) specimen
+    ramp = max(every, 1)
+
+    def record(s: Simulation) -> bool:
+        width, height = box_size(s)
+        v = half * min(1.0, (s.step - steps_start) / ramp)
+        s.set_group_velocity(TOP, 0.0, -v)
+        s.set_group_velocity(BOTTOM, 0.0, v)
+        axial, lateral = wall_stresses(s)
+        # the proportional servo lags a dilating specimen by v·Σk·dt/α; an outer integral
+        # term on the target removes that steady error (more so with density scaling)
+        state["bias"] += SERVO_INTEGRAL_GAIN * (sigma3 - lateral) * height
+        for g in (RIGHT, LEFT):
+            s.servo.target[g] = sigma3 * height + state["bias"]
+        # stresses are averaged over the recording interval: single-step wall forces of a
+        # small specimen fluctuate by a few per cent
+        state["sum"] += (axial, lateral, 1.0)
+        if s.step < state["next"]:
+            return False
+        state["next"] += every
+        axial, lateral = state["sum"][:2] / state["sum"][2]
+        state["sum"][:] = 0.0
+        ea = (height0 - height) / height0
+        ev = 1.0 - (width * height) / (width0 * height0)
+        q = axial - lateral
+        rows.append((ea, ev, axial / 1e3, lateral / 1e3, q / 1e3))
+        state["err"] = max(state["err"], abs(lateral - sigma3) / sigma3) if ea > 2e-3 else 0.0
+        rate = settings.rate / height
+        state["imax"] = max(state["imax"], inertial_number(rate, diameter, rho,
+                                                           0.5 * (axial + lateral)))
+        if q > state["peak"]:
+            state["peak"], state["peak_strain"] = q, ea
+        past_peak = (ea > state["peak_strain"] + settings.post_peak_strain
+                     and q < settings.post_peak_drop * state["peak"])
+        return ea >= settings.max_strain or past_peak
+
+    state["next"] = steps_start
+    max_steps = int(1.5 * settings.max_strain * height0 / settings.rate / sim.dt) + every
+    sim.cycle(max_steps, callback=record, every=servo_every, progress=progress)
+    curve = pd.DataFrame(rows, columns=["axial_strain", "volumetric_strain", "sigma1_kPa",
+                                        "sigma3_kPa", "q_kPa"])
+    if len(curve) < 3:
+        raise SimulationError(f"biaxial test at {sigma3_kPa} kPa recorded only {len(curve)} "
+                              "rows; the strain interval is too coarse")
+    ipeak = int(curve["q_kPa"].idxmax())
+    return BiaxialResult(
+        sigma3_kPa=float(sigma3_kPa), curve=curve, q_peak_kPa=float(curve["q_kPa"].iloc[ipeak]),
+        strain_at_peak=float(curve["axial_strain"].iloc[ipeak]),
+        porosity_consolidated=n_consolidated, bonds=bonds,
+        broken_bonds=int(bonds - sim.bond_count) if sample.bonded else 0,
+        max_inertial_number=state["imax"], sigma3_max_error=state["err"],
+        seconds=time.perf_counter() - t0, steps=sim.step - steps_start,
+        info={"dt_s": sim.dt, "density_scale": settings.density_scale,
+              "rate_m_s": settings.rate, "height0_m": height0, "width0_m": width0,
+              "lost_bonds_on_rebuild": sim.lost_bonds - lost_before})

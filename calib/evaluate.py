@@ -1,0 +1,129 @@
+"""One macro evaluation: a micro-parameter set → c, φ, E50, ν, Es with the curves.
+
+Three biaxial tests (default σ3 = 50, 100, 200 kPa) and one oedometer test run on one
+generated specimen (copied to each test), in parallel through an executor.
+"""
+from __future__ import annotations
+
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dem import Simulation
+
+from .biaxial import BiaxialResult, LoadingSettings, run_biaxial
+from .executor import SerialExecutor
+from .macro import e50, mohr_coulomb, poisson_ratio
+from .oedometer import DEFAULT_STAGES_KPA, OedometerResult, run_oedometer
+from .specimen import SoilSample, make_specimen
+
+DEFAULT_SIGMA3_KPA = (50.0, 100.0, 200.0)
+
+
+@dataclass
+class MacroResult:
+    """Macro properties of one micro-parameter set, with the tests behind them."""
+
+    c_kPa: float
+    phi_deg: float
+    r_squared: float
+    e50_MPa: float
+    nu: float
+    es_MPa: float
+    biaxial: list[BiaxialResult]
+    oedometer: OedometerResult | None
+    seconds: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def q_peak_kPa(self) -> dict[str, float]:
+        return {f"{b.sigma3_kPa:g}": b.q_peak_kPa for b in self.biaxial}
+
+    def summary(self) -> dict:
+        """JSON-ready numbers (the keys the CLI and calibration use)."""
+        return {
+            "c_kPa": self.c_kPa, "phi_deg": self.phi_deg, "r_squared": self.r_squared,
+            "e50_MPa": self.e50_MPa, "nu": self.nu, "es_MPa": self.es_MPa,
+            "q_peak_kPa": self.q_peak_kPa,
+            "strain_at_peak": {f"{b.sigma3_kPa:g}": b.strain_at_peak for b in self.biaxial},
+            "porosity_consolidated": {f"{b.sigma3_kPa:g}": b.porosity_consolidated
+                                      for b in self.biaxial},
+            "bonds": {f"{b.sigma3_kPa:g}": b.bonds for b in self.biaxial},
+            "broken_bonds": {f"{b.sigma3_kPa:g}": b.broken_bonds for b in self.biaxial},
+            "max_inertial_number": max(b.max_inertial_number for b in self.biaxial),
+            "sigma3_max_error": max(b.sigma3_max_error for b in self.biaxial),
+            "oedometer_curve": (self.oedometer.curve.to_dict(orient="list")
+                                if self.oedometer else None),
+            "seconds": self.seconds, **self.info,
+        }
+
+
+def _biaxial_task(sample, sigma3, settings, specimen):
+    return run_biaxial(sample, sigma3, settings, specimen=specimen, threads=1)
+
+
+def _oedometer_task(sample, stages, settings, specimen):
+    return run_oedometer(sample, stages, settings, specimen=specimen, threads=1)
+
+
+def _copy(sim: Simulation) -> Simulation:
+    import copy
+    return copy.deepcopy(sim)
+
+
+def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
+             settings: LoadingSettings | None = None, seed: int = 0, executor=None,
+             oedometer: bool = True, oedometer_stages_kPa=DEFAULT_STAGES_KPA,
+             threads: int | None = None) -> MacroResult:
+    """Run the biaxial tests (and the oedometer) for one sample and fit the macro
+    properties. ``executor`` defaults to in-process serial execution; pass a pool from
+    :mod:`calib.executor` to run the tests in parallel."""
+    settings = settings or LoadingSettings()
+    sigma3 = sorted(float(s) for s in sigma3_kPa)
+    if len(set(sigma3)) < 2:
+        raise ValueError(f"sigma3 = {sigma3_kPa!r} needs at least two distinct confining "
+                         "stresses for a Mohr–Coulomb fit")
+    executor = executor or SerialExecutor()
+    t0 = time.perf_counter()
+    specimen = make_specimen(sample, seed, threads=threads)
+    t_gen = time.perf_counter() - t0
+    # longest tests first, so the pool's last task is a short one
+    futures = [executor.submit(_biaxial_task, sample, s, settings, _copy(specimen))
+               for s in reversed(sigma3)]
+    oedo_future = (executor.submit(_oedometer_task, sample, oedometer_stages_kPa, settings,
+                                   _copy(specimen)) if oedometer else None)
+    tests = sorted((f.result() for f in futures), key=lambda b: b.sigma3_kPa)
+    oedo = oedo_future.result() if oedo_future else None
+    fit = mohr_coulomb([b.sigma3_kPa for b in tests], [b.sigma1_peak_kPa for b in tests])
+    middle = tests[len(tests) // 2]
+    curve = middle.curve
+    try:
+        e50_MPa = e50(curve["axial_strain"].to_numpy(), curve["q_kPa"].to_numpy()) / 1e3
+        nu = poisson_ratio(curve["axial_strain"].to_numpy(),
+                           curve["volumetric_strain"].to_numpy(), curve["q_kPa"].to_numpy())
+    except ValueError:
+        e50_MPa, nu = math.nan, math.nan
+    return MacroResult(
+        c_kPa=fit.c_kPa, phi_deg=fit.phi_deg, r_squared=fit.r_squared, e50_MPa=e50_MPa,
+        nu=nu, es_MPa=oedo.es_MPa if oedo else math.nan, biaxial=tests, oedometer=oedo,
+        seconds=time.perf_counter() - t0,
+        info={"seed": int(seed), "sigma3_kPa": sigma3, "generation_seconds": t_gen,
+              "e50_nu_at_sigma3_kPa": middle.sigma3_kPa, "particles": int(sample.n),
+              "loading": settings.__dict__.copy(), "sample": sample.to_dict(),
+              "versions": versions()})
+
+
+def versions() -> dict:
+    import numba
+    import scipy
+
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        jackdem = version("jackdem")
+    except PackageNotFoundError:  # running from a source tree
+        jackdem = "source"
+    return {"jackdem": jackdem, "python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "scipy": scipy.__version__}
