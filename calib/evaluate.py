@@ -5,6 +5,7 @@ generated specimen (copied to each test), in parallel through an executor.
 """
 from __future__ import annotations
 
+import copy
 import math
 import platform
 import time
@@ -70,7 +71,6 @@ def _oedometer_task(sample, stages, settings, specimen):
 
 
 def _copy(sim: Simulation) -> Simulation:
-    import copy
     return copy.deepcopy(sim)
 
 
@@ -95,8 +95,19 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
                for s in reversed(sigma3)]
     oedo_future = (executor.submit(_oedometer_task, sample, oedometer_stages_kPa, settings,
                                    _copy(specimen)) if oedometer else None)
-    tests = sorted((f.result() for f in futures), key=lambda b: b.sigma3_kPa)
+    tests = [f.result() for f in futures]
     oedo = oedo_future.result() if oedo_future else None
+    result = fit_macro(tests, oedo)
+    result.seconds = time.perf_counter() - t0
+    result.info.update({"seed": int(seed), "generation_seconds": t_gen,
+                        "particles": int(sample.n), "loading": settings.__dict__.copy(),
+                        "sample": sample.to_dict(), "versions": versions()})
+    return result
+
+
+def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -> MacroResult:
+    """Mohr–Coulomb c, φ from the biaxial peaks; E50 and ν at the middle σ3; Es."""
+    tests = sorted(tests, key=lambda b: b.sigma3_kPa)
     fit = mohr_coulomb([b.sigma3_kPa for b in tests], [b.sigma1_peak_kPa for b in tests])
     middle = tests[len(tests) // 2]
     curve = middle.curve
@@ -109,11 +120,10 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
     return MacroResult(
         c_kPa=fit.c_kPa, phi_deg=fit.phi_deg, r_squared=fit.r_squared, e50_MPa=e50_MPa,
         nu=nu, es_MPa=oedo.es_MPa if oedo else math.nan, biaxial=tests, oedometer=oedo,
-        seconds=time.perf_counter() - t0,
-        info={"seed": int(seed), "sigma3_kPa": sigma3, "generation_seconds": t_gen,
-              "e50_nu_at_sigma3_kPa": middle.sigma3_kPa, "particles": int(sample.n),
-              "loading": settings.__dict__.copy(), "sample": sample.to_dict(),
-              "versions": versions()})
+        seconds=sum(b.seconds for b in tests) + (oedo.seconds if oedo else 0.0),
+        info={"sigma3_kPa": [b.sigma3_kPa for b in tests],
+              "e50_nu_at_sigma3_kPa": middle.sigma3_kPa,
+              "mohr_coulomb_residuals_kPa": list(fit.residuals_kPa)})
 
 
 def versions() -> dict:

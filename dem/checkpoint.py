@@ -7,13 +7,12 @@ timestep, clocks and counters — so a restored run continues bit-identically.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_open
 from .materials import Materials
 from .state import Contacts, Particles, Walls
 
@@ -41,15 +40,8 @@ def save(sim, path) -> Path:
     arrays = {**_group(sim.particles, "p"), **_group(sim.walls, "w"),
               **_group(sim.contacts, "c"), **_group(sim.servo, "s"),
               "force": sim.force, "torque": sim.torque}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as fh:
+        np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
     return path
 
 

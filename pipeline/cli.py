@@ -59,7 +59,45 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seed", type=int, default=0, help="random seed for the radii")
     bench.add_argument("--json", action="store_true", help="print the result as JSON")
     bench.set_defaults(func=_cmd_bench)
+    from .lab import add_lab_parser
+    add_lab_parser(sub)
     return parser
+
+
+def _print_lab(args, summary: dict) -> None:
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return
+    out = args.out or f"jackdem-out/lab/{summary['layer']}"
+    target = summary["site_targets_table1"]
+    if args.lab_command == "biaxial":
+        peaks = ", ".join(f"{k} kPa: {v:.1f}" for k, v in summary["q_peak_kPa"].items())
+        print(f"{summary['layer']}: c = {summary['c_kPa']:.2f} kPa, φ = "
+              f"{summary['phi_deg']:.2f}° (R² {summary['r_squared']:.4f}), E50 = "
+              f"{summary['e50_MPa']:.2f} MPa, ν = {summary['nu']:.3f}; q_peak {peaks}")
+        print(f"  Table 1 site values: c = {target['c_kPa']:g} kPa, φ = "
+              f"{target['phi_deg']:g}°; max inertial number "
+              f"{summary['max_inertial_number']:.2e}; {summary['seconds']:.1f} s")
+    elif args.lab_command == "oedometer":
+        print(f"{summary['layer']}: Es(1-2) = {summary['es_MPa']:.2f} MPa (Table 1: "
+              f"{target['es_MPa']:g} MPa); {summary['seconds']:.1f} s")
+    else:
+        below = summary["rate_independent_below_m_s"]
+        print(f"{summary['layer']}: rate-independent (within {summary['tolerance']}) up to "
+              f"{below if below is not None else 'none of the rates'} m/s; largest harmless "
+              f"density scale {summary['density_scale_ok']:g}; {summary['seconds']:.0f} s")
+    print(f"  written to {out}/")
+
+
+def _cmd_lab(args) -> int:
+    from dem.errors import SimulationError
+    try:
+        summary = args.func(args)
+    except (ValueError, SimulationError) as exc:  # field/parameter errors are ValueErrors
+        print(f"jackdem lab {args.lab_command}: error: {exc}", file=sys.stderr)
+        return 2
+    _print_lab(args, summary)
+    return 0
 
 
 def main(argv=None) -> int:
@@ -68,6 +106,8 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    if args.command == "lab":
+        return _cmd_lab(args)
     return args.func(args)
 
 

@@ -1,0 +1,159 @@
+"""`jackdem lab ...`: numerical lab tests of one soil layer, written to an output folder.
+
+Every output folder gets ``run.json``-style metadata (inputs, parameter source, seed,
+versions, timings) beside the curves and figures, so a result says where it came from.
+"""
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+from pathlib import Path
+
+from calib.biaxial import LoadingSettings
+from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate, versions
+from calib.executor import make_executor
+from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
+from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
+from dem.atomic import save_figure, write_csv, write_json
+
+from .field import LAYER_KEYS, layer_key
+from .soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
+
+
+def _floats(text: str, name: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--{name} = {text!r}: expected comma-separated numbers") from None
+    if not values or any(not math.isfinite(v) or v <= 0 for v in values):
+        raise ValueError(f"--{name} = {text!r}: expected positive numbers")
+    return values
+
+
+def _setup(args):
+    key = layer_key(args.layer)
+    params, source = layer_parameters(key, None if args.table2 else args.params)
+    sample = soil_sample(key, params, n=args.particles, porosity=args.porosity)
+    settings = LoadingSettings(rate=args.rate, density_scale=args.density_scale,
+                               max_strain=args.max_strain)
+    out = Path(args.out or f"jackdem-out/lab/{key}")
+    meta = {"layer": key, "parameters": params, "parameter_source": source,
+            "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
+            "seed": args.seed, "site_targets_table1": site_targets(key),
+            "command": " ".join(sys.argv), "versions": versions(),
+            "machine": platform.platform()}
+    return key, sample, settings, out, meta
+
+
+def cmd_biaxial(args) -> dict:
+    key, sample, settings, out, meta = _setup(args)
+    sigma3 = _floats(args.sigma3, "sigma3")
+    with make_executor(args.workers) as pool:
+        result = evaluate(sample, sigma3, settings, seed=args.seed, executor=pool,
+                          oedometer=False)
+    for b in result.biaxial:
+        write_csv(out / f"biaxial_sigma3_{b.sigma3_kPa:g}kPa.csv", b.curve)
+    from calib.plots import biaxial_figure
+    save_figure(out / "biaxial.png", biaxial_figure(
+        result, f"{key}: biaxial tests ({meta['parameter_source']})"), dpi=120)
+    summary = {k: v for k, v in result.summary().items() if k not in ("es_MPa",
+                                                                      "oedometer_curve")}
+    summary.update(meta)
+    write_json(out / "biaxial.json", summary)
+    return summary
+
+
+def cmd_oedometer(args) -> dict:
+    key, sample, settings, out, meta = _setup(args)
+    stages = _floats(args.stages, "stages")
+    t0 = time.perf_counter()
+    result = run_oedometer(sample, stages, settings, seed=args.seed, threads=None)
+    write_csv(out / "oedometer.csv", result.curve)
+    from calib.plots import oedometer_figure
+    save_figure(out / "oedometer.png", oedometer_figure(
+        result.curve, result.es_MPa, f"{key}: oedometer, Es(1-2) = {result.es_MPa:.2f} MPa"),
+        dpi=120)
+    summary = {"es_MPa": result.es_MPa, "curve": result.curve.to_dict(orient="list"),
+               "bonds": result.bonds, "steps": result.steps,
+               "seconds": time.perf_counter() - t0, **result.info, **meta}
+    write_json(out / "oedometer.json", summary)
+    return summary
+
+
+def cmd_rate_study(args) -> dict:
+    key, sample, settings, out, meta = _setup(args)
+    from tqdm import tqdm
+    rates = _floats(args.rates, "rates")
+    scales = _floats(args.density_scales, "density-scales")
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    with make_executor(args.workers) as pool, \
+            tqdm(total=len(rates) + len(scales), desc=f"rate study {key}", unit="case",
+                 disable=args.json) as bar:
+        study = rate_study(sample, rates, scales, reference_rate=args.rate,
+                           sigma3_kPa=_floats(args.sigma3, "sigma3"), seeds=seeds,
+                           settings=settings, executor=pool, progress=bar)
+    table = study.pop("table")
+    write_csv(out / "rate_study.csv", table)
+    from calib.plots import rate_study_figure
+    save_figure(out / "rate_study.png", rate_study_figure(table, f"{key}: loading-rate study"),
+                dpi=120)
+    summary = {**study, "rows": table.to_dict(orient="records"), "seeds": seeds, **meta}
+    write_json(out / "rate_study.json", summary)
+    return summary
+
+
+def add_lab_parser(sub) -> None:
+    lab = sub.add_parser("lab", help="numerical biaxial / oedometer tests of one soil layer",
+                         description="Numerical lab tests of one soil layer (paper Sec. 4.1.2)"
+                                     " with the paper's Table 2 parameters or a parameter "
+                                     "file.")
+    kinds = lab.add_subparsers(dest="test", metavar="TEST", required=True)
+    common = dict(formatter_class=__import__("argparse").ArgumentDefaultsHelpFormatter)
+    specs = [
+        ("biaxial", "three biaxial tests → c, φ, E50, ν (CSV curves, JSON, PNG)", cmd_biaxial),
+        ("oedometer", "oedometer test → Es(1-2) (CSV, JSON, PNG)", cmd_oedometer),
+        ("rate-study", "c and φ against loading rate and density scaling (CSV, JSON, PNG)",
+         cmd_rate_study),
+    ]
+    for name, text, func in specs:
+        p = kinds.add_parser(name, help=text, description=text, **common)
+        p.add_argument("--layer", required=True,
+                       help=f"soil layer: {', '.join(LAYER_KEYS)} or 1-5")
+        src = p.add_mutually_exclusive_group()
+        src.add_argument("--params", metavar="FILE", default=None,
+                         help="JSON parameter file (SI; see pipeline/soils.py); "
+                              "default: paper Table 2")
+        src.add_argument("--table2", choices=["paper"], default=None,
+                         help="use the paper's Table 2 parameters (the default)")
+        p.add_argument("--particles", type=int, default=800, help="discs per specimen")
+        p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
+                       help="2D porosity the specimen is generated at")
+        p.add_argument("--rate", type=float, default=0.02,
+                       help="platen loading rate (m/s); 0.02 as in the paper (Sec. 4.1.3)")
+        p.add_argument("--density-scale", type=float, default=1.0,
+                       help="inertial mass factor (1: off); see the rate study")
+        p.add_argument("--max-strain", type=float, default=0.08,
+                       help="stop a biaxial test at this axial strain")
+        p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
+        p.add_argument("--workers", type=int, default=None,
+                       help="parallel processes (default: all cores; 1 = in-process)")
+        p.add_argument("--out", default=None, help="output folder "
+                                                   "(default: jackdem-out/lab/LAYER)")
+        p.add_argument("--json", action="store_true", help="print the summary as JSON")
+        if name in ("biaxial", "rate-study"):
+            p.add_argument("--sigma3", default=",".join(f"{s:g}" for s in DEFAULT_SIGMA3_KPA),
+                           help="confining stresses (kPa), comma-separated")
+        if name == "oedometer":
+            p.add_argument("--stages", default=",".join(f"{s:g}" for s in DEFAULT_STAGES_KPA),
+                           help="vertical stress stages (kPa); must include 100 and 200")
+        if name == "rate-study":
+            p.add_argument("--rates", default=",".join(f"{r:g}" for r in DEFAULT_RATES),
+                           help="loading rates (m/s) without density scaling")
+            p.add_argument("--density-scales",
+                           default=",".join(f"{f:g}" for f in DEFAULT_DENSITY_SCALES),
+                           help="density-scaling factors tried at --rate")
+            p.add_argument("--seeds", type=int, default=3,
+                           help="specimens per case (seeds SEED, SEED+1, ...)")
+        p.set_defaults(func=func, lab_command=name)

@@ -1,0 +1,138 @@
+"""Soil layers as DEM soils: Table 1 + contact parameters → :class:`calib.SoilSample`.
+
+Contact parameters come from a parameter file (what calibration writes) or from the paper's
+Table 2 (``field_data/paper_table2.csv``, the default until a layer is calibrated). The
+particle density follows from the layer's unit weight (Table 1) and the packing porosity;
+the contact model (bonded or not) from Section 4.1.2 as recorded in ``soil_layers.csv``.
+
+Parameter files are JSON with SI units and PFC names::
+
+    {"units": "SI", "layers": {"medium_sand": {"fric": 1.32, "kratio": 1.71,
+                                               "emod": 1.534e8}}}
+
+``emod``, ``cb_tens`` and ``cb_shears`` in Pa. A file may also hold a single layer's
+parameters at top level (``{"units": "SI", "fric": ..., ...}``).
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from calib.specimen import SoilSample, density_for_unit_weight
+from dem import Material
+
+from .field import FIELD_DATA, layer_key, load_layers, load_table2
+
+MICRO_PARAMETERS = ("fric", "kratio", "emod", "cb_tens", "cb_shears", "rr_fric", "damp")
+#: allowed ranges (SI) for parameter files: wide, but they catch unit mistakes (kPa vs Pa)
+PARAMETER_RANGES = {"fric": (0.0, 10.0), "kratio": (0.1, 20.0), "emod": (1e5, 1e11),
+                    "cb_tens": (0.0, 1e8), "cb_shears": (0.0, 1e8), "rr_fric": (0.0, 2.0),
+                    "damp": (0.0, 0.99)}
+DEFAULT_POROSITY = 0.18
+
+
+class ParameterFileError(ValueError):
+    """A parameter file is missing, malformed or out of range."""
+
+
+def table2_parameters(layer, root: Path = FIELD_DATA) -> dict:
+    """Paper Table 2 micro-parameters of ``layer`` in SI (Pa)."""
+    key = layer_key(layer)
+    row = load_table2(root).loc[key]
+    cb_t = 0.0 if math.isnan(row["cb_tens_kPa"]) else float(row["cb_tens_kPa"]) * 1e3
+    cb_s = 0.0 if math.isnan(row["cb_shears_kPa"]) else float(row["cb_shears_kPa"]) * 1e3
+    return {"fric": float(row["fric"]), "kratio": float(row["kratio"]),
+            "emod": float(row["emod_kPa"]) * 1e3, "cb_tens": cb_t, "cb_shears": cb_s,
+            "rr_fric": 0.0}
+
+
+def check_parameters(params: dict, where: str) -> dict:
+    out = {}
+    for name, value in params.items():
+        if name not in MICRO_PARAMETERS:
+            raise ParameterFileError(f"{where}: unknown parameter {name!r}; allowed "
+                                     f"{', '.join(MICRO_PARAMETERS)}")
+        lo, hi = PARAMETER_RANGES[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or not (lo <= value <= hi):
+            raise ParameterFileError(f"{where}: {name} = {value!r} is out of range: allowed "
+                                     f"{lo:g}..{hi:g} (SI units: emod, cb_* in Pa)")
+        out[name] = float(value)
+    return out
+
+
+def read_parameter_file(path) -> dict[str, dict]:
+    """{layer key: parameters} from a JSON parameter file (see the module docstring).
+
+    A file without a ``layers`` table gives its parameters under the key ``"*"`` (any
+    layer). Keys starting with ``_`` are comments and ignored."""
+    path = Path(path)
+    if not path.is_file():
+        raise ParameterFileError(f"{path}: parameter file not found")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ParameterFileError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ParameterFileError(f"{path}: top level must be a JSON object")
+    units = data.get("units", "SI")
+    if units != "SI":
+        raise ParameterFileError(f"{path}: units = {units!r}; only 'SI' (Pa) is accepted")
+    if "layers" in data:
+        layers = data["layers"]
+        if not isinstance(layers, dict):
+            raise ParameterFileError(f"{path}: 'layers' must map layer keys to parameters")
+        out = {}
+        for name, params in layers.items():
+            try:
+                key = layer_key(name)
+            except ValueError as exc:
+                raise ParameterFileError(f"{path}: {exc}") from None
+            if not isinstance(params, dict):
+                raise ParameterFileError(f"{path}: layers.{name} must be an object")
+            params = {k: v for k, v in params.items() if not k.startswith("_")}
+            out[key] = check_parameters(params, f"{path}: layers.{name}")
+        return out
+    params = {k: v for k, v in data.items() if k != "units" and not k.startswith("_")}
+    return {"*": check_parameters(params, str(path))}
+
+
+def layer_parameters(layer, params_file=None, root: Path = FIELD_DATA) -> tuple[dict, str]:
+    """(parameters, source) for ``layer``: the file's values over Table 2's."""
+    key = layer_key(layer)
+    base = table2_parameters(key, root)
+    if params_file is None:
+        return base, "paper Table 2 (field_data/paper_table2.csv)"
+    table = read_parameter_file(params_file)
+    chosen = table.get(key, table.get("*"))
+    if chosen is None:
+        raise ParameterFileError(f"{params_file}: no parameters for layer {key!r} (has "
+                                 f"{', '.join(sorted(table))})")
+    return {**base, **chosen}, f"{params_file} (missing values from paper Table 2)"
+
+
+def soil_sample(layer, params: dict | None = None, n: int = 800,
+                porosity: float = DEFAULT_POROSITY, rmin: float = 0.010, rmax: float = 0.018,
+                root: Path = FIELD_DATA) -> SoilSample:
+    """The lab soil of ``layer`` with micro-parameters ``params`` (default Table 2).
+
+    Density ρ = γ/(g(1 − n)) from Table 1's unit weight; bonded when Section 4.1.2 gives the
+    layer the linear contact bond model. The default radii (10–18 mm) are the particle
+    scale of the paper's pile model: 35,000 discs fill its 2.8 m × 10 m container at this
+    porosity.
+    """
+    key = layer_key(layer)
+    row = load_layers(root).loc[key]
+    params = table2_parameters(key, root) if params is None else params
+    material = Material(name=key, density=density_for_unit_weight(
+        float(row["unit_weight_kN_m3"]), porosity), **params)
+    bonded = row["contact_model"] == "linear_contact_bond"
+    return SoilSample(material, bonded=bonded, rmin=rmin, rmax=rmax, porosity=porosity, n=n)
+
+
+def site_targets(layer, root: Path = FIELD_DATA) -> dict:
+    """Table 1 targets of ``layer``: c (kPa, 0 where not reported), φ (°), Es (MPa)."""
+    row = load_layers(root).loc[layer_key(layer)]
+    c = 0.0 if math.isnan(row["c_kPa"]) else float(row["c_kPa"])
+    return {"c_kPa": c, "phi_deg": float(row["phi_deg"]), "es_MPa": float(row["es_MPa"])}
