@@ -69,6 +69,16 @@ def _print_lab(args, summary: dict) -> None:
         print(json.dumps(summary, indent=2, default=str))
         return
     out = args.out or f"jackdem-out/lab/{summary['layer']}"
+    if args.lab_command == "table2":
+        out = args.out or "jackdem-out/lab/table2"
+        print(f"{'layer':16s} {'c Table1':>9s} {'c DEM':>8s} {'φ Table1':>9s} {'φ DEM':>7s} "
+              f"{'Es Table1':>10s} {'Es DEM':>8s}")
+        for r in summary["rows"]:
+            print(f"{r['layer']:16s} {r['c_kPa_table1']:9.1f} {r['c_kPa_dem']:8.1f} "
+                  f"{r['phi_deg_table1']:9.1f} {r['phi_deg_dem']:7.1f} "
+                  f"{r['es_MPa_table1']:10.1f} {r['es_MPa_dem']:8.1f}")
+        print(f"  (c kPa, φ °, Es MPa; {summary['seconds']:.0f} s) written to {out}/")
+        return
     target = summary["site_targets_table1"]
     if args.lab_command == "biaxial":
         peaks = ", ".join(f"{k} kPa: {v:.1f}" for k, v in summary["q_peak_kPa"].items())

@@ -104,6 +104,67 @@ def cmd_rate_study(args) -> dict:
     return summary
 
 
+def _add_common(p, name: str) -> None:
+    p.add_argument("--particles", type=int, default=800, help="discs per specimen")
+    p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
+                   help="2D porosity the specimen is generated at")
+    p.add_argument("--rate", type=float, default=0.02,
+                   help="platen loading rate (m/s); 0.02 as in the paper (Sec. 4.1.3)")
+    p.add_argument("--density-scale", type=float, default=1.0,
+                   help="inertial mass factor (1: off); see the rate study")
+    p.add_argument("--max-strain", type=float, default=0.08,
+                   help="stop a biaxial test at this axial strain")
+    p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel processes (default: all cores; 1 = in-process)")
+    p.add_argument("--out", default=None, help="output folder (default: jackdem-out/lab/"
+                                               + ("table2" if name == "table2" else "LAYER")
+                                               + ")")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+def cmd_table2(args) -> dict:
+    """Every layer's Table 2 parameters through our lab tests, beside Table 1."""
+    import pandas as pd
+    from tqdm import tqdm
+
+    from .field import load_layers
+    from .soils import table2_parameters
+    out = Path(args.out or "jackdem-out/lab/table2")
+    settings = LoadingSettings(rate=args.rate, density_scale=args.density_scale,
+                               max_strain=args.max_strain)
+    rows, details = [], {}
+    t0 = time.perf_counter()
+    with make_executor(args.workers) as pool:
+        for key in tqdm(LAYER_KEYS, desc="Table 2 layers", disable=args.json):
+            sample = soil_sample(key, table2_parameters(key), n=args.particles,
+                                 porosity=args.porosity)
+            fits = [evaluate(sample, settings=settings, seed=seed, executor=pool)
+                    for seed in range(args.seed, args.seed + args.seeds)]
+            target = site_targets(key)
+            row = {"layer": key, "model": load_layers().loc[key, "contact_model"]}
+            for name in ("c_kPa", "phi_deg", "es_MPa"):
+                values = [getattr(f, name) for f in fits]
+                row[f"{name}_table1"] = target[name]
+                row[f"{name}_dem"] = sum(values) / len(values)
+                row[f"{name}_dem_spread"] = max(values) - min(values)
+            row["e50_MPa_dem"] = sum(f.e50_MPa for f in fits) / len(fits)
+            row["nu_dem"] = sum(f.nu for f in fits) / len(fits)
+            row["max_inertial_number"] = max(f.summary()["max_inertial_number"] for f in fits)
+            rows.append(row)
+            details[key] = [f.summary() for f in fits]
+    table = pd.DataFrame(rows)
+    write_csv(out / "table2_through_lab_tests.csv", table)
+    summary = {"rows": rows, "seeds": list(range(args.seed, args.seed + args.seeds)),
+               "loading": settings.__dict__.copy(), "particles": args.particles,
+               "porosity": args.porosity, "seconds": time.perf_counter() - t0,
+               "parameter_source": "paper Table 2 (field_data/paper_table2.csv)",
+               "targets": "paper Table 1 (field_data/soil_layers.csv)", "details": details,
+               "versions": versions(), "command": " ".join(sys.argv), "layer": "all"}
+    write_json(out / "table2_through_lab_tests.json", summary)
+    return summary
+
+
 def add_lab_parser(sub) -> None:
     lab = sub.add_parser("lab", help="numerical biaxial / oedometer tests of one soil layer",
                          description="Numerical lab tests of one soil layer (paper Sec. 4.1.2)"
@@ -116,9 +177,17 @@ def add_lab_parser(sub) -> None:
         ("oedometer", "oedometer test → Es(1-2) (CSV, JSON, PNG)", cmd_oedometer),
         ("rate-study", "c and φ against loading rate and density scaling (CSV, JSON, PNG)",
          cmd_rate_study),
+        ("table2", "all five layers with the paper's Table 2 parameters → c, φ, Es beside "
+                   "Table 1 (CSV, JSON)", cmd_table2),
     ]
     for name, text, func in specs:
         p = kinds.add_parser(name, help=text, description=text, **common)
+        if name == "table2":
+            _add_common(p, name)
+            p.add_argument("--seeds", type=int, default=2,
+                           help="specimens per layer (seeds SEED, SEED+1, ...)")
+            p.set_defaults(func=func, lab_command=name)
+            continue
         p.add_argument("--layer", required=True,
                        help=f"soil layer: {', '.join(LAYER_KEYS)} or 1-5")
         src = p.add_mutually_exclusive_group()
@@ -127,21 +196,7 @@ def add_lab_parser(sub) -> None:
                               "default: paper Table 2")
         src.add_argument("--table2", choices=["paper"], default=None,
                          help="use the paper's Table 2 parameters (the default)")
-        p.add_argument("--particles", type=int, default=800, help="discs per specimen")
-        p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
-                       help="2D porosity the specimen is generated at")
-        p.add_argument("--rate", type=float, default=0.02,
-                       help="platen loading rate (m/s); 0.02 as in the paper (Sec. 4.1.3)")
-        p.add_argument("--density-scale", type=float, default=1.0,
-                       help="inertial mass factor (1: off); see the rate study")
-        p.add_argument("--max-strain", type=float, default=0.08,
-                       help="stop a biaxial test at this axial strain")
-        p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
-        p.add_argument("--workers", type=int, default=None,
-                       help="parallel processes (default: all cores; 1 = in-process)")
-        p.add_argument("--out", default=None, help="output folder "
-                                                   "(default: jackdem-out/lab/LAYER)")
-        p.add_argument("--json", action="store_true", help="print the summary as JSON")
+        _add_common(p, name)
         if name in ("biaxial", "rate-study"):
             p.add_argument("--sigma3", default=",".join(f"{s:g}" for s in DEFAULT_SIGMA3_KPA),
                            help="confining stresses (kPa), comma-separated")

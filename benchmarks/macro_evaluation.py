@@ -1,0 +1,48 @@
+"""Wall time of one full macro evaluation (3 biaxial tests + 1 oedometer) per layer.
+
+Default calibration size (800 discs, paper loading rate 0.02 m/s, no density scaling),
+paper Table 2 parameters, on a local process pool of all cores. The first evaluation
+includes starting the pool (workers load the numba cache); later ones reuse it, as a
+calibration run does. Prints one JSON line per evaluation.
+
+    python benchmarks/macro_evaluation.py [--layers 1,3] [--repeats 2] [--particles 800]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from calib.evaluate import evaluate  # noqa: E402
+from calib.executor import local_pool  # noqa: E402
+from pipeline.soils import soil_sample  # noqa: E402
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--layers", default="1,2,3,4,5")
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--particles", type=int, default=800)
+    parser.add_argument("--workers", type=int, default=None)
+    args = parser.parse_args()
+    t_pool = time.perf_counter()
+    with local_pool(args.workers) as pool:
+        first = True
+        for layer in args.layers.split(","):
+            sample = soil_sample(layer, n=args.particles)
+            for seed in range(args.repeats):
+                t0 = time.perf_counter()
+                r = evaluate(sample, seed=seed, executor=pool)
+                wall = time.perf_counter() - t0
+                print(json.dumps({
+                    "layer": sample.material.name, "seed": seed, "particles": args.particles,
+                    "wall_s": round(wall, 2), "includes_pool_start": first,
+                    "c_kPa": round(r.c_kPa, 2), "phi_deg": round(r.phi_deg, 2),
+                    "e50_MPa": round(r.e50_MPa, 2), "es_MPa": round(r.es_MPa, 2),
+                    "max_inertial_number": max(b.max_inertial_number for b in r.biaxial),
+                    "test_seconds": [round(b.seconds, 2) for b in r.biaxial]
+                    + [round(r.oedometer.seconds, 2)],
+                    "workers": pool._max_workers}))
+                sys.stdout.flush()
+                first = False
