@@ -136,27 +136,67 @@ def radius_expansion(box, porosity: float, sizes: SizeDistribution, material: in
     zero velocities.
     """
     x0, y0, x1, y1 = _check_box(box)
-    if not (0.08 <= porosity <= 0.6):
-        raise ValueError(f"porosity = {porosity!r} is out of range: allowed 0.08..0.6")
     materials.check_id(material, "radius_expansion material")
     wall_material = material if wall_material is None else wall_material
     materials.check_id(wall_material, "radius_expansion wall_material")
-    rng = np.random.default_rng(seed)
-    area = (x1 - x0) * (y1 - y0)
-    solid = (1.0 - porosity) * area
-    if n is None:
-        n = int(round(solid / sizes.mean_area()))
-    if n < 1:
-        raise ValueError(f"radius_expansion: n = {n} discs; the box is too small for the sizes")
-    radius = sizes.sample(n, rng)
-    radius *= math.sqrt(solid / np.sum(math.pi * radius**2))
+    walls = box_walls(x0, y0, x1, y1, wall_material, materials)
+    return fill_regions([Region((x0, y0, x1, y1), porosity, sizes, material, n)], walls,
+                        materials, seed, stages=stages, steps_per_stage=steps_per_stage,
+                        ratio=ratio, max_relax_steps=max_relax_steps, threads=threads,
+                        progress=progress)
+
+
+@dataclass(frozen=True)
+class Region:
+    """A box to fill by radius expansion: porosity, disc sizes, material, optional count."""
+
+    box: tuple[float, float, float, float]
+    porosity: float
+    sizes: SizeDistribution
+    material: int
+    n: int | None = None
+
+
+def fill_regions(regions: list[Region], walls: Walls, materials: Materials, seed: int = 0,
+                 stages: int = 40, steps_per_stage: int = 100, ratio: float = 1e-3,
+                 max_relax_steps: int = 50_000, threads: int | None = None, progress=None,
+                 domain=None) -> Simulation:
+    """Radius expansion of several adjacent regions at once (layered samples).
+
+    Each region gets its own discs, placed without overlap inside its box at half size,
+    scaled so that the region reaches its porosity; all discs then grow together
+    (frictionless, no gravity) inside ``walls``, so the regions press on each other like
+    the layers of one deposit. Returns the packed simulation with the caller's
+    ``materials``, at rest.
+    """
+    if not regions:
+        raise ValueError("fill_regions needs at least one Region")
+    positions, radii, mats = [], [], []
+    for k, region in enumerate(regions):
+        x0, y0, x1, y1 = _check_box(region.box)
+        if not (0.08 <= region.porosity <= 0.6):
+            raise ValueError(f"region {k} porosity = {region.porosity!r} is out of range: "
+                             "allowed 0.08..0.6")
+        materials.check_id(region.material, f"region {k} material")
+        # region 0 keeps the seed itself, so a one-region fill matches radius_expansion
+        region_seed = int(seed) + 7919 * k
+        rng = np.random.default_rng(region_seed)
+        solid = (1.0 - region.porosity) * (x1 - x0) * (y1 - y0)
+        n = region.n if region.n is not None else int(round(solid / region.sizes.mean_area()))
+        if n < 1:
+            raise ValueError(f"region {k}: n = {n} discs; the box is too small for the sizes")
+        radius = region.sizes.sample(int(n), rng)
+        radius *= math.sqrt(solid / np.sum(math.pi * radius**2))
+        positions.append(_place_without_overlap((x0, y0, x1, y1), radius * 0.5, region_seed))
+        radii.append(radius)
+        mats.append(np.full(radius.size, region.material, np.int64))
+    pos, radius, material = np.vstack(positions), np.concatenate(radii), np.concatenate(mats)
     start = 0.5
-    pos = _place_without_overlap((x0, y0, x1, y1), radius * start, seed)
     gen_mats = _frictionless(materials)
     particles = Particles.create(pos, radius * start, material, gen_mats)
-    walls = box_walls(x0, y0, x1, y1, wall_material, gen_mats)
+    skin = 0.4 * float(radius.mean())
     sim = Simulation(particles, walls, gen_mats, gravity=(0.0, 0.0), threads=threads,
-                     skin=0.4 * float(radius.mean()))
+                     skin=skin, domain=domain)
     for s in range(1, stages + 1):
         factor = start + (1.0 - start) * s / stages
         # ident keeps the link to the sampled radius across spatial sorting
@@ -279,5 +319,5 @@ def gravity_deposition(box, n: int, sizes: SizeDistribution, material: int,
     return out
 
 
-__all__ = ["SizeDistribution", "radius_expansion", "gravity_deposition", "box_walls",
+__all__ = ["SizeDistribution", "Region", "fill_regions", "radius_expansion", "gravity_deposition", "box_walls",
            "BOTTOM", "RIGHT", "TOP", "LEFT"]

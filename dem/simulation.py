@@ -156,7 +156,10 @@ class Simulation:
         """Rebuild particle and wall pair lists, carrying contact history over."""
         if self.sort_every and self.rebuilds_since_sort >= self.sort_every:
             self._spatial_sort()
+        self._sync_servo()
         p, w, c = self.particles, self.walls, self.contacts
+        if c.ref_p1.shape[0] != w.n:  # walls added since the last rebuild
+            c.ref_p1 = np.full((w.n, 2), np.inf)
         start, pj, fs, mr, bond, lost = build_pair_list(
             p.pos, p.radius, self.skin, c.pp_start, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond)
         in_start, in_pair = incidence(start, pj, p.n)
@@ -232,8 +235,20 @@ class Simulation:
                 "lower dt or use dt=None")
 
     # ------------------------------------------------------------------ walls and servo
+    def _sync_servo(self) -> None:
+        """Grow the servo table when wall groups were added after construction."""
+        old, ng = self.servo, self.walls.ngroups
+        k = old.on.shape[0]
+        if k == ng:
+            return
+        new = Servo.for_groups(ng)
+        for name in ("on", "target", "direction", "alpha", "vmax"):
+            getattr(new, name)[:k] = getattr(old, name)[:ng]
+        self.servo = new
+
     def set_group_velocity(self, group: int, vx: float, vy: float) -> None:
         self.walls.check_group(group)
+        self._sync_servo()
         self.servo.on[group] = 0
         self.walls.group_vel[group] = (vx, vy)
 
@@ -245,6 +260,7 @@ class Simulation:
         times the group's current segment length. Call again to update the target (for
         instance when a platen's loaded length changes)."""
         self.walls.check_group(group)
+        self._sync_servo()
         if (target_force is None) == (target_stress is None):
             raise ValueError("set_servo needs exactly one of target_force (N/m) and "
                              "target_stress (Pa)")

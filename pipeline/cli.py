@@ -61,7 +61,77 @@ def build_parser() -> argparse.ArgumentParser:
     bench.set_defaults(func=_cmd_bench)
     from .lab import add_lab_parser
     add_lab_parser(sub)
+    _add_jack_parser(sub)
     return parser
+
+
+def _add_jack_parser(sub) -> None:
+    from .site import PRESETS
+    presets = "; ".join(f"{name}: {p.note}, {p.penetration_m:g} m at {p.speed:g} m/s, density "
+                        f"scale {p.density_scale:g}" for name, p in PRESETS.items())
+    jack = sub.add_parser(
+        "jack", help="push the 180 mm pipe pile into the layered site (paper Sec. 4)",
+        description="Pile-jacking simulation for site condition a or b: a settled, layered "
+                    "container (cached), the two-wall open-ended pile pushed at constant "
+                    "speed. Writes jacking.csv, run.json, resistance.png, plug.png and "
+                    f"particle snapshots. Presets — {presets}.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    jack.add_argument("--condition", choices=["a", "b"], default="a",
+                      help="site condition (field_data/profiles.json)")
+    jack.add_argument("--preset", choices=list(PRESETS), default="quick",
+                      help="container size and particle scale")
+    jack.add_argument("--params", metavar="FILE", default=None,
+                      help="JSON parameter file per layer (default: paper Table 2)")
+    jack.add_argument("--pile-fric", type=float, default=None,
+                      help="pile–soil friction coefficient (default: each layer's fric)")
+    jack.add_argument("--speed", type=float, default=None,
+                      help="pile speed in m/s (default: the preset's)")
+    jack.add_argument("--density-scale", type=float, default=None,
+                      help="inertial mass factor (default: the preset's)")
+    jack.add_argument("--depth", type=float, default=None,
+                      help="final tip depth in m (default: the preset's)")
+    jack.add_argument("--snapshots", default=None,
+                      help="comma-separated tip depths (m) for particle pictures")
+    jack.add_argument("--seed", type=int, default=0, help="generation seed")
+    jack.add_argument("--threads", type=_positive_int, default=None,
+                      help="numba threads (default: all cores)")
+    jack.add_argument("--resume", action="store_true",
+                      help="continue from the last checkpoint in --out")
+    jack.add_argument("--out", default=None,
+                      help="output folder (default: jackdem-out/jack/CONDITION-PRESET)")
+    jack.add_argument("--cache", default=None,
+                      help="settled-container cache folder (default: $JACKDEM_CACHE or "
+                           "jackdem-out/cache)")
+    jack.add_argument("--json", action="store_true", help="print run.json to stdout")
+    jack.set_defaults(func=_cmd_jack)
+
+
+def _cmd_jack(args) -> int:
+    from dem.errors import SimulationError
+
+    from .jacking import JackingConfig, run_jacking
+    try:
+        snaps = None
+        if args.snapshots:
+            snaps = tuple(float(v) for v in args.snapshots.split(",") if v.strip())
+        cfg = JackingConfig(condition=args.condition, preset=args.preset,
+                            params_file=args.params, pile_fric=args.pile_fric,
+                            speed=args.speed, density_scale=args.density_scale,
+                            depth=args.depth, seed=args.seed, snapshot_depths=snaps,
+                            threads=args.threads)
+        out = args.out or f"jackdem-out/jack/{args.condition}-{args.preset}"
+        meta = run_jacking(cfg, out, resume=args.resume, cache_dir=args.cache,
+                           progress=not args.json)
+    except (ValueError, SimulationError) as exc:
+        print(f"jackdem jack: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(meta, indent=2, default=str))
+    else:
+        print(f"condition {args.condition}, preset {args.preset}: {meta['rows']} rows, "
+              f"{meta['particles']} discs, {meta['timings_s']['total']:.0f} s; max inertial "
+              f"number {meta['max_inertial_number']:.2e}; written to {out}/")
+    return 0
 
 
 def _print_lab(args, summary: dict) -> None:

@@ -1,0 +1,98 @@
+"""Figures of a pile run: resistance parts and plug length against depth, and particle
+snapshots coloured by layer (like paper Figures 6–8)."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.collections import EllipseCollection  # noqa: E402
+
+LAYER_COLOURS = {"artificial_fill": "#b08d57", "filling_sand": "#e3c16f",
+                 "medium_sand": "#d9a441", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
+
+
+def _boundaries(ax, layers, horizontal=True):
+    for layer in layers[1:]:
+        ax.axhline(layer["top_m"], color="grey", lw=0.8, ls="--")
+    for layer in layers:
+        mid = 0.5 * (layer["top_m"] + layer["bottom_m"])
+        ax.text(0.99, mid, layer["key"].replace("_", " "), transform=ax.get_yaxis_transform(),
+                ha="right", va="center", fontsize=7, color="grey")
+
+
+def resistance_figure(frame, layers, cfg):
+    from .field import load_curves
+    fig, ax = plt.subplots(figsize=(6.5, 7))
+    d = frame["depth_m"]
+    ax.plot(frame["total_kN"], d, "k-", lw=2, label="total (DEM)")
+    ax.plot(frame["outer_kN"], d, label="outer friction")
+    ax.plot(frame["inner_kN"], d, label="inner friction (plug)")
+    ax.plot(frame["tip_kN"], d, label="tip (annulus)")
+    try:
+        curves = load_curves()
+        for pile, group in curves[curves["condition"] == cfg.condition].groupby("pile"):
+            ax.plot(group["total_kN"], group["depth_m"], color="grey", lw=0.8, alpha=0.7,
+                    ls=":", label=f"{pile} (field)")
+    except Exception:  # the figure is still useful without the field curves
+        pass
+    ax.set_ylim(max(d.max() if len(d) else 1.0, 0.1) * 1.02, 0)
+    ax.set(xlabel="resistance (kN, mapped to the 180 mm pipe)", ylabel="tip depth (m)",
+           title=f"condition {cfg.condition}, preset {cfg.preset}: resistance")
+    _boundaries(ax, [lay for lay in layers if lay["top_m"] < ax.get_ylim()[0]])
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def plug_figure(frame, layers, cfg):
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9, 6.5), sharey=True)
+    d = frame["depth_m"]
+    ax.plot(frame["plug_length_m"], d, "b-", label="plug length")
+    ax.plot(d, d, "k:", lw=0.8, label="fully coring (L = z)")
+    ax.set(xlabel="soil plug length (m)", ylabel="tip depth (m)", title="soil plug")
+    ax.set_ylim(max(d.max() if len(d) else 1.0, 0.1) * 1.02, 0)
+    ax.legend(fontsize=8)
+    ax2.plot(frame["plr"], d, label="PLR = L/z")
+    ax2.plot(frame["ifr"].rolling(5, center=True, min_periods=1).mean(), d,
+             label="IFR = ΔL/Δz (5-row mean)")
+    ax2.set(xlabel="ratio (–)", title="plug length ratio and IFR")
+    ax2.legend(fontsize=8)
+    for a in (ax, ax2):
+        _boundaries(a, [lay for lay in layers if lay["top_m"] < ax.get_ylim()[0]])
+    fig.suptitle(f"condition {cfg.condition}, preset {cfg.preset}")
+    fig.tight_layout()
+    return fig
+
+
+def snapshot_figure(sim, site, pile, depth, cfg):
+    p = sim.particles
+    keys = [layer["key"] for layer in site.layers]
+    colours = np.array([LAYER_COLOURS.get(k, "#999999") for k in keys] + ["#999999"] * 4)
+    fig, (ax_full, ax_zoom) = plt.subplots(1, 2, figsize=(11, 7),
+                                           gridspec_kw={"width_ratios": [1, 1.3]})
+    for ax in (ax_full, ax_zoom):
+        coll = EllipseCollection(2 * p.radius, 2 * p.radius, np.zeros(p.n), units="xy",
+                                 offsets=p.pos, offset_transform=ax.transData,
+                                 facecolors=colours[np.minimum(p.material, len(keys))],
+                                 edgecolors="none")
+        ax.add_collection(coll)
+        seg = pile.segments(range(6))
+        for s in seg:
+            ax.plot([sim.walls.p1[s, 0], sim.walls.p2[s, 0]],
+                    [sim.walls.p1[s, 1], sim.walls.p2[s, 1]], "k-", lw=1.5)
+        ax.set_aspect("equal")
+    ax_full.set_xlim(0, site.width_m)
+    ax_full.set_ylim(0, site.surface_y + 0.3)
+    ax_full.set_title("container")
+    tip = pile.tip_y(sim)
+    ax_zoom.set_xlim(pile.centre_x - 0.5, pile.centre_x + 0.5)
+    ax_zoom.set_ylim(tip - 0.4, min(site.surface_y + 0.3, tip + 1.6))
+    ax_zoom.set_title(f"around the pile tip (plug {pile.plug_length(sim):.2f} m)")
+    for key, colour in zip(keys, colours):
+        ax_full.plot([], [], "o", color=colour, label=key.replace("_", " "))
+    ax_full.legend(fontsize=7, loc="lower left")
+    fig.suptitle(f"condition {cfg.condition}, tip depth {depth:.2f} m")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,341 @@
+"""Pile jacking (paper Sec. 4): push the open-ended pile into the settled, layered site.
+
+Every ``record_m`` (0.02 m) of penetration one row is recorded: total resistance and its
+parts (outer-face friction, inner-face friction, tip), as 2D forces per metre and mapped to
+kN for the 180 mm pipe (see :mod:`pipeline.pile` for the factors); forces are averaged over
+the interval. Also the soil-plug length (paper definition: soil surface inside the pile
+to the tip), the plug length ratio PLR = L/z, the incremental filling ratio
+IFR = ΔL/Δz, the inertial number and the mean unbalanced-force ratio of the interval.
+
+Runs checkpoint every ``checkpoint_m`` of penetration (state + rows, atomically) and
+``resume=True`` continues from the last checkpoint with identical results.
+"""
+from __future__ import annotations
+
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from calib.evaluate import versions
+from dem import Simulation
+from dem.atomic import write_csv, write_json
+
+from .pile import PileGeometry, add_pile, pile_material
+from .site import PRESETS, Preset, build_site, preset
+
+CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
+               "total_2d_kN_per_m", "outer_2d_kN_per_m", "inner_2d_kN_per_m",
+               "tip_2d_kN_per_m", "plug_length_m", "plr", "ifr", "inertial_number",
+               "unbalanced_ratio", "time_s", "step"]
+PROGRESS_FORMAT = "jackdem.jacking.progress/1"
+
+
+@dataclass(frozen=True)
+class JackingConfig:
+    """Everything that defines a pile run (written to run.json).
+
+    condition: site condition ``a`` or ``b`` (field_data/profiles.json).
+    preset: ``test``, ``quick`` or ``paper`` (container, particle scale, defaults).
+    params_file: JSON parameter file per layer (None: paper Table 2).
+    pile_fric: pile–soil friction coefficient (None: each layer's own fric, as PFC does
+        for wall contacts unless told otherwise).
+    speed: pile speed (m/s; None: the preset's, 0.02 m/s as in the paper for quick/paper).
+    density_scale: inertial mass factor (None: the preset's).
+    depth: final tip depth below the surface (m; None: the preset's).
+    record_m: penetration between recorded rows. checkpoint_m: between checkpoints.
+    snapshot_depths: tip depths at which particle pictures are drawn (None: preset's).
+    """
+
+    condition: str = "a"
+    preset: str = "quick"
+    params_file: str | None = None
+    pile_fric: float | None = None
+    speed: float | None = None
+    density_scale: float | None = None
+    depth: float | None = None
+    seed: int = 0
+    record_m: float = 0.02
+    checkpoint_m: float = 0.2
+    snapshot_depths: tuple[float, ...] | None = None
+    threads: int | None = None
+
+    def __post_init__(self):
+        if self.condition not in ("a", "b"):
+            raise ValueError(f"condition = {self.condition!r} is unknown: allowed a, b")
+        preset(self.preset)
+        checks = [("pile_fric", self.pile_fric, 0.0, 10.0), ("speed", self.speed, 1e-4, 5.0),
+                  ("density_scale", self.density_scale, 1.0, 1e6),
+                  ("depth", self.depth, 0.02, self.spec.depth_m - 0.5),
+                  ("record_m", self.record_m, 1e-3, 0.5),
+                  ("checkpoint_m", self.checkpoint_m, 1e-3, 100.0)]
+        for name, value, lo, hi in checks:
+            if value is None:
+                continue
+            if isinstance(value, bool) or not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"JackingConfig.{name} = {value!r} is out of range: allowed "
+                                 f"{lo:g}..{hi:g}")
+        if self.params_file is not None and not Path(self.params_file).is_file():
+            raise ValueError(f"params_file = {self.params_file!r}: file not found")
+
+    @property
+    def spec(self) -> Preset:
+        return PRESETS[self.preset]
+
+    def resolved(self) -> "JackingConfig":
+        s = self.spec
+        return replace(self, speed=self.speed if self.speed is not None else s.speed,
+                       density_scale=(self.density_scale if self.density_scale is not None
+                                      else s.density_scale),
+                       depth=self.depth if self.depth is not None else s.penetration_m,
+                       snapshot_depths=tuple(self.snapshot_depths if self.snapshot_depths
+                                             is not None else s.snapshot_depths))
+
+
+@dataclass
+class _Interval:
+    """Accumulators over one recording interval."""
+
+    forces: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    samples: int = 0
+    ufr: float = 0.0
+
+    def reset(self):
+        self.forces[:] = 0.0
+        self.samples = 0
+        self.ufr = 0.0
+
+
+def _vertical_stress(layers, depth: float) -> float:
+    """Geostatic vertical stress (Pa) at ``depth`` from the layers' unit weights."""
+    sigma = 0.0
+    for layer in layers:
+        top, bottom = layer["top_m"], layer["bottom_m"]
+        if depth > top:
+            sigma += layer["unit_weight_kN_m3"] * 1e3 * (min(depth, bottom) - top)
+    return sigma
+
+
+def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None,
+                progress: bool = True, stop_after_rows: int | None = None) -> dict:
+    """Run (or resume) one pile-jacking simulation, writing outputs into ``out``.
+
+    ``stop_after_rows`` ends the run early after that many new rows, as an interruption
+    would (used to test resuming). Returns the run metadata (also in run.json).
+    """
+    t_start = time.perf_counter()
+    cfg = config.resolved()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = out / "checkpoint"
+    progress_file = ckpt_dir / "progress.json"
+    geometry = PileGeometry()
+    factors = geometry.factors()
+
+    site = build_site(cfg.condition, cfg.spec, cfg.seed, cfg.params_file, cache_dir,
+                      threads=cfg.threads)
+    setup_seconds = time.perf_counter() - t_start
+    layers = site.layers
+    if resume and progress_file.is_file():
+        state = json.loads(progress_file.read_text())
+        if state.get("format") != PROGRESS_FORMAT:
+            raise ValueError(f"{progress_file}: not a jackdem jacking checkpoint")
+        if state["config"] != _config_dict(cfg):
+            raise ValueError(f"{progress_file}: the checkpoint was made with a different "
+                             f"configuration ({state['config']}); run without --resume or "
+                             "with the same options")
+        sim = Simulation.load(ckpt_dir / state["checkpoint"])
+        sim.threads = cfg.threads
+        pile_info = state["pile"]
+        rows = state["rows"]
+        snapshots_done = set(state["snapshots_done"])
+        resumed_from = len(rows)
+    else:
+        sim, pile_info = _install_pile(site, cfg, geometry)
+        rows, snapshots_done, resumed_from = [], set(), None
+    from .pile import Pile
+    pile = Pile(pile_info["group"], pile_info["first_segment"], pile_info["centre_x"],
+                pile_info["tip0_y"], geometry)
+    surface = pile_info["surface_y"]
+    steps_per_row = pile_info["steps_per_row"]
+    sample_every = pile_info["sample_every"]
+    n_rows = int(round(cfg.depth / cfg.record_m))
+    row_offset = pile_info["row_offset"]  # rows before the tip reaches the surface
+    rho = float(np.average([sim.materials[layer["material"]].density for layer in layers]))
+    d_mean = float(2 * sim.particles.radius.mean())
+    acc = _Interval()
+    done_before = len(rows)
+    stopped_early = False
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n_rows, initial=max(0, len(rows)), unit="row",
+                   desc=f"jacking {cfg.condition}/{cfg.preset}", file=sys.stderr,
+                   bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rows [{elapsed}<{remaining}"
+                              "{postfix}]")
+    last_plug = rows[-1]["plug_length_m"] if rows else 0.0
+
+    def callback(s: Simulation) -> bool:
+        nonlocal last_plug, stopped_early
+        f = pile.vertical_forces(s)
+        acc.forces += (f["outer"], f["inner"], f["tip"], f["group"])
+        acc.samples += 1
+        acc.ufr += s.unbalanced_force_ratio()
+        moved = s.step - pile_info["step0"]
+        if moved % steps_per_row:
+            return False
+        k = moved // steps_per_row - row_offset  # row index: tip depth k·record_m
+        if k < 1:
+            acc.reset()
+            return False
+        outer, inner, tip, whole = acc.forces / acc.samples
+        depth = k * cfg.record_m
+        plug = pile.plug_length(s)
+        sigma_v = max(_vertical_stress(layers, depth), 1e3)
+        inertial = (cfg.speed / geometry.outer_diameter) * d_mean * math.sqrt(
+            rho * cfg.density_scale / sigma_v)
+        row = {"depth_m": round(depth, 6),
+               "outer_kN": outer * factors["outer_m"] / 1e3,
+               "inner_kN": inner * factors["inner_m"] / 1e3,
+               "tip_kN": tip * factors["tip_m"] / 1e3,
+               # the pile's whole-body force, accumulated separately from the segments
+               "total_2d_kN_per_m": whole / 1e3,
+               "outer_2d_kN_per_m": outer / 1e3, "inner_2d_kN_per_m": inner / 1e3,
+               "tip_2d_kN_per_m": tip / 1e3, "plug_length_m": plug,
+               "plr": plug / depth, "ifr": (plug - last_plug) / cfg.record_m,
+               "inertial_number": inertial, "unbalanced_ratio": acc.ufr / acc.samples,
+               "time_s": s.time, "step": s.step}
+        row["total_kN"] = row["outer_kN"] + row["inner_kN"] + row["tip_kN"]
+        rows.append(row)
+        last_plug = plug
+        acc.reset()
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"depth {depth:.2f} m, {row['total_kN']:.0f} kN, plug "
+                                f"{plug:.2f} m")
+        for target in cfg.snapshot_depths:
+            if f"{target:g}" not in snapshots_done and depth >= target - 1e-9:
+                _snapshot(s, site, pile, out / f"snapshot_{target:g}m.png", depth, cfg)
+                snapshots_done.add(f"{target:g}")
+        if len(rows) % max(1, int(round(cfg.checkpoint_m / cfg.record_m))) == 0:
+            _checkpoint(s, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done)
+            _write_rows(out, rows)
+        if stop_after_rows is not None and len(rows) - done_before >= stop_after_rows:
+            stopped_early = True
+            return True
+        return len(rows) >= n_rows
+
+    t_run = time.perf_counter()
+    if len(rows) < n_rows:
+        total_steps = (n_rows + row_offset) * steps_per_row - (sim.step - pile_info["step0"])
+        sim.cycle(total_steps + steps_per_row, callback=callback, every=sample_every)
+    run_seconds = time.perf_counter() - t_run
+    if bar is not None:
+        bar.close()
+    frame = _write_rows(out, rows)
+    meta = {
+        "config": _config_dict(cfg), "preset": asdict(cfg.spec),
+        "complete": len(rows) >= n_rows and not stopped_early, "rows": len(rows),
+        "resumed_from_row": resumed_from, "particles": sim.particles.n,
+        "site": site.info, "layers": [{k: v for k, v in layer.items()} for layer in layers],
+        "surface_y_m": surface, "pile": pile_info,
+        "geometric_factors": {"formulas": geometry.formulas(), "values": factors},
+        "timestep_s": sim.dt, "density_scale": cfg.density_scale, "speed_m_s": cfg.speed,
+        "max_inertial_number": float(frame["inertial_number"].max()) if len(frame) else None,
+        "mean_unbalanced_ratio": float(frame["unbalanced_ratio"].mean()) if len(frame)
+        else None,
+        "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv(z)), σv "
+                                      "geostatic at the tip depth (≥ 1 kPa)",
+        "timings_s": {"setup": setup_seconds, "jacking": run_seconds,
+                      "total": time.perf_counter() - t_start},
+        "versions": versions(), "machine": platform.platform(),
+        "command": " ".join(sys.argv),
+        "outputs": ["jacking.csv", "run.json", "resistance.png", "plug.png"]
+        + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths if f"{d:g}" in snapshots_done],
+    }
+    if stopped_early:
+        _checkpoint(sim, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done)
+    else:
+        from .jack_plots import plug_figure, resistance_figure
+        from dem.atomic import save_figure
+        save_figure(out / "resistance.png", resistance_figure(frame, layers, cfg), dpi=120)
+        save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
+    write_json(out / "run.json", meta)
+    return meta
+
+
+def _config_dict(cfg: JackingConfig) -> dict:
+    d = asdict(cfg)
+    d["snapshot_depths"] = list(d["snapshot_depths"] or [])
+    d.pop("threads")  # results do not depend on the thread count
+    return d
+
+
+def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
+    """Add the pile above the surface, set the pile–soil contacts and the timestep."""
+    sim = site.sim
+    soil = [sim.materials[layer["material"]] for layer in site.layers]
+    pile_id = sim.materials.add(pile_material(soil))
+    for layer in site.layers:
+        k = layer["material"]
+        mat = sim.materials[k]
+        sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio,
+                               fric=mat.fric if cfg.pile_fric is None else cfg.pile_fric)
+    r_max = float(sim.particles.radius.max())
+    gap = r_max  # the tip starts one max radius above the surface
+    tip0 = site.surface_y + gap
+    length = cfg.depth + gap + 1.0  # still sticks out of the soil at the final depth
+    pile = add_pile(sim, 0.5 * site.width_m, tip0, length, pile_id, geometry)
+    sim.materials_changed()
+    sim.density_scale = float(cfg.density_scale)
+    sim.rebuild()
+    # a fixed timestep makes each recording interval an exact number of steps
+    dt0 = 0.8 * sim.safety * sim.critical_timestep()
+    steps_per_row = max(10, int(math.ceil(cfg.record_m / (cfg.speed * dt0) / 10)) * 10)
+    sim.set_timestep(cfg.record_m / (cfg.speed * steps_per_row))
+    sim.set_group_velocity(pile.group, 0.0, -cfg.speed)
+    # the tip first travels the gap: whole rows of it, then rows count from the surface
+    row_offset = int(round(gap / cfg.record_m))
+    pile.tip0_y = site.surface_y + row_offset * cfg.record_m
+    sim.walls.p1[pile.first_segment:pile.first_segment + 6, 1] += pile.tip0_y - tip0
+    sim.walls.p2[pile.first_segment:pile.first_segment + 6, 1] += pile.tip0_y - tip0
+    sim.request_rebuild()
+    sim.step, sim.time = 0, 0.0  # the jacking clock starts with the pile
+    info = {"group": pile.group, "first_segment": pile.first_segment,
+            "centre_x": pile.centre_x, "tip0_y": pile.tip0_y, "surface_y": site.surface_y,
+            "length_m": length, "steps_per_row": steps_per_row,
+            "sample_every": steps_per_row // 10, "row_offset": row_offset,
+            "step0": sim.step, "material": pile_id,
+            "pile_fric": cfg.pile_fric if cfg.pile_fric is not None else "layer fric"}
+    return sim, info
+
+
+def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots):
+    """State first, then the progress file that points at it (both atomic)."""
+    name = f"state-{len(rows):05d}.npz"
+    sim.save(ckpt_dir / name)
+    write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg),
+                               "checkpoint": name, "pile": pile_info, "rows": rows,
+                               "snapshots_done": sorted(snapshots)})
+    for old in ckpt_dir.glob("state-*.npz"):
+        if old.name != name:
+            old.unlink()
+
+
+def _write_rows(out: Path, rows) -> pd.DataFrame:
+    frame = pd.DataFrame(rows, columns=CSV_COLUMNS)
+    write_csv(out / "jacking.csv", frame)
+    return frame
+
+
+def _snapshot(sim, site, pile, path, depth, cfg):
+    from dem.atomic import save_figure
+
+    from .jack_plots import snapshot_figure
+    save_figure(path, snapshot_figure(sim, site, pile, depth, cfg), dpi=110)

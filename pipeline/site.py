@@ -1,0 +1,189 @@
+"""The site model of paper Sec. 4.1.1: a layered soil container, settled, bonded, cached.
+
+The container is three rigid, frictionless walls (bottom and two sides). Each soil layer of
+the chosen condition's profile (``field_data/profiles.json``) is a horizontal band with its
+own disc sizes, density (from Table 1's unit weight) and contact parameters (Table 2 or a
+parameter file). All bands are generated together by radius expansion, settled under
+gravity to equilibrium, and the bonded layers (Sec. 4.1.2) get their contact bonds. The
+settled state is cached per (condition, preset, seed, parameters) so later runs start at
+once.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+
+from dem import Material, Materials, Simulation, Walls
+from dem.generate import Region, SizeDistribution, fill_regions
+
+from .field import load_layers, load_profiles
+from .soils import DEFAULT_POROSITY, layer_parameters, soil_sample
+
+GENERATOR_VERSION = "site/1"  # bump when the container recipe changes (invalidates caches)
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Container size, particle scale and default loading of a pile run."""
+
+    name: str
+    width_m: float
+    depth_m: float
+    rmin: float
+    rmax: float
+    penetration_m: float
+    speed: float
+    density_scale: float
+    snapshot_depths: tuple[float, ...]
+    porosity: float = DEFAULT_POROSITY
+    note: str = ""
+
+
+PRESETS = {
+    "test": Preset("test", 1.0, 2.0, 0.012, 0.020, 1.0, 0.1, 100.0, (0.5, 1.0),
+                   note="~2,000 discs, 1 m × 2 m; for tests and trying things"),
+    "quick": Preset("quick", 2.8, 10.0, 0.019, 0.033, 6.0, 0.02, 100.0,
+                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+                    note="~10,500 discs in the paper's 2.8 m × 10 m container"),
+    "paper": Preset("paper", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
+                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+                    note="~35,000 discs in 2.8 m × 10 m, as in paper Sec. 4.1.1"),
+}
+
+
+@dataclass
+class Site:
+    """A settled container: the simulation plus what each material id means."""
+
+    sim: Simulation
+    layers: list[dict]  # profile rows present in the container (key, top_m, bottom_m, id)
+    surface_y: float
+    width_m: float
+    wall_material: int
+    info: dict = field(default_factory=dict)
+
+
+def preset(name: str) -> Preset:
+    if name not in PRESETS:
+        raise ValueError(f"preset = {name!r} is unknown: allowed {', '.join(PRESETS)}")
+    return PRESETS[name]
+
+
+def profile_in_container(condition: str, depth_m: float) -> list[dict]:
+    """The condition's layers cut at the container depth."""
+    profiles = load_profiles()
+    if condition not in profiles:
+        raise ValueError(f"condition = {condition!r} is unknown: allowed "
+                         f"{', '.join(sorted(profiles))}")
+    out = []
+    for layer in profiles[condition]:
+        if layer["top_m"] >= depth_m:
+            break
+        out.append({"key": layer["key"], "top_m": float(layer["top_m"]),
+                    "bottom_m": float(min(layer["bottom_m"], depth_m))})
+    return out
+
+
+def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAULT_POROSITY
+                   ) -> tuple[Materials, list[dict], int]:
+    """Materials: one per layer (ids 0..), then the container wall. Returns also each
+    layer's parameter source and whether it is bonded."""
+    items, meta = [], []
+    for layer in layers:
+        params, source = layer_parameters(layer["key"], params_file)
+        sample = soil_sample(layer["key"], params, porosity=porosity)
+        items.append(sample.material)
+        meta.append({"key": layer["key"], "parameters": params, "parameter_source": source,
+                     "bonded": sample.bonded, "density": sample.material.density})
+    wall = Material("container wall", density=7850.0, emod=max(m.emod for m in items),
+                    kratio=1.0, fric=0.0)
+    materials = Materials(items + [wall])
+    wall_id = len(items)
+    for k, mat in enumerate(items):
+        # a rigid wall touching a soil disc: PFC ball–wall stiffness uses the soil's emod
+        materials.set_pair(k, wall_id, emod=mat.emod, kratio=mat.kratio)
+    return materials, meta, wall_id
+
+
+def container_walls(width: float, height: float, wall_id: int, materials) -> Walls:
+    walls = Walls.empty()
+    top = 1.5 * height  # side walls rise above the surface: heaved soil stays inside
+    walls.add_group([((0.0, 0.0), (width, 0.0))], wall_id, materials)
+    walls.add_group([((width, 0.0), (width, top))], wall_id, materials)
+    walls.add_group([((0.0, top), (0.0, 0.0))], wall_id, materials)
+    return walls
+
+
+def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict]) -> str:
+    text = json.dumps({"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
+                       "seed": int(seed), "layers": meta}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def default_cache_dir() -> Path:
+    return Path(os.environ.get("JACKDEM_CACHE", "jackdem-out/cache"))
+
+
+def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
+               cache_dir: Path | None = None, threads: int | None = None, progress=None,
+               settle_ratio: float = 1e-3, max_settle_steps: int = 400_000) -> Site:
+    """Generate (or load from the cache) the settled, bonded container."""
+    layers = profile_in_container(condition, spec.depth_m)
+    materials, meta, wall_id = site_materials(layers, params_file, spec.porosity)
+    for k, layer in enumerate(layers):
+        layer["material"] = k
+        layer["bonded"] = meta[k]["bonded"]
+        layer["unit_weight_kN_m3"] = float(load_layers().loc[layer["key"],
+                                                             "unit_weight_kN_m3"])
+    key = cache_key(condition, spec, seed, meta)
+    cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = cache_dir / f"settled-{condition}-{spec.name}-s{seed}-{key}.npz"
+    info = {"cache_file": str(path), "cache_key": key, "layers": meta,
+            "generator": GENERATOR_VERSION}
+    if path.is_file():
+        sim = Simulation.load(path)
+        sim.threads = threads
+        info["from_cache"] = True
+    else:
+        sim = _generate(layers, spec, seed, materials, wall_id, threads, progress,
+                        settle_ratio, max_settle_steps, info)
+        sim.save(path)
+        info["from_cache"] = False
+    info["bonds"] = sim.bond_count
+    surface = _surface(sim, spec.width_m)
+    return Site(sim, layers, surface, spec.width_m, wall_id, info)
+
+
+def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_ratio,
+              max_settle_steps, info) -> Simulation:
+    import time
+    t0 = time.perf_counter()
+    height, width = spec.depth_m, spec.width_m
+    sizes = SizeDistribution.uniform(spec.rmin, spec.rmax)
+    regions = [Region((0.0, height - layer["bottom_m"], width, height - layer["top_m"]),
+                      spec.porosity, sizes, layer["material"]) for layer in layers]
+    walls = container_walls(width, height, wall_id, materials)
+    domain = (-width, -0.5 * height, 2 * width, 2 * height)
+    sim = fill_regions(regions, walls, materials, seed=seed, threads=threads,
+                       progress=progress, domain=domain, max_relax_steps=2000)
+    t_fill = time.perf_counter() - t0
+    sim.gravity = (0.0, -9.81)
+    settled = sim.relax(ratio=settle_ratio, max_steps=max_settle_steps, progress=progress)
+    bonded = [layer["material"] for layer in layers if layer["bonded"]]
+    bonds = sim.install_bonds(gap=1e-9 * spec.rmin, materials=bonded) if bonded else 0
+    info.update({"generation_seconds": t_fill, "settle_seconds": time.perf_counter() - t0
+                 - t_fill, "settle_steps": sim.step, "settled": bool(settled),
+                 "settle_ratio": sim.unbalanced_force_ratio(), "bonds_installed": bonds,
+                 "particles": sim.particles.n})
+    sim.time, sim.step = 0.0, 0
+    return sim
+
+
+def _surface(sim: Simulation, width: float) -> float:
+    """Soil surface height (m) across the middle half of the container."""
+    from .pile import soil_surface
+    return soil_surface(sim, 0.25 * width, 0.75 * width)
