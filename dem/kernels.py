@@ -117,16 +117,26 @@ def closest_on_segment(px, py, ax, ay, bx, by):
 def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                 p1, p2, wgroup, wmaterial, group_vel,
                 pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn):
-    """Particle–wall contact forces (force and torque on the particle) per wall pair."""
+    """Particle–wall contact forces (force and torque on the particle) per wall pair.
+
+    A wall group is one rigid body: where a disc touches it at a vertex shared by two of
+    its segments (a convex corner such as a pile tip), both segments report the same
+    contact. Such an end-point contact is dropped when the disc is closer to another
+    segment of the same group, or exactly as close to one added earlier (lower index), so
+    the body feels one contact, not two.
+    """
     n = radius.shape[0]
     for i in prange(n):
         for k in range(pw_start[i], pw_start[i + 1]):
             w = pw_w[k]
             r = radius[i]
-            qx, qy = closest_on_segment(pos[i, 0], pos[i, 1], p1[w, 0], p1[w, 1], p2[w, 0], p2[w, 1])
+            qx, qy, t, d = _segment_distance(pos[i, 0], pos[i, 1], w, p1, p2)
             dx = qx - pos[i, 0]
             dy = qy - pos[i, 1]
-            d = math.sqrt(dx * dx + dy * dy)
+            if d < r and (t == 0.0 or t == 1.0):
+                if _closer_in_group(pos[i, 0], pos[i, 1], d, k, w, pw_start[i],
+                                    pw_start[i + 1], pw_w, p1, p2, wgroup):
+                    d = r  # duplicate of the contact with the neighbouring segment
             if d >= r or d == 0.0:
                 pw_fs[k] = 0.0
                 pw_mr[k] = 0.0
@@ -163,6 +173,34 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
             pw_fy[k] = -fn * ny + fs * nx
             pw_t[k] = ai * fs + mr
             pw_kn[k] = kn
+
+
+@njit(inline="always", cache=True)
+def _segment_distance(x, y, w, p1, p2):
+    """(closest point x, y, its clamped parameter t in [0, 1], distance) for segment w."""
+    ax, ay = p1[w, 0], p1[w, 1]
+    ex, ey = p2[w, 0] - ax, p2[w, 1] - ay
+    t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
+    if t < 0.0:
+        t = 0.0
+    elif t > 1.0:
+        t = 1.0
+    qx, qy = ax + t * ex, ay + t * ey
+    return qx, qy, t, math.sqrt((qx - x) * (qx - x) + (qy - y) * (qy - y))
+
+
+@njit(inline="always", cache=True)
+def _closer_in_group(x, y, d, k, w, start, end, pw_w, p1, p2, wgroup):
+    """Another contact of this disc with the same wall group that is closer (or as close
+    on a segment with a lower index)?"""
+    for k2 in range(start, end):
+        w2 = pw_w[k2]
+        if k2 == k or wgroup[w2] != wgroup[w]:
+            continue
+        d2 = _segment_distance(x, y, w2, p1, p2)[3]
+        if d2 < d or (d2 == d and w2 < w):
+            return True
+    return False
 
 
 @njit(cache=True)

@@ -13,11 +13,13 @@ LAYER_COLOURS = {"artificial_fill": "#b08d57", "filling_sand": "#e3c16f",
                  "medium_sand": "#d9a441", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
 
 
-def _boundaries(ax, layers, horizontal=True):
+def _boundaries(ax, layers):
+    """Dashed layer boundaries and layer names, inside the visible depth range."""
+    deepest = max(ax.get_ylim())
     for layer in layers[1:]:
         ax.axhline(layer["top_m"], color="grey", lw=0.8, ls="--")
     for layer in layers:
-        mid = 0.5 * (layer["top_m"] + layer["bottom_m"])
+        mid = 0.5 * (layer["top_m"] + min(layer["bottom_m"], deepest))
         ax.text(0.99, mid, layer["key"].replace("_", " "), transform=ax.get_yaxis_transform(),
                 ha="right", va="center", fontsize=7, color="grey")
 
@@ -32,7 +34,9 @@ def resistance_figure(frame, layers, cfg):
     ax.plot(frame["tip_kN"], d, label="tip (annulus)")
     try:
         curves = load_curves()
-        for pile, group in curves[curves["condition"] == cfg.condition].groupby("pile"):
+        deepest = d.max() if len(d) else 0.0
+        mine = curves[(curves["condition"] == cfg.condition) & (curves["depth_m"] <= deepest)]
+        for pile, group in mine.groupby("pile"):
             ax.plot(group["total_kN"], group["depth_m"], color="grey", lw=0.8, alpha=0.7,
                     ls=":", label=f"{pile} (field)")
     except Exception:  # the figure is still useful without the field curves

@@ -248,6 +248,9 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         "geometric_factors": {"formulas": geometry.formulas(), "values": factors},
         "timestep_s": sim.dt, "density_scale": cfg.density_scale, "speed_m_s": cfg.speed,
         "max_inertial_number": float(frame["inertial_number"].max()) if len(frame) else None,
+        "max_inertial_number_below_1m": (float(frame.loc[frame["depth_m"] >= 1.0,
+                                                         "inertial_number"].max())
+                                         if (frame["depth_m"] >= 1.0).any() else None),
         "mean_unbalanced_ratio": float(frame["unbalanced_ratio"].mean()) if len(frame)
         else None,
         "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv(z)), σv "
@@ -296,7 +299,7 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     sim.density_scale = float(cfg.density_scale)
     sim.rebuild()
     # a fixed timestep makes each recording interval an exact number of steps
-    dt0 = 0.8 * sim.safety * sim.critical_timestep()
+    dt0 = sim.safety * sim.critical_timestep()
     steps_per_row = max(10, int(math.ceil(cfg.record_m / (cfg.speed * dt0) / 10)) * 10)
     sim.set_timestep(cfg.record_m / (cfg.speed * steps_per_row))
     sim.set_group_velocity(pile.group, 0.0, -cfg.speed)

@@ -22,8 +22,9 @@ import numpy as np
 
 from dem import Material, Simulation
 
-# segment order inside the pile wall group
-OUTER_L, TIP_L, INNER_L, INNER_R, TIP_R, OUTER_R = range(6)
+# segment order inside the pile wall group: tips first, so that a disc on a tip corner
+# (touching the shared vertex of tip and face exactly as closely) counts as tip contact
+TIP_L, OUTER_L, INNER_L, TIP_R, OUTER_R, INNER_R = range(6)
 OUTER, TIP, INNER = (OUTER_L, OUTER_R), (TIP_L, TIP_R), (INNER_L, INNER_R)
 
 
@@ -106,12 +107,13 @@ def add_pile(sim: Simulation, centre_x: float, tip_y: float, length: float,
     ro, ri = 0.5 * geometry.outer_diameter, 0.5 * geometry.inner_diameter
     top = tip_y + length
     xl_o, xl_i, xr_i, xr_o = centre_x - ro, centre_x - ri, centre_x + ri, centre_x + ro
-    segments = [((xl_o, top), (xl_o, tip_y)),    # outer face, left
-                ((xl_o, tip_y), (xl_i, tip_y)),  # tip, left
+    # faces start at the tip so the shared vertices are bit-identical end points
+    segments = [((xl_o, tip_y), (xl_i, tip_y)),  # tip, left
+                ((xl_o, tip_y), (xl_o, top)),    # outer face, left
                 ((xl_i, tip_y), (xl_i, top)),    # inner face, left
-                ((xr_i, top), (xr_i, tip_y)),    # inner face, right
                 ((xr_i, tip_y), (xr_o, tip_y)),  # tip, right
-                ((xr_o, tip_y), (xr_o, top))]    # outer face, right
+                ((xr_o, tip_y), (xr_o, top)),    # outer face, right
+                ((xr_i, tip_y), (xr_i, top))]    # inner face, right
     first = sim.walls.n
     group = sim.walls.add_group(segments, material, sim.materials)
     return Pile(group, first, centre_x, tip_y, geometry)

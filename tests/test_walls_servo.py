@@ -54,3 +54,29 @@ def test_density_scaling_keeps_real_weight_and_segment_forces_add_up():
     parts = scaled.wall_force(0) + scaled.wall_force(1)
     assert np.allclose(parts, scaled.group_force(0), rtol=1e-12, atol=1e-9)
     assert scaled.dt == pytest.approx(10.0 * sim.dt, rel=0.3)  # dt grows by √100
+
+
+def test_convex_corner_of_one_wall_body_gives_one_contact():
+    """A disc on the shared vertex of two segments of one group (a pile-tip corner) feels
+    one contact force, the same as against a single straight wall at that distance."""
+    from dem import Particles, Simulation, Walls
+
+    def push(segments, groups):
+        mats = Materials()
+        soil = mats.add(Material("soil", density=2650, emod=5e7, kratio=1.5, fric=0.0))
+        walls = Walls.empty()
+        for g in groups:
+            walls.add_group([segments[k] for k in g], soil, mats)
+        p = Particles.create(np.array([[0.07, 0.07]]), np.array([0.11]), soil, mats)
+        sim = Simulation(p, walls, mats, gravity=(0.0, 0.0), dt=1e-6)
+        sim.cycle(1)
+        return sum(sim.group_force(g) for g in range(walls.ngroups))
+
+    corner = [((-1.0, 0.0), (0.0, 0.0)), ((0.0, 0.0), (0.0, -1.0))]
+    one_body = push(corner, [[0, 1]])
+    two_bodies = push(corner, [[0], [1]])  # separate bodies: two real contacts
+    distance = np.hypot(0.07, 0.07)
+    kn = 2 * 5e7  # ball–wall: A = 2r, L = r
+    expected = kn * (0.11 - distance) * np.array([-1, -1]) / np.sqrt(2)
+    assert one_body == pytest.approx(expected, rel=1e-3)
+    assert two_bodies == pytest.approx(2 * expected, rel=1e-3)

@@ -1,0 +1,117 @@
+"""Pile jacking on the `test` preset: what a broken run would get wrong.
+
+Resistance grows with depth, the measured parts add up to the pile's whole-body force,
+the plug stays inside the pile, a frictionless pile has no shaft friction, and a resumed
+run reproduces the uninterrupted one row for row.
+"""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.jacking import CSV_COLUMNS, JackingConfig, run_jacking
+from pipeline.pile import PileGeometry
+from pipeline.site import PRESETS
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture(scope="module")
+def full_run(tmp_path_factory, cache):
+    out = tmp_path_factory.mktemp("jack_a")
+    cfg = JackingConfig(condition="a", preset="test", depth=0.8, snapshot_depths=(0.4,))
+    meta = run_jacking(cfg, out, cache_dir=cache, progress=False)
+    return out, meta, pd.read_csv(out / "jacking.csv")
+
+
+def test_outputs_and_metadata(full_run):
+    out, meta, frame = full_run
+    assert list(frame.columns) == CSV_COLUMNS
+    assert len(frame) == 40 and frame["depth_m"].iloc[-1] == pytest.approx(0.8)
+    assert np.allclose(np.diff(frame["depth_m"]), 0.02)
+    for name in ("run.json", "resistance.png", "plug.png", "snapshot_0.4m.png"):
+        assert (out / name).stat().st_size > 0
+    saved = json.loads((out / "run.json").read_text())
+    assert saved["complete"] and saved["config"]["seed"] == 0
+    assert saved["speed_m_s"] == PRESETS["test"].speed
+    assert set(saved["geometric_factors"]["formulas"]) >= {"outer_kN", "inner_kN", "tip_kN"}
+    assert "numba" in saved["versions"] and saved["timings_s"]["jacking"] > 0
+    assert saved["site"]["bonds"] > 0  # filling sand is a linear contact bond layer
+
+
+def test_resistance_rises_with_depth(full_run):
+    _, _, frame = full_run
+    slope = np.polyfit(frame["depth_m"], frame["total_kN"], 1)[0]
+    assert slope > 0
+    third = len(frame) // 3
+    assert frame["total_kN"].iloc[-third:].mean() > 1.5 * frame["total_kN"].iloc[:third].mean()
+
+
+def test_parts_add_up_to_the_pile_force(full_run):
+    _, _, frame = full_run
+    parts = frame[["outer_2d_kN_per_m", "inner_2d_kN_per_m", "tip_2d_kN_per_m"]].sum(axis=1)
+    total = frame["total_2d_kN_per_m"]
+    assert np.all(np.abs(parts - total) <= 0.01 * np.abs(total) + 1e-9)
+    # kN columns: each part mapped with its own factor, total their sum (pipeline.pile)
+    f = PileGeometry().factors()
+    assert np.allclose(frame["outer_kN"], frame["outer_2d_kN_per_m"] * f["outer_m"])
+    assert np.allclose(frame["tip_kN"], frame["tip_2d_kN_per_m"] * f["tip_m"])
+    assert np.allclose(frame["total_kN"],
+                       frame[["outer_kN", "inner_kN", "tip_kN"]].sum(axis=1))
+
+
+def test_plug_length_stays_inside_the_pile(full_run):
+    _, meta, frame = full_run
+    grain = 2 * PRESETS["test"].rmax  # a surface of discs is defined to within a grain
+    assert np.all(frame["plug_length_m"] >= 0)
+    assert np.all(frame["plug_length_m"] <= frame["depth_m"] + grain)
+    assert np.allclose(frame["plr"], frame["plug_length_m"] / frame["depth_m"])
+    ifr = np.diff(np.concatenate([[0.0], frame["plug_length_m"]])) / 0.02
+    assert np.allclose(frame["ifr"], ifr)
+
+
+def test_frictionless_pile_has_no_shaft_friction(tmp_path, cache):
+    cfg = JackingConfig(condition="a", preset="test", depth=0.3, pile_fric=0.0,
+                        snapshot_depths=())
+    run_jacking(cfg, tmp_path, cache_dir=cache, progress=False)
+    frame = pd.read_csv(tmp_path / "jacking.csv")
+    scale = frame["tip_kN"].abs().max()
+    assert scale > 1.0  # the tip still pushes soil
+    assert frame["outer_kN"].abs().max() < 1e-6 * scale
+    assert frame["inner_kN"].abs().max() < 1e-6 * scale
+
+
+def test_resume_reproduces_the_same_rows(tmp_path, cache):
+    cfg = JackingConfig(condition="b", preset="test", depth=0.3, snapshot_depths=(),
+                        checkpoint_m=0.1)
+    whole = tmp_path / "whole"
+    run_jacking(cfg, whole, cache_dir=cache, progress=False)
+    parts = tmp_path / "parts"
+    first = run_jacking(cfg, parts, cache_dir=cache, progress=False, stop_after_rows=7)
+    assert not first["complete"] and first["rows"] == 7
+    second = run_jacking(cfg, parts, resume=True, cache_dir=cache, progress=False)
+    assert second["complete"] and second["resumed_from_row"] == 7
+    a = pd.read_csv(whole / "jacking.csv")
+    b = pd.read_csv(parts / "jacking.csv")
+    pd.testing.assert_frame_equal(a, b)
+    with pytest.raises(ValueError, match="different configuration"):
+        run_jacking(JackingConfig(condition="b", preset="test", depth=0.3, speed=0.05,
+                                  snapshot_depths=(), checkpoint_m=0.1), parts, resume=True,
+                    cache_dir=cache, progress=False)
+
+
+def test_bad_jacking_input_is_named():
+    with pytest.raises(ValueError, match="condition"):
+        JackingConfig(condition="c")
+    with pytest.raises(ValueError, match="preset"):
+        JackingConfig(preset="huge")
+    with pytest.raises(ValueError, match="depth"):
+        JackingConfig(preset="test", depth=5.0)
+    with pytest.raises(ValueError, match="pile_fric"):
+        JackingConfig(pile_fric=-0.1)
+    with pytest.raises(ValueError, match="not found"):
+        JackingConfig(params_file="/no/such/file.json")
