@@ -9,8 +9,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
-LAYER_COLOURS = {"artificial_fill": "#b08d57", "filling_sand": "#e3c16f",
-                 "medium_sand": "#d9a441", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
+LAYER_COLOURS = {"artificial_fill": "#8e6e53", "filling_sand": "#f4d03f",
+                 "medium_sand": "#e67e22", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
 
 
 def _boundaries(ax, layers):
