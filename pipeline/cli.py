@@ -92,6 +92,9 @@ def _add_jack_parser(sub) -> None:
                       help="final tip depth in m (default: the preset's)")
     jack.add_argument("--snapshots", default=None,
                       help="comma-separated tip depths (m) for particle pictures")
+    jack.add_argument("--layer-radii", default=None, metavar="KEY=RMIN:RMAX,...",
+                      help="per-layer disc radii in m, e.g. coarse_sand=0.022:0.036 "
+                           "(default: the preset's radii for every layer)")
     jack.add_argument("--seed", type=int, default=0, help="generation seed")
     jack.add_argument("--threads", type=_positive_int, default=None,
                       help="numba threads (default: all cores)")
@@ -106,6 +109,19 @@ def _add_jack_parser(sub) -> None:
     jack.set_defaults(func=_cmd_jack)
 
 
+def _layer_radii(text: str):
+    out = []
+    for item in text.split(","):
+        try:
+            key, span = item.split("=")
+            rmin, rmax = (float(v) for v in span.split(":"))
+        except ValueError:
+            raise ValueError(f"--layer-radii item {item!r}: expected KEY=RMIN:RMAX in m, "
+                             "e.g. coarse_sand=0.022:0.036") from None
+        out.append((key.strip(), rmin, rmax))
+    return tuple(out)
+
+
 def _cmd_jack(args) -> int:
     from dem.errors import SimulationError
 
@@ -114,7 +130,9 @@ def _cmd_jack(args) -> int:
         snaps = None
         if args.snapshots:
             snaps = tuple(float(v) for v in args.snapshots.split(",") if v.strip())
+        radii = _layer_radii(args.layer_radii) if args.layer_radii else ()
         cfg = JackingConfig(condition=args.condition, preset=args.preset,
+                            layer_radii=radii,
                             params_file=args.params, pile_fric=args.pile_fric,
                             speed=args.speed, density_scale=args.density_scale,
                             depth=args.depth, seed=args.seed, snapshot_depths=snaps,

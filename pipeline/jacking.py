@@ -25,9 +25,9 @@ import pandas as pd
 
 from calib.evaluate import versions
 from dem import Simulation
-from dem.atomic import write_csv, write_json
+from dem.atomic import save_figure, write_csv, write_json
 
-from .pile import PileGeometry, add_pile, pile_material
+from .pile import Pile, PileGeometry, add_pile, pile_material
 from .site import PRESETS, Preset, build_site, preset
 
 CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
@@ -64,12 +64,13 @@ class JackingConfig:
     record_m: float = 0.02
     checkpoint_m: float = 0.2
     snapshot_depths: tuple[float, ...] | None = None
+    layer_radii: tuple[tuple[str, float, float], ...] = ()
     threads: int | None = None
 
     def __post_init__(self):
         if self.condition not in ("a", "b"):
             raise ValueError(f"condition = {self.condition!r} is unknown: allowed a, b")
-        preset(self.preset)
+        preset(self.preset).with_layer_radii(self.layer_radii)  # validates the radii
         checks = [("pile_fric", self.pile_fric, 0.0, 10.0), ("speed", self.speed, 1e-4, 5.0),
                   ("density_scale", self.density_scale, 1.0, 1e6),
                   ("depth", self.depth, 0.02, self.spec.depth_m - 0.5),
@@ -86,7 +87,8 @@ class JackingConfig:
 
     @property
     def spec(self) -> Preset:
-        return PRESETS[self.preset]
+        """The preset, with this run's per-layer radii."""
+        return PRESETS[self.preset].with_layer_radii(self.layer_radii)
 
     def resolved(self) -> "JackingConfig":
         s = self.spec
@@ -156,10 +158,14 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         rows = state["rows"]
         snapshots_done = set(state["snapshots_done"])
         resumed_from = len(rows)
+        earlier_seconds = float(state.get("jacking_seconds", 0.0))
     else:
+        if resume:
+            print(f"jackdem: no checkpoint in {ckpt_dir}; starting from the settled site",
+                  file=sys.stderr)
         sim, pile_info = _install_pile(site, cfg, geometry)
         rows, snapshots_done, resumed_from = [], set(), None
-    from .pile import Pile
+        earlier_seconds = 0.0
     pile = Pile(pile_info["group"], pile_info["first_segment"], pile_info["centre_x"],
                 pile_info["tip0_y"], geometry)
     surface = pile_info["surface_y"]
@@ -197,7 +203,8 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         outer, inner, tip, whole = acc.forces / acc.samples
         depth = k * cfg.record_m
         plug = pile.plug_length(s)
-        sigma_v = max(_vertical_stress(layers, depth), 1e3)
+        # the interval's largest I is at its shallowest depth (lowest confining stress)
+        sigma_v = max(_vertical_stress(layers, depth - cfg.record_m), 1e3)
         inertial = (cfg.speed / geometry.outer_diameter) * d_mean * math.sqrt(
             rho * cfg.density_scale / sigma_v)
         row = {"depth_m": round(depth, 6),
@@ -224,7 +231,8 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
                 _snapshot(s, site, pile, out / f"snapshot_{target:g}m.png", depth, cfg)
                 snapshots_done.add(f"{target:g}")
         if len(rows) % max(1, int(round(cfg.checkpoint_m / cfg.record_m))) == 0:
-            _checkpoint(s, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done)
+            _checkpoint(s, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done,
+                        earlier_seconds + time.perf_counter() - t_run)
             _write_rows(out, rows)
         if stop_after_rows is not None and len(rows) - done_before >= stop_after_rows:
             stopped_early = True
@@ -253,9 +261,11 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
                                          if (frame["depth_m"] >= 1.0).any() else None),
         "mean_unbalanced_ratio": float(frame["unbalanced_ratio"].mean()) if len(frame)
         else None,
-        "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv(z)), σv "
-                                      "geostatic at the tip depth (≥ 1 kPa)",
+        "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv), σv the "
+                                      "geostatic stress at the interval's shallowest tip "
+                                      "depth (>= 1 kPa), D the pile diameter",
         "timings_s": {"setup": setup_seconds, "jacking": run_seconds,
+                      "jacking_before_resume": earlier_seconds,
                       "total": time.perf_counter() - t_start},
         "versions": versions(), "machine": platform.platform(),
         "command": " ".join(sys.argv),
@@ -263,10 +273,10 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths if f"{d:g}" in snapshots_done],
     }
     if stopped_early:
-        _checkpoint(sim, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done)
+        _checkpoint(sim, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done,
+                    earlier_seconds + run_seconds)
     else:
         from .jack_plots import plug_figure, resistance_figure
-        from dem.atomic import save_figure
         save_figure(out / "resistance.png", resistance_figure(frame, layers, cfg), dpi=120)
         save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
     write_json(out / "run.json", meta)
@@ -276,6 +286,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
 def _config_dict(cfg: JackingConfig) -> dict:
     d = asdict(cfg)
     d["snapshot_depths"] = list(d["snapshot_depths"] or [])
+    d["layer_radii"] = [list(r) for r in d["layer_radii"]]
     d.pop("threads")  # results do not depend on the thread count
     return d
 
@@ -319,13 +330,15 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     return sim, info
 
 
-def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots):
+def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
+                jacking_seconds: float):
     """State first, then the progress file that points at it (both atomic)."""
     name = f"state-{len(rows):05d}.npz"
     sim.save(ckpt_dir / name)
     write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg),
                                "checkpoint": name, "pile": pile_info, "rows": rows,
-                               "snapshots_done": sorted(snapshots)})
+                               "snapshots_done": sorted(snapshots),
+                               "jacking_seconds": jacking_seconds})
     for old in ckpt_dir.glob("state-*.npz"):
         if old.name != name:
             old.unlink()
@@ -338,7 +351,5 @@ def _write_rows(out: Path, rows) -> pd.DataFrame:
 
 
 def _snapshot(sim, site, pile, path, depth, cfg):
-    from dem.atomic import save_figure
-
     from .jack_plots import snapshot_figure
     save_figure(path, snapshot_figure(sim, site, pile, depth, cfg), dpi=110)

@@ -5,6 +5,7 @@ versions, timings) beside the curves and figures, so a result says where it came
 """
 from __future__ import annotations
 
+import argparse
 import math
 import platform
 import sys
@@ -171,7 +172,7 @@ def add_lab_parser(sub) -> None:
                                      " with the paper's Table 2 parameters or a parameter "
                                      "file.")
     kinds = lab.add_subparsers(dest="test", metavar="TEST", required=True)
-    common = dict(formatter_class=__import__("argparse").ArgumentDefaultsHelpFormatter)
+    common = dict(formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     specs = [
         ("biaxial", "three biaxial tests → c, φ, E50, ν (CSV curves, JSON, PNG)", cmd_biaxial),
         ("oedometer", "oedometer test → Es(1-2) (CSV, JSON, PNG)", cmd_oedometer),

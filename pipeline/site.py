@@ -41,6 +41,28 @@ class Preset:
     snapshot_depths: tuple[float, ...]
     porosity: float = DEFAULT_POROSITY
     note: str = ""
+    #: per-layer radii overriding (rmin, rmax): ((layer key, rmin, rmax), ...)
+    layer_radii: tuple[tuple[str, float, float], ...] = ()
+
+    def radii(self, key: str) -> tuple[float, float]:
+        for name, rmin, rmax in self.layer_radii:
+            if name == key:
+                return rmin, rmax
+        return self.rmin, self.rmax
+
+    def with_layer_radii(self, layer_radii) -> "Preset":
+        """A copy with per-layer radii; checks keys and values."""
+        from dataclasses import replace
+
+        from .field import layer_key
+        checked = []
+        for name, rmin, rmax in layer_radii:
+            key = layer_key(name)
+            if not (0 < rmin <= rmax <= 0.2):
+                raise ValueError(f"layer radii for {key}: rmin = {rmin!r}, rmax = {rmax!r}; "
+                                 "allowed 0 < rmin <= rmax <= 0.2 m")
+            checked.append((key, float(rmin), float(rmax)))
+        return replace(self, layer_radii=tuple(checked))
 
 
 PRESETS = {
@@ -163,9 +185,9 @@ def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_
     import time
     t0 = time.perf_counter()
     height, width = spec.depth_m, spec.width_m
-    sizes = SizeDistribution.uniform(spec.rmin, spec.rmax)
     regions = [Region((0.0, height - layer["bottom_m"], width, height - layer["top_m"]),
-                      spec.porosity, sizes, layer["material"]) for layer in layers]
+                      spec.porosity, SizeDistribution.uniform(*spec.radii(layer["key"])),
+                      layer["material"]) for layer in layers]
     walls = container_walls(width, height, wall_id, materials)
     domain = (-width, -0.5 * height, 2 * width, 2 * height)
     sim = fill_regions(regions, walls, materials, seed=seed, threads=threads,
@@ -174,7 +196,8 @@ def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_
     sim.gravity = (0.0, -9.81)
     settled = sim.relax(ratio=settle_ratio, max_steps=max_settle_steps, progress=progress)
     bonded = [layer["material"] for layer in layers if layer["bonded"]]
-    bonds = sim.install_bonds(gap=1e-9 * spec.rmin, materials=bonded) if bonded else 0
+    gap = 1e-9 * float(sim.particles.radius.min())
+    bonds = sim.install_bonds(gap=gap, materials=bonded) if bonded else 0
     info.update({"generation_seconds": t_fill, "settle_seconds": time.perf_counter() - t0
                  - t_fill, "settle_steps": sim.step, "settled": bool(settled),
                  "settle_ratio": sim.unbalanced_force_ratio(), "bonds_installed": bonds,

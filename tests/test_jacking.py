@@ -115,3 +115,17 @@ def test_bad_jacking_input_is_named():
         JackingConfig(pile_fric=-0.1)
     with pytest.raises(ValueError, match="not found"):
         JackingConfig(params_file="/no/such/file.json")
+
+
+def test_layer_radii_give_each_layer_its_own_sizes(tmp_path):
+    from pipeline.site import build_site
+    spec = PRESETS["test"].with_layer_radii([("filling_sand", 0.02, 0.03)])
+    site = build_site("a", spec, seed=1, cache_dir=tmp_path)
+    r = site.sim.particles.radius
+    assert r.min() >= 0.02 * 0.97 and r.max() <= 0.03 * 1.03  # scaled to the porosity only
+    assert site.info["from_cache"] is False
+    again = build_site("a", spec, seed=1, cache_dir=tmp_path)
+    assert again.info["from_cache"] is True
+    assert np.array_equal(again.sim.particles.pos, site.sim.particles.pos)
+    with pytest.raises(ValueError, match="rmin"):
+        PRESETS["test"].with_layer_radii([("filling_sand", 0.03, 0.02)])
