@@ -6,6 +6,7 @@ includes starting the pool (workers load the numba cache); later ones reuse it, 
 calibration run does. Prints one JSON line per evaluation.
 
     python benchmarks/macro_evaluation.py [--layers 1,3] [--repeats 2] [--particles 800]
+                                          [--rate 0.02]
 """
 import argparse
 import json
@@ -15,6 +16,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
+from calib.biaxial import LoadingSettings  # noqa: E402
 from calib.evaluate import evaluate  # noqa: E402
 from calib.executor import local_pool  # noqa: E402
 from pipeline.soils import soil_sample  # noqa: E402
@@ -25,6 +27,7 @@ if __name__ == "__main__":
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--particles", type=int, default=800)
     parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--rate", type=float, default=0.02, help="loading rate (m/s)")
     args = parser.parse_args()
     t_pool = time.perf_counter()
     with local_pool(args.workers) as pool:
@@ -33,10 +36,12 @@ if __name__ == "__main__":
             sample = soil_sample(layer, n=args.particles)
             for seed in range(args.repeats):
                 t0 = time.perf_counter()
-                r = evaluate(sample, seed=seed, executor=pool)
+                r = evaluate(sample, seed=seed, executor=pool,
+                             settings=LoadingSettings(rate=args.rate))
                 wall = time.perf_counter() - t0
                 print(json.dumps({
                     "layer": sample.material.name, "seed": seed, "particles": args.particles,
+                    "rate_m_s": args.rate,
                     "wall_s": round(wall, 2), "includes_pool_start": first,
                     "c_kPa": round(r.c_kPa, 2), "phi_deg": round(r.phi_deg, 2),
                     "e50_MPa": round(r.e50_MPa, 2), "es_MPa": round(r.es_MPa, 2),
