@@ -76,6 +76,10 @@ def _add_jack_parser(sub) -> None:
                     "speed. Writes jacking.csv, run.json, resistance.png, plug.png and "
                     f"particle snapshots. Presets — {presets}.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    jack.add_argument("--config", metavar="FILE", default=None,
+                      help="re-run a configuration: an earlier run.json or a JSON object of "
+                           "JackingConfig fields (other options are then ignored, except "
+                           "--out, --cache, --resume, --threads, --json)")
     jack.add_argument("--condition", choices=["a", "b"], default="a",
                       help="site condition (field_data/profiles.json)")
     jack.add_argument("--preset", choices=list(PRESETS), default="quick",
@@ -131,13 +135,17 @@ def _cmd_jack(args) -> int:
         if args.snapshots:
             snaps = tuple(float(v) for v in args.snapshots.split(",") if v.strip())
         radii = _layer_radii(args.layer_radii) if args.layer_radii else ()
-        cfg = JackingConfig(condition=args.condition, preset=args.preset,
-                            layer_radii=radii,
-                            params_file=args.params, pile_fric=args.pile_fric,
-                            speed=args.speed, density_scale=args.density_scale,
-                            depth=args.depth, seed=args.seed, snapshot_depths=snaps,
-                            threads=args.threads)
-        out = args.out or f"jackdem-out/jack/{args.condition}-{args.preset}"
+        if args.config:
+            from dataclasses import replace
+            cfg = replace(JackingConfig.from_file(args.config), threads=args.threads)
+        else:
+            cfg = JackingConfig(condition=args.condition, preset=args.preset,
+                                layer_radii=radii,
+                                params_file=args.params, pile_fric=args.pile_fric,
+                                speed=args.speed, density_scale=args.density_scale,
+                                depth=args.depth, seed=args.seed, snapshot_depths=snaps,
+                                threads=args.threads)
+        out = args.out or f"jackdem-out/jack/{cfg.condition}-{cfg.preset}"
         meta = run_jacking(cfg, out, resume=args.resume, cache_dir=args.cache,
                            progress=not args.json)
     except (ValueError, SimulationError) as exc:
@@ -146,7 +154,7 @@ def _cmd_jack(args) -> int:
     if args.json:
         print(json.dumps(meta, indent=2, default=str))
     else:
-        print(f"condition {args.condition}, preset {args.preset}: {meta['rows']} rows, "
+        print(f"condition {cfg.condition}, preset {cfg.preset}: {meta['rows']} rows, "
               f"{meta['particles']} discs, {meta['timings_s']['total']:.0f} s; max inertial "
               f"number {meta['max_inertial_number']:.2e}; written to {out}/")
     return 0

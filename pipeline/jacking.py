@@ -17,7 +17,7 @@ import math
 import platform
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -84,6 +84,29 @@ class JackingConfig:
                                  f"{lo:g}..{hi:g}")
         if self.params_file is not None and not Path(self.params_file).is_file():
             raise ValueError(f"params_file = {self.params_file!r}: file not found")
+
+    @classmethod
+    def from_file(cls, path) -> "JackingConfig":
+        """Read a config from JSON: a run.json of an earlier run (its "config") or a plain
+        object of JackingConfig fields — so any result can be re-run from its folder."""
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: cannot read a jacking config ({exc})") from None
+        data = data.get("config", data) if isinstance(data, dict) else data
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: a jacking config must be a JSON object")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"{path}: unknown config field(s) {unknown}; allowed "
+                             f"{sorted(known)}")
+        data = dict(data)
+        if data.get("snapshot_depths") is not None:
+            data["snapshot_depths"] = tuple(data["snapshot_depths"])
+        data["layer_radii"] = tuple(tuple(r) for r in data.get("layer_radii", ()))
+        return cls(**data)
 
     @property
     def spec(self) -> Preset:

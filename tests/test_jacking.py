@@ -129,3 +129,15 @@ def test_layer_radii_give_each_layer_its_own_sizes(tmp_path):
     assert np.array_equal(again.sim.particles.pos, site.sim.particles.pos)
     with pytest.raises(ValueError, match="rmin"):
         PRESETS["test"].with_layer_radii([("filling_sand", 0.03, 0.02)])
+
+
+def test_a_run_can_be_repeated_from_its_run_json(full_run, tmp_path):
+    out, meta, frame = full_run
+    cfg = JackingConfig.from_file(out / "run.json")
+    assert cfg.condition == "a" and cfg.depth == pytest.approx(0.8)
+    assert cfg == JackingConfig(condition="a", preset="test", depth=0.8,
+                                snapshot_depths=(0.4,)).resolved()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"condition": "a", "speeed": 0.1}))
+    with pytest.raises(ValueError, match="unknown config field"):
+        JackingConfig.from_file(bad)
