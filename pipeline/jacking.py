@@ -199,6 +199,13 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
     rho = float(np.average([sim.materials[layer["material"]].density for layer in layers]))
     d_mean = float(2 * sim.particles.radius.mean())
     acc = _Interval()
+
+    def inertial(depth: float) -> float:
+        # the interval's largest I is at its shallowest depth (lowest confining stress)
+        sigma_v = max(_vertical_stress(layers, depth - cfg.record_m), 1e3)
+        return (cfg.speed / geometry.outer_diameter) * d_mean * math.sqrt(
+            rho * cfg.density_scale / sigma_v)
+
     done_before = len(rows)
     stopped_early = False
     bar = None
@@ -223,25 +230,9 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         if k < 1:
             acc.reset()
             return False
-        outer, inner, tip, whole = acc.forces / acc.samples
         depth = k * cfg.record_m
         plug = pile.plug_length(s)
-        # the interval's largest I is at its shallowest depth (lowest confining stress)
-        sigma_v = max(_vertical_stress(layers, depth - cfg.record_m), 1e3)
-        inertial = (cfg.speed / geometry.outer_diameter) * d_mean * math.sqrt(
-            rho * cfg.density_scale / sigma_v)
-        row = {"depth_m": round(depth, 6),
-               "outer_kN": outer * factors["outer_m"] / 1e3,
-               "inner_kN": inner * factors["inner_m"] / 1e3,
-               "tip_kN": tip * factors["tip_m"] / 1e3,
-               # the pile's whole-body force, accumulated separately from the segments
-               "total_2d_kN_per_m": whole / 1e3,
-               "outer_2d_kN_per_m": outer / 1e3, "inner_2d_kN_per_m": inner / 1e3,
-               "tip_2d_kN_per_m": tip / 1e3, "plug_length_m": plug,
-               "plr": plug / depth, "ifr": (plug - last_plug) / cfg.record_m,
-               "inertial_number": inertial, "unbalanced_ratio": acc.ufr / acc.samples,
-               "time_s": s.time, "step": s.step}
-        row["total_kN"] = row["outer_kN"] + row["inner_kN"] + row["tip_kN"]
+        row = _make_row(acc, depth, plug, last_plug, cfg, factors, inertial(depth), s)
         rows.append(row)
         last_plug = plug
         acc.reset()
@@ -304,6 +295,25 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
     write_json(out / "run.json", meta)
     return meta
+
+
+def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,
+              cfg: JackingConfig, factors: dict, inertial: float, sim: Simulation) -> dict:
+    """One jacking.csv row from the interval's averaged forces (N/m)."""
+    outer, inner, tip, whole = acc.forces / acc.samples
+    row = {"depth_m": round(depth, 6),
+           "outer_kN": outer * factors["outer_m"] / 1e3,
+           "inner_kN": inner * factors["inner_m"] / 1e3,
+           "tip_kN": tip * factors["tip_m"] / 1e3,
+           # the pile's whole-body force, accumulated separately from the segments
+           "total_2d_kN_per_m": whole / 1e3,
+           "outer_2d_kN_per_m": outer / 1e3, "inner_2d_kN_per_m": inner / 1e3,
+           "tip_2d_kN_per_m": tip / 1e3, "plug_length_m": plug,
+           "plr": plug / depth, "ifr": (plug - last_plug) / cfg.record_m,
+           "inertial_number": inertial, "unbalanced_ratio": acc.ufr / acc.samples,
+           "time_s": sim.time, "step": sim.step}
+    row["total_kN"] = row["outer_kN"] + row["inner_kN"] + row["tip_kN"]
+    return row
 
 
 def _config_dict(cfg: JackingConfig) -> dict:
