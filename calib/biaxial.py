@@ -199,8 +199,8 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         q = axial - lateral
         rows.append((ea, ev, axial / 1e3, lateral / 1e3, q / 1e3))
         state["err"] = max(state["err"], abs(lateral - sigma3) / sigma3) if ea > 2e-3 else 0.0
-        rate = settings.rate / height
-        state["imax"] = max(state["imax"], inertial_number(rate, diameter, rho,
+        strain_rate = settings.rate / height
+        state["imax"] = max(state["imax"], inertial_number(strain_rate, diameter, rho,
                                                            0.5 * (axial + lateral)))
         if q > state["peak"]:
             state["peak"], state["peak_strain"] = q, ea
