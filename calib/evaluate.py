@@ -62,15 +62,18 @@ class MacroResult:
         }
 
 
-def _biaxial_task(sample, sigma3, settings, specimen):
+def biaxial_task(sample, sigma3, settings, specimen):
+    """One biaxial test on one thread (a picklable task for any executor)."""
     return run_biaxial(sample, sigma3, settings, specimen=specimen, threads=1)
 
 
-def _oedometer_task(sample, stages, settings, specimen):
+def oedometer_task(sample, stages, settings, specimen):
     return run_oedometer(sample, stages, settings, specimen=specimen, threads=1)
 
 
-def _copy(sim: Simulation) -> Simulation:
+def copy_specimen(sim: Simulation) -> Simulation:
+    """An independent copy, so tests sharing one generated specimen cannot interfere
+    (a process pool copies anyway; the serial executor would not)."""
     return copy.deepcopy(sim)
 
 
@@ -91,10 +94,10 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
     specimen = make_specimen(sample, seed, threads=threads)
     t_gen = time.perf_counter() - t0
     # longest tests first, so the pool's last task is a short one
-    futures = [executor.submit(_biaxial_task, sample, s, settings, _copy(specimen))
+    futures = [executor.submit(biaxial_task, sample, s, settings, copy_specimen(specimen))
                for s in reversed(sigma3)]
-    oedo_future = (executor.submit(_oedometer_task, sample, oedometer_stages_kPa, settings,
-                                   _copy(specimen)) if oedometer else None)
+    oedo_future = (executor.submit(oedometer_task, sample, oedometer_stages_kPa, settings,
+                                   copy_specimen(specimen)) if oedometer else None)
     tests = [f.result() for f in futures]
     oedo = oedo_future.result() if oedo_future else None
     result = fit_macro(tests, oedo)

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from .biaxial import LoadingSettings
-from .evaluate import DEFAULT_SIGMA3_KPA, _biaxial_task, _copy, fit_macro
+from .evaluate import DEFAULT_SIGMA3_KPA, biaxial_task, copy_specimen, fit_macro
 from .executor import SerialExecutor
 from .specimen import SoilSample, make_specimen
 
@@ -45,8 +45,8 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
         load = replace(settings, rate=case[1], density_scale=case[2])
         for seed, spec in specimens.items():
             for s3 in sigma3_kPa:
-                futures[case, seed, s3] = executor.submit(_biaxial_task, sample, s3, load,
-                                                          _copy(spec))
+                futures[case, seed, s3] = executor.submit(biaxial_task, sample, s3, load,
+                                                          copy_specimen(spec))
     rows = []
     for case in cases:
         fits, imax, seconds = [], 0.0, 0.0

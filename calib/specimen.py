@@ -9,8 +9,6 @@ platens and side walls can move inward without particles squeezing out between t
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 from dataclasses import asdict, dataclass, replace
 
@@ -95,17 +93,6 @@ class SoilSample:
         d = asdict(self)
         d["material"] = asdict(self.material)
         return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "SoilSample":
-        d = dict(d)
-        d["material"] = Material(**d["material"])
-        return cls(**d)
-
-    def key(self, seed: int) -> str:
-        """Content hash naming this sample + seed (for caches)."""
-        text = json.dumps({"sample": self.to_dict(), "seed": int(seed)}, sort_keys=True)
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def density_for_unit_weight(unit_weight_kN_m3: float, porosity: float) -> float:

@@ -334,9 +334,11 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
         mat = sim.materials[k]
         sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio,
                                fric=mat.fric if cfg.pile_fric is None else cfg.pile_fric)
-    r_max = float(sim.particles.radius.max())
-    gap = r_max  # the tip starts one max radius above the surface
-    tip0 = site.surface_y + gap
+    # the tip starts about one max radius above the surface, a whole number of rows up,
+    # so that rows are counted from the surface (row k: tip depth k·record_m)
+    gap = float(sim.particles.radius.max())
+    row_offset = int(round(gap / cfg.record_m))
+    tip0 = site.surface_y + row_offset * cfg.record_m
     length = cfg.depth + gap + 1.0  # still sticks out of the soil at the final depth
     pile = add_pile(sim, 0.5 * site.width_m, tip0, length, pile_id, geometry)
     sim.materials_changed()
@@ -347,12 +349,6 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     steps_per_row = max(10, int(math.ceil(cfg.record_m / (cfg.speed * dt0) / 10)) * 10)
     sim.set_timestep(cfg.record_m / (cfg.speed * steps_per_row))
     sim.set_group_velocity(pile.group, 0.0, -cfg.speed)
-    # the tip first travels the gap: whole rows of it, then rows count from the surface
-    row_offset = int(round(gap / cfg.record_m))
-    pile.tip0_y = site.surface_y + row_offset * cfg.record_m
-    sim.walls.p1[pile.first_segment:pile.first_segment + 6, 1] += pile.tip0_y - tip0
-    sim.walls.p2[pile.first_segment:pile.first_segment + 6, 1] += pile.tip0_y - tip0
-    sim.request_rebuild()
     sim.step, sim.time = 0, 0.0  # the jacking clock starts with the pile
     info = {"group": pile.group, "first_segment": pile.first_segment,
             "centre_x": pile.centre_x, "tip0_y": pile.tip0_y, "surface_y": site.surface_y,

@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -85,7 +86,6 @@ class Site:
     layers: list[dict]  # profile rows present in the container (key, top_m, bottom_m, id)
     surface_y: float
     width_m: float
-    wall_material: int
     info: dict = field(default_factory=dict)
 
 
@@ -177,12 +177,11 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
         info["from_cache"] = False
     info["bonds"] = sim.bond_count
     surface = _surface(sim, spec.width_m)
-    return Site(sim, layers, surface, spec.width_m, wall_id, info)
+    return Site(sim, layers, surface, spec.width_m, info)
 
 
 def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_ratio,
               max_settle_steps, info) -> Simulation:
-    import time
     t0 = time.perf_counter()
     height, width = spec.depth_m, spec.width_m
     regions = [Region((0.0, height - layer["bottom_m"], width, height - layer["top_m"]),
