@@ -30,6 +30,10 @@ class LoadingSettings:
     """How a lab test is driven.
 
     rate: platen closing speed (m/s); the paper's 0.02 m/s is the default (Sec. 4.1.3).
+    rate_reference_kPa: None loads every test at ``rate`` (the paper's protocol). A value
+        σ_ref loads a test at σ3 with rate·√(σ3/σ_ref): the inertial number
+        I = γ̇·d·√(ρ/p) then starts equal in every test, at the value the σ_ref test has
+        at ``rate``, so higher confinements need not crawl at the lowest one's speed.
     density_scale: inertial mass factor for quasi-static speed-up (1: off).
     max_strain: stop the biaxial test at this axial strain.
     post_peak_drop: stop once q has fallen to this fraction of its peak, at least
@@ -37,17 +41,23 @@ class LoadingSettings:
     record_strain: axial-strain interval between recorded rows.
     consolidation_tol: relative σ3 error allowed at the end of consolidation.
     ratio: unbalanced-force ratio that counts as equilibrium.
+    timestep_safety: automatic dt as a fraction of sqrt(m/Σk) (see
+        :class:`dem.Simulation`); leapfrog is stable below √2.
     """
 
     rate: float = 0.02
+    rate_reference_kPa: float | None = None
     density_scale: float = 1.0
     max_strain: float = 0.08
     post_peak_drop: float = 0.85
-    post_peak_strain: float = 0.02
+    # 1 % past the peak found the same peak as 2 % in all 36 curves tried (layers ①②③⑤,
+    # 3 seeds, 3 σ3); 0.5 % once stopped on a false peak
+    post_peak_strain: float = 0.01
     record_strain: float = 1e-3
     consolidation_tol: float = 0.01
     ratio: float = 2e-3
     max_consolidation_steps: int = 200_000
+    timestep_safety: float = 0.8
 
     def __post_init__(self):
         checks = [("rate", self.rate, 1e-5, 5.0), ("density_scale", self.density_scale, 1.0, 1e6),
@@ -56,11 +66,30 @@ class LoadingSettings:
                   ("post_peak_strain", self.post_peak_strain, 0.0, 0.5),
                   ("record_strain", self.record_strain, 1e-5, 0.05),
                   ("consolidation_tol", self.consolidation_tol, 1e-4, 0.2),
-                  ("ratio", self.ratio, 1e-6, 0.5)]
+                  ("ratio", self.ratio, 1e-6, 0.5),
+                  ("timestep_safety", self.timestep_safety, 0.05, 1.4)]
+        if self.rate_reference_kPa is not None:
+            checks.append(("rate_reference_kPa", self.rate_reference_kPa, 1.0, 10_000.0))
         for name, value, lo, hi in checks:
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"LoadingSettings.{name} = {value!r} is out of range: "
                                  f"allowed {lo}..{hi}")
+
+    def platen_speed(self, sigma3_kPa: float) -> float:
+        """Closing speed (m/s) of the biaxial test at confining stress ``sigma3_kPa``."""
+        if self.rate_reference_kPa is None:
+            return self.rate
+        return self.rate * math.sqrt(sigma3_kPa / self.rate_reference_kPa)
+
+
+# Loading protocols measured by the rate study (README "Loading rate"; 3–5 seeds, against
+# the slowest rate 0.005 m/s). QUASI_STATIC: constant 0.01 m/s (I ≤ 5.5·10⁻⁵), within
+# 1.2–1.6 kPa and 0.15° in filling and medium sand, the seeds' noise level; the paper's
+# 0.02 m/s is 3.8 kPa too cohesive in filling sand. SIGMA3_SCALED: the same speed at
+# 50 kPa, √σ3-scaled above (a quarter less work), matches filling sand (+0.7 kPa, +0.4°)
+# but makes medium sand 1.3° (2.5 standard errors) stronger, so it is not the default.
+QUASI_STATIC = LoadingSettings(rate=0.01)
+SIGMA3_SCALED = LoadingSettings(rate=0.01, rate_reference_kPa=50.0)
 
 
 @dataclass
@@ -149,6 +178,7 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
     sim = specimen if specimen is not None else make_specimen(sample, seed, threads=threads)
     sim.threads = threads
     sim.density_scale = float(settings.density_scale)
+    sim.safety = float(settings.timestep_safety)
     sim.rebuild()  # sets the automatic timestep for the scaled mass
     sigma3 = sigma3_kPa * 1e3
     consolidate(sim, sigma3, settings)
@@ -157,10 +187,11 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
     lost_before = sim.lost_bonds
 
     width0, height0 = box_size(sim)
+    speed = settings.platen_speed(sigma3_kPa)
     for g in (RIGHT, LEFT):
         sim.set_servo(g, target_force=sigma3 * height0, direction=_INTO[g], alpha=0.3,
-                      vmax=settings.rate * 5)
-    half = 0.5 * settings.rate
+                      vmax=speed * 5)
+    half = 0.5 * speed
     steps_start = sim.step
 
     rows = []
@@ -169,7 +200,7 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
     rho = sample.material.density * settings.density_scale
     diameter = sample.mean_diameter
     # steps between recorded rows: record_strain of axial strain at the closing rate
-    every = max(1, int(round(settings.record_strain * height0 / settings.rate / sim.dt)))
+    every = max(1, int(round(settings.record_strain * height0 / speed / sim.dt)))
     servo_every = max(1, min(every, 20))
     # the platens speed up over the first recording interval: a sudden start sends a
     # stress wave through the (possibly density-scaled) specimen
@@ -199,7 +230,7 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         q = axial - lateral
         rows.append((ea, ev, axial / 1e3, lateral / 1e3, q / 1e3))
         state["err"] = max(state["err"], abs(lateral - sigma3) / sigma3) if ea > 2e-3 else 0.0
-        strain_rate = settings.rate / height
+        strain_rate = speed / height
         state["imax"] = max(state["imax"], inertial_number(strain_rate, diameter, rho,
                                                            0.5 * (axial + lateral)))
         if q > state["peak"]:
@@ -209,7 +240,7 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         return ea >= settings.max_strain or past_peak
 
     state["next"] = steps_start
-    max_steps = int(1.5 * settings.max_strain * height0 / settings.rate / sim.dt) + every
+    max_steps = int(1.5 * settings.max_strain * height0 / speed / sim.dt) + every
     sim.cycle(max_steps, callback=record, every=servo_every, progress=progress)
     curve = pd.DataFrame(rows, columns=["axial_strain", "volumetric_strain", "sigma1_kPa",
                                         "sigma3_kPa", "q_kPa"])
@@ -225,5 +256,5 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         max_inertial_number=state["imax"], sigma3_max_error=state["err"],
         seconds=time.perf_counter() - t0, steps=sim.step - steps_start,
         info={"dt_s": sim.dt, "density_scale": settings.density_scale,
-              "rate_m_s": settings.rate, "height0_m": height0, "width0_m": width0,
+              "rate_m_s": speed, "height0_m": height0, "width0_m": width0,
               "lost_bonds_on_rebuild": sim.lost_bonds - lost_before})

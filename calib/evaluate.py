@@ -93,9 +93,11 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
     t0 = time.perf_counter()
     specimen = make_specimen(sample, seed, threads=threads)
     t_gen = time.perf_counter() - t0
-    # longest tests first, so the pool's last task is a short one
+    # longest tests (slowest platens; at equal speed, the highest σ3) first, so the
+    # pool's last task is a short one
+    order = sorted(sigma3, key=lambda s: (settings.platen_speed(s), -s))
     futures = [executor.submit(biaxial_task, sample, s, settings, copy_specimen(specimen))
-               for s in reversed(sigma3)]
+               for s in order]
     oedo_future = (executor.submit(oedometer_task, sample, oedometer_stages_kPa, settings,
                                    copy_specimen(specimen)) if oedometer else None)
     tests = [f.result() for f in futures]

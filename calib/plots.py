@@ -66,6 +66,10 @@ def rate_study_figure(table, title: str = ""):
             equivalent = ref * np.sqrt(dens["density_scale"])  # same inertia as √f × faster
             ax.plot(equivalent, dens[key], "s--",
                     label=f"density scaling at {ref:g} m/s (plotted at rate·√f)")
+        for _, row in table[table["series"] == "protocol"].iterrows():
+            ax.errorbar([row["rate_m_s"]], [row[key]], yerr=[np.nan_to_num(row[spread])],
+                        fmt="D", ms=8, label=f"{row['label']} protocol (plotted at its "
+                        "lowest-σ3 rate)")
         ax.set_xscale("log")
         ax.set(xlabel="loading rate (m/s)", ylabel=label)
         ax.axvline(0.02, color="grey", lw=0.8, ls=":")

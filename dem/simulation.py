@@ -18,6 +18,10 @@ from .neighbors import (build_pair_list, build_wall_list, critical_timestep, inc
                         spatial_order)
 from .state import Contacts, Particles, Walls
 
+# automatic dt = safety · sqrt(m/Σk); leapfrog is stable below √2 · sqrt(m/Σk) (the
+# Gershgorin bound, see _update_timestep), so the safety factor stays under √2
+MAX_SAFETY = 1.4
+
 _CAUSES = {
     K.ERR_NAN: "position or velocity became NaN/inf",
     K.ERR_SPEED: "velocity exploded (moved more than a quarter radius in one step)",
@@ -51,7 +55,7 @@ class Simulation:
     gravity: (gx, gy) in m/s²; acts on the real mass even with density scaling.
     dt: fixed timestep (s); ``None`` recomputes ``safety`` × sqrt(m/Σk) at every
         neighbour rebuild. A fixed dt above the stability bound stops with a clear error.
-    safety: timestep safety factor for automatic dt (0 < safety <= 1).
+    safety: timestep safety factor for automatic dt (0 < safety <= MAX_SAFETY = 1.4).
     skin: Verlet skin (m); default 0.4 × mean radius.
     density_scale: inertial mass factor (>= 1) for quasi-static runs; gravity keeps using
         the real mass. dt grows by √density_scale.
@@ -89,8 +93,9 @@ class Simulation:
         self.materials.check_ids(w.material, "Walls.material")
         self.materials.check_ids(p.material, "Particles.material")
         self.gravity = (float(self.gravity[0]), float(self.gravity[1]))
-        if not (0.0 < self.safety <= 1.0):
-            raise ValueError(f"Simulation.safety = {self.safety!r} is out of range: allowed (0, 1]")
+        if not (0.0 < self.safety <= MAX_SAFETY):
+            raise ValueError(f"Simulation.safety = {self.safety!r} is out of range: allowed "
+                             f"(0, {MAX_SAFETY}]")
         if not (math.isfinite(self.density_scale) and self.density_scale >= 1.0):
             raise ValueError(f"Simulation.density_scale = {self.density_scale!r} is out of "
                              "range: allowed >= 1")

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib.biaxial import LoadingSettings
+from calib.biaxial import QUASI_STATIC, LoadingSettings
 from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate, versions
 from calib.executor import make_executor
 from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
@@ -33,12 +33,21 @@ def _floats(text: str, name: str) -> list[float]:
     return values
 
 
+def _loading(args) -> LoadingSettings:
+    """The paper's constant 0.02 m/s, or with --quasi-static 0.01 m/s (the fastest rate
+    the rate study found rate-independent); --rate and --rate-reference override either."""
+    base = QUASI_STATIC if args.quasi_static else LoadingSettings()
+    rate = base.rate if args.rate is None else args.rate
+    reference = base.rate_reference_kPa if args.rate_reference is None else args.rate_reference
+    return LoadingSettings(rate=rate, rate_reference_kPa=reference,
+                           density_scale=args.density_scale, max_strain=args.max_strain)
+
+
 def _setup(args):
     key = layer_key(args.layer)
     params, source = layer_parameters(key, None if args.table2 else args.params)
     sample = soil_sample(key, params, n=args.particles, porosity=args.porosity)
-    settings = LoadingSettings(rate=args.rate, density_scale=args.density_scale,
-                               max_strain=args.max_strain)
+    settings = _loading(args)
     out = Path(args.out or f"jackdem-out/lab/{key}")
     meta = {"layer": key, "parameters": params, "parameter_source": source,
             "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
@@ -90,9 +99,9 @@ def cmd_rate_study(args) -> dict:
     scales = _floats(args.density_scales, "density-scales")
     seeds = list(range(args.seed, args.seed + args.seeds))
     with make_executor(args.workers) as pool, \
-            tqdm(total=len(rates) + len(scales), desc=f"rate study {key}", unit="case",
+            tqdm(total=len(rates) + len(scales) + 1, desc=f"rate study {key}", unit="case",
                  disable=args.json) as bar:
-        study = rate_study(sample, rates, scales, reference_rate=args.rate,
+        study = rate_study(sample, rates, scales, reference_rate=settings.rate,
                            sigma3_kPa=_floats(args.sigma3, "sigma3"), seeds=seeds,
                            settings=settings, executor=pool, progress=bar)
     table = study.pop("table")
@@ -109,8 +118,15 @@ def _add_common(p, name: str) -> None:
     p.add_argument("--particles", type=int, default=800, help="discs per specimen")
     p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
                    help="2D porosity the specimen is generated at")
-    p.add_argument("--rate", type=float, default=0.02,
-                   help="platen loading rate (m/s); 0.02 as in the paper (Sec. 4.1.3)")
+    p.add_argument("--rate", type=float, default=None,
+                   help="platen loading rate (m/s); default 0.02 as in the paper (Sec. "
+                        "4.1.3), or 0.01 with --quasi-static")
+    p.add_argument("--rate-reference", type=float, default=None, metavar="KPA",
+                   help="scale the rate by √(σ3/KPA) so every test starts at the inertial "
+                        "number the KPA test has at --rate (default: constant rate)")
+    p.add_argument("--quasi-static", action="store_true",
+                   help="load at 0.01 m/s, the fastest rate the rate study found "
+                        "rate-independent (within the seeds' noise); see README")
     p.add_argument("--density-scale", type=float, default=1.0,
                    help="inertial mass factor (1: off); see the rate study")
     p.add_argument("--max-strain", type=float, default=0.08,
@@ -132,8 +148,7 @@ def cmd_table2(args) -> dict:
     from .field import load_layers
     from .soils import table2_parameters
     out = Path(args.out or "jackdem-out/lab/table2")
-    settings = LoadingSettings(rate=args.rate, density_scale=args.density_scale,
-                               max_strain=args.max_strain)
+    settings = _loading(args)
     rows, details = [], {}
     t0 = time.perf_counter()
     with make_executor(args.workers) as pool:

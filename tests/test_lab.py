@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from calib.biaxial import LoadingSettings, run_biaxial
+from calib.biaxial import SIGMA3_SCALED, LoadingSettings, run_biaxial
 from calib.evaluate import evaluate
 from calib.oedometer import run_oedometer
-from calib.rate import largest_harmless_density_scale, rate_independent_below
+from calib.rate import largest_harmless_density_scale, protocol_checks, rate_independent_below
 from calib.specimen import SoilSample, box_size, density_for_unit_weight, make_specimen
 from dem import Material
 
@@ -103,6 +103,10 @@ def test_bad_lab_input_is_named():
         SoilSample(sand(), bonded=True)
     with pytest.raises(ValueError, match="rate"):
         LoadingSettings(rate=-1.0)
+    with pytest.raises(ValueError, match="rate_reference_kPa"):
+        LoadingSettings(rate_reference_kPa=0.0)
+    with pytest.raises(ValueError, match="timestep_safety"):
+        LoadingSettings(timestep_safety=1.5)
     with pytest.raises(ValueError, match="sigma3"):
         run_biaxial(SoilSample(sand(), n=SMALL), -5.0)
     with pytest.raises(ValueError, match="100 and 200"):
@@ -121,3 +125,45 @@ def test_rate_independence_rules():
     assert rate_independent_below(table, 0.3, 0.5) is None
     assert largest_harmless_density_scale(table, 1.0, 0.5) == 4.0
     assert math.isclose(largest_harmless_density_scale(table, 0.1, 0.1), 1.0)
+
+
+def test_protocol_check_against_the_slowest_rate():
+    import pandas as pd
+    rows = [{"series": "rate", "label": "0.005 m/s", "rate_m_s": 0.005, "c_kPa": 10.0,
+             "phi_deg": 30.0, "c_seeds_kPa": [9.0, 11.0], "phi_seeds_deg": [29.0, 31.0],
+             "max_inertial_number": 2e-5, "test_seconds": 40.0},
+            {"series": "protocol", "label": "ok", "rate_m_s": 0.01, "c_kPa": 10.5,
+             "phi_deg": 29.8, "c_seeds_kPa": [9.0, 12.0], "phi_seeds_deg": [28.6, 31.0],
+             "max_inertial_number": 5e-5, "test_seconds": 20.0},
+            {"series": "protocol", "label": "too fast", "rate_m_s": 0.05, "c_kPa": 12.0,
+             "phi_deg": 30.0, "c_seeds_kPa": [11.0, 13.0], "phi_seeds_deg": [29.0, 31.0],
+             "max_inertial_number": 2e-4, "test_seconds": 5.0}]
+    checks = protocol_checks(pd.DataFrame(rows), 1.0, 0.5)
+    assert checks["ok"]["within_tolerance"] and not checks["too fast"]["within_tolerance"]
+    assert checks["ok"]["delta_c_kPa"] == pytest.approx(0.5)
+    assert checks["ok"]["delta_phi_deg"] == pytest.approx(-0.2)
+    # paired per-seed differences 0 and 1 kPa: standard error 0.5 kPa
+    assert checks["ok"]["delta_c_se_kPa"] == pytest.approx(0.5)
+    assert checks["too fast"]["delta_c_se_kPa"] == pytest.approx(0.0)
+    # the same c and φ give the same strength; +2 kPa of c at φ = 30° adds 2c·√3 to σ1
+    assert checks["too fast"]["strength_difference_max"] == pytest.approx(
+        2 * 2.0 * math.sqrt(3.0) / (50.0 * 3.0 + 2 * 10.0 * math.sqrt(3.0)), rel=1e-9)
+
+
+def test_rate_reference_holds_the_inertial_number_across_sigma3():
+    """I = γ̇·d·√(ρ/p) ∝ v/√σ3 at the start: scaling v by √(σ3/σ_ref) makes it equal,
+    a constant v leaves the 200 kPa test at half the 50 kPa one's."""
+    assert SIGMA3_SCALED.platen_speed(50.0) == pytest.approx(0.01)
+    assert SIGMA3_SCALED.platen_speed(200.0) == pytest.approx(0.02)
+    assert LoadingSettings(rate=0.02).platen_speed(200.0) == 0.02
+    sample = SoilSample(sand(), n=SMALL)
+    imax = {}
+    for name, load in (("scaled", LoadingSettings(rate=0.02, rate_reference_kPa=50.0,
+                                                  max_strain=0.004)),
+                       ("constant", LoadingSettings(rate=0.02, max_strain=0.004))):
+        for s3 in (50.0, 200.0):
+            result = run_biaxial(sample, s3, load, seed=5)
+            imax[name, s3] = result.max_inertial_number
+            assert result.info["rate_m_s"] == pytest.approx(load.platen_speed(s3))
+    assert imax["scaled", 200.0] == pytest.approx(imax["scaled", 50.0], rel=0.15)
+    assert imax["constant", 200.0] == pytest.approx(0.5 * imax["constant", 50.0], rel=0.15)

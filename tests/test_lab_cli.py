@@ -10,9 +10,12 @@ from pipeline.soils import read_parameter_file, soil_sample, table2_parameters
 def test_biaxial_cli_writes_curves_summary_and_figure(tmp_path, capsys):
     out = tmp_path / "lab"
     rc = main(["lab", "biaxial", "--layer", "3", "--particles", "200", "--max-strain", "0.02",
-               "--workers", "1", "--out", str(out), "--json"])
+               "--workers", "1", "--out", str(out), "--json", "--quasi-static"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
+    # the rate study's rate-independent constant rate
+    assert summary["loading"]["rate"] == 0.01
+    assert summary["loading"]["rate_reference_kPa"] is None
     for key in ("c_kPa", "phi_deg", "e50_MPa", "nu", "q_peak_kPa"):
         assert key in summary
     assert set(summary["q_peak_kPa"]) == {"50", "100", "200"}
@@ -26,9 +29,11 @@ def test_biaxial_cli_writes_curves_summary_and_figure(tmp_path, capsys):
 def test_oedometer_cli_reports_es(tmp_path, capsys):
     out = tmp_path / "oedo"
     rc = main(["lab", "oedometer", "--layer", "coarse_sand", "--particles", "200",
-               "--out", str(out), "--json"])
+               "--out", str(out), "--json", "--rate", "0.03", "--rate-reference", "100"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
+    assert summary["loading"]["rate"] == 0.03
+    assert summary["loading"]["rate_reference_kPa"] == 100.0
     assert summary["es_MPa"] > 0
     assert summary["curve"]["stress_kPa"] == [50.0, 100.0, 200.0, 400.0]
     assert (out / "oedometer.png").exists() and (out / "oedometer.csv").exists()
