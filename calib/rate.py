@@ -53,7 +53,13 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
     cases += [("density_scale", f"f = {f:g}", replace(constant, rate=float(reference_rate),
                                                       density_scale=float(f)))
               for f in sorted(density_scales)]
-    cases += [("protocol", name, load) for name, load in protocols.items()]
+    # a protocol brings its rate, rate reference, density scale and timestep; strain limits
+    # and the rest come from ``settings``, as for the other rows
+    cases += [("protocol", name, replace(settings, rate=p.rate,
+                                         rate_reference_kPa=p.rate_reference_kPa,
+                                         density_scale=p.density_scale,
+                                         timestep_safety=p.timestep_safety))
+              for name, p in protocols.items()]
     specimens = {seed: make_specimen(sample, seed) for seed in seeds}
     futures = {}
     for series, label, load in cases:
@@ -90,7 +96,8 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
                                                                   phi_tol_deg),
             "density_scale_ok": largest_harmless_density_scale(table, c_tol_kPa, phi_tol_deg),
             "protocols": protocol_checks(table, c_tol_kPa, phi_tol_deg, sigma3_kPa),
-            "protocol_settings": {name: load.__dict__.copy() for name, load in protocols.items()},
+            "protocol_settings": {label: load.__dict__.copy() for series, label, load in cases
+                                  if series == "protocol"},
             "tolerance": {"c_kPa": c_tol_kPa, "phi_deg": phi_tol_deg},
             "reference_rate_m_s": float(reference_rate),
             "seconds": time.perf_counter() - t0}

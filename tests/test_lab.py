@@ -12,7 +12,8 @@ import pytest
 from calib.biaxial import SIGMA3_SCALED, LoadingSettings, run_biaxial
 from calib.evaluate import evaluate
 from calib.oedometer import run_oedometer
-from calib.rate import largest_harmless_density_scale, protocol_checks, rate_independent_below
+from calib.rate import (largest_harmless_density_scale, protocol_checks, rate_independent_below,
+                        rate_study)
 from calib.specimen import SoilSample, box_size, density_for_unit_weight, make_specimen
 from dem import Material
 
@@ -167,3 +168,21 @@ def test_rate_reference_holds_the_inertial_number_across_sigma3():
             assert result.info["rate_m_s"] == pytest.approx(load.platen_speed(s3))
     assert imax["scaled", 200.0] == pytest.approx(imax["scaled", 50.0], rel=0.15)
     assert imax["constant", 200.0] == pytest.approx(0.5 * imax["constant", 50.0], rel=0.15)
+
+
+def test_rate_study_runs_protocols_on_the_same_specimens():
+    """A small study end to end: the protocol row inherits the strain limit, and the
+    inertial number follows the platen speed (0.01 m/s at 50 kPa < 0.02 < 0.04 m/s)."""
+    study = rate_study(SoilSample(sand(), n=150), rates=(0.02, 0.04), density_scales=(),
+                       seeds=(0, 1), settings=LoadingSettings(max_strain=0.01))
+    table = study["table"].set_index("label")
+    assert list(table["series"]) == ["rate", "rate", "protocol"]
+    assert study["protocol_settings"]["sigma3_scaled"]["max_strain"] == 0.01
+    assert table.loc["sigma3_scaled", "rate_m_s"] == pytest.approx(0.01)
+    imax = table["max_inertial_number"]
+    assert imax["sigma3_scaled"] < imax["0.02 m/s"] < imax["0.04 m/s"]
+    check = study["protocols"]["sigma3_scaled"]
+    assert check["reference_rate_m_s"] == 0.02
+    assert check["delta_c_kPa"] == pytest.approx(table.loc["sigma3_scaled", "c_kPa"]
+                                                 - table.loc["0.02 m/s", "c_kPa"])
+    assert check["delta_c_se_kPa"] >= 0.0 and len(table.loc["0.02 m/s", "c_seeds_kPa"]) == 2
