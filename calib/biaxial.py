@@ -17,6 +17,7 @@ import pandas as pd
 
 from dem import Simulation
 from dem.errors import SimulationError
+from dem.simulation import MAX_SAFETY
 
 from .specimen import (BOTTOM, LEFT, RIGHT, SOIL, TOP, SoilSample, box_size, make_specimen,
                        porosity, wall_stresses)
@@ -67,13 +68,19 @@ class LoadingSettings:
                   ("record_strain", self.record_strain, 1e-5, 0.05),
                   ("consolidation_tol", self.consolidation_tol, 1e-4, 0.2),
                   ("ratio", self.ratio, 1e-6, 0.5),
-                  ("timestep_safety", self.timestep_safety, 0.05, 1.4)]
+                  ("timestep_safety", self.timestep_safety, 0.05, MAX_SAFETY)]
         if self.rate_reference_kPa is not None:
             checks.append(("rate_reference_kPa", self.rate_reference_kPa, 1.0, 10_000.0))
         for name, value, lo, hi in checks:
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"LoadingSettings.{name} = {value!r} is out of range: "
                                  f"allowed {lo}..{hi}")
+
+    def apply_to(self, sim: Simulation, threads: int | None) -> None:
+        """Give a specimen this loading's threads, density scale and timestep safety."""
+        sim.threads = threads
+        sim.density_scale = float(self.density_scale)
+        sim.safety = float(self.timestep_safety)
 
     def platen_speed(self, sigma3_kPa: float) -> float:
         """Closing speed (m/s) of the biaxial test at confining stress ``sigma3_kPa``."""
@@ -176,9 +183,7 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         raise ValueError(f"sigma3 = {sigma3_kPa!r} kPa is out of range: allowed 1..10000")
     t0 = time.perf_counter()
     sim = specimen if specimen is not None else make_specimen(sample, seed, threads=threads)
-    sim.threads = threads
-    sim.density_scale = float(settings.density_scale)
-    sim.safety = float(settings.timestep_safety)
+    settings.apply_to(sim, threads)
     sim.rebuild()  # sets the automatic timestep for the scaled mass
     sigma3 = sigma3_kPa * 1e3
     consolidate(sim, sigma3, settings)

@@ -50,9 +50,7 @@ def run_oedometer(sample: SoilSample, stages_kPa=DEFAULT_STAGES_KPA,
                          "(Es(1-2) is defined between them)")
     t0 = time.perf_counter()
     sim = specimen if specimen is not None else make_specimen(sample, seed, threads=threads)
-    sim.threads = threads
-    sim.density_scale = float(settings.density_scale)
-    sim.safety = float(settings.timestep_safety)
+    settings.apply_to(sim, threads)
     _, height0 = box_size(sim)
     start = sim.step
     rows, bonds = [], 0
