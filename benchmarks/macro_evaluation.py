@@ -1,11 +1,12 @@
 """Wall time of one full macro evaluation (3 biaxial tests + 1 oedometer) per layer.
 
-Default calibration size (800 discs, no density scaling) at the rate-independent constant
-rate (calib.biaxial.QUASI_STATIC, 0.01 m/s), paper Table 2 parameters, on a local process
-pool of all cores. ``--rate R`` loads at R instead (0.02: the paper's protocol);
-``--rate-reference 50`` scales it by √(σ3/50 kPa) (calib.biaxial.SIGMA3_SCALED). The first evaluation
-includes starting the pool (workers load the numba cache); later ones reuse it, as a
-calibration run does. Prints one JSON line per evaluation.
+Default calibration size (800 discs, no density scaling) at the rate-independent
+constant rate (calib.biaxial.QUASI_STATIC, 0.01 m/s), paper Table 2 parameters, on the
+default local process pool (all cores, at least 4 processes; see
+calib.executor.default_workers). ``--rate R`` loads at R instead (0.02: the paper's
+protocol); ``--rate-reference 50`` scales it by √(σ3/50 kPa) (calib.biaxial.SIGMA3_SCALED).
+The first evaluation includes starting the pool (workers load the numba cache); later ones
+reuse it, as a calibration run does. Prints one JSON line per evaluation.
 
     python benchmarks/macro_evaluation.py [--layers 1,3] [--repeats 2] [--particles 800]
                                           [--rate 0.02] [--workers 2]

@@ -32,12 +32,21 @@ class SerialExecutor:
         self.shutdown()
 
 
+#: processes a local pool has at least: one macro evaluation's tests (three biaxial, one
+#: oedometer) then all start at once and the OS shares the cores between them. Three equal
+#: silty-clay tests on two cores finish in 12.5 s this way, 15.4 s with two processes
+#: (one process runs two tests back to back); see benchmarks/macro_evaluation.py.
+MIN_POOL_WORKERS = 4
+
+
 def default_workers() -> int:
-    return max(1, os.cpu_count() or 1)
+    """Every core, and at least MIN_POOL_WORKERS processes."""
+    return max(MIN_POOL_WORKERS, os.cpu_count() or 1)
 
 
 def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
-    """A process pool of ``workers`` (default: all cores), each task on one numba thread.
+    """A process pool of ``workers`` (default: :func:`default_workers`), each task on one
+    numba thread.
 
     Uses the spawn start method: forking a process whose numba thread pool is running is
     not safe.

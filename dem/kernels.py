@@ -1,9 +1,17 @@
-"""Njit kernels: pair forces, wall forces, force gathering + integration, the step loop.
+"""Njit kernels: pair forces, wall forces, force summation + integration, the step loop.
 
-Race-free by construction: each pair's force is written to its own slot of a per-pair
-array; each particle then gathers its forces through its CSR row (pairs where it is i)
-and the transposed incidence (pairs where it is j). No atomics and no reductions whose
-order depends on threads, so results are identical for any thread count.
+Two paths through a step, chosen by the thread count, that give identical numbers:
+
+* one thread: each pair's force is added straight onto its two particles in pair order;
+* several threads: each pair's force goes to its own slot of a per-pair array and every
+  particle then gathers its forces in parallel through the transposed incidence (pairs
+  where it is j) and its CSR row (pairs where it is i). Pairs are stored i < j in
+  ascending rows, so both paths add a particle's forces in the same order; there are no
+  atomics, so results do not depend on the thread count.
+
+The per-contact arithmetic lives in helpers that take and return scalars only: an array
+argument costs two atomic reference-count updates per call in serial code (measured 10×
+slower on a 800-disc step).
 
 Time integration is PFC's centred difference (leapfrog): velocities live at half steps,
 v(t+dt/2) = v(t−dt/2) + (F + F_damp)/m·dt, x(t+dt) = x(t) + v(t+dt/2)·dt.
@@ -24,172 +32,120 @@ GUARD_EVERY = 10  # steps between blow-up checks
 T_INV_KRATIO = 7  # appended by Simulation: 1/kratio, to save a division per contact
 
 
-# fast-math without the no-NaN/no-inf assumptions, so blow-up checks still see NaNs
-FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
+# fast-math without the no-NaN/no-inf assumptions, so blow-up checks still see NaNs, and
+# without reassociation, which vectorised the 2–6-term force sums into slower code
+FAST = {"nsz", "arcp", "contract", "afn"}
+
+
+@njit(inline="always", cache=True, fastmath=FAST)
+def _pair_law(dx, dy, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, rr, fric,
+              cb_tens, cb_shears, dt, fs, mr, bonded):
+    """One particle pair: j sits at (dx, dy) from i and moves at (dvx, dvy) relative to it.
+
+    Contact stiffness from PFC's deformability: kn = A·E*/L with A = 2·min(r) and
+    L = ri + rj. Returns (active, fn, fs, mr, bonded, fx, fy, ti, tj): the new history,
+    the force (fx, fy) on i (j gets its opposite) and the torques on i and j.
+    """
+    rsum = ri + rj
+    d2 = dx * dx + dy * dy
+    if (d2 >= rsum * rsum and not bonded) or d2 == 0.0:
+        return False, 0.0, 0.0, 0.0, bonded, 0.0, 0.0, 0.0, 0.0
+    d = math.sqrt(d2)
+    inv_d = 1.0 / d
+    nx = dx * inv_d
+    ny = dy * inv_d
+    overlap = rsum - d
+    ai = ri - 0.5 * overlap
+    aj = rj - 0.5 * overlap
+    vn = -(dvx * nx + dvy * ny)
+    vt = -dvx * ny + dvy * nx - (wi * ai + wj * aj)
+    area = 2.0 * min(ri, rj)
+    inv_rsum = 1.0 / rsum
+    kn = area * emod * inv_rsum
+    ks = kn * inv_kratio
+    c_visc = 0.0
+    if beta > 0.0:
+        c_visc = 2.0 * beta * math.sqrt(mi * mj / (mi + mj) * kn)
+    reff = ri * rj * inv_rsum
+    kr = ks * reff * reff if rr > 0.0 else 0.0
+    fn, fs, mr, b, _ = linear_bond_rolling(
+        overlap, vn, vt, wj - wi, dt, kn, ks, c_visc, fric, kr, rr * reff,
+        cb_tens * area, cb_shears * area, fs, mr, bonded)
+    return (True, fn, fs, mr, b, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs + mr,
+            aj * fs - mr)
 
 
 @njit(parallel=True, cache=True, fastmath=FAST)
 def pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                pp_start, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out):
-    """Particle–particle contact forces into per-pair slots.
+                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out):
+    """Particle–particle contact forces into per-pair slots (the multi-thread path).
 
     ``pp_out`` is (m, 4): force on i (x, y), torque on i, torque on j — interleaved so the
-    gather reads one cache line per pair.
+    gather reads one cache line per pair. One flat loop over the pairs: a loop per
+    particle over its few pairs costs a mispredicted loop exit per particle.
     """
-    n = radius.shape[0]
-    for i in prange(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        ri = radius[i]
-        vxi = vel[i, 0]
-        vyi = vel[i, 1]
-        wi = spin[i]
-        mati = material[i]
-        for k in range(pp_start[i], pp_start[i + 1]):
-            j = pp_j[k]
-            dx = pos[j, 0] - xi
-            dy = pos[j, 1] - yi
-            rj = radius[j]
-            rsum = ri + rj
-            d2 = dx * dx + dy * dy
-            bonded = pp_bond[k] != 0
-            if (d2 >= rsum * rsum and not bonded) or d2 == 0.0:
-                pp_fs[k] = 0.0
-                pp_mr[k] = 0.0
-                pp_fn[k] = 0.0
-                pp_out[k, 0] = 0.0
-                pp_out[k, 1] = 0.0
-                pp_out[k, 2] = 0.0
-                pp_out[k, 3] = 0.0
-                continue
-            d = math.sqrt(d2)
-            inv_d = 1.0 / d
-            nx = dx * inv_d
-            ny = dy * inv_d
-            overlap = rsum - d
-            ai = ri - 0.5 * overlap
-            aj = rj - 0.5 * overlap
-            dvx = vel[j, 0] - vxi
-            dvy = vel[j, 1] - vyi
-            vn = -(dvx * nx + dvy * ny)
-            vt = -dvx * ny + dvy * nx - (wi * ai + spin[j] * aj)
-            matj = material[j]
-            area = 2.0 * min(ri, rj)
-            inv_rsum = 1.0 / rsum
-            kn = area * table[T_EMOD, mati, matj] * inv_rsum
-            ks = kn * table[T_INV_KRATIO, mati, matj]
-            beta = table[T_BETA, mati, matj]
-            c_visc = 0.0
-            if beta > 0.0:
-                meff = mass_in[i] * mass_in[j] / (mass_in[i] + mass_in[j])
-                c_visc = 2.0 * beta * math.sqrt(meff * kn)
-            rr = table[T_RR, mati, matj]
-            reff = ri * rj * inv_rsum
-            kr = ks * reff * reff if rr > 0.0 else 0.0
-            fn, fs, mr, b, _ = linear_bond_rolling(
-                overlap, vn, vt, spin[j] - wi, dt, kn, ks, c_visc, table[T_FRIC, mati, matj],
-                kr, rr * reff, table[T_CBT, mati, matj] * area, table[T_CBS, mati, matj] * area,
-                pp_fs[k], pp_mr[k], bonded)
-            pp_fn[k] = fn
-            pp_fs[k] = fs
-            pp_mr[k] = mr
-            pp_bond[k] = 1 if b else 0
-            pp_out[k, 0] = -fn * nx - fs * ny
-            pp_out[k, 1] = -fn * ny + fs * nx
-            pp_out[k, 2] = ai * fs + mr
-            pp_out[k, 3] = aj * fs - mr
+    for k in prange(pp_j.shape[0]):
+        i = pp_i[k]
+        j = pp_j[k]
+        a = material[i]
+        b = material[j]
+        _, pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
+            pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], radius[i], radius[j],
+            vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], spin[i], spin[j],
+            mass_in[i], mass_in[j], table[T_EMOD, a, b], table[T_INV_KRATIO, a, b],
+            table[T_BETA, a, b], table[T_RR, a, b], table[T_FRIC, a, b],
+            table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], pp_bond[k] != 0)
+        pp_bond[k] = 1 if bonded else 0
+        pp_out[k, 0] = fx
+        pp_out[k, 1] = fy
+        pp_out[k, 2] = ti
+        pp_out[k, 3] = tj
+
+
+@njit(cache=True, fastmath=FAST)
+def pair_forces_scatter(pos, vel, spin, radius, mass_in, material, table, dt,
+                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, force, torque):
+    """Particle–particle contact forces added onto ``force``/``torque`` (the one-thread
+    path: no per-pair slots to write and read back). Same arithmetic and summation order
+    as :func:`pair_forces` + :func:`gather_integrate`."""
+    for k in range(pp_j.shape[0]):
+        i = pp_i[k]
+        j = pp_j[k]
+        a = material[i]
+        b = material[j]
+        active, pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
+            pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], radius[i], radius[j],
+            vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], spin[i], spin[j],
+            mass_in[i], mass_in[j], table[T_EMOD, a, b], table[T_INV_KRATIO, a, b],
+            table[T_BETA, a, b], table[T_RR, a, b], table[T_FRIC, a, b],
+            table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], pp_bond[k] != 0)
+        pp_bond[k] = 1 if bonded else 0
+        if active:
+            force[i, 0] += fx
+            force[i, 1] += fy
+            torque[i] += ti
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            torque[j] += tj
 
 
 @njit(inline="always", cache=True)
-def closest_on_segment(px, py, ax, ay, bx, by):
-    """Closest point to (px, py) on segment a–b (rounded ends: clamps to the end points)."""
+def segment_distance(x, y, ax, ay, bx, by):
+    """Closest point (qx, qy) to (x, y) on segment a–b, its clamped parameter t in [0, 1]
+    and the distance (rounded ends: the point clamps to the end points)."""
     ex = bx - ax
     ey = by - ay
-    s = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
-    if s < 0.0:
-        s = 0.0
-    elif s > 1.0:
-        s = 1.0
-    return ax + s * ex, ay + s * ey
-
-
-@njit(parallel=True, cache=True, fastmath=FAST)
-def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                p1, p2, wgroup, wmaterial, group_vel,
-                pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn):
-    """Particle–wall contact forces (force and torque on the particle) per wall pair.
-
-    A wall group is one rigid body: where a disc touches it at a vertex shared by two of
-    its segments (a convex corner such as a pile tip), both segments report the same
-    contact. Such an end-point contact is dropped when the disc is closer to another
-    segment of the same group, or exactly as close to one added earlier (lower index), so
-    the body feels one contact, not two.
-    """
-    n = radius.shape[0]
-    for i in prange(n):
-        for k in range(pw_start[i], pw_start[i + 1]):
-            w = pw_w[k]
-            r = radius[i]
-            qx, qy, t, d = _segment_distance(pos[i, 0], pos[i, 1], w, p1, p2)
-            dx = qx - pos[i, 0]
-            dy = qy - pos[i, 1]
-            if d < r and (t == 0.0 or t == 1.0):
-                if _closer_in_group(pos[i, 0], pos[i, 1], d, k, w, pw_start[i],
-                                    pw_start[i + 1], pw_w, p1, p2, wgroup):
-                    d = r  # duplicate of the contact with the neighbouring segment
-            if d >= r or d == 0.0:
-                pw_fs[k] = 0.0
-                pw_mr[k] = 0.0
-                pw_fn[k] = 0.0
-                pw_fx[k] = 0.0
-                pw_fy[k] = 0.0
-                pw_t[k] = 0.0
-                pw_kn[k] = 0.0
-                continue
-            nx = dx / d
-            ny = dy / d
-            overlap = r - d
-            ai = r - 0.5 * overlap
-            g = wgroup[w]
-            dvx = group_vel[g, 0] - vel[i, 0]
-            dvy = group_vel[g, 1] - vel[i, 1]
-            vn = -(dvx * nx + dvy * ny)
-            vt = -dvx * ny + dvy * nx - spin[i] * ai
-            mati = material[i]
-            matw = wmaterial[w]
-            kn = 2.0 * table[T_EMOD, mati, matw]  # A = 2r, L = r
-            ks = kn * table[T_INV_KRATIO, mati, matw]
-            beta = table[T_BETA, mati, matw]
-            c_visc = 2.0 * beta * math.sqrt(mass_in[i] * kn) if beta > 0.0 else 0.0
-            rr = table[T_RR, mati, matw]
-            kr = ks * r * r if rr > 0.0 else 0.0
-            fn, fs, mr, _, _ = linear_bond_rolling(
-                overlap, vn, vt, -spin[i], dt, kn, ks, c_visc, table[T_FRIC, mati, matw],
-                kr, rr * r, 0.0, 0.0, pw_fs[k], pw_mr[k], False)
-            pw_fn[k] = fn
-            pw_fs[k] = fs
-            pw_mr[k] = mr
-            pw_fx[k] = -fn * nx - fs * ny
-            pw_fy[k] = -fn * ny + fs * nx
-            pw_t[k] = ai * fs + mr
-            pw_kn[k] = kn
-
-
-@njit(inline="always", cache=True)
-def _segment_distance(x, y, w, p1, p2):
-    """(closest point x, y, its clamped parameter t in [0, 1], distance) for segment w."""
-    ax, ay = p1[w, 0], p1[w, 1]
-    ex, ey = p2[w, 0] - ax, p2[w, 1] - ay
     t = ((x - ax) * ex + (y - ay) * ey) / (ex * ex + ey * ey)
     if t < 0.0:
         t = 0.0
     elif t > 1.0:
         t = 1.0
-    qx, qy = ax + t * ex, ay + t * ey
+    qx = ax + t * ex
+    qy = ay + t * ey
     return qx, qy, t, math.sqrt((qx - x) * (qx - x) + (qy - y) * (qy - y))
 
 
-@njit(inline="always", cache=True)
+@njit(cache=True)
 def _closer_in_group(x, y, d, k, w, start, end, pw_w, p1, p2, wgroup):
     """Another contact of this disc with the same wall group that is closer (or as close
     on a segment with a lower index)?"""
@@ -197,10 +153,74 @@ def _closer_in_group(x, y, d, k, w, start, end, pw_w, p1, p2, wgroup):
         w2 = pw_w[k2]
         if k2 == k or wgroup[w2] != wgroup[w]:
             continue
-        d2 = _segment_distance(x, y, w2, p1, p2)[3]
+        d2 = segment_distance(x, y, p1[w2, 0], p1[w2, 1], p2[w2, 0], p2[w2, 1])[3]
         if d2 < d or (d2 == d and w2 < w):
             return True
     return False
+
+
+@njit(cache=True, fastmath=FAST)
+def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
+                p1, p2, wgroup, wmaterial, group_vel,
+                pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn):
+    """Particle–wall contact forces (force and torque on the particle) per wall pair.
+
+    Serial: wall pairs are few (the boundary layer of discs), so a parallel region would
+    cost more to launch than it saves.
+
+    A wall group is one rigid body: where a disc touches it at a vertex shared by two of
+    its segments (a convex corner such as a pile tip), both segments report the same
+    contact. Such an end-point contact is dropped when the disc is closer to another
+    segment of the same group, or exactly as close to one added earlier (lower index), so
+    the body feels one contact, not two.
+    """
+    for k in range(pw_w.shape[0]):
+        i = pw_i[k]
+        w = pw_w[k]
+        r = radius[i]
+        x = pos[i, 0]
+        y = pos[i, 1]
+        qx, qy, t, d = segment_distance(x, y, p1[w, 0], p1[w, 1], p2[w, 0], p2[w, 1])
+        if d < r and (t == 0.0 or t == 1.0):
+            if _closer_in_group(x, y, d, k, w, pw_start[i], pw_start[i + 1], pw_w, p1, p2,
+                                wgroup):
+                d = r  # duplicate of the contact with the neighbouring segment
+        if d >= r or d == 0.0:
+            pw_fs[k] = 0.0
+            pw_mr[k] = 0.0
+            pw_fn[k] = 0.0
+            pw_fx[k] = 0.0
+            pw_fy[k] = 0.0
+            pw_t[k] = 0.0
+            pw_kn[k] = 0.0
+            continue
+        nx = (qx - x) / d
+        ny = (qy - y) / d
+        overlap = r - d
+        ai = r - 0.5 * overlap
+        g = wgroup[w]
+        dvx = group_vel[g, 0] - vel[i, 0]
+        dvy = group_vel[g, 1] - vel[i, 1]
+        vn = -(dvx * nx + dvy * ny)
+        vt = -dvx * ny + dvy * nx - spin[i] * ai
+        mati = material[i]
+        matw = wmaterial[w]
+        kn = 2.0 * table[T_EMOD, mati, matw]  # A = 2r, L = r
+        ks = kn * table[T_INV_KRATIO, mati, matw]
+        beta = table[T_BETA, mati, matw]
+        c_visc = 2.0 * beta * math.sqrt(mass_in[i] * kn) if beta > 0.0 else 0.0
+        rr = table[T_RR, mati, matw]
+        kr = ks * r * r if rr > 0.0 else 0.0
+        fn, fs, mr, _, _ = linear_bond_rolling(
+            overlap, vn, vt, -spin[i], dt, kn, ks, c_visc, table[T_FRIC, mati, matw],
+            kr, rr * r, 0.0, 0.0, pw_fs[k], pw_mr[k], False)
+        pw_fn[k] = fn
+        pw_fs[k] = fs
+        pw_mr[k] = mr
+        pw_fx[k] = -fn * nx - fs * ny
+        pw_fy[k] = -fn * ny + fs * nx
+        pw_t[k] = ai * fs + mr
+        pw_kn[k] = kn
 
 
 @njit(cache=True)
@@ -252,11 +272,22 @@ def servo_update(dt, group_force, group_stiffness, group_vel, servo_on, servo_ta
 
 @njit(inline="always", cache=True)
 def _damped(f, v, damp):
-    if v > 0.0:
-        return f - damp * abs(f)
-    if v < 0.0:
-        return f + damp * abs(f)
-    return f
+    """PFC local damping: f − damp·|f|·sign(v), without a branch on the sign of v."""
+    sgn = (v > 0.0) * 1.0 - (v < 0.0) * 1.0
+    return f - damp * abs(f) * sgn
+
+
+@njit(inline="always", cache=True, fastmath=FAST)
+def _advance(fx, fy, tq, x, y, vx, vy, w, m_in, i_in, damp, fix, dt):
+    """One leapfrog step of a particle under unbalanced force (fx, fy) and torque tq with
+    local damping; ``fix`` bits 1/2/4 hold x/y/rotation. Returns (x, y, vx, vy, w)."""
+    if (fix & 1) == 0:
+        vx += _damped(fx, vx, damp) / m_in * dt
+    if (fix & 2) == 0:
+        vy += _damped(fy, vy, damp) / m_in * dt
+    if (fix & 4) == 0:
+        w += _damped(tq, w, damp) / i_in * dt
+    return x + vx * dt, y + vy * dt, vx, vy, w
 
 
 @njit(parallel=True, cache=True, fastmath=FAST)
@@ -264,30 +295,31 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
                      dt, gx, gy, inertia_scale,
                      pp_start, pp_out, in_start, in_pair,
                      pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2):
-    """Gather per-particle forces, apply gravity and local damping, advance one step.
+    """Gather per-particle forces, apply gravity and local damping, advance one step
+    (the multi-thread path).
 
-    Writes the unbalanced force/torque (before damping) to ``force``/``torque`` and the
-    largest squared displacement since the last rebuild per chunk of particles.
+    Sums in the order :func:`pair_forces_scatter` adds: pairs where the particle is j,
+    pairs where it is i, then walls, then gravity. Writes the unbalanced force/torque
+    (before damping) to ``force``/``torque``; returns the largest squared displacement
+    since the last rebuild.
     """
     n = radius.shape[0]
     nchunk = chunk_disp2.shape[0]
     for c in prange(nchunk):
-        lo = c * n // nchunk
-        hi = (c + 1) * n // nchunk
         dmax = 0.0
-        for i in range(lo, hi):
+        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
             fx = 0.0
             fy = 0.0
             tq = 0.0
-            for k in range(pp_start[i], pp_start[i + 1]):
-                fx += pp_out[k, 0]
-                fy += pp_out[k, 1]
-                tq += pp_out[k, 2]
             for q in range(in_start[i], in_start[i + 1]):
                 k = in_pair[q]
                 fx -= pp_out[k, 0]
                 fy -= pp_out[k, 1]
                 tq += pp_out[k, 3]
+            for k in range(pp_start[i], pp_start[i + 1]):
+                fx += pp_out[k, 0]
+                fy += pp_out[k, 1]
+                tq += pp_out[k, 2]
             for k in range(pw_start[i], pw_start[i + 1]):
                 fx += pw_fx[k]
                 fy += pw_fy[k]
@@ -298,59 +330,73 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
             force[i, 0] = fx
             force[i, 1] = fy
             torque[i] = tq
-            damp = damp_mat[material[i]]
-            fix = fixity[i]
-            vx = vel[i, 0]
-            vy = vel[i, 1]
-            w = spin[i]
-            m_in = m * inertia_scale
-            if (fix & 1) == 0:
-                vx += _damped(fx, vx, damp) / m_in * dt
-            if (fix & 2) == 0:
-                vy += _damped(fy, vy, damp) / m_in * dt
-            if (fix & 4) == 0:
-                w += _damped(tq, w, damp) / (inertia[i] * inertia_scale) * dt
-            x = pos[i, 0] + vx * dt
-            y = pos[i, 1] + vy * dt
-            vel[i, 0] = vx
-            vel[i, 1] = vy
-            spin[i] = w
+            x, y, vel[i, 0], vel[i, 1], spin[i] = _advance(
+                fx, fy, tq, pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], spin[i],
+                m * inertia_scale, inertia[i] * inertia_scale, damp_mat[material[i]],
+                fixity[i], dt)
             pos[i, 0] = x
             pos[i, 1] = y
             ex = x - ref_pos[i, 0]
             ey = y - ref_pos[i, 1]
-            d2 = ex * ex + ey * ey
-            if d2 > dmax:
-                dmax = d2
+            dmax = max(dmax, ex * ex + ey * ey)
         chunk_disp2[c] = dmax
+    return chunk_disp2.max()
 
 
-@njit(parallel=True, cache=True)  # no fast-math: NaN tests must stay exact
-def find_blowup(pos, vel, spin, radius, dt, domain, chunk_bad, chunk_code):
-    """First particle per chunk that blew up: NaN/inf (2), more than a quarter radius per
-    step (3), or outside ``domain`` (4). Writes -1 where a chunk is healthy."""
-    n = radius.shape[0]
-    nchunk = chunk_bad.shape[0]
-    for c in prange(nchunk):
-        chunk_bad[c] = -1
-        chunk_code[c] = 0
-        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
-            x = pos[i, 0]
-            y = pos[i, 1]
-            vx = vel[i, 0]
-            vy = vel[i, 1]
-            r = radius[i]
-            code = 0
-            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(vx + vy + spin[i])):
-                code = ERR_NAN
-            elif (vx * vx + vy * vy) * dt * dt > 0.0625 * r * r:
-                code = ERR_SPEED
-            elif x < domain[0] or y < domain[1] or x > domain[2] or y > domain[3]:
-                code = ERR_ESCAPE
-            if code:
-                chunk_bad[c] = i
-                chunk_code[c] = code
-                break
+@njit(cache=True, fastmath=FAST)
+def integrate_serial(pos, vel, spin, mass, inertia, material, fixity, damp_mat,
+                     dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy, pw_t, force, torque,
+                     ref_pos):
+    """One-thread counterpart of :func:`gather_integrate`: ``force``/``torque`` already
+    hold the particle–particle sums (:func:`pair_forces_scatter`); wall forces and gravity
+    are added here and every particle is advanced. Returns the largest squared
+    displacement since the last rebuild."""
+    for q in range(pw_i.shape[0]):
+        i = pw_i[q]
+        force[i, 0] += pw_fx[q]
+        force[i, 1] += pw_fy[q]
+        torque[i] += pw_t[q]
+    dmax = 0.0
+    for i in range(pos.shape[0]):
+        m = mass[i]
+        fx = force[i, 0] + m * gx
+        fy = force[i, 1] + m * gy
+        tq = torque[i]
+        force[i, 0] = fx
+        force[i, 1] = fy
+        x, y, vel[i, 0], vel[i, 1], spin[i] = _advance(
+            fx, fy, tq, pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], spin[i],
+            m * inertia_scale, inertia[i] * inertia_scale, damp_mat[material[i]],
+            fixity[i], dt)
+        pos[i, 0] = x
+        pos[i, 1] = y
+        ex = x - ref_pos[i, 0]
+        ey = y - ref_pos[i, 1]
+        dmax = max(dmax, ex * ex + ey * ey)
+    return dmax
+
+
+@njit(cache=True)  # no fast-math: NaN tests must stay exact
+def find_blowup(pos, vel, spin, radius, dt, domain):
+    """(code, particle) of the first particle that blew up: NaN/inf (ERR_NAN), more than a
+    quarter radius per step (ERR_SPEED) or outside ``domain`` (ERR_ESCAPE); (OK, -1) when
+    all are healthy. Serial: it runs every GUARD_EVERY steps only."""
+    for i in range(radius.shape[0]):
+        x = pos[i, 0]
+        y = pos[i, 1]
+        vx = vel[i, 0]
+        vy = vel[i, 1]
+        r = radius[i]
+        code = OK
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(vx + vy + spin[i])):
+            code = ERR_NAN
+        elif (vx * vx + vy * vy) * dt * dt > 0.0625 * r * r:
+            code = ERR_SPEED
+        elif x < domain[0] or y < domain[1] or x > domain[2] or y > domain[3]:
+            code = ERR_ESCAPE
+        if code != OK:
+            return code, i
+    return OK, -1
 
 
 @njit(cache=True)
@@ -374,15 +420,17 @@ def move_walls(dt, p1, p2, wgroup, group_vel, ref_p1):
 
 
 @njit(cache=True)
-def run_steps(nsteps, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp_mat,
+def run_steps(nsteps, serial, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp_mat,
               pos, vel, spin, radius, mass, inertia, material, fixity,
               p1, p2, wgroup, wmaterial, wall_force, group_vel, group_force, group_stiffness,
               servo_on, servo_target, servo_dir, servo_alpha, servo_vmax,
-              pp_start, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, in_start, in_pair,
-              pw_start, pw_w, pw_fs, pw_mr, pw_fn, ref_pos, ref_p1,
-              pp_out, pw_fx, pw_fy, pw_t, pw_kn,
-              force, torque, chunk_disp2, chunk_bad, chunk_code):
+              pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, in_start, in_pair,
+              pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, ref_pos, ref_p1,
+              pp_out, pw_fx, pw_fy, pw_t, pw_kn, force, torque, chunk_disp2):
     """Advance up to ``nsteps`` steps. Returns (status, steps_done, particle).
+
+    ``serial`` (one thread) adds contact forces straight onto the particles; otherwise they
+    go through per-pair slots and a parallel gather (same numbers, see the module note).
 
     Stops early with NEEDS_REBUILD as soon as a particle moved more than skin/2 since the
     last rebuild (or a wall did), before the stale list could miss a contact, and with an
@@ -390,28 +438,37 @@ def run_steps(nsteps, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp
     """
     mass_in = mass * inertia_scale
     for s in range(nsteps):
-        pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                    pp_start, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out)
         wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                    p1, p2, wgroup, wmaterial, group_vel,
-                    pw_start, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn)
+                    p1, p2, wgroup, wmaterial, group_vel, pw_start, pw_i, pw_w,
+                    pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn)
         accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, wall_force, group_force,
                          group_stiffness)
-        gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, damp_mat,
-                         dt, gx, gy, inertia_scale,
-                         pp_start, pp_out, in_start, in_pair,
-                         pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2)
+        if serial:
+            force[:, :] = 0.0
+            torque[:] = 0.0
+            pair_forces_scatter(pos, vel, spin, radius, mass_in, material, table, dt,
+                                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, force, torque)
+            disp2 = integrate_serial(pos, vel, spin, mass, inertia, material, fixity,
+                                     damp_mat, dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy,
+                                     pw_t, force, torque, ref_pos)
+        else:
+            pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
+                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out)
+            disp2 = gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity,
+                                     damp_mat, dt, gx, gy, inertia_scale,
+                                     pp_start, pp_out, in_start, in_pair,
+                                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos,
+                                     chunk_disp2)
         servo_update(dt, group_force, group_stiffness, group_vel, servo_on, servo_target,
                      servo_dir, servo_alpha, servo_vmax)
         wall_d2 = move_walls(dt, p1, p2, wgroup, group_vel, ref_p1)
-        rebuild = chunk_disp2.max() > half_skin2 or wall_d2 > half_skin2
+        rebuild = disp2 > half_skin2 or wall_d2 > half_skin2
         # a blow-up spreads NaN or runs away within a few steps, so checking every
         # GUARD_EVERY steps (and before every return) is enough and keeps the loop lean
         if rebuild or (s + 1) % GUARD_EVERY == 0 or s + 1 == nsteps:
-            find_blowup(pos, vel, spin, radius, dt, domain, chunk_bad, chunk_code)
-            for c in range(chunk_bad.shape[0]):
-                if chunk_bad[c] >= 0:
-                    return chunk_code[c], s + 1, chunk_bad[c]
+            code, bad = find_blowup(pos, vel, spin, radius, dt, domain)
+            if code != OK:
+                return code, s + 1, bad
         if rebuild:
             return NEEDS_REBUILD, s + 1, -1
     return OK, nsteps, -1

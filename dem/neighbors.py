@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .kernels import closest_on_segment
+from .kernels import segment_distance
 
 
 @njit(cache=True)
@@ -190,7 +190,8 @@ def _scan_walls(pos, radius, skin, p1, p2, counts, offsets, out_w, fill):
         cnt = 0
         base = offsets[i] if fill else 0
         for w in range(p1.shape[0]):
-            qx, qy = closest_on_segment(pos[i, 0], pos[i, 1], p1[w, 0], p1[w, 1], p2[w, 0], p2[w, 1])
+            qx, qy, _, _ = segment_distance(pos[i, 0], pos[i, 1], p1[w, 0], p1[w, 1], p2[w, 0],
+                                            p2[w, 1])
             dx = qx - pos[i, 0]
             dy = qy - pos[i, 1]
             cut = radius[i] + skin

@@ -135,12 +135,14 @@ class Simulation:
         c = self.contacts
         m, mw, n = c.npairs, c.pw_w.shape[0], self.particles.n
         self._pp_out = np.zeros((m, 4))
+        self._pp_i = c.pair_i()
+        self._pw_i = np.repeat(np.arange(n), np.diff(c.pw_start))
         self._pw_out = [np.zeros(mw) for _ in range(4)]
         if not hasattr(self, "force") or self.force.shape[0] != n:
             self.force = np.zeros((n, 2))
             self.torque = np.zeros(n)
-        nchunk = max(1, min(256, n // 64 + 1))
-        self._chunk = (np.zeros(nchunk), np.full(nchunk, -1, np.int64), np.zeros(nchunk, np.int64))
+        # chunks of the parallel gather, each reporting its largest displacement
+        self._chunk_disp2 = np.zeros(max(1, min(256, n // 64 + 1)))
 
     def materials_changed(self) -> None:
         """Call after editing ``materials`` so the kernels see the new pair table."""
@@ -361,16 +363,17 @@ class Simulation:
         p, w, c, s = self.particles, self.walls, self.contacts, self.servo
         half_skin2 = (0.5 * self.skin) ** 2
         domain = np.array(self.domain)
+        serial = numba.get_num_threads() == 1
         return K.run_steps(
-            nsteps, self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
+            nsteps, serial, self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
             domain, self._table, self._damp,
             p.pos, p.vel, p.spin, p.radius, p.mass, p.inertia, p.material, p.fixity,
             w.p1, w.p2, w.group, w.material, w.wall_force, w.group_vel, w.group_force,
             w.group_stiffness,
             s.on, s.target, s.direction, s.alpha, s.vmax,
-            c.pp_start, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn, c.in_start, c.in_pair,
-            c.pw_start, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,
-            self._pp_out, *self._pw_out, self.force, self.torque, *self._chunk)
+            c.pp_start, self._pp_i, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn, c.in_start,
+            c.in_pair, c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,
+            self._pp_out, *self._pw_out, self.force, self.torque, self._chunk_disp2)
 
     def _raise_blowup(self, status: int, bad: int) -> None:
         p = self.particles

@@ -133,7 +133,8 @@ def _add_common(p, name: str) -> None:
                    help="stop a biaxial test at this axial strain")
     p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
     p.add_argument("--workers", type=int, default=None,
-                   help="parallel processes (default: all cores; 1 = in-process)")
+                   help="parallel processes (default: all cores, at least 4 so an "
+                        "evaluation's four tests share the cores; 1 = in-process)")
     p.add_argument("--out", default=None, help="output folder (default: jackdem-out/lab/"
                                                + ("table2" if name == "table2" else "LAYER")
                                                + ")")
