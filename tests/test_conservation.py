@@ -54,3 +54,28 @@ def test_same_results_for_one_and_two_threads():
         runs.append((sim.particles.pos.copy(), sim.particles.vel.copy(), sim.contacts.pp_fs.copy()))
     for a, b in zip(*runs):
         assert np.array_equal(a, b)
+
+
+def test_one_and_two_threads_agree_with_bonds_rolling_gravity_and_walls(rng):
+    """The one-thread path (forces added straight onto particles) and the multi-thread path
+    (per-pair slots, parallel gather) must give the same numbers with every law in play."""
+    runs = []
+    for threads in (1, 2):
+        mats = Materials([Material(density=2000.0, emod=1e6, kratio=1.5, fric=0.5, damp=0.7,
+                                   rr_fric=0.2, cb_tens=2e3, cb_shears=2e3)])
+        radius = np.random.default_rng(5).uniform(0.004, 0.006, 250)
+        pos = _place_without_overlap((0, 0, 0.2, 0.2), radius, seed=9)
+        p = Particles.create(pos, radius, 0, mats)
+        sim = Simulation(p, box_walls(0, 0, 0.2, 0.2, 0, mats), mats, threads=threads,
+                         domain=(-5, -5, 5, 5))
+        sim.cycle(3000)  # settle under gravity
+        bonds = sim.install_bonds(gap=1e-4)
+        sim.set_servo(2, target_stress=2e3, direction=(0.0, -1.0))  # press the lid down
+        sim.cycle(2000)
+        runs.append((bonds, sim.bond_count, p.pos.copy(), p.vel.copy(), p.spin.copy(),
+                     sim.contacts.pp_fs.copy(), sim.contacts.pp_mr.copy(),
+                     sim.walls.group_force.copy()))
+    assert runs[0][0] > 100 and 0 < runs[0][1] < runs[0][0]  # bonds formed, some broke
+    assert np.any(runs[0][6] != 0)  # rolling resistance carried moments
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
