@@ -9,9 +9,10 @@ Two paths through a step, chosen by the thread count, that give identical number
   ascending rows, so both paths add a particle's forces in the same order; there are no
   atomics, so results do not depend on the thread count.
 
-The per-contact arithmetic lives in helpers that take and return scalars only: an array
-argument costs two atomic reference-count updates per call in serial code (measured 10×
-slower on a 800-disc step).
+The per-contact arithmetic lives in helpers that take and return scalars only: handing
+an array to a function costs atomic reference-count updates per array and call in serial
+code (a 10× slower step at 800 discs), so functions that take arrays are called once per
+step or per chunk of work, never per contact.
 
 Time integration is PFC's centred difference (leapfrog): velocities live at half steps,
 v(t+dt/2) = v(t−dt/2) + (F + F_damp)/m·dt, x(t+dt) = x(t) + v(t+dt/2)·dt.
@@ -75,40 +76,19 @@ def _pair_law(dx, dy, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, 
             aj * fs - mr)
 
 
-@njit(parallel=True, cache=True, fastmath=FAST)
-def pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out):
-    """Particle–particle contact forces into per-pair slots (the multi-thread path).
-
-    ``pp_out`` is (m, 4): force on i (x, y), torque on i, torque on j — interleaved so the
-    gather reads one cache line per pair. One flat loop over the pairs: a loop per
-    particle over its few pairs costs a mispredicted loop exit per particle.
-    """
-    for k in prange(pp_j.shape[0]):
-        i = pp_i[k]
-        j = pp_j[k]
-        a = material[i]
-        b = material[j]
-        _, pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
-            pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], radius[i], radius[j],
-            vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], spin[i], spin[j],
-            mass_in[i], mass_in[j], table[T_EMOD, a, b], table[T_INV_KRATIO, a, b],
-            table[T_BETA, a, b], table[T_RR, a, b], table[T_FRIC, a, b],
-            table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], pp_bond[k] != 0)
-        pp_bond[k] = 1 if bonded else 0
-        pp_out[k, 0] = fx
-        pp_out[k, 1] = fy
-        pp_out[k, 2] = ti
-        pp_out[k, 3] = tj
-
-
 @njit(cache=True, fastmath=FAST)
-def pair_forces_scatter(pos, vel, spin, radius, mass_in, material, table, dt,
-                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, force, torque):
-    """Particle–particle contact forces added onto ``force``/``torque`` (the one-thread
-    path: no per-pair slots to write and read back). Same arithmetic and summation order
-    as :func:`pair_forces` + :func:`gather_integrate`."""
-    for k in range(pp_j.shape[0]):
+def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material, table, dt,
+                     pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque):
+    """Contact forces of pairs k0..k1−1, updating their history.
+
+    ``scatter`` (the one-thread path) adds each force straight onto ``force``/``torque``:
+    pairs are stored i < j in ascending rows, so a particle receives its forces in the
+    order :func:`gather_integrate` sums them. Otherwise the forces go to the per-pair
+    slots ``pp_out`` (m, 4): force on i (x, y), torque on i, torque on j — interleaved so
+    the gather reads one cache line per pair. A flat loop over pairs, not a loop per
+    particle over its few pairs, which costs a mispredicted loop exit per particle.
+    """
+    for k in range(k0, k1):
         i = pp_i[k]
         j = pp_j[k]
         a = material[i]
@@ -120,13 +100,37 @@ def pair_forces_scatter(pos, vel, spin, radius, mass_in, material, table, dt,
             table[T_BETA, a, b], table[T_RR, a, b], table[T_FRIC, a, b],
             table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], pp_bond[k] != 0)
         pp_bond[k] = 1 if bonded else 0
-        if active:
-            force[i, 0] += fx
-            force[i, 1] += fy
-            torque[i] += ti
-            force[j, 0] -= fx
-            force[j, 1] -= fy
-            torque[j] += tj
+        if scatter:
+            if active:
+                force[i, 0] += fx
+                force[i, 1] += fy
+                torque[i] += ti
+                force[j, 0] -= fx
+                force[j, 1] -= fy
+                torque[j] += tj
+        else:
+            pp_out[k, 0] = fx
+            pp_out[k, 1] = fy
+            pp_out[k, 2] = ti
+            pp_out[k, 3] = tj
+
+
+# parallel tasks per thread: a task's call hands arrays over, which costs reference-count
+# updates that the threads contend for, so a few large tasks beat many small ones
+TASKS_PER_THREAD = 4
+
+
+@njit(parallel=True, cache=True)
+def pair_forces(threads, pos, vel, spin, radius, mass_in, material, table, dt,
+                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque):
+    """Particle–particle contact forces into the per-pair slots, in parallel chunks (the
+    multi-thread path; ``force``/``torque`` are not touched)."""
+    m = pp_j.shape[0]
+    nchunk = max(1, min(m, TASKS_PER_THREAD * threads))
+    for c in prange(nchunk):
+        pair_forces_span(c * m // nchunk, (c + 1) * m // nchunk, False, pos, vel, spin,
+                         radius, mass_in, material, table, dt, pp_i, pp_j, pp_fs, pp_mr,
+                         pp_bond, pp_fn, pp_out, force, torque)
 
 
 @njit(inline="always", cache=True)
@@ -298,7 +302,7 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
     """Gather per-particle forces, apply gravity and local damping, advance one step
     (the multi-thread path).
 
-    Sums in the order :func:`pair_forces_scatter` adds: pairs where the particle is j,
+    Sums in the order :func:`pair_forces_span` adds: pairs where the particle is j,
     pairs where it is i, then walls, then gravity. Writes the unbalanced force/torque
     (before damping) to ``force``/``torque``; returns the largest squared displacement
     since the last rebuild.
@@ -348,7 +352,7 @@ def integrate_serial(pos, vel, spin, mass, inertia, material, fixity, damp_mat,
                      dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy, pw_t, force, torque,
                      ref_pos):
     """One-thread counterpart of :func:`gather_integrate`: ``force``/``torque`` already
-    hold the particle–particle sums (:func:`pair_forces_scatter`); wall forces and gravity
+    hold the particle–particle sums (:func:`pair_forces_span`); wall forces and gravity
     are added here and every particle is advanced. Returns the largest squared
     displacement since the last rebuild."""
     for q in range(pw_i.shape[0]):
@@ -420,7 +424,7 @@ def move_walls(dt, p1, p2, wgroup, group_vel, ref_p1):
 
 
 @njit(cache=True)
-def run_steps(nsteps, serial, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp_mat,
+def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, table, damp_mat,
               pos, vel, spin, radius, mass, inertia, material, fixity,
               p1, p2, wgroup, wmaterial, wall_force, group_vel, group_force, group_stiffness,
               servo_on, servo_target, servo_dir, servo_alpha, servo_vmax,
@@ -429,14 +433,16 @@ def run_steps(nsteps, serial, dt, gx, gy, inertia_scale, half_skin2, domain, tab
               pp_out, pw_fx, pw_fy, pw_t, pw_kn, force, torque, chunk_disp2):
     """Advance up to ``nsteps`` steps. Returns (status, steps_done, particle).
 
-    ``serial`` (one thread) adds contact forces straight onto the particles; otherwise they
-    go through per-pair slots and a parallel gather (same numbers, see the module note).
+    With one of numba's ``threads`` the contact forces are added straight onto the
+    particles; with more they go through per-pair slots and a parallel gather (same
+    numbers, see the module note).
 
     Stops early with NEEDS_REBUILD as soon as a particle moved more than skin/2 since the
     last rebuild (or a wall did), before the stale list could miss a contact, and with an
     ERR_* status when a particle blew up (the particle index is returned).
     """
     mass_in = mass * inertia_scale
+    serial = threads == 1
     for s in range(nsteps):
         wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                     p1, p2, wgroup, wmaterial, group_vel, pw_start, pw_i, pw_w,
@@ -446,14 +452,15 @@ def run_steps(nsteps, serial, dt, gx, gy, inertia_scale, half_skin2, domain, tab
         if serial:
             force[:, :] = 0.0
             torque[:] = 0.0
-            pair_forces_scatter(pos, vel, spin, radius, mass_in, material, table, dt,
-                                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, force, torque)
+            pair_forces_span(0, pp_j.shape[0], True, pos, vel, spin, radius, mass_in,
+                             material, table, dt, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn,
+                             pp_out, force, torque)
             disp2 = integrate_serial(pos, vel, spin, mass, inertia, material, fixity,
                                      damp_mat, dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy,
                                      pw_t, force, torque, ref_pos)
         else:
-            pair_forces(pos, vel, spin, radius, mass_in, material, table, dt,
-                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out)
+            pair_forces(threads, pos, vel, spin, radius, mass_in, material, table, dt,
+                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque)
             disp2 = gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity,
                                      damp_mat, dt, gx, gy, inertia_scale,
                                      pp_start, pp_out, in_start, in_pair,

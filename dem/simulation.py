@@ -363,9 +363,8 @@ class Simulation:
         p, w, c, s = self.particles, self.walls, self.contacts, self.servo
         half_skin2 = (0.5 * self.skin) ** 2
         domain = np.array(self.domain)
-        serial = numba.get_num_threads() == 1
         return K.run_steps(
-            nsteps, serial, self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
+            nsteps, numba.get_num_threads(), self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
             domain, self._table, self._damp,
             p.pos, p.vel, p.spin, p.radius, p.mass, p.inertia, p.material, p.fixity,
             w.p1, w.p2, w.group, w.material, w.wall_force, w.group_vel, w.group_force,
