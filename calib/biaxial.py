@@ -89,12 +89,13 @@ class LoadingSettings:
         return self.rate * math.sqrt(sigma3_kPa / self.rate_reference_kPa)
 
 
-# Loading protocols measured by the rate study (README "Loading rate"; 3–5 seeds, against
-# the slowest rate 0.005 m/s). QUASI_STATIC: constant 0.01 m/s (I ≤ 5.5·10⁻⁵), within
-# 1.2–1.6 kPa and 0.15° in filling and medium sand, the seeds' noise level; the paper's
-# 0.02 m/s is 3.8 kPa too cohesive in filling sand. SIGMA3_SCALED: the same speed at
-# 50 kPa, √σ3-scaled above (a quarter less work), matches filling sand (+0.7 kPa, +0.4°)
-# but makes medium sand 1.3° (2.5 standard errors) stronger, so it is not the default.
+# Loading protocols measured against the slowest rate, 0.005 m/s, on the same specimens
+# (README "Loading rate"; benchmarks/rate_independence.py). QUASI_STATIC: constant
+# 0.01 m/s (I ≤ 5.5·10⁻⁵); no paired difference is significant on any layer (filling sand,
+# 16 seeds: Δc = −0.2 ± 0.8 kPa, Δφ = +0.4 ± 0.3°): the protocol for calibration.
+# The paper's 0.02 m/s makes filling sand 3.8 kPa more cohesive. SIGMA3_SCALED: the same
+# speed at 50 kPa, √σ3-scaled above (a quarter less work), but medium sand comes out
+# 1.3 ± 0.5° stronger, so it is only an option.
 QUASI_STATIC = LoadingSettings(rate=0.01)
 SIGMA3_SCALED = LoadingSettings(rate=0.01, rate_reference_kPa=50.0)
 

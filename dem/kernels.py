@@ -39,18 +39,16 @@ FAST = {"nsz", "arcp", "contract", "afn"}
 
 
 @njit(inline="always", cache=True, fastmath=FAST)
-def _pair_law(dx, dy, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, rr, fric,
-              cb_tens, cb_shears, dt, fs, mr, bonded):
-    """One particle pair: j sits at (dx, dy) from i and moves at (dvx, dvy) relative to it.
+def _pair_law(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, rr,
+              fric, cb_tens, cb_shears, dt, fs, mr, bonded):
+    """One particle pair in contact (or bonded): j sits at (dx, dy) from i, d2 = dx² + dy²
+    > 0, and moves at (dvx, dvy) relative to it.
 
     Contact stiffness from PFC's deformability: kn = A·E*/L with A = 2·min(r) and
-    L = ri + rj. Returns (active, fn, fs, mr, bonded, fx, fy, ti, tj): the new history,
-    the force (fx, fy) on i (j gets its opposite) and the torques on i and j.
+    L = ri + rj. Returns (fn, fs, mr, bonded, fx, fy, ti, tj): the new history, the force
+    (fx, fy) on i (j gets its opposite) and the torques on i and j.
     """
     rsum = ri + rj
-    d2 = dx * dx + dy * dy
-    if (d2 >= rsum * rsum and not bonded) or d2 == 0.0:
-        return False, 0.0, 0.0, 0.0, bonded, 0.0, 0.0, 0.0, 0.0
     d = math.sqrt(d2)
     inv_d = 1.0 / d
     nx = dx * inv_d
@@ -72,8 +70,7 @@ def _pair_law(dx, dy, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, 
     fn, fs, mr, b, _ = linear_bond_rolling(
         overlap, vn, vt, wj - wi, dt, kn, ks, c_visc, fric, kr, rr * reff,
         cb_tens * area, cb_shears * area, fs, mr, bonded)
-    return (True, fn, fs, mr, b, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs + mr,
-            aj * fs - mr)
+    return fn, fs, mr, b, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs + mr, aj * fs - mr
 
 
 @njit(cache=True, fastmath=FAST)
@@ -91,23 +88,37 @@ def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material,
     for k in range(k0, k1):
         i = pp_i[k]
         j = pp_j[k]
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        d2 = dx * dx + dy * dy
+        rsum = radius[i] + radius[j]
+        bonded = pp_bond[k] != 0
+        if (d2 >= rsum * rsum and not bonded) or d2 == 0.0:  # apart (or coincident)
+            pp_fn[k] = 0.0
+            pp_fs[k] = 0.0
+            pp_mr[k] = 0.0
+            if not scatter:
+                pp_out[k, 0] = 0.0
+                pp_out[k, 1] = 0.0
+                pp_out[k, 2] = 0.0
+                pp_out[k, 3] = 0.0
+            continue
         a = material[i]
         b = material[j]
-        active, pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
-            pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], radius[i], radius[j],
-            vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1], spin[i], spin[j],
-            mass_in[i], mass_in[j], table[T_EMOD, a, b], table[T_INV_KRATIO, a, b],
-            table[T_BETA, a, b], table[T_RR, a, b], table[T_FRIC, a, b],
-            table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], pp_bond[k] != 0)
+        pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
+            dx, dy, d2, radius[i], radius[j], vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1],
+            spin[i], spin[j], mass_in[i], mass_in[j], table[T_EMOD, a, b],
+            table[T_INV_KRATIO, a, b], table[T_BETA, a, b], table[T_RR, a, b],
+            table[T_FRIC, a, b], table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k],
+            pp_mr[k], bonded)
         pp_bond[k] = 1 if bonded else 0
         if scatter:
-            if active:
-                force[i, 0] += fx
-                force[i, 1] += fy
-                torque[i] += ti
-                force[j, 0] -= fx
-                force[j, 1] -= fy
-                torque[j] += tj
+            force[i, 0] += fx
+            force[i, 1] += fy
+            torque[i] += ti
+            force[j, 0] -= fx
+            force[j, 1] -= fy
+            torque[j] += tj
         else:
             pp_out[k, 0] = fx
             pp_out[k, 1] = fy
