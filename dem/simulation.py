@@ -364,15 +364,15 @@ class Simulation:
         half_skin2 = (0.5 * self.skin) ** 2
         domain = np.array(self.domain)
         return K.run_steps(
-            nsteps, numba.get_num_threads(), self.dt, self.gravity[0], self.gravity[1], self.density_scale, half_skin2,
-            domain, self._table, self._damp,
+            nsteps, numba.get_num_threads(), self.dt, self.gravity[0], self.gravity[1],
+            self.density_scale, half_skin2, domain, self._table, self._damp,
             p.pos, p.vel, p.spin, p.radius, p.mass, p.inertia, p.material, p.fixity,
             w.p1, w.p2, w.group, w.material, w.wall_force, w.group_vel, w.group_force,
             w.group_stiffness,
             s.on, s.target, s.direction, s.alpha, s.vmax,
             c.pp_start, self._pp_i, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn, c.in_start,
-            c.in_pair, c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,
-            self._pp_out, *self._pw_out, self.force, self.torque, self._chunk_disp2)
+            c.in_pair, c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos,
+            c.ref_p1, self._pp_out, *self._pw_out, self.force, self.torque, self._chunk_disp2)
 
     def _raise_blowup(self, status: int, bad: int) -> None:
         p = self.particles
