@@ -5,7 +5,7 @@ the biaxial tests at the slowest rate of the rate study (0.005 m/s) and with a p
 (default calib.biaxial.QUASI_STATIC, constant 0.01 m/s). Prints one JSON line per layer:
 mean Δc and Δφ over the seeds with their paired standard errors, the largest relative
 difference of the fitted strength σ1 at σ3 = 50–200 kPa, whether |Δc| ≤ 1 kPa and
-|Δφ| ≤ 0.5°, and the core-seconds of the biaxial tests at each rate.
+|Δφ| ≤ 0.5°, the core-seconds of the biaxial tests at each rate, and the per-seed c and φ.
 
     python benchmarks/rate_independence.py [--layers 1,2,3,4,5] [--seeds 4]
                                            [--rate 0.01] [--rate-reference KPA]
@@ -49,6 +49,7 @@ if __name__ == "__main__":
             check = study["protocols"][name]
             table = study["table"]
             ref = table[table["series"] == "rate"].iloc[0]
+            row = table[table["series"] == "protocol"].iloc[0]
             print(json.dumps({
                 "layer": sample.material.name, "protocol": name, "seeds": args.seeds,
                 "reference_rate_m_s": SLOWEST_RATE,
@@ -63,5 +64,8 @@ if __name__ == "__main__":
                 "max_inertial_number": check["max_inertial_number"],
                 "test_core_seconds": round(check["test_seconds"], 1),
                 "reference_test_core_seconds": round(check["reference_test_seconds"], 1),
-                "wall_s": round(time.perf_counter() - t0, 1)}))
+                "wall_s": round(time.perf_counter() - t0, 1),
+                "c_seeds_kPa": {"reference": ref["c_seeds_kPa"], "protocol": row["c_seeds_kPa"]},
+                "phi_seeds_deg": {"reference": ref["phi_seeds_deg"],
+                                  "protocol": row["phi_seeds_deg"]}}))
             sys.stdout.flush()
