@@ -80,7 +80,7 @@ def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material,
 
     ``scatter`` (the one-thread path) adds each force straight onto ``force``/``torque``:
     pairs are stored i < j in ascending rows, so a particle receives its forces in the
-    order :func:`gather_integrate` sums them. Otherwise the forces go to the per-pair
+    order :func:`integrate_span` sums them. Otherwise the forces go to the per-pair
     slots ``pp_out`` (m, 4): force on i (x, y), torque on i, torque on j — interleaved so
     the gather reads one cache line per pair. A flat loop over pairs, not a loop per
     particle over its few pairs, which costs a mispredicted loop exit per particle.
@@ -305,24 +305,22 @@ def _advance(fx, fy, tq, x, y, vx, vy, w, m_in, i_in, damp, fix, dt):
     return x + vx * dt, y + vy * dt, vx, vy, w
 
 
-@njit(parallel=True, cache=True, fastmath=FAST)
-def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, damp_mat,
-                     dt, gx, gy, inertia_scale,
-                     pp_start, pp_out, in_start, in_pair,
-                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2):
-    """Gather per-particle forces, apply gravity and local damping, advance one step
-    (the multi-thread path).
+@njit(cache=True, fastmath=FAST)
+def integrate_span(lo, hi, gather, pos, vel, spin, mass, inertia, material, fixity,
+                   damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out, in_start, in_pair,
+                   pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos):
+    """Sum the forces on particles lo..hi−1, apply gravity and local damping, advance
+    them one step. Returns their largest squared displacement since the last rebuild.
 
-    Sums in the order :func:`pair_forces_span` adds: pairs where the particle is j,
-    pairs where it is i, then walls, then gravity. Writes the unbalanced force/torque
-    (before damping) to ``force``/``torque``; returns the largest squared displacement
-    since the last rebuild.
+    ``gather`` (the multi-thread path) sums the per-pair slots: pairs where the particle
+    is j, then pairs where it is i — the order in which :func:`pair_forces_span` adds them
+    on the one-thread path, where ``force``/``torque`` already hold those sums. Wall
+    forces and gravity follow in both. Writes the unbalanced force/torque (before
+    damping) to ``force``/``torque``.
     """
-    n = radius.shape[0]
-    nchunk = chunk_disp2.shape[0]
-    for c in prange(nchunk):
-        dmax = 0.0
-        for i in range(c * n // nchunk, (c + 1) * n // nchunk):
+    dmax = 0.0
+    for i in range(lo, hi):
+        if gather:
             fx = 0.0
             fy = 0.0
             tq = 0.0
@@ -335,50 +333,20 @@ def gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity, da
                 fx += pp_out[k, 0]
                 fy += pp_out[k, 1]
                 tq += pp_out[k, 2]
-            for k in range(pw_start[i], pw_start[i + 1]):
-                fx += pw_fx[k]
-                fy += pw_fy[k]
-                tq += pw_t[k]
-            m = mass[i]
-            fx += m * gx
-            fy += m * gy
-            force[i, 0] = fx
-            force[i, 1] = fy
-            torque[i] = tq
-            x, y, vel[i, 0], vel[i, 1], spin[i] = _advance(
-                fx, fy, tq, pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], spin[i],
-                m * inertia_scale, inertia[i] * inertia_scale, damp_mat[material[i]],
-                fixity[i], dt)
-            pos[i, 0] = x
-            pos[i, 1] = y
-            ex = x - ref_pos[i, 0]
-            ey = y - ref_pos[i, 1]
-            dmax = max(dmax, ex * ex + ey * ey)
-        chunk_disp2[c] = dmax
-    return chunk_disp2.max()
-
-
-@njit(cache=True, fastmath=FAST)
-def integrate_serial(pos, vel, spin, mass, inertia, material, fixity, damp_mat,
-                     dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy, pw_t, force, torque,
-                     ref_pos):
-    """One-thread counterpart of :func:`gather_integrate`: ``force``/``torque`` already
-    hold the particle–particle sums (:func:`pair_forces_span`); wall forces and gravity
-    are added here and every particle is advanced. Returns the largest squared
-    displacement since the last rebuild."""
-    for q in range(pw_i.shape[0]):
-        i = pw_i[q]
-        force[i, 0] += pw_fx[q]
-        force[i, 1] += pw_fy[q]
-        torque[i] += pw_t[q]
-    dmax = 0.0
-    for i in range(pos.shape[0]):
+        else:
+            fx = force[i, 0]
+            fy = force[i, 1]
+            tq = torque[i]
+        for k in range(pw_start[i], pw_start[i + 1]):
+            fx += pw_fx[k]
+            fy += pw_fy[k]
+            tq += pw_t[k]
         m = mass[i]
-        fx = force[i, 0] + m * gx
-        fy = force[i, 1] + m * gy
-        tq = torque[i]
+        fx += m * gx
+        fy += m * gy
         force[i, 0] = fx
         force[i, 1] = fy
+        torque[i] = tq
         x, y, vel[i, 0], vel[i, 1], spin[i] = _advance(
             fx, fy, tq, pos[i, 0], pos[i, 1], vel[i, 0], vel[i, 1], spin[i],
             m * inertia_scale, inertia[i] * inertia_scale, damp_mat[material[i]],
@@ -389,6 +357,22 @@ def integrate_serial(pos, vel, spin, mass, inertia, material, fixity, damp_mat,
         ey = y - ref_pos[i, 1]
         dmax = max(dmax, ex * ex + ey * ey)
     return dmax
+
+
+@njit(parallel=True, cache=True)
+def gather_integrate(threads, pos, vel, spin, mass, inertia, material, fixity, damp_mat,
+                     dt, gx, gy, inertia_scale, pp_start, pp_out, in_start, in_pair,
+                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2):
+    """:func:`integrate_span` with gathering, on a few chunks of particles per thread
+    (the multi-thread path). Returns the largest squared displacement."""
+    n = pos.shape[0]
+    nchunk = max(1, min(n, chunk_disp2.shape[0], TASKS_PER_THREAD * threads))
+    for c in prange(nchunk):
+        chunk_disp2[c] = integrate_span(
+            c * n // nchunk, (c + 1) * n // nchunk, True, pos, vel, spin, mass, inertia,
+            material, fixity, damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out,
+            in_start, in_pair, pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos)
+    return chunk_disp2[:nchunk].max()
 
 
 @njit(cache=True)  # no fast-math: NaN tests must stay exact
@@ -466,17 +450,17 @@ def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, ta
             pair_forces_span(0, pp_j.shape[0], True, pos, vel, spin, radius, mass_in,
                              material, table, dt, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn,
                              pp_out, force, torque)
-            disp2 = integrate_serial(pos, vel, spin, mass, inertia, material, fixity,
-                                     damp_mat, dt, gx, gy, inertia_scale, pw_i, pw_fx, pw_fy,
-                                     pw_t, force, torque, ref_pos)
+            disp2 = integrate_span(0, pos.shape[0], False, pos, vel, spin, mass, inertia,
+                                   material, fixity, damp_mat, dt, gx, gy, inertia_scale,
+                                   pp_start, pp_out, in_start, in_pair, pw_start, pw_fx,
+                                   pw_fy, pw_t, force, torque, ref_pos)
         else:
             pair_forces(threads, pos, vel, spin, radius, mass_in, material, table, dt,
                         pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque)
-            disp2 = gather_integrate(pos, vel, spin, radius, mass, inertia, material, fixity,
-                                     damp_mat, dt, gx, gy, inertia_scale,
-                                     pp_start, pp_out, in_start, in_pair,
-                                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos,
-                                     chunk_disp2)
+            disp2 = gather_integrate(threads, pos, vel, spin, mass, inertia, material, fixity,
+                                     damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out,
+                                     in_start, in_pair, pw_start, pw_fx, pw_fy, pw_t, force,
+                                     torque, ref_pos, chunk_disp2)
         servo_update(dt, group_force, group_stiffness, group_vel, servo_on, servo_target,
                      servo_dir, servo_alpha, servo_vmax)
         wall_d2 = move_walls(dt, p1, p2, wgroup, group_vel, ref_p1)
