@@ -17,7 +17,7 @@ from dem import Simulation
 
 from .biaxial import BiaxialResult, LoadingSettings, run_biaxial
 from .executor import SerialExecutor
-from .macro import e50, mohr_coulomb, poisson_ratio
+from .macro import e50, friction_angle_cohesionless, mohr_coulomb, poisson_ratio
 from .oedometer import DEFAULT_STAGES_KPA, OedometerResult, run_oedometer
 from .specimen import SoilSample, make_specimen
 
@@ -31,6 +31,7 @@ class MacroResult:
     c_kPa: float
     phi_deg: float
     r_squared: float
+    phi_c0_deg: float  # φ of the fit with c = 0 (the target of cohesionless layers)
     e50_MPa: float
     nu: float
     es_MPa: float
@@ -47,6 +48,7 @@ class MacroResult:
         """JSON-ready numbers (the keys the CLI and calibration use)."""
         return {
             "c_kPa": self.c_kPa, "phi_deg": self.phi_deg, "r_squared": self.r_squared,
+            "phi_c0_deg": self.phi_c0_deg,
             "e50_MPa": self.e50_MPa, "nu": self.nu, "es_MPa": self.es_MPa,
             "q_peak_kPa": self.q_peak_kPa,
             "strain_at_peak": {f"{b.sigma3_kPa:g}": b.strain_at_peak for b in self.biaxial},
@@ -113,7 +115,8 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
 def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -> MacroResult:
     """Mohr–Coulomb c, φ from the biaxial peaks; E50 and ν at the middle σ3; Es."""
     tests = sorted(tests, key=lambda b: b.sigma3_kPa)
-    fit = mohr_coulomb([b.sigma3_kPa for b in tests], [b.sigma1_peak_kPa for b in tests])
+    s3, s1 = [b.sigma3_kPa for b in tests], [b.sigma1_peak_kPa for b in tests]
+    fit = mohr_coulomb(s3, s1)
     middle = tests[len(tests) // 2]
     curve = middle.curve
     try:
@@ -123,7 +126,8 @@ def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -
     except ValueError:
         e50_MPa, nu = math.nan, math.nan
     return MacroResult(
-        c_kPa=fit.c_kPa, phi_deg=fit.phi_deg, r_squared=fit.r_squared, e50_MPa=e50_MPa,
+        c_kPa=fit.c_kPa, phi_deg=fit.phi_deg, r_squared=fit.r_squared,
+        phi_c0_deg=friction_angle_cohesionless(s3, s1), e50_MPa=e50_MPa,
         nu=nu, es_MPa=oedo.es_MPa if oedo else math.nan, biaxial=tests, oedometer=oedo,
         seconds=sum(b.seconds for b in tests) + (oedo.seconds if oedo else 0.0),
         info={"sigma3_kPa": [b.sigma3_kPa for b in tests],

@@ -45,6 +45,21 @@ def mohr_coulomb(sigma3_kPa, sigma1_peak_kPa) -> MohrCoulombFit:
     return MohrCoulombFit(float(c), float(phi), r2, tuple((s1 - fitted).tolist()))
 
 
+def friction_angle_cohesionless(sigma3_kPa, sigma1_peak_kPa) -> float:
+    """φ (°) of the fit with c = 0: least squares of σ1 = Nφ·σ3 through the origin,
+    Nφ = Σσ1σ3 / Σσ3². This is the usual reading of a "/" for c in a site table (paper
+    Table 1, layers ③ and ⑤): the soil's strength as friction alone."""
+    s3 = np.asarray(sigma3_kPa, dtype=float)
+    s1 = np.asarray(sigma1_peak_kPa, dtype=float)
+    if s3.shape != s1.shape or s3.ndim != 1 or s3.size < 1 or np.any(s3 <= 0):
+        raise ValueError(f"sigma3 = {s3.tolist()} must be positive confining stresses, one "
+                         "per sigma1 value")
+    n_phi = float(np.dot(s1, s3) / np.dot(s3, s3))
+    if n_phi < 1.0:
+        raise ValueError(f"c = 0 fit gave N_phi = {n_phi:.4f} < 1 (negative friction angle)")
+    return 2.0 * (math.degrees(math.atan(math.sqrt(n_phi))) - 45.0)
+
+
 def _first_crossing(x, y, level):
     """x where y first reaches ``level`` (linear interpolation)."""
     idx = int(np.argmax(y >= level))

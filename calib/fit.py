@@ -1,0 +1,355 @@
+"""Bayesian optimisation for calibration: per-output Gaussian processes, composite EI.
+
+Pure numerics, no DEM: a search space, targets with tolerances, one GP per macro output
+(each smooth in the micro-parameters, with a learned white-noise term for the specimen
+scatter), and the next batch chosen by the expected improvement of the *misfit computed
+through the outputs' posteriors* (a composite objective, Astudillo & Frazier 2019), with
+the kriging-believer heuristic for batches (Ginsbourger et al. 2010). The scalar misfit
+is never modelled by one GP: it is a sum of squares of smooth outputs, which a GP fits
+badly near its minimum, where the information is.
+
+Coordinates: the optimiser works in the unit cube; :class:`Dimension` maps a parameter
+to [0, 1], on a log scale where it spans decades (``emod``, ``cb_tens``).
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import norm, qmc
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """One micro-parameter searched between ``low`` and ``high`` (SI)."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+
+    def __post_init__(self):
+        for end in ("low", "high"):
+            value = getattr(self, end)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value):
+                raise ValueError(f"bounds.{self.name}.{end} = {value!r} must be a finite number")
+        if not self.low < self.high:
+            raise ValueError(f"bounds.{self.name} = [{self.low:g}, {self.high:g}] is inverted or "
+                             "empty: low must be < high")
+        if self.log and self.low <= 0:
+            raise ValueError(f"bounds.{self.name} = [{self.low:g}, {self.high:g}] is on a log "
+                             "scale: low must be > 0")
+
+    def to_unit(self, value):
+        value = np.asarray(value, float)
+        if self.log:
+            return (np.log(value) - math.log(self.low)) / math.log(self.high / self.low)
+        return (value - self.low) / (self.high - self.low)
+
+    def from_unit(self, u):
+        u = np.clip(np.asarray(u, float), 0.0, 1.0)
+        if self.log:
+            return np.exp(math.log(self.low) + u * math.log(self.high / self.low))
+        return self.low + u * (self.high - self.low)
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """The searched dimensions, plus parameters tied to one of them (``cb_shears`` follows
+    ``cb_tens`` by default, as in the paper's Table 2)."""
+
+    dimensions: tuple[Dimension, ...]
+    ties: tuple[tuple[str, str], ...] = ()  # (follower, leader)
+
+    def __post_init__(self):
+        names = [d.name for d in self.dimensions]
+        if not names:
+            raise ValueError("the search space has no dimensions")
+        if len(set(names)) != len(names):
+            raise ValueError(f"search space names a dimension twice: {names}")
+        for follower, leader in self.ties:
+            if leader not in names or follower in names:
+                raise ValueError(f"tie {follower} = {leader}: {leader} must be searched and "
+                                 f"{follower} must not")
+
+    @property
+    def names(self) -> list[str]:
+        return [d.name for d in self.dimensions]
+
+    @property
+    def ndim(self) -> int:
+        return len(self.dimensions)
+
+    def to_unit(self, point: dict) -> np.ndarray:
+        return np.array([float(d.to_unit(point[d.name])) for d in self.dimensions])
+
+    def from_unit(self, u) -> dict:
+        point = {d.name: float(d.from_unit(x)) for d, x in zip(self.dimensions, u)}
+        for follower, leader in self.ties:
+            point[follower] = point[leader]
+        return point
+
+    def to_dict(self) -> dict:
+        return {"dimensions": [{"name": d.name, "low": d.low, "high": d.high, "log": d.log}
+                               for d in self.dimensions],
+                "ties": [list(t) for t in self.ties]}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SearchSpace":
+        return cls(tuple(Dimension(**d) for d in data["dimensions"]),
+                   tuple(tuple(t) for t in data.get("ties", ())))
+
+
+@dataclass(frozen=True)
+class Target:
+    """A macro output to hit: ``value`` ± ``tolerance`` (absolute, in the output's units).
+
+    ``log``: model and judge the output on a log scale (a modulus: its tolerance is
+    relative, and log Es is close to linear in log emod).
+    """
+
+    output: str
+    value: float
+    tolerance: float
+    log: bool = False
+    source: str = ""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.value) and math.isfinite(self.tolerance)
+                and self.tolerance > 0):
+            raise ValueError(f"target {self.output}: value {self.value!r} and tolerance "
+                             f"{self.tolerance!r} must be finite, tolerance > 0")
+        if self.log and self.value <= 0:
+            raise ValueError(f"target {self.output} = {self.value!r} is on a log scale: must "
+                             "be > 0")
+
+    def transform(self, y):
+        y = np.asarray(y, float)
+        if self.log:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                return np.log(np.where(y > 0, y, np.nan))
+        return y
+
+    @property
+    def t_value(self) -> float:
+        return math.log(self.value) if self.log else self.value
+
+    @property
+    def t_tolerance(self) -> float:
+        """Tolerance on the transformed scale (log(1 + relative) for a log target)."""
+        return math.log(1.0 + self.tolerance / self.value) if self.log else self.tolerance
+
+    def to_dict(self) -> dict:
+        return {"output": self.output, "value": self.value, "tolerance": self.tolerance,
+                "log": self.log, "source": self.source}
+
+
+def _gp(ndim: int, seed: int):
+    from skopt.learning import GaussianProcessRegressor
+    from skopt.learning.gaussian_process.kernels import ConstantKernel, Matern
+
+    # ARD Matérn 5/2 in the unit cube; the learned white noise (noise="gaussian") is the
+    # specimen-to-specimen scatter, so predictions are of the scatter-free mean response
+    kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
+        length_scale=np.full(ndim, 0.5), length_scale_bounds=(0.03, 20.0), nu=2.5)
+    return GaussianProcessRegressor(kernel=kernel, normalize_y=True, noise="gaussian",
+                                    n_restarts_optimizer=3, random_state=seed)
+
+
+@dataclass
+class OutputModel:
+    """One fitted GP per target output (on the target's scale)."""
+
+    targets: tuple[Target, ...]
+    gps: list
+    offsets: np.ndarray  # additive corrections per target (transformed scale), e.g. size bias
+    offset_se: np.ndarray
+    noise_sd: np.ndarray  # learned scatter of one evaluation per target (transformed scale)
+
+    def predict(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Posterior mean and SD of every target output at points ``u`` (m × d), offsets
+        included: arrays of shape (m, k)."""
+        u = np.atleast_2d(u)
+        means, sds = [], []
+        for gp, off, off_se in zip(self.gps, self.offsets, self.offset_se):
+            mu, sd = gp.predict(u, return_std=True)
+            means.append(mu + off)
+            sds.append(np.sqrt(sd**2 + off_se**2))
+        return np.column_stack(means), np.column_stack(sds)
+
+    def scaled_errors(self, mean: np.ndarray) -> np.ndarray:
+        t = np.array([t.t_value for t in self.targets])
+        tol = np.array([t.t_tolerance for t in self.targets])
+        return (mean - t) / tol
+
+    def misfit(self, u: np.ndarray) -> np.ndarray:
+        """Σ ((μ_k − t_k)/tol_k)² of the posterior means: < k/4 means every output within
+        half its tolerance."""
+        mean, _ = self.predict(u)
+        return np.sum(self.scaled_errors(mean) ** 2, axis=1)
+
+    def probability_within(self, u) -> np.ndarray:
+        """P(|f_k − t_k| ≤ tol_k) per target at one point ``u``."""
+        mean, sd = self.predict(u)
+        t = np.array([t.t_value for t in self.targets])
+        tol = np.array([t.t_tolerance for t in self.targets])
+        sd = np.maximum(sd[0], 1e-12)
+        return norm.cdf((t + tol - mean[0]) / sd) - norm.cdf((t - tol - mean[0]) / sd)
+
+
+def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: int = 0,
+                offsets=None, offset_se=None) -> OutputModel:
+    """Fit one GP per target on points ``u`` (n × d, unit cube) and raw outputs (each n);
+    NaN outputs (failed evaluations) are left out of that output's GP."""
+    gps, noise = [], []
+    for k, target in enumerate(targets):
+        y = target.transform(outputs[target.output])
+        ok = np.isfinite(y)
+        if ok.sum() < 3:
+            raise ValueError(f"only {int(ok.sum())} finished evaluations give "
+                             f"{target.output}; a surrogate needs at least 3")
+        gp = _gp(u.shape[1], seed + k)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # hyperparameters at a bound are fine here
+            gp.fit(u[ok], y[ok])
+        gps.append(gp)
+        y_scale = float(getattr(gp, "_y_train_std", 1.0)) or 1.0
+        noise.append(math.sqrt(max(gp.noise_ or 0.0, 0.0)) * y_scale)
+    n = len(gps)
+    return OutputModel(tuple(targets), gps,
+                       np.zeros(n) if offsets is None else np.asarray(offsets, float),
+                       np.zeros(n) if offset_se is None else np.asarray(offset_se, float),
+                       np.asarray(noise))
+
+
+def initial_design(space: SearchSpace, n: int, seed: int) -> np.ndarray:
+    """A scrambled Sobol' design of ``n`` points in the unit cube (space-filling)."""
+    sampler = qmc.Sobol(space.ndim, scramble=True, seed=seed)
+    m = int(math.ceil(math.log2(max(n, 2))))
+    return sampler.random_base2(m)[:n]
+
+
+def _minimise_misfit(model: OutputModel, starts: np.ndarray) -> tuple[np.ndarray, float]:
+    best_u, best_f = None, math.inf
+    bounds = [(0.0, 1.0)] * starts.shape[1]
+    for start in starts:
+        res = minimize(lambda x: float(model.misfit(x[None, :])[0]), start, method="L-BFGS-B",
+                       bounds=bounds, options={"maxiter": 60})
+        if res.fun < best_f:
+            best_u, best_f = np.clip(res.x, 0, 1), float(res.fun)
+    return best_u, best_f
+
+
+def incumbent(model: OutputModel, u_seen: np.ndarray, rng: np.random.Generator,
+              candidates: int = 2048) -> tuple[np.ndarray, float]:
+    """The point whose *posterior-mean* misfit is smallest (never the luckiest single
+    observation): a candidate scan, then local refinement from the best few."""
+    cand = np.vstack([u_seen, rng.random((candidates, u_seen.shape[1]))])
+    f = model.misfit(cand)
+    starts = cand[np.argsort(f)[:4]]
+    return _minimise_misfit(model, starts)
+
+
+def composite_ei(model: OutputModel, u: np.ndarray, best: float, draws: np.ndarray) -> np.ndarray:
+    """E[max(best − misfit(f(u)), 0)] with f drawn from the outputs' posteriors (independent
+    per output; ``draws`` are fixed standard normals, shape (s, k), so the criterion is
+    smooth and reproducible)."""
+    mean, sd = model.predict(u)
+    t = np.array([t.t_value for t in model.targets])
+    tol = np.array([t.t_tolerance for t in model.targets])
+    samples = mean[:, None, :] + sd[:, None, :] * draws[None, :, :]  # (m, s, k)
+    misfit = np.sum(((samples - t) / tol) ** 2, axis=2)
+    return np.mean(np.maximum(best - misfit, 0.0), axis=1)
+
+
+def _believer(model: OutputModel, u_new: np.ndarray, u: np.ndarray, ys: list[np.ndarray]):
+    """Kriging believer: refit (fixed hyperparameters) with the posterior mean at u_new
+    taken as observed, so the next batch member goes elsewhere."""
+    from sklearn.base import clone
+
+    gps = []
+    mean, _ = model.predict(u_new[None, :])
+    for k, gp in enumerate(model.gps):
+        y_k = np.append(ys[k], mean[0, k] - model.offsets[k])
+        u_k = np.vstack([u[k], u_new])
+        fixed = clone(gp)
+        fixed.set_params(kernel=gp.kernel_, optimizer=None, noise=None)
+        # gp.kernel_ had its white term zeroed for prediction; keep the learned noise
+        fixed.set_params(alpha=max(gp.noise_ or 1e-10, 1e-10))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fixed.fit(u_k, y_k)
+        fixed.noise_ = gp.noise_
+        gps.append(fixed)
+        u[k], ys[k] = u_k, y_k
+    return OutputModel(model.targets, gps, model.offsets, model.offset_se, model.noise_sd)
+
+
+def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.ndarray],
+               batch: int, seed: int, candidates: int = 2048, draws: int = 128) -> dict:
+    """Choose ``batch`` points by composite EI with kriging believer.
+
+    Returns {"points": (batch × d) unit-cube array, "incumbent": u*, "incumbent_misfit",
+    "ei": [EI of each chosen point]}.
+    """
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((draws, len(model.targets)))
+    u_star, f_star = incumbent(model, u_seen, rng, candidates)
+    # each output's own training set (failed evaluations are missing per output)
+    u_k, y_k = [], []
+    for target in model.targets:
+        y = target.transform(outputs[target.output])
+        ok = np.isfinite(y)
+        u_k.append(u_seen[ok])
+        y_k.append(y[ok])
+    # the first member replicates the incumbent: specimens there average the scatter
+    # exactly where the answer is, which is what the stop rule and verification judge
+    chosen, eis, current = [u_star], [0.0], _believer(model, u_star, u_k, y_k)
+    for _ in range(batch - 1):
+        # the improvement is judged against the current model's best posterior-mean misfit
+        best = min(f_star, float(current.misfit(u_star[None, :])[0]))
+        local = np.clip(u_star + rng.normal(0.0, 0.05, (candidates // 4, u_seen.shape[1])), 0, 1)
+        cand = np.vstack([rng.random((candidates, u_seen.shape[1])), local])
+        ei = composite_ei(current, cand, best, z)
+        pick = cand[int(np.argmax(ei))]
+        chosen.append(pick)
+        eis.append(float(ei.max()))
+        current = _believer(current, pick, u_k, y_k)
+    return {"points": np.array(chosen), "incumbent": u_star, "incumbent_misfit": f_star,
+            "ei": eis}
+
+
+@dataclass
+class Estimate:
+    """What the posterior says at one point: per target mean, SD, P(within tolerance)."""
+
+    u: np.ndarray
+    mean: dict = field(default_factory=dict)  # raw units
+    sd: dict = field(default_factory=dict)  # transformed scale
+    probability: dict = field(default_factory=dict)
+    misfit: float = math.inf
+
+    @property
+    def confident(self) -> bool:
+        return bool(self.probability) and min(self.probability.values()) >= CONFIDENCE
+
+
+#: posterior probability each output must have of lying within its tolerance before the
+#: search stops and the answer goes to verification
+CONFIDENCE = 0.9
+
+
+def estimate(model: OutputModel, u: np.ndarray) -> Estimate:
+    mean, sd = model.predict(u[None, :])
+    prob = model.probability_within(u[None, :])
+    out = Estimate(u=np.asarray(u), misfit=float(model.misfit(u[None, :])[0]))
+    for k, t in enumerate(model.targets):
+        m = float(mean[0, k])
+        out.mean[t.output] = math.exp(m) if t.log else m
+        out.sd[t.output] = float(sd[0, k])
+        out.probability[t.output] = float(prob[k])
+    return out
