@@ -146,3 +146,31 @@ def versions() -> dict:
         jackdem = "source"
     return {"jackdem": jackdem, "python": platform.python_version(), "numpy": np.__version__,
             "numba": numba.__version__, "scipy": scipy.__version__}
+
+
+#: outputs of one evaluation that a calibration records
+CALIBRATION_OUTPUTS = ("c_kPa", "phi_deg", "phi_c0_deg", "r_squared", "e50_MPa", "nu", "es_MPa",
+                       "max_inertial_number")
+
+
+@dataclass(frozen=True)
+class LabEvaluator:
+    """A picklable evaluation for calibration: ``evaluator(point, seed, particles)`` runs one
+    macro evaluation (three biaxial tests and the oedometer, one after another on one
+    thread) of ``sample`` with the micro-parameters of ``point`` on a specimen of
+    ``particles`` discs generated from ``seed``, and returns the outputs as floats."""
+
+    sample: SoilSample
+    settings: LoadingSettings
+    sigma3_kPa: tuple[float, ...] = DEFAULT_SIGMA3_KPA
+
+    def __call__(self, point: dict, seed: int, particles: int) -> dict:
+        from dataclasses import replace
+        sample = replace(self.sample.with_params(**point), n=int(particles))
+        summary = evaluate(sample, self.sigma3_kPa, self.settings, seed=seed,
+                           threads=1).summary()
+        return {k: float(summary[k]) for k in CALIBRATION_OUTPUTS}
+
+    def describe(self) -> dict:
+        return {"sample": self.sample.to_dict(), "loading": self.settings.__dict__.copy(),
+                "sigma3_kPa": list(self.sigma3_kPa)}

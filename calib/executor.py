@@ -59,15 +59,59 @@ def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None):
-    """Serial for one worker, a Dask client when ``scheduler`` (address) is given, else a
-    local process pool."""
+    """Serial for one worker, a Dask client when ``scheduler`` is given (an address, or
+    ``local`` for a LocalCluster of ``workers`` one-thread processes), else a local
+    process pool. Closing the returned object (``with``) closes what it started."""
     if scheduler:
         try:
-            from dask.distributed import Client
+            from dask.distributed import Client, LocalCluster
         except ImportError as exc:  # pragma: no cover - depends on the install
             raise RuntimeError("a Dask scheduler was given but dask[distributed] is not "
                                "installed: pip install 'jackdem[dask]'") from exc
-        return Client(scheduler)
+        if scheduler == "local":
+            cluster = LocalCluster(n_workers=workers or default_workers(),
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+            client._jackdem_cluster = cluster
+            return _DaskExecutor(client)
+        try:
+            return _DaskExecutor(Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S))
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ValueError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler there "
+                             f"within {DASK_CONNECT_TIMEOUT_S} s ({type(exc).__name__}: "
+                             f"{exc}); give host:port of a running 'dask scheduler', or "
+                             "'local'") from None
     if workers == 1:
         return SerialExecutor()
     return local_pool(workers)
+
+
+DASK_CONNECT_TIMEOUT_S = 10
+
+
+class _DaskExecutor:
+    """A Dask client behind the executor interface (``submit``, ``with``), closing the
+    LocalCluster it started. Tasks are submitted impure: every submit runs."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def submit(self, fn, *args, **kwargs):
+        return self.client.submit(fn, *args, pure=False, **kwargs)
+
+    @property
+    def workers(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {})) or 1
+
+    def shutdown(self, wait: bool = True) -> None:
+        cluster = getattr(self.client, "_jackdem_cluster", None)
+        self.client.close()
+        if cluster is not None:
+            cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown()

@@ -77,3 +77,68 @@ def rate_study_figure(table, title: str = ""):
     fig.suptitle(title or "loading-rate study (cf. paper Figure 5)")
     fig.tight_layout()
     return fig
+
+
+def convergence_figure(history: list[dict], config):
+    """Each target's error against evaluation number: the surrogates' posterior mean with
+    its 95 % band (after each batch), single search evaluations (faded), the tolerance,
+    and the verification mean ± SE."""
+    targets = config.targets
+    fig, axes = plt.subplots(1, len(targets), figsize=(5.2 * len(targets), 4), squeeze=False)
+    estimates = [r for r in history if r.get("type") == "estimate"]
+    evals = sorted((r for r in history if r.get("type") == "evaluation"),
+                   key=lambda r: r["index"])
+    verdicts = [r for r in history if r.get("type") == "verdict"]
+    n_search = sum(1 for e in evals if e["phase"] != "verify")
+    for ax, t in zip(axes[0], targets):
+        unit = "%" if t.log else t.output.rsplit("_", 1)[-1].replace("deg", "°")
+
+        def err(y):
+            y = np.asarray(y, float)
+            return 100 * (y / t.value - 1) if t.log else y - t.value
+        xs = [k + 1 for k, e in enumerate(evals) if e["phase"] != "verify"
+              and e["outputs"].get(t.output) is not None]
+        ys = [e["outputs"][t.output] for e in evals if e["phase"] != "verify"
+              and e["outputs"].get(t.output) is not None]
+        big = [e["particles"] == config.verify_particles and config.multi_fidelity
+               for e in evals if e["phase"] != "verify"
+               and e["outputs"].get(t.output) is not None]
+        xs, ys, big = np.array(xs), np.array(ys), np.array(big, bool)
+        if xs.size:
+            ax.plot(xs[~big], err(ys[~big]), "o", color="0.6", ms=3,
+                    label=f"one evaluation ({config.search_particles} discs)")
+            if big.any():
+                ax.plot(xs[big], err(ys[big]), "s", color="tab:orange", ms=4,
+                        label=f"size-bias evaluation ({config.verify_particles} discs)")
+        if estimates:
+            x = np.array([r["after"] for r in estimates])
+            m = np.array([r["mean"][t.output] for r in estimates])
+            s = np.array([r["sd"][t.output] for r in estimates])
+            if t.log:
+                lo, hi = err(m * np.exp(-1.96 * s)), err(m * np.exp(1.96 * s))
+            else:
+                lo, hi = err(m - 1.96 * s), err(m + 1.96 * s)
+            ax.plot(x, err(m), "-", color="tab:blue", label="posterior mean at the incumbent")
+            ax.fill_between(x, lo, hi, color="tab:blue", alpha=0.2, label="95 % band")
+        tol = 100 * t.tolerance / t.value if t.log else t.tolerance
+        ax.axhline(tol, color="k", ls="--", lw=0.8)
+        ax.axhline(-tol, color="k", ls="--", lw=0.8, label="tolerance")
+        ax.axhline(0, color="k", lw=0.5)
+        for k, v in enumerate(verdicts):
+            entry = v["verified"].get(t.output, {})
+            if entry.get("mean") is None:
+                continue
+            se = entry.get("se") or 0.0
+            e_mid = float(err(entry["mean"]))
+            e_se = 100 * se / t.value if t.log else se
+            ax.errorbar([n_search + 1 + k], [e_mid], yerr=[e_se], fmt="D",
+                        color="tab:green" if entry.get("ok") else "tab:red", capsize=3,
+                        label="verification mean ± SE" if k == 0 else None)
+        span = max(3 * tol, float(np.nanmax(np.abs(err(ys)))) if ys.size else 3 * tol)
+        ax.set_ylim(-min(span, 6 * tol), min(span, 6 * tol))
+        ax.set(xlabel="evaluation", ylabel=f"error in {t.output} ({unit})",
+               title=f"{t.output}: target {t.value:g}")
+    axes[0][0].legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"calibration of {config.name}")
+    fig.tight_layout()
+    return fig

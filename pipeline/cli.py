@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .lab import add_lab_parser
     add_lab_parser(sub)
     _add_jack_parser(sub)
+    from .calibrate_cli import add_calibration_parsers
+    add_calibration_parsers(sub)
     return parser
 
 
@@ -214,6 +216,9 @@ def main(argv=None) -> int:
         return 0
     if args.command == "lab":
         return _cmd_lab(args)
+    if args.command in ("calibrate", "verify", "table2"):
+        from .calibrate_cli import run
+        return run(args)
     return args.func(args)
 
 

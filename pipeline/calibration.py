@@ -1,0 +1,252 @@
+"""Calibration of the site's soil layers: Table 1 targets, search spaces, output files.
+
+This is the layer-aware half of calibration (``calib.calibrate`` knows no layers): what
+each layer's targets are (paper Table 1), which micro-parameters are searched for its
+contact model and between which bounds, how the finished answer is written
+(``calibrated_<layer>.json``, a valid ``--params`` file for every command) and checked
+independently (``verify``), and the five-layer Table 2.
+
+Target definitions (README "Calibration"): for the cohesive layers ①, ②, ④ the free
+Mohr–Coulomb fit's c and φ; for the cohesionless layers ③, ⑤ (c "/" in Table 1) φ of
+the fit with c = 0, with the free fit's c reported beside it; Es(1-2) of the oedometer for
+every layer. Tolerances on the verified mean: |Δφ| ≤ 1°, |Δc| ≤ max(2 kPa, 10 % of c),
+|ΔEs| ≤ 10 %.
+"""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from calib.biaxial import QUASI_STATIC, LoadingSettings
+from calib.calibrate import (Calibration, CalibrationConfig, CalibrationError, run_evaluation,
+                             summarise)
+from calib.evaluate import LabEvaluator, versions
+from calib.fit import Dimension, SearchSpace, Target
+from dem.atomic import save_figure, write_json
+
+from .field import LAYER_KEYS, layer_key, load_layers
+from .soils import (PARAMETER_RANGES, layer_parameters, site_targets, soil_sample,
+                    table2_parameters)
+
+#: default bounds (SI) per searched parameter: wide enough for all five layers (our
+#: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
+#: cohesive in this engine; see README "Lab tests"), log scale where they span decades
+DEFAULT_BOUNDS = {"fric": (0.05, 3.0, True), "kratio": (1.0, 5.0, False),
+                  "emod": (1e6, 1e9, True), "cb_tens": (1e3, 2e6, True),
+                  "rr_fric": (0.0, 0.5, False)}
+LINEAR_PARAMETERS = ("fric", "kratio", "emod")
+BONDED_PARAMETERS = ("fric", "cb_tens", "kratio", "emod")
+#: specimen sizes: the search runs on 800 discs (the pile model's scale, about 6 s per
+#: evaluation); verification on 3200, where the noise of one specimen is a third as large
+#: and the size bias of 800 discs is measured (benchmarks/specimen_size.py, README)
+SEARCH_PARTICLES = 800
+VERIFY_PARTICLES = 3200
+DEFAULT_BUDGET = 48
+DEFAULT_VERIFY_SEEDS = (101, 102, 103, 104)
+PHI_TOL_DEG = 1.0
+ES_REL_TOL = 0.10
+
+
+def is_bonded(layer) -> bool:
+    return load_layers().loc[layer_key(layer), "contact_model"] == "linear_contact_bond"
+
+
+def layer_targets(layer) -> tuple[Target, ...]:
+    """Table 1 targets with the issue's tolerances (see the module docstring)."""
+    key = layer_key(layer)
+    t1 = site_targets(key)
+    src = "paper Table 1 (field_data/soil_layers.csv)"
+    es = Target("es_MPa", t1["es_MPa"], ES_REL_TOL * t1["es_MPa"], log=True, source=src)
+    if is_bonded(key):
+        c = t1["c_kPa"]
+        return (Target("c_kPa", c, max(2.0, 0.1 * c), source=src),
+                Target("phi_deg", t1["phi_deg"], PHI_TOL_DEG, source=src), es)
+    return (Target("phi_c0_deg", t1["phi_deg"], PHI_TOL_DEG,
+                   source=src + "; c '/' read as the fit with c = 0"), es)
+
+
+def parse_bounds(text: str | None) -> dict:
+    """``fric=0.1:2,emod=1e6:1e8`` or a JSON file {"fric": [0.1, 2], ...} → {name: (lo, hi)}."""
+    if not text:
+        return {}
+    path = Path(text)
+    if path.suffix == ".json" or path.is_file():
+        if not path.is_file():
+            raise ValueError(f"--bounds {text}: file not found")
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--bounds {text}: not valid JSON ({exc})") from None
+        items = data.items()
+    else:
+        items = []
+        for item in text.split(","):
+            try:
+                name, span = item.split("=")
+                items.append((name.strip(), [float(v) for v in span.split(":")]))
+            except ValueError:
+                raise ValueError(f"--bounds item {item!r}: expected NAME=LOW:HIGH (SI), e.g. "
+                                 "fric=0.1:2") from None
+    out = {}
+    for name, span in items:
+        if name not in DEFAULT_BOUNDS:
+            raise ValueError(f"bounds.{name}: not a searchable parameter; allowed "
+                             f"{', '.join(DEFAULT_BOUNDS)}")
+        if not isinstance(span, (list, tuple)) or len(span) != 2:
+            raise ValueError(f"bounds.{name} = {span!r}: expected [low, high]")
+        out[name] = (float(span[0]), float(span[1]))
+    return out
+
+
+def search_space(layer, bounds: dict | None = None, rolling: bool = False) -> SearchSpace:
+    """The searched parameters of ``layer``'s contact model, with ``bounds`` overriding the
+    defaults; bonded layers tie cb_shears to cb_tens (as the paper's Table 2 does)."""
+    bounds = bounds or {}
+    names = list(BONDED_PARAMETERS if is_bonded(layer) else LINEAR_PARAMETERS)
+    if rolling:
+        names.append("rr_fric")
+    extra = set(bounds) - set(names)
+    if extra:
+        raise ValueError(f"bounds.{sorted(extra)[0]}: not searched for {layer_key(layer)} "
+                         f"(searched: {', '.join(names)}; rr_fric needs --rolling)")
+    dims = []
+    for name in names:
+        lo, hi, log = DEFAULT_BOUNDS[name]
+        lo, hi = bounds.get(name, (lo, hi))
+        allowed = PARAMETER_RANGES[name]
+        if not (allowed[0] <= lo <= allowed[1] and allowed[0] <= hi <= allowed[1]):
+            raise ValueError(f"bounds.{name} = [{lo:g}, {hi:g}] is out of range: allowed "
+                             f"{allowed[0]:g}..{allowed[1]:g} (SI: emod, cb_tens in Pa)")
+        dims.append(Dimension(name, lo, hi, log=log and lo > 0))
+    ties = (("cb_shears", "cb_tens"),) if is_bonded(layer) else ()
+    return SearchSpace(tuple(dims), ties)
+
+
+@dataclass(frozen=True)
+class LayerCalibration:
+    """Everything a layer's calibration needs besides the executor."""
+
+    layer: str
+    budget: int = DEFAULT_BUDGET
+    batch: int = 4
+    search_particles: int = SEARCH_PARTICLES
+    verify_particles: int = VERIFY_PARTICLES
+    verify_seeds: tuple[int, ...] = DEFAULT_VERIFY_SEEDS
+    seed: int = 0
+    bounds: tuple = ()  # ((name, (lo, hi)), ...)
+    rolling: bool = False
+    settings: LoadingSettings = QUASI_STATIC
+
+    def evaluator(self) -> LabEvaluator:
+        key = layer_key(self.layer)
+        return LabEvaluator(soil_sample(key, table2_parameters(key), n=self.search_particles),
+                            self.settings)
+
+    def config(self) -> CalibrationConfig:
+        key = layer_key(self.layer)
+        return CalibrationConfig(
+            name=key, space=search_space(key, dict(self.bounds), self.rolling),
+            targets=layer_targets(key), budget=self.budget, batch=self.batch,
+            search_particles=self.search_particles, verify_particles=self.verify_particles,
+            verify_seeds=tuple(self.verify_seeds), seed=self.seed,
+            evaluator=self.evaluator().describe())
+
+
+def paper_units(params: dict) -> dict:
+    """Micro-parameters in the units of the paper's Table 2 (kPa for emod and bonds)."""
+    out = {}
+    for name, value in params.items():
+        if name in ("emod", "cb_tens", "cb_shears"):
+            out[f"{name}_kPa"] = value / 1e3
+        else:
+            out[name] = value
+    return out
+
+
+def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
+                    progress: bool = True) -> dict:
+    """Run (or resume) one layer's calibration; write calibrated_<layer>.json, the history
+    and convergence_<layer>.png in ``out``; return the calibrated file's content."""
+    from tqdm import tqdm
+
+    key = layer_key(job.layer)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = job.config()
+    bar = tqdm(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
+               file=sys.stderr)
+    try:
+        result = Calibration(config, job.evaluator(), out / f"history_{key}.jsonl", executor,
+                             progress=bar).run(resume=resume)
+    finally:
+        bar.close()
+    params = {**table2_parameters(key), **result.point}
+    params = {k: float(v) for k, v in params.items()}
+    doc = {
+        "units": "SI", "layers": {key: params},
+        "layer": key, "parameters_paper_units": paper_units(params),
+        "targets": {t.output: t.to_dict() for t in config.targets},
+        "verified": result.verified, "ok": result.ok,
+        "posterior": {k: result.estimate.get(k) for k in ("mean", "sd", "probability",
+                                                           "misfit", "after")},
+        "size_bias": result.bias, "stopped": result.stopped,
+        "evaluations": int(result.evaluations),
+        "verification_evaluations": int(result.verification_evaluations),
+        "wall_s": round(result.wall_s, 1), "seeds": result.seeds,
+        "search_space": config.space.to_dict(), "search_particles": job.search_particles,
+        "verify_particles": job.verify_particles, "loading": job.settings.__dict__.copy(),
+        "budget": job.budget, "batch": job.batch,
+        "history": f"history_{key}.jsonl", "convergence_plot": f"convergence_{key}.png",
+        "parameter_source": "jackdem calibrate (Bayesian optimisation, calib.fit); values "
+                            "not searched from paper Table 2",
+        "command": " ".join(sys.argv), "versions": versions(), "machine": platform.platform(),
+    }
+    from calib.plots import convergence_figure
+    save_figure(out / f"convergence_{key}.png", convergence_figure(result.history, config),
+                dpi=110)
+    write_json(out / f"calibrated_{key}.json", doc)
+    return doc
+
+
+def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICLES,
+                      executor=None, settings: LoadingSettings = QUASI_STATIC) -> dict:
+    """The independent check: the lab evaluation of ``params_file``'s parameters on
+    ``seeds``, per target: target, mean, se, error, tolerance, ok."""
+    from calib.executor import SerialExecutor
+    from calib.calibrate import completed
+
+    key = layer_key(layer)
+    params, source = layer_parameters(key, params_file)
+    evaluator = LabEvaluator(soil_sample(key, params, n=particles), settings)
+    executor = executor or SerialExecutor()
+    t0 = time.perf_counter()
+    futures = [executor.submit(run_evaluation, evaluator, i, {}, int(s), int(particles))
+               for i, s in enumerate(seeds)]
+    rows = sorted((f.result() for f in completed(futures)), key=lambda r: r["index"])
+    failed = [r["error"] for r in rows if r["error"]]
+    targets = layer_targets(key)
+    summary = summarise(rows, targets, ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa",
+                                        "e50_MPa", "nu"))
+    props = {}
+    for name in ("phi_deg", "c_kPa", "es_MPa"):
+        # the target property of each kind: φ of the c = 0 fit for cohesionless layers
+        src = "phi_c0_deg" if name == "phi_deg" and not is_bonded(key) else name
+        entry = summary.get(src, {})
+        if "target" not in entry:
+            entry = {**entry, "target": None, "tolerance": None, "error": None, "ok": None,
+                     "note": "not a target of this layer (Table 1 gives '/')"}
+        props[name] = {k: entry.get(k) for k in ("target", "mean", "se", "error", "tolerance",
+                                                 "ok", "n")}
+        props[name]["output"] = src
+        if "note" in entry:
+            props[name]["note"] = entry["note"]
+    ok = all(p["ok"] for p in props.values() if p["ok"] is not None) and not failed
+    return {"layer": key, "params": str(params_file), "parameters": params,
+            "parameter_source": source, "seeds": [int(s) for s in seeds],
+            "particles": int(particles), "properties": props, "ok": bool(ok),
+            "all_outputs": summary, "failed": failed,
+            "seconds": round(time.perf_counter() - t0, 1), "versions": versions()}
