@@ -1,0 +1,222 @@
+"""Calibration (calib.fit, calib.calibrate, pipeline.calibration): the optimiser finds a
+known answer through noise, a killed run resumes without losing or re-running anything,
+the Dask path gives the same evaluations, a tiny real calibration improves on its design,
+and bad input gets a clear error."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.calibrate import Calibration, CalibrationConfig, CalibrationError, History
+from calib.executor import SerialExecutor, make_executor
+from calib.fit import Dimension, SearchSpace, Target
+from calib.standin import StandInEvaluator
+from pipeline.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
+                     Dimension("emod", 1e6, 1e9, log=True)))
+TARGETS = (Target("phi_c0_deg", 30.0, 1.0), Target("es_MPa", 25.7, 2.57, log=True))
+
+
+def standin_config(**kw) -> CalibrationConfig:
+    base = dict(name="stand-in", space=SPACE, targets=TARGETS, budget=40, batch=4, seed=0,
+                reported=("c_kPa",))
+    base.update(kw)
+    return CalibrationConfig(**base)
+
+
+def truth_errors(evaluator, point, particles):
+    t = evaluator.truth(point, particles)
+    return abs(t["phi_c0_deg"] - 30.0), abs(t["es_MPa"] / 25.7 - 1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_recovers_known_answer_through_noise(tmp_path, seed):
+    """Per-output GPs with composite EI reach the stand-in's target within tolerance and
+    budget; judged on the noise-free truth at the answer, not on a lucky observation."""
+    ev = StandInEvaluator()
+    cfg = standin_config(seed=seed)
+    result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
+    assert result.evaluations <= cfg.budget
+    dphi, des = truth_errors(ev, result.point, 800)
+    assert dphi <= 1.0 and des <= 0.10, (result.point, dphi, des, result.evaluations)
+
+
+def test_multi_fidelity_learns_the_size_bias(tmp_path):
+    """Search on small specimens, verify on large ones that are 1.5° weaker and 8 % softer:
+    the answer is right at the verification size, where uncorrected it would miss φ."""
+    ev = StandInEvaluator()
+    cfg = standin_config(verify_particles=3200, seed=3)
+    result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
+    dphi, des = truth_errors(ev, result.point, 3200)
+    assert dphi <= 1.0 and des <= 0.10, (result.point, result.bias)
+    offsets = result.bias["offsets"]
+    assert -2.7 < offsets["phi_c0_deg"] < -0.3  # true bias −1.5°
+    assert any(e["phase"] == "bias" and e["particles"] == 3200 for e in
+               (r for r in result.history if r.get("type") == "evaluation"))
+    seeds = result.seeds
+    assert not set(seeds["search"]) & set(seeds["verification"])
+
+
+def test_history_is_complete_and_reproducible(tmp_path):
+    ev = StandInEvaluator()
+    cfg = standin_config(budget=16)
+    a = Calibration(cfg, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    b = Calibration(cfg, ev, tmp_path / "b.jsonl", SerialExecutor()).run()
+    assert a.point == b.point
+    records = History(tmp_path / "a.jsonl").load()
+    assert records[0]["type"] == "header"
+    evals = [r for r in records if r["type"] == "evaluation"]
+    planned = [e for r in records if r["type"] == "plan" for e in r["evaluations"]]
+    assert sorted(e["index"] for e in evals) == [e["index"] for e in planned]
+    assert all({"point", "seed", "particles", "outputs", "seconds", "phase"} <= set(e)
+               for e in evals)
+
+
+def test_resume_requires_same_settings_and_refuses_overwrite(tmp_path):
+    ev = StandInEvaluator()
+    path = tmp_path / "h.jsonl"
+    Calibration(standin_config(budget=8), ev, path, SerialExecutor()).run()
+    with pytest.raises(CalibrationError, match="exists"):
+        Calibration(standin_config(budget=8), ev, path, SerialExecutor()).run()
+    with pytest.raises(CalibrationError, match="budget"):
+        Calibration(standin_config(budget=12), ev, path, SerialExecutor()).run(resume=True)
+
+
+KILL_SCRIPT = textwrap.dedent("""
+    import sys
+    sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
+    from calib.calibrate import Calibration
+    from calib.executor import SerialExecutor
+    from calib.standin import StandInEvaluator
+    from test_calibration import standin_config
+    Calibration(standin_config(budget=16), StandInEvaluator(delay_s={delay}), {path!r},
+                SerialExecutor()).run(resume=True)
+""")
+
+
+class CountingEvaluator(StandInEvaluator):
+    """Records which (seed, particles) it is asked for (in-process, serial only)."""
+
+    calls: list = []
+
+    def __call__(self, point, seed, particles):
+        CountingEvaluator.calls.append(seed)
+        return super().__call__(point, seed, particles)
+
+
+def test_sigkill_then_resume_keeps_every_finished_evaluation(tmp_path):
+    path = tmp_path / "h.jsonl"
+    script = tmp_path / "run.py"
+    script.write_text(KILL_SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"),
+                                         delay=0.25, path=str(path)))
+    proc = subprocess.Popen([sys.executable, str(script)])
+    k, deadline = 0, time.time() + 120
+    while time.time() < deadline:
+        if path.is_file():
+            k = sum(1 for line in path.read_text().splitlines() if '"evaluation"' in line)
+            if k >= 6:
+                break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = [r for r in History(path).load() if r["type"] == "evaluation"]
+    assert len(before) >= 6
+    CountingEvaluator.calls = []
+    resumed = Calibration(standin_config(budget=16), CountingEvaluator(), path,
+                          SerialExecutor()).run(resume=True)
+    after = [r for r in History(path).load() if r["type"] == "evaluation"]
+    # all k kept, none run again
+    assert [e["index"] for e in after[:len(before)]] == [e["index"] for e in before]
+    assert not set(CountingEvaluator.calls) & {e["seed"] for e in before}
+    assert len({e["index"] for e in after}) == len(after)
+    # and the same answer as an uninterrupted run
+    fresh = Calibration(standin_config(budget=16), StandInEvaluator(), tmp_path / "f.jsonl",
+                        SerialExecutor()).run()
+    assert resumed.point == fresh.point
+
+
+def test_dask_local_cluster_gives_the_same_evaluations(tmp_path):
+    pytest.importorskip("distributed")
+    ev = StandInEvaluator()
+    cfg = standin_config(budget=12)
+    serial = Calibration(cfg, ev, tmp_path / "s.jsonl", SerialExecutor()).run()
+    with make_executor(2, "local") as client:
+        dask = Calibration(cfg, ev, tmp_path / "d.jsonl", client).run()
+
+    def outputs(result):
+        return sorted((r["index"], r["seed"], json.dumps(r["outputs"], sort_keys=True))
+                      for r in result.history if r.get("type") == "evaluation")
+    assert outputs(serial) == outputs(dask)
+    assert serial.point == dask.point
+
+
+def test_tiny_real_calibration_improves_on_its_design(tmp_path):
+    """Coarse sand on 150-disc specimens: the verified answer's misfit beats the median
+    single-evaluation misfit of the space-filling design, and the history is complete."""
+    out = tmp_path / "cal"
+    code = main(["calibrate", "--layer", "coarse_sand", "--budget", "12", "--workers", "4",
+                 "--search-particles", "150", "--particles", "150", "--verify-seeds", "1,2",
+                 "--out", str(out), "--json"])
+    assert code == 0
+    doc = json.loads((out / "calibrated_coarse_sand.json").read_text())
+    assert doc["evaluations"] == 12 and doc["verification_evaluations"] >= 2
+    assert set(doc["layers"]["coarse_sand"]) >= {"fric", "kratio", "emod"}
+    assert (out / "convergence_coarse_sand.png").stat().st_size > 10_000
+    records = History(out / "history_coarse_sand.jsonl").load()
+    evals = [r for r in records if r["type"] == "evaluation"]
+    assert len(evals) == doc["evaluations"] + doc["verification_evaluations"]
+    assert all(e["error"] is None for e in evals)
+
+    def misfit(phi, es):
+        return ((phi - 30.0) / 1.0) ** 2 + (np.log(es / 25.7) / np.log(1.1)) ** 2
+    design = [misfit(e["outputs"]["phi_c0_deg"], e["outputs"]["es_MPa"]) for e in evals
+              if e["phase"] == "initial"]
+    v = doc["verified"]
+    assert misfit(v["phi_c0_deg"]["mean"], v["es_MPa"]["mean"]) < np.median(design)
+    # the calibrated file is a parameter file for every command
+    assert main(["verify", "--layer", "coarse_sand", "--params",
+                 str(out / "calibrated_coarse_sand.json"), "--seeds", "5,6", "--particles",
+                 "150", "--workers", "1", "--json"]) == 0
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["calibrate", "--layer", "bedrock"], ["bedrock"]),
+    (["calibrate", "--layer", "coarse_sand", "--bounds", "fric=2:0.5"], ["fric", "inverted"]),
+    (["calibrate", "--layer", "coarse_sand", "--bounds", "emod=1e3:1e8"],
+     ["emod", "out of range"]),
+    (["calibrate", "--layer", "coarse_sand", "--bounds", "cb_tens=1e4:1e5"],
+     ["cb_tens", "not searched"]),
+    (["calibrate", "--layer", "coarse_sand", "--budget", "4"], ["budget", "initial design"]),
+    (["calibrate", "--layer", "medium_sand", "--scheduler", "127.0.0.1:9"],
+     ["--scheduler", "127.0.0.1:9"]),
+    (["verify", "--layer", "medium_sand", "--params", "missing.json"], ["missing.json"]),
+    (["verify", "--layer", "medium_sand", "--params", "x.json", "--seeds", "3"], ["--seeds"]),
+])
+def test_bad_input_gets_a_clear_error(tmp_path, capsys, argv, words, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("calib.executor.DASK_CONNECT_TIMEOUT_S", 2)
+    assert main(argv + ["--out", str(tmp_path / "o")] if argv[0] == "calibrate" else argv) == 2
+    err = capsys.readouterr().err
+    for word in words:
+        assert word in err, err
+    assert "Traceback" not in err
+
+
+def test_fit_rejects_bad_space_and_targets():
+    with pytest.raises(ValueError, match="bounds.kratio"):
+        Dimension("kratio", 3.0, 1.0)
+    with pytest.raises(ValueError, match="log scale"):
+        Dimension("emod", 0.0, 1e8, log=True)
+    with pytest.raises(ValueError, match="tolerance"):
+        Target("phi_deg", 30.0, 0.0)
+    with pytest.raises(CalibrationError, match="verify_seeds"):
+        standin_config(verify_seeds=(10_001, 10_002))
