@@ -160,6 +160,55 @@ def _gp(ndim: int, seed: int):
                                     n_restarts_optimizer=3, random_state=seed)
 
 
+class TrendGP:
+    """A linear trend in the unit cube plus a GP on the residuals (universal kriging).
+
+    The macro outputs are close to monotone over the whole space (log Es in log emod, φ
+    in fric); a stationary GP alone spends its few points learning that slope and
+    mistakes curvature for noise, the trend takes it out first.
+    """
+
+    def __init__(self, gp, coef=None):
+        self.gp = gp
+        self.coef = coef
+
+    @staticmethod
+    def _design(u):
+        return np.column_stack([np.ones(len(u)), u])
+
+    def fit(self, u, y):
+        if self.coef is None:
+            X = self._design(u)
+            # a little ridge: with few points the trend must not chase the noise
+            self.coef = np.linalg.solve(X.T @ X + 1e-3 * np.eye(X.shape[1]), X.T @ y)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # hyperparameters at a bound are fine here
+            self.gp.fit(u, y - self._design(u) @ self.coef)
+        return self
+
+    def predict(self, u, return_std=True):
+        mu, sd = self.gp.predict(u, return_std=True)
+        return mu + self._design(u) @ self.coef, sd
+
+    @property
+    def noise_sd(self) -> float:
+        """Learned scatter of one evaluation (output units)."""
+        scale = float(getattr(self.gp, "_y_train_std", 1.0)) or 1.0
+        return math.sqrt(max(self.gp.noise_ or 0.0, 0.0)) * scale
+
+    def conditioned(self, u, y) -> "TrendGP":
+        """The same hyperparameters and trend, refitted on (u, y) (kriging believer)."""
+        from sklearn.base import clone
+
+        fixed = clone(self.gp)
+        # kernel_ has its white term zeroed for prediction; the learned noise goes to alpha
+        fixed.set_params(kernel=self.gp.kernel_, optimizer=None, noise=None,
+                         alpha=max(self.gp.noise_ or 1e-10, 1e-10))
+        out = TrendGP(fixed, self.coef).fit(u, y)
+        fixed.noise_ = self.gp.noise_
+        return out
+
+
 @dataclass
 class OutputModel:
     """One fitted GP per target output (on the target's scale)."""
@@ -212,13 +261,9 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
         if ok.sum() < 3:
             raise ValueError(f"only {int(ok.sum())} finished evaluations give "
                              f"{target.output}; a surrogate needs at least 3")
-        gp = _gp(u.shape[1], seed + k)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # hyperparameters at a bound are fine here
-            gp.fit(u[ok], y[ok])
+        gp = TrendGP(_gp(u.shape[1], seed + k)).fit(u[ok], y[ok])
         gps.append(gp)
-        y_scale = float(getattr(gp, "_y_train_std", 1.0)) or 1.0
-        noise.append(math.sqrt(max(gp.noise_ or 0.0, 0.0)) * y_scale)
+        noise.append(gp.noise_sd)
     n = len(gps)
     return OutputModel(tuple(targets), gps,
                        np.zeros(n) if offsets is None else np.asarray(offsets, float),
@@ -266,26 +311,15 @@ def composite_ei(model: OutputModel, u: np.ndarray, best: float, draws: np.ndarr
     return np.mean(np.maximum(best - misfit, 0.0), axis=1)
 
 
-def _believer(model: OutputModel, u_new: np.ndarray, u: np.ndarray, ys: list[np.ndarray]):
-    """Kriging believer: refit (fixed hyperparameters) with the posterior mean at u_new
-    taken as observed, so the next batch member goes elsewhere."""
-    from sklearn.base import clone
-
+def _believer(model: OutputModel, u_new: np.ndarray, u: list, ys: list) -> OutputModel:
+    """Kriging believer: the posterior mean at u_new taken as observed (fixed
+    hyperparameters), so the next batch member goes elsewhere."""
     gps = []
     mean, _ = model.predict(u_new[None, :])
     for k, gp in enumerate(model.gps):
-        y_k = np.append(ys[k], mean[0, k] - model.offsets[k])
-        u_k = np.vstack([u[k], u_new])
-        fixed = clone(gp)
-        fixed.set_params(kernel=gp.kernel_, optimizer=None, noise=None)
-        # gp.kernel_ had its white term zeroed for prediction; keep the learned noise
-        fixed.set_params(alpha=max(gp.noise_ or 1e-10, 1e-10))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            fixed.fit(u_k, y_k)
-        fixed.noise_ = gp.noise_
-        gps.append(fixed)
-        u[k], ys[k] = u_k, y_k
+        ys[k] = np.append(ys[k], mean[0, k] - model.offsets[k])
+        u[k] = np.vstack([u[k], u_new])
+        gps.append(gp.conditioned(u[k], ys[k]))
     return OutputModel(model.targets, gps, model.offsets, model.offset_se, model.noise_sd)
 
 
@@ -340,7 +374,7 @@ class Estimate:
 
 #: posterior probability each output must have of lying within its tolerance before the
 #: search stops and the answer goes to verification
-CONFIDENCE = 0.9
+CONFIDENCE = 0.95
 
 
 def estimate(model: OutputModel, u: np.ndarray) -> Estimate:

@@ -251,7 +251,7 @@ def _search_options(p) -> None:
                    help="specimen seeds of the final verification (never used in search)")
     p.add_argument("--bounds", default=None, metavar="NAME=LO:HI,...|FILE.json",
                    help="search bounds in SI overriding the defaults (fric 0.05:3, kratio "
-                        "1:5, emod 1e6:1e9 Pa, cb_tens 1e3:2e6 Pa, rr_fric 0:0.5)")
+                        "1:5, emod 2e6:3e8 Pa, cb_tens 1e3:2e6 Pa, rr_fric 0:0.5)")
     p.add_argument("--rolling", action="store_true",
                    help="search rr_fric (rolling resistance) as well")
     p.add_argument("--seed", type=int, default=0, help="optimiser seed")

@@ -36,7 +36,7 @@ from .soils import (PARAMETER_RANGES, layer_parameters, site_targets, soil_sampl
 #: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
 #: cohesive in this engine; see README "Lab tests"), log scale where they span decades
 DEFAULT_BOUNDS = {"fric": (0.05, 3.0, True), "kratio": (1.0, 5.0, False),
-                  "emod": (1e6, 1e9, True), "cb_tens": (1e3, 2e6, True),
+                  "emod": (2e6, 3e8, True), "cb_tens": (1e3, 2e6, True),
                   "rr_fric": (0.0, 0.5, False)}
 LINEAR_PARAMETERS = ("fric", "kratio", "emod")
 BONDED_PARAMETERS = ("fric", "cb_tens", "kratio", "emod")

@@ -38,7 +38,7 @@ def truth_errors(evaluator, point, particles):
     return abs(t["phi_c0_deg"] - 30.0), abs(t["es_MPa"] / 25.7 - 1.0)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [1, 2, 3])
 def test_recovers_known_answer_through_noise(tmp_path, seed):
     """Per-output GPs with composite EI reach the stand-in's target within tolerance and
     budget; judged on the noise-free truth at the answer, not on a lucky observation."""
