@@ -35,7 +35,7 @@ from .fit import (SearchSpace, Target, estimate, fit_outputs, initial_design, ne
 SEARCH_SEED_BASE = 10_000
 #: most bias evaluations (verification size) spent before going to verification anyway
 MAX_BIAS_EVALUATIONS = 8
-MAX_VERIFICATIONS = 2
+MAX_VERIFICATIONS = 3
 MIN_SEARCH_BATCHES = 2
 
 
@@ -48,7 +48,8 @@ class CalibrationConfig:
     """One soil's calibration.
 
     budget: most lab evaluations in the search (initial + search + bias phases).
-    initial: size of the initial design (default max(2·d + 2, batch), a multiple of batch).
+    initial: size of the initial design (default max(2·d + 2 + replicates, batch), a multiple
+        of batch); replicates: extra specimens at the design point nearest the centre.
     batch: evaluations asked at once (the number of workers).
     search_particles / verify_particles: specimen sizes of the search and of the
         verification; when they differ, ``bias_batch`` verification-size specimens at the
@@ -65,9 +66,10 @@ class CalibrationConfig:
     batch: int = 4
     search_particles: int = 800
     verify_particles: int = 800
-    bias_batch: int = 2
+    bias_batch: int = 4
     verify_seeds: tuple[int, ...] = (101, 102, 103, 104)
     seed: int = 0
+    replicates: int = 3
     reported: tuple[str, ...] = ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa", "e50_MPa", "nu")
     evaluator: dict = field(default_factory=dict)  # what the evaluator is (recorded only)
 
@@ -80,8 +82,9 @@ class CalibrationConfig:
             raise CalibrationError(f"budget = {self.budget!r} must be a whole number >= 1")
         if self.n_initial > self.budget:
             raise CalibrationError(f"budget = {self.budget} is below the initial design of "
-                                   f"{self.n_initial} evaluations (2·{self.space.ndim} + 2, "
-                                   f"rounded up to the batch of {self.batch}); raise --budget")
+                                   f"{self.n_initial} evaluations (2·{self.space.ndim} + 2 + "
+                                   f"{self.replicates} replicates, rounded up to the batch of "
+                                   f"{self.batch}); raise --budget")
         if len(self.verify_seeds) < 2 or len(set(self.verify_seeds)) != len(self.verify_seeds):
             raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)} must be at least 2 "
                                    "distinct seeds")
@@ -94,8 +97,8 @@ class CalibrationConfig:
 
     @property
     def n_initial(self) -> int:
-        n = self.initial if self.initial is not None else max(2 * self.space.ndim + 2,
-                                                              self.batch)
+        n = self.initial if self.initial is not None else max(
+            2 * self.space.ndim + 2 + self.replicates, self.batch)
         return int(math.ceil(n / self.batch) * self.batch)
 
     @property
@@ -109,6 +112,7 @@ class CalibrationConfig:
                 "search_particles": self.search_particles,
                 "verify_particles": self.verify_particles, "bias_batch": self.bias_batch,
                 "verify_seeds": list(self.verify_seeds), "seed": self.seed,
+                "replicates": self.replicates,
                 "reported": list(self.reported), "evaluator": self.evaluator}
 
 
@@ -353,13 +357,15 @@ class Calibration:
         planned = self._planned()
         n_search = self._search_count()
         if n_search < cfg.n_initial:
-            u0 = initial_design(cfg.space, cfg.n_initial, cfg.seed)[n_search:]
+            u0 = initial_design(cfg.space, cfg.n_initial, cfg.seed,
+                                cfg.replicates)[n_search:]
             points = [cfg.space.from_unit(x) for x in u0]
             start = max(planned) + 1 if planned else 0
             return ("plan", "initial", points, [SEARCH_SEED_BASE + start + i
                                                 for i in range(len(points))],
                     cfg.search_particles)
-        model, u, outputs = self._model(cfg.seed * 1000 + batch_no)
+        # the same GP restarts every batch: hyperparameters then move with the data only
+        model, u, outputs = self._model(cfg.seed)
         choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no)
         est = estimate(model, choice["incumbent"])
         self._record_estimate(est, model, n_search)
@@ -370,7 +376,16 @@ class Calibration:
         # a few batches past the design before the posterior may stop the search: a GP
         # on a handful of noisy points is too sure of itself
         settled = n_search >= cfg.n_initial + MIN_SEARCH_BATCHES * cfg.batch
-        if (est.confident and settled) or left <= reserve:
+        # the size bias is measured as soon as the search has settled, not after it has
+        # converged on the unshifted target (effort spent there is spent on the wrong
+        # answer); the search then goes on towards the shifted target
+        early_bias = cfg.multi_fidelity and settled and self._needs_bias()
+        # after a failed verification, one search batch (towards the corrected target)
+        # before the next one
+        verdicts = self.history.of_type("verdict")
+        if verdicts and n_search <= verdicts[-1].get("after", -1):
+            settled = False
+        if (est.confident and settled) or left <= reserve or early_bias:
             if cfg.multi_fidelity and left > 0 and self._needs_bias():
                 n = min(cfg.bias_batch, left)
                 point = cfg.space.from_unit(est.u)
@@ -417,7 +432,7 @@ class Calibration:
         verified = summarise(rows, self.config.targets, self.config.reported)
         ok = all(verified[t.output]["ok"] for t in self.config.targets)
         record = {"type": "verdict", "batch": plan["batch"], "ok": ok, "verified": verified,
-                  "point": plan["evaluations"][0]["point"]}
+                  "point": plan["evaluations"][0]["point"], "after": self._search_count()}
         self.history.append(record)
         return record
 

@@ -153,9 +153,11 @@ def _gp(ndim: int, seed: int):
     from skopt.learning.gaussian_process.kernels import ConstantKernel, Matern
 
     # ARD Matérn 5/2 in the unit cube; the learned white noise (noise="gaussian") is the
-    # specimen-to-specimen scatter, so predictions are of the scatter-free mean response
+    # specimen-to-specimen scatter, so predictions are of the scatter-free mean response.
+    # Length scales below a tenth of a parameter's range are not physics but noise fitted
+    # as signal (then the incumbent jumps to wherever a lucky specimen fell).
     kernel = ConstantKernel(1.0, (1e-3, 1e3)) * Matern(
-        length_scale=np.full(ndim, 0.5), length_scale_bounds=(0.03, 20.0), nu=2.5)
+        length_scale=np.full(ndim, 0.5), length_scale_bounds=(0.1, 20.0), nu=2.5)
     return GaussianProcessRegressor(kernel=kernel, normalize_y=True, noise="gaussian",
                                     n_restarts_optimizer=3, random_state=seed)
 
@@ -176,14 +178,23 @@ class TrendGP:
     def _design(u):
         return np.column_stack([np.ones(len(u)), u])
 
-    def fit(self, u, y):
+    def fit(self, u, y, noise_floor: float = 0.0):
+        """``noise_floor``: least variance of one evaluation (output units²), e.g. from
+        replicated points; the white-noise term is not allowed below it."""
         if self.coef is None:
             X = self._design(u)
             # a little ridge: with few points the trend must not chase the noise
             self.coef = np.linalg.solve(X.T @ X + 1e-3 * np.eye(X.shape[1]), X.T @ y)
+        residual = y - self._design(u) @ self.coef
+        if noise_floor > 0 and self.gp.noise == "gaussian":
+            from skopt.learning.gaussian_process.kernels import WhiteKernel
+            var = float(np.var(residual)) or 1.0  # the GP works on normalised residuals
+            floor = min(noise_floor / var, 0.5)
+            self.gp.set_params(kernel=self.gp.kernel + WhiteKernel(
+                noise_level=max(floor, 0.1), noise_level_bounds=(floor, 1e2)))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # hyperparameters at a bound are fine here
-            self.gp.fit(u, y - self._design(u) @ self.coef)
+            self.gp.fit(u, residual)
         return self
 
     def predict(self, u, return_std=True):
@@ -250,10 +261,30 @@ class OutputModel:
         return norm.cdf((t + tol - mean[0]) / sd) - norm.cdf((t - tol - mean[0]) / sd)
 
 
+def replicate_variance(u: np.ndarray, y: np.ndarray) -> float:
+    """Pooled variance of ``y`` within groups of identical points (0 when none repeat)."""
+    groups: dict[bytes, list[float]] = {}
+    for x, v in zip(u, y):
+        if np.isfinite(v):
+            groups.setdefault(np.round(x, 12).tobytes(), []).append(float(v))
+    ss, dof = 0.0, 0
+    for values in groups.values():
+        if len(values) > 1:
+            ss += float(np.sum((np.asarray(values) - np.mean(values)) ** 2))
+            dof += len(values) - 1
+    return ss / dof if dof else 0.0
+
+
+#: the white-noise term may not fall below this fraction of the replicates' variance (a
+#: variance from 4 specimens can be half the true one by chance)
+NOISE_FLOOR_FRACTION = 0.4
+
+
 def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: int = 0,
                 offsets=None, offset_se=None) -> OutputModel:
     """Fit one GP per target on points ``u`` (n × d, unit cube) and raw outputs (each n);
-    NaN outputs (failed evaluations) are left out of that output's GP."""
+    NaN outputs (failed evaluations) are left out of that output's GP. Replicated points
+    set a floor under each GP's noise term."""
     gps, noise = [], []
     for k, target in enumerate(targets):
         y = target.transform(outputs[target.output])
@@ -261,7 +292,8 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
         if ok.sum() < 3:
             raise ValueError(f"only {int(ok.sum())} finished evaluations give "
                              f"{target.output}; a surrogate needs at least 3")
-        gp = TrendGP(_gp(u.shape[1], seed + k)).fit(u[ok], y[ok])
+        floor = NOISE_FLOOR_FRACTION * replicate_variance(u[ok], y[ok])
+        gp = TrendGP(_gp(u.shape[1], seed + k)).fit(u[ok], y[ok], noise_floor=floor)
         gps.append(gp)
         noise.append(gp.noise_sd)
     n = len(gps)
@@ -271,11 +303,20 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
                        np.asarray(noise))
 
 
-def initial_design(space: SearchSpace, n: int, seed: int) -> np.ndarray:
-    """A scrambled Sobol' design of ``n`` points in the unit cube (space-filling)."""
+def initial_design(space: SearchSpace, n: int, seed: int, replicates: int = 0) -> np.ndarray:
+    """``n`` points: a scrambled Sobol' design (space-filling) whose point nearest the
+    centre is repeated ``replicates`` more times. The repeats (other specimen seeds) let
+    the GPs tell specimen scatter from signal: without a few nearby points the marginal
+    likelihood happily interpolates noisy data and the posterior is far too sure."""
+    n_sobol = n - replicates
+    if n_sobol < 2:
+        raise ValueError(f"initial design of {n} points with {replicates} replicates leaves "
+                         "fewer than 2 space-filling points")
     sampler = qmc.Sobol(space.ndim, scramble=True, seed=seed)
-    m = int(math.ceil(math.log2(max(n, 2))))
-    return sampler.random_base2(m)[:n]
+    m = int(math.ceil(math.log2(max(n_sobol, 2))))
+    design = sampler.random_base2(m)[:n_sobol]
+    centre = design[int(np.argmin(np.linalg.norm(design - 0.5, axis=1)))]
+    return np.vstack([design, np.repeat(centre[None, :], replicates, axis=0)])
 
 
 def _minimise_misfit(model: OutputModel, starts: np.ndarray) -> tuple[np.ndarray, float]:
@@ -374,7 +415,7 @@ class Estimate:
 
 #: posterior probability each output must have of lying within its tolerance before the
 #: search stops and the answer goes to verification
-CONFIDENCE = 0.95
+CONFIDENCE = 0.9
 
 
 def estimate(model: OutputModel, u: np.ndarray) -> Estimate:

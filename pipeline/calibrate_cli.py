@@ -39,9 +39,11 @@ def _workers(args) -> int:
     return workers
 
 
-def _job(args, layer) -> LayerCalibration:
+def _job(args, layer, pool=None) -> LayerCalibration:
+    # a Dask cluster's batch is its worker count; the local pool's is --workers
+    batch = getattr(pool, "workers", None) or _workers(args)
     return LayerCalibration(
-        layer=layer_key(layer), budget=args.budget, batch=_workers(args),
+        layer=layer_key(layer), budget=args.budget, batch=batch,
         search_particles=args.search_particles, verify_particles=args.particles,
         verify_seeds=_seeds(args.verify_seeds), seed=args.seed,
         bounds=tuple(sorted(parse_bounds(args.bounds).items())), rolling=args.rolling)
@@ -65,9 +67,10 @@ def _print_calibrated(doc: dict) -> None:
 
 def cmd_calibrate(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
-    job = _job(args, args.layer)
+    _job(args, args.layer)  # bad options are reported before any cluster starts
     with make_executor(_workers(args), args.scheduler) as pool:
-        doc = calibrate_layer(job, out, pool, resume=args.resume, progress=not args.json)
+        doc = calibrate_layer(_job(args, args.layer, pool), out, pool, resume=args.resume,
+                              progress=not args.json)
     if args.json:
         print(json.dumps(doc, indent=2, default=str))
     else:
@@ -204,7 +207,7 @@ def cmd_table2(args) -> int:
                     print(f"{key}: reusing {done}", file=sys.stderr)
                 continue
             resume = (out / f"history_{key}.jsonl").is_file()
-            docs[key] = calibrate_layer(_job(args, key), out, pool, resume=resume,
+            docs[key] = calibrate_layer(_job(args, key, pool), out, pool, resume=resume,
                                         progress=not args.json)
             if not args.json:
                 _print_calibrated(docs[key])

@@ -1,0 +1,62 @@
+"""Evaluations to tolerance of the calibration loop on the analytic stand-in (seconds).
+
+calib.standin.StandInEvaluator is shaped like a disc assembly's response with the
+specimen scatter of 800-disc specimens (φ SD 1.6°, Es 5 %) and a size bias at the
+verification size (−1.5°, −8 %). Each run is a full calibration (design, composite-EI
+batches of 4, bias batch, verification on 4 unseen seeds); it is judged on the stand-in's
+noise-free truth at the answer. Prints one JSON line per run and a summary.
+
+    python benchmarks/calibration_standin.py [--runs 10] [--verify-particles 3200]
+"""
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from calib.calibrate import Calibration, CalibrationConfig  # noqa: E402
+from calib.executor import SerialExecutor  # noqa: E402
+from calib.fit import Dimension, SearchSpace, Target  # noqa: E402
+from calib.standin import StandInEvaluator  # noqa: E402
+
+SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
+                     Dimension("emod", 2e6, 3e8, log=True)))
+TARGETS = (Target("phi_c0_deg", 30.0, 1.0), Target("es_MPa", 25.7, 2.57, log=True))
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=10)
+    parser.add_argument("--budget", type=int, default=48)
+    parser.add_argument("--verify-particles", type=int, default=3200)
+    args = parser.parse_args()
+    ev = StandInEvaluator()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.runs):
+            cfg = CalibrationConfig("stand-in", SPACE, TARGETS, budget=args.budget, batch=4,
+                                    seed=seed, verify_particles=args.verify_particles,
+                                    reported=())
+            t0 = time.perf_counter()
+            r = Calibration(cfg, ev, os.path.join(tmp, f"{seed}.jsonl"),
+                            SerialExecutor()).run()
+            truth = ev.truth(r.point, args.verify_particles)
+            row = {"seed": seed, "evaluations": r.evaluations, "stopped": r.stopped,
+                   "verified_ok": r.ok,
+                   "true_phi_error_deg": round(truth["phi_c0_deg"] - 30.0, 3),
+                   "true_es_error_pct": round(100 * (truth["es_MPa"] / 25.7 - 1), 2),
+                   "seconds": round(time.perf_counter() - t0, 1)}
+            rows.append(row)
+            print(json.dumps(row))
+            sys.stdout.flush()
+    ok = [abs(r["true_phi_error_deg"]) <= 1 and abs(r["true_es_error_pct"]) <= 10 for r in rows]
+    half = [abs(r["true_phi_error_deg"]) <= 0.5 and abs(r["true_es_error_pct"]) <= 5
+            for r in rows]
+    ev_n = np.array([r["evaluations"] for r in rows])
+    print(f"\n{sum(ok)}/{len(rows)} runs within tolerance at the answer (truth), {sum(half)} "
+          f"within half; {sum(r['verified_ok'] for r in rows)} passed verification; "
+          f"evaluations median {np.median(ev_n):.0f}, range {ev_n.min()}-{ev_n.max()}")
