@@ -84,11 +84,11 @@ def test_history_is_complete_and_reproducible(tmp_path):
 def test_resume_requires_same_settings_and_refuses_overwrite(tmp_path):
     ev = StandInEvaluator()
     path = tmp_path / "h.jsonl"
-    Calibration(standin_config(budget=8), ev, path, SerialExecutor()).run()
+    Calibration(standin_config(budget=12), ev, path, SerialExecutor()).run()
     with pytest.raises(CalibrationError, match="exists"):
-        Calibration(standin_config(budget=8), ev, path, SerialExecutor()).run()
+        Calibration(standin_config(budget=12), ev, path, SerialExecutor()).run()
     with pytest.raises(CalibrationError, match="budget"):
-        Calibration(standin_config(budget=12), ev, path, SerialExecutor()).run(resume=True)
+        Calibration(standin_config(budget=16), ev, path, SerialExecutor()).run(resume=True)
 
 
 KILL_SCRIPT = textwrap.dedent("""
@@ -163,12 +163,12 @@ def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     """Coarse sand on 150-disc specimens: the verified answer's misfit beats the median
     single-evaluation misfit of the space-filling design, and the history is complete."""
     out = tmp_path / "cal"
-    code = main(["calibrate", "--layer", "coarse_sand", "--budget", "12", "--workers", "4",
+    code = main(["calibrate", "--layer", "coarse_sand", "--budget", "16", "--workers", "4",
                  "--search-particles", "150", "--particles", "150", "--verify-seeds", "1,2",
                  "--out", str(out), "--json"])
     assert code == 0
     doc = json.loads((out / "calibrated_coarse_sand.json").read_text())
-    assert doc["evaluations"] == 12 and doc["verification_evaluations"] >= 2
+    assert doc["evaluations"] == 16 and doc["verification_evaluations"] >= 2
     assert set(doc["layers"]["coarse_sand"]) >= {"fric", "kratio", "emod"}
     assert (out / "convergence_coarse_sand.png").stat().st_size > 10_000
     records = History(out / "history_coarse_sand.jsonl").load()
