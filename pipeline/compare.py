@@ -1,0 +1,253 @@
+"""Simulated against measured: a jacking run beside its condition's three test piles.
+
+All on the field's 0.2 m grid, in kN. Every point of a field curve carries its
+provenance (``field_data/piles/curves.csv``): ``reported`` (a number in the paper),
+``described`` (an event the text describes, its exact value assumed) or ``interpolated``.
+Curve metrics weigh points by provenance (:data:`PROVENANCE_WEIGHTS`) and say so; the
+key-point errors use reported values only.
+
+Change points are found, not set by hand: the resistance gradient dR/dz is segmented by
+``ruptures`` (binary segmentation, piecewise-constant cost), in the simulated and in the
+mean field curve, and each field change point is matched to the nearest simulated one.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .field import load_curves, load_key_points, load_profiles
+
+GRID_STEP_M = 0.2
+PROVENANCE_WEIGHTS = {"reported": 1.0, "described": 0.5, "interpolated": 0.25}
+#: change points sought in each gradient curve (the paper describes two to three sudden
+#: slope changes per condition over 0-6 m, Sec. 3)
+CHANGE_POINTS = 3
+
+
+class CompareError(ValueError):
+    """A run folder or field data that cannot be compared."""
+
+
+def load_run(run_dir) -> tuple[pd.DataFrame, dict]:
+    """(jacking.csv, run.json) of a jacking run folder."""
+    run_dir = Path(run_dir)
+    csv, meta = run_dir / "jacking.csv", run_dir / "run.json"
+    if not csv.is_file():
+        raise CompareError(f"{run_dir}: no jacking.csv (is this a 'jackdem jack' output "
+                           "folder?)")
+    frame = pd.read_csv(csv)
+    for column in ("depth_m", "total_kN"):
+        if column not in frame:
+            raise CompareError(f"{csv}: column {column!r} missing")
+    info = json.loads(meta.read_text()) if meta.is_file() else {}
+    return frame, info
+
+
+def field_piles(condition: str) -> pd.DataFrame:
+    """The condition's piles on the grid: columns pile, depth_m, total_kN, provenance."""
+    curves = load_curves()
+    piles = curves[curves["condition"] == condition]
+    if piles.empty:
+        raise CompareError(f"condition {condition!r} has no field piles (field_data/piles/"
+                           f"curves.csv has {', '.join(sorted(curves['condition'].unique()))})")
+    return piles
+
+
+def on_grid(frame: pd.DataFrame, column: str, depths: np.ndarray) -> np.ndarray:
+    """``column`` of a run interpolated to ``depths`` (NaN outside the run's range)."""
+    z = frame["depth_m"].to_numpy(float)
+    y = frame[column].to_numpy(float)
+    out = np.interp(depths, z, y)
+    out[(depths < z.min() - 1e-9) | (depths > z.max() + 1e-9)] = np.nan
+    return out
+
+
+def weighted_rmse(sim: np.ndarray, field: np.ndarray, weights: np.ndarray) -> float:
+    ok = np.isfinite(sim) & np.isfinite(field)
+    if not ok.any():
+        return math.nan
+    w = weights[ok]
+    return float(np.sqrt(np.sum(w * (sim[ok] - field[ok]) ** 2) / np.sum(w)))
+
+
+def change_points(depths: np.ndarray, values: np.ndarray, n: int = CHANGE_POINTS) -> list[float]:
+    """Depths (m) where the slope dR/dz changes most: binary segmentation of the gradient
+    into n + 1 pieces of constant mean (ruptures' l2 cost)."""
+    import ruptures as rpt
+
+    ok = np.isfinite(values)
+    z, y = depths[ok], values[ok]
+    if z.size < 2 * (n + 1) + 1:
+        return []
+    grad = np.gradient(y, z)
+    algo = rpt.Binseg(model="l2", min_size=2, jump=1).fit(grad.reshape(-1, 1))
+    try:
+        ends = algo.predict(n_bkps=n)
+    except rpt.exceptions.BadSegmentationParameters:
+        return []
+    # a break index i means a new segment starts at sample i: the depth between i-1 and i
+    return [float(0.5 * (z[i - 1] + z[i])) for i in ends[:-1]]
+
+
+def match_change_points(field: list[float], sim: list[float]) -> list[dict]:
+    out = []
+    for zf in field:
+        if not sim:
+            out.append({"field_m": zf, "sim_m": None, "offset_m": None})
+            continue
+        zs = min(sim, key=lambda v: abs(v - zf))
+        out.append({"field_m": zf, "sim_m": zs, "offset_m": zs - zf})
+    return out
+
+
+def _at(depths, values, z) -> float:
+    i = int(np.argmin(np.abs(depths - z)))
+    return float(values[i]) if abs(depths[i] - z) < 1e-6 else math.nan
+
+
+def peak_and_drop(depths, values, window_m: float = 1.0) -> dict:
+    """Peak, its depth, and the post-peak drop ratio 1 − min(R over the next window)/peak."""
+    ok = np.isfinite(values)
+    if not ok.any():
+        return {"peak_kN": None, "peak_depth_m": None, "drop_ratio": None}
+    i = int(np.nanargmax(values))
+    after = (depths > depths[i]) & (depths <= depths[i] + window_m) & ok
+    drop = 1.0 - float(values[after].min()) / float(values[i]) if after.any() else math.nan
+    return {"peak_kN": float(values[i]), "peak_depth_m": float(depths[i]), "drop_ratio": drop}
+
+
+def mutation(depths, values, z_entry: float, step_m: float = GRID_STEP_M) -> float:
+    """Relative jump R(z + Δz)/R(z) − 1 as the tip enters a layer at ``z_entry``."""
+    r0, r1 = _at(depths, values, z_entry), _at(depths, values, z_entry + step_m)
+    return r1 / r0 - 1.0 if r0 and math.isfinite(r0) and math.isfinite(r1) else math.nan
+
+
+def _layer_top(condition: str, key: str) -> float | None:
+    for item in load_profiles()[condition]:
+        if item["key"] == key:
+            return float(item["top_m"])
+    return None
+
+
+def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
+    """Metrics of one condition: simulated runs (one per site seed; their mean is compared,
+    their spread reported) against the condition's field piles."""
+    piles = field_piles(condition)
+    depths = np.round(np.sort(piles["depth_m"].unique()), 6)
+    sims = np.array([on_grid(r, "total_kN", depths) for r in runs])
+    sim = np.nanmean(sims, axis=0) if len(runs) > 1 else sims[0]
+    spread = (np.nanmax(sims, axis=0) - np.nanmin(sims, axis=0)) if len(runs) > 1 else None
+    wide = piles.pivot(index="depth_m", columns="pile", values="total_kN").reindex(depths)
+    prov = piles.pivot(index="depth_m", columns="pile", values="provenance").reindex(depths)
+    field_mean = wide.mean(axis=1).to_numpy()
+    out = {"condition": condition, "runs": len(runs), "grid_step_m": GRID_STEP_M,
+           "weights": PROVENANCE_WEIGHTS,
+           "weighting": "RMSE weighs each field point by its provenance (weights above)",
+           "depth_range_m": [float(np.nanmin(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
+                             else None,
+                             float(np.nanmax(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
+                             else None],
+           "piles": {}}
+    for pile in wide.columns:
+        f = wide[pile].to_numpy()
+        w = prov[pile].map(PROVENANCE_WEIGHTS).to_numpy(float)
+        rmse = weighted_rmse(sim, f, w)
+        peak = float(np.nanmax(f))
+        out["piles"][pile] = {"rmse_kN": rmse, "nrmse": rmse / peak if peak else math.nan}
+    w_mean = prov.apply(lambda col: col.map(PROVENANCE_WEIGHTS)).mean(axis=1).to_numpy(float)
+    out["rmse_kN"] = weighted_rmse(sim, field_mean, w_mean)
+    out["nrmse"] = out["rmse_kN"] / float(np.nanmax(field_mean))
+    out["nrmse_definition"] = "weighted RMSE / peak of the field curve"
+    lo, hi = wide.min(axis=1).to_numpy(), wide.max(axis=1).to_numpy()
+    ok = np.isfinite(sim)
+    out["band_fraction"] = float(np.mean((sim[ok] >= lo[ok]) & (sim[ok] <= hi[ok]))) \
+        if ok.any() else math.nan
+    out["band_definition"] = "fraction of grid depths where the simulation lies between the " \
+                             "lowest and highest of the three piles"
+    out["key_points"] = key_point_errors(condition, depths, sim)
+    cp_field = change_points(depths, field_mean)
+    cp_sim = change_points(depths, sim)
+    out["change_points"] = {"field_m": cp_field, "sim_m": cp_sim,
+                            "matched": match_change_points(cp_field, cp_sim),
+                            "method": f"ruptures Binseg (l2) on dR/dz, {CHANGE_POINTS} "
+                                      "breaks; field: mean of the three piles"}
+    if condition == "a":
+        f = peak_and_drop(depths, field_mean)
+        s = peak_and_drop(depths, sim)
+        out.update({"peak_kN": s["peak_kN"], "peak_depth_m": s["peak_depth_m"],
+                    "drop_ratio": s["drop_ratio"], "field_peak_kN": f["peak_kN"],
+                    "field_peak_depth_m": f["peak_depth_m"], "field_drop_ratio": f["drop_ratio"],
+                    "drop_definition": "1 − min(R within 1 m after the peak) / peak; the paper "
+                                       "reports 'about 50 %' (Sec. 3)"})
+    if condition == "b":
+        z4 = _layer_top("b", "coarse_sand")
+        out.update({"mutation": mutation(depths, sim, z4), "field_mutation": mutation(
+            depths, field_mean, z4), "mutation_depth_m": z4,
+            "mutation_definition": "R(z + 0.2 m)/R(z) − 1 as the tip enters the coarse sand; "
+                                   "field 7.4-13.7 % (Sec. 3)",
+            "final_kN": _at(depths, sim, float(depths.max())),
+            "field_final_kN": _at(depths, field_mean, float(depths.max()))})
+    if spread is not None:
+        out["seed_spread_kN"] = {"max": float(np.nanmax(spread)),
+                                 "mean": float(np.nanmean(spread))}
+    return _clean(out)
+
+
+def key_point_errors(condition: str, depths, sim) -> list[dict]:
+    """Simulation minus every reported kN value of the condition at its stated depth."""
+    facts = load_key_points()
+    facts = facts[(facts["condition"] == condition) & (facts["unit"] == "kN")]
+    rows = []
+    for _, f in facts.iterrows():
+        value = _at(depths, sim, float(f["depth_m"]))
+        rows.append({"pile": f["pile"], "event": f["event"], "depth_m": float(f["depth_m"]),
+                     "field_kN": float(f["value"]), "sim_kN": value,
+                     "error_kN": value - float(f["value"]) if math.isfinite(value) else None,
+                     "provenance": "reported"})
+    return rows
+
+
+def _clean(value):
+    """NaN → None, numpy scalars → floats, so the metrics are valid JSON."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return None if not math.isfinite(float(value)) else float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def plug_stages(frame: pd.DataFrame, n_stages: int = 3) -> list[dict]:
+    """Stages of the simulated plug length: continuous piecewise-linear segmentation
+    (ruptures' clinear cost) into ``n_stages``; per stage its depths, the mean IFR
+    (slope of plug length against depth), the PLR at its end, and whether the plug grows
+    (IFR > 0.5: coring) or stagnates (plugging)."""
+    import ruptures as rpt
+
+    z = frame["depth_m"].to_numpy(float)
+    plug = frame["plug_length_m"].to_numpy(float)
+    if z.size < 4 * n_stages:
+        return []
+    signal = np.column_stack([plug, z])
+    ends = rpt.Dynp(model="clinear", min_size=3, jump=1).fit(signal).predict(n_bkps=n_stages - 1)
+    stages, start = [], 0
+    for end in ends:
+        seg = slice(start, end)
+        zz, pp = z[seg], plug[seg]
+        ifr = float(np.polyfit(zz, pp, 1)[0]) if zz.size > 1 else math.nan
+        stages.append({"from_m": float(zz[0]), "to_m": float(zz[-1]), "ifr": ifr,
+                       "plr_end": float(pp[-1] / zz[-1]) if zz[-1] > 0 else None,
+                       "kind": "growth (coring)" if ifr > 0.5 else "stagnation (plugging)"})
+        start = end
+    return _clean(stages)
+
+
+#: paper Sec. 4.3.1: stages of the simulated plug length
+PAPER_PLUG_STAGES = {"a": [(0, 1), (1, 2), (2, 4), (4, 6)], "b": [(0, 2), (2, 4), (4, 6)]}
