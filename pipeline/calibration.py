@@ -40,11 +40,14 @@ DEFAULT_BOUNDS = {"fric": (0.05, 3.0, True), "kratio": (1.0, 5.0, False),
                   "rr_fric": (0.0, 0.5, False)}
 LINEAR_PARAMETERS = ("fric", "kratio", "emod")
 BONDED_PARAMETERS = ("fric", "cb_tens", "kratio", "emod")
-#: specimen sizes: the search runs on 800 discs (the pile model's scale, about 6 s per
-#: evaluation); verification on 3200, where the noise of one specimen is a third as large
-#: and the size bias of 800 discs is measured (benchmarks/specimen_size.py, README)
+#: specimen sizes: the search runs on 800 discs (the pile model's particle scale, 6-70
+#: core-seconds an evaluation); the size bias is measured and the answer verified on 1600,
+#: where φ stopped moving within its noise in the size study (coarse sand: 800 → 1600
+#: moved φ(c = 0) by −0.4° and Es by −2 %, 1600 → 3200 by −0.9 ± 0.7° and −2 ± 2 %, at
+#: 3x and 13x the cost of 800; benchmarks/specimen_size.py, README "Specimen size").
+#: --particles 3200 verifies larger at about 4x the verification cost.
 SEARCH_PARTICLES = 800
-VERIFY_PARTICLES = 3200
+VERIFY_PARTICLES = 1600
 DEFAULT_BUDGET = 48
 DEFAULT_VERIFY_SEEDS = (101, 102, 103, 104)
 PHI_TOL_DEG = 1.0
