@@ -84,6 +84,8 @@ def parse_bounds(text: str | None) -> dict:
             data = json.loads(path.read_text())
         except json.JSONDecodeError as exc:
             raise ValueError(f"--bounds {text}: not valid JSON ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"--bounds {text}: expected a JSON object {{name: [low, high]}}")
         items = data.items()
     else:
         items = []

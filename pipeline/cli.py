@@ -64,6 +64,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_jack_parser(sub)
     from .calibrate_cli import add_calibration_parsers
     add_calibration_parsers(sub)
+    cmp_ = sub.add_parser(
+        "compare", help="metrics of jacking runs against the field piles of their condition",
+        description="Align each run (a 'jackdem jack' output folder) with its condition's "
+                    "three test piles on the 0.2 m grid: provenance-weighted RMSE and NRMSE, "
+                    "errors at the reported key points, the band fraction, change points of "
+                    "the resistance gradient, peak and post-peak drop (condition a), mutation "
+                    "at the coarse sand and final value (condition b), plug stages. Several "
+                    "runs of one condition are site seeds: their mean is compared.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    cmp_.add_argument("--run", action="append", required=True, metavar="DIR",
+                      help="jacking output folder (repeat for several runs)")
+    cmp_.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    cmp_.set_defaults(func=_cmd_compare)
     return parser
 
 
@@ -159,6 +172,34 @@ def _cmd_jack(args) -> int:
         print(f"condition {cfg.condition}, preset {cfg.preset}: {meta['rows']} rows, "
               f"{meta['particles']} discs, {meta['timings_s']['total']:.0f} s; max inertial "
               f"number {meta['max_inertial_number']:.2e}; written to {out}/")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare_runs
+    try:
+        metrics = compare_runs(args.run)
+    except (ValueError, OSError) as exc:
+        print(f"jackdem compare: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(metrics, indent=2))
+        return 0
+    for condition, m in metrics.items():
+        print(f"condition {condition} ({m['runs']} run(s), depth "
+              f"{m['depth_range_m'][0]}-{m['depth_range_m'][1]} m): RMSE {m['rmse_kN']:.1f} kN, "
+              f"NRMSE {m['nrmse']:.2f}, inside the pile band {100 * m['band_fraction']:.0f} %")
+        if condition == "a" and m.get("peak_kN") is not None:
+            print(f"  peak {m['peak_kN']:.0f} kN at {m['peak_depth_m']:.1f} m (field "
+                  f"{m['field_peak_kN']:.0f} kN at {m['field_peak_depth_m']:.1f} m), drop "
+                  f"{m['drop_ratio'] or 0:.2f} (field {m['field_drop_ratio']:.2f})")
+        if condition == "b" and m.get("final_kN") is not None:
+            print(f"  final {m['final_kN']:.0f} kN (field {m['field_final_kN']:.0f}), mutation "
+                  f"{m['mutation'] or 0:.3f} (field {m['field_mutation']:.3f})")
+        for k in m["key_points"]:
+            if k["error_kN"] is not None:
+                print(f"  {k['pile']} {k['event']} at {k['depth_m']} m: field {k['field_kN']:.0f}"
+                      f" kN, simulated {k['sim_kN']:.0f} kN ({k['error_kN']:+.0f})")
     return 0
 
 

@@ -71,3 +71,27 @@ def test_bad_inputs_are_clear(tmp_path):
         load_run(tmp_path)
     with pytest.raises(CompareError, match="no field piles"):
         field_piles("c")
+
+
+def test_compare_cli_json_keys(tmp_path, capsys):
+    import json
+
+    from pipeline.cli import main
+    for condition in "ab":
+        run = tmp_path / condition
+        run.mkdir()
+        frame = field_mean_run(condition, 10.0)
+        frame["plug_length_m"] = 0.5 * frame["depth_m"]
+        frame.to_csv(run / "jacking.csv", index=False)
+        (run / "run.json").write_text(json.dumps({"config": {"condition": condition}}))
+    assert main(["compare", "--run", str(tmp_path / "a"), "--run", str(tmp_path / "b"),
+                 "--json"]) == 0
+    metrics = json.loads(capsys.readouterr().out)
+    for c in "ab":
+        assert {"rmse_kN", "nrmse", "band_fraction", "key_points", "change_points"} <= set(
+            metrics[c])
+    assert {"peak_kN", "drop_ratio"} <= set(metrics["a"])
+    assert {"mutation", "final_kN"} <= set(metrics["b"])
+    assert metrics["a"]["rmse_kN"] == pytest.approx(10.0)
+    assert main(["compare", "--run", str(tmp_path / "nothing")]) == 2
+    assert "jacking.csv" in capsys.readouterr().err
