@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -139,8 +140,10 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     piles = field_piles(condition)
     depths = np.round(np.sort(piles["depth_m"].unique()), 6)
     sims = np.array([on_grid(r, "total_kN", depths) for r in runs])
-    sim = np.nanmean(sims, axis=0) if len(runs) > 1 else sims[0]
-    spread = (np.nanmax(sims, axis=0) - np.nanmin(sims, axis=0)) if len(runs) > 1 else None
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # depths no run reached stay NaN
+        sim = np.nanmean(sims, axis=0) if len(runs) > 1 else sims[0]
+        spread = (np.nanmax(sims, axis=0) - np.nanmin(sims, axis=0)) if len(runs) > 1 else None
     wide = piles.pivot(index="depth_m", columns="pile", values="total_kN").reindex(depths)
     prov = piles.pivot(index="depth_m", columns="pile", values="provenance").reindex(depths)
     field_mean = wide.mean(axis=1).to_numpy()

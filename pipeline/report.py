@@ -1,0 +1,243 @@
+"""The comparison report: one self-contained HTML file (images embedded) and a Markdown
+summary, from a calibration folder and jacking runs.
+
+Layout read from ``OUT``: ``OUT/calibration/`` (``table2.json``, ``calibrated_<layer>.json``,
+``convergence_<layer>.png``) and ``OUT/jack/<condition>-<preset>-seed<k>/`` (jacking runs).
+Sections: Table 1 targets vs calibrated macro properties, our Table 2 vs the paper's,
+calibration convergence, and per condition the resistance curves (simulation with its
+seed band, the three piles with reported points marked, the design-method baseline), plug
+length / PLR / IFR, friction parts, the metrics table and a plain-language verdict; run
+metadata last.
+"""
+from __future__ import annotations
+
+import base64
+import io
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .baseline import BaselineInputs, static_capacity  # noqa: E402
+from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
+from .compare import PAPER_PLUG_STAGES  # noqa: E402
+from .field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
+from .soils import table2_parameters  # noqa: E402
+
+TEMPLATE = Path(__file__).with_name("report.html.j2")
+
+
+def _png(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _file_png(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def find_runs(out: Path) -> dict[str, list[Path]]:
+    """Jacking run folders under OUT/jack, grouped by condition (from run.json)."""
+    runs: dict[str, list[Path]] = {}
+    for run_dir in sorted((out / "jack").glob("*")):
+        meta = run_dir / "run.json"
+        if (run_dir / "jacking.csv").is_file() and meta.is_file():
+            condition = json.loads(meta.read_text())["config"]["condition"]
+            runs.setdefault(condition, []).append(run_dir)
+    return runs
+
+
+def resistance_plot(condition, frames, baseline: pd.DataFrame):
+    fig, ax = plt.subplots(figsize=(6.4, 6.8))
+    depths = np.round(np.arange(0, max(f["depth_m"].max() for f in frames) + 1e-9, 0.02), 6)
+    sims = np.array([np.interp(depths, f["depth_m"], f["total_kN"], right=np.nan)
+                     for f in frames])
+    ax.plot(np.nanmean(sims, axis=0), depths, "k-", lw=2, label=f"DEM (mean of {len(frames)})")
+    if len(frames) > 1:
+        ax.fill_betweenx(depths, np.nanmin(sims, axis=0), np.nanmax(sims, axis=0), color="k",
+                         alpha=0.15, label="DEM seed band")
+    curves = load_curves()
+    facts = load_key_points()
+    colours = ["tab:blue", "tab:orange", "tab:green"]
+    for colour, (pile, g) in zip(colours, curves[curves["condition"] == condition].groupby("pile")):
+        ax.plot(g["total_kN"], g["depth_m"], color=colour, lw=1, label=f"{pile} (field)")
+        rep = facts[(facts["pile"] == pile) & (facts["unit"] == "kN")]
+        ax.plot(rep["value"], rep["depth_m"], "o", color=colour, ms=6, mec="k")
+    ax.plot([], [], "o", color="w", mec="k", label="reported value (paper Sec. 3)")
+    ax.plot(baseline["total_kN"], baseline["depth_m"], "m--", label="design-method baseline")
+    ax.set_ylim(max(6.0, float(depths.max())), 0)
+    ax.set(xlabel="penetration resistance (kN)", ylabel="tip depth (m)",
+           title=f"condition {condition}: resistance")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def plug_plot(condition, frames):
+    fig, axes = plt.subplots(1, 3, figsize=(11, 5.5), sharey=True)
+    for k, f in enumerate(frames):
+        label = f"seed run {k + 1}"
+        axes[0].plot(f["plug_length_m"], f["depth_m"], label=label)
+        axes[1].plot(f["plr"], f["depth_m"], label=label)
+        axes[2].plot(f["ifr"].rolling(5, center=True, min_periods=1).mean(), f["depth_m"],
+                     label=label)
+    for a, name in zip(axes, ("plug length (m)", "PLR = L/z", "IFR (5-row mean)")):
+        a.set(xlabel=name)
+        for top, _ in PAPER_PLUG_STAGES[condition][1:]:
+            a.axhline(top, color="grey", ls=":", lw=0.8)
+    axes[0].set(ylabel="tip depth (m)")
+    axes[0].set_ylim(max(float(f["depth_m"].max()) for f in frames), 0)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"condition {condition}: soil plug (dotted: the paper's stage depths, "
+                 "Sec. 4.3.1)")
+    fig.tight_layout()
+    return fig
+
+
+def friction_plot(condition, frames):
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    for name, style in (("total_kN", "k-"), ("outer_kN", "b-"), ("inner_kN", "r-"),
+                        ("tip_kN", "g-")):
+        mean = pd.concat([f.set_index("depth_m")[name] for f in frames], axis=1).mean(axis=1)
+        ax.plot(mean.to_numpy(), mean.index, style, label=name.replace("_kN", ""))
+    ax.set_ylim(max(float(f["depth_m"].max()) for f in frames), 0)
+    ax.set(xlabel="force (kN)", ylabel="tip depth (m)",
+           title=f"condition {condition}: inner / outer friction and tip (cf. paper Figs. 9-12)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def verdict(condition: str, m: dict) -> str:
+    """A plain-language sentence or two on where the model agrees and where not."""
+    parts = []
+    if m.get("nrmse") is not None:
+        quality = ("close to" if m["nrmse"] < 0.15 else "roughly like" if m["nrmse"] < 0.35
+                   else "far from")
+        parts.append(f"The simulated resistance is {quality} the field piles: RMSE "
+                     f"{m['rmse_kN']:.0f} kN ({100 * m['nrmse']:.0f} % of the field peak), "
+                     f"inside the band of the three piles at {100 * m['band_fraction']:.0f} % "
+                     "of the depths.")
+    if condition == "a" and m.get("peak_kN") is not None:
+        ratio = m["peak_kN"] / m["field_peak_kN"]
+        parts.append(f"Its peak is {m['peak_kN']:.0f} kN at {m['peak_depth_m']:.1f} m against "
+                     f"{m['field_peak_kN']:.0f} kN at {m['field_peak_depth_m']:.1f} m "
+                     f"({100 * ratio:.0f} % of the field); the post-peak drop is "
+                     f"{100 * (m['drop_ratio'] or 0):.0f} % against about 50 %.")
+    if condition == "b" and m.get("final_kN") is not None:
+        parts.append(f"The final value is {m['final_kN']:.0f} kN against "
+                     f"{m['field_final_kN']:.0f} kN; the jump entering the coarse sand is "
+                     f"{100 * (m['mutation'] or 0):.1f} % against 7.4-13.7 %.")
+    matched = [c for c in m.get("change_points", {}).get("matched", []) if c["offset_m"]
+               is not None]
+    if matched:
+        worst = max(abs(c["offset_m"]) for c in matched)
+        parts.append(f"Slope changes line up within {worst:.1f} m.")
+    return " ".join(parts)
+
+
+def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
+    """Write OUT/report.html and OUT/report.md; return what went in (paths, metrics)."""
+    from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+    out = Path(out)
+    cal_dir = out / "calibration"
+    table_file = cal_dir / "table2.json"
+    if not table_file.is_file():
+        raise CompareError(f"{cal_dir}: no table2.json (run 'jackdem table2 --out "
+                           f"{cal_dir}' or 'jackdem run' first)")
+    calibrations = {}
+    for key in LAYER_KEYS:
+        f = cal_dir / f"calibrated_{key}.json"
+        if f.is_file():
+            calibrations[key] = json.loads(f.read_text())
+    runs = find_runs(out)
+    if not runs:
+        raise CompareError(f"{out / 'jack'}: no jacking runs (folders with jacking.csv)")
+    layers = load_layers()
+    rows = []
+    for key, doc in calibrations.items():
+        v = doc["verified"]
+        paper = table2_parameters(key)
+        for name, entry in v.items():
+            if "target" not in entry:
+                continue
+            rows.append({"layer": key, "property": name, "target": entry["target"],
+                         "tolerance": entry["tolerance"], "mean": entry["mean"],
+                         "se": entry["se"], "ok": entry.get("ok")})
+        doc["paper_table2"] = paper
+    conditions = []
+    for condition, dirs in sorted(runs.items()):
+        frames = [load_run(d)[0] for d in dirs]
+        metrics = compare_condition(frames, condition)
+        depth = max(float(f["depth_m"].max()) for f in frames)
+        base = static_capacity(condition, np.round(np.arange(0.2, depth + 1e-9, 0.2), 6),
+                               BaselineInputs())
+        base_frame = pd.DataFrame({"depth_m": base["depth_m"], "total_kN": base["total_kN"]})
+        baseline_metrics = compare_condition([base_frame], condition)
+        infos = [load_run(d)[1] for d in dirs]
+        conditions.append({
+            "name": condition, "runs": [str(d) for d in dirs], "metrics": metrics,
+            "baseline_metrics": baseline_metrics, "verdict": verdict(condition, metrics),
+            "baseline_verdict": verdict(condition, baseline_metrics),
+            "stages": [plug_stages(f, len(PAPER_PLUG_STAGES[condition])) for f in frames],
+            "paper_stages": PAPER_PLUG_STAGES[condition],
+            "images": {"resistance": _png(resistance_plot(condition, frames, base)),
+                       "plug": _png(plug_plot(condition, frames)),
+                       "friction": _png(friction_plot(condition, frames))},
+            "meta": [{"run": str(d), "preset": i["config"].get("preset"),
+                      "seed": i["config"].get("seed"), "particles": i.get("particles"),
+                      "max_inertial_number": i.get("max_inertial_number"),
+                      "quasi_static": (i.get("max_inertial_number_below_1m") or 1.0) < 1e-3,
+                      "seconds": (i.get("timings_s") or {}).get("total"),
+                      "versions": i.get("versions")} for d, i in zip(dirs, infos)],
+        })
+    context = {
+        "title": title, "rows": rows, "calibrations": calibrations,
+        "convergence": {k: _file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
+        "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
+        "layers": layers.reset_index().to_dict(orient="records"),
+        "fmt": lambda v, d=1: "—" if v is None or (isinstance(v, float) and math.isnan(v))
+        else f"{v:.{d}f}",
+    }
+    env = Environment(loader=FileSystemLoader(TEMPLATE.parent),
+                      autoescape=select_autoescape(["html"]))
+    html = env.get_template(TEMPLATE.name).render(**context)
+    tmp = out / "report.html.tmp"
+    tmp.write_text(html)
+    tmp.replace(out / "report.html")
+    md = markdown_summary(context)
+    tmp = out / "report.md.tmp"
+    tmp.write_text(md)
+    tmp.replace(out / "report.md")
+    return {"html": str(out / "report.html"), "markdown": str(out / "report.md"),
+            "conditions": {c["name"]: c["metrics"] for c in conditions}}
+
+
+def markdown_summary(ctx: dict) -> str:
+    fmt = ctx["fmt"]
+    lines = [f"# {ctx['title']}", "", "## Calibration (Table 1 targets vs verified mean ± SE)",
+             "", "| layer | property | target | ours | ok |", "|---|---|---|---|---|"]
+    for r in ctx["rows"]:
+        lines.append(f"| {r['layer']} | {r['property']} | {r['target']:g} ± "
+                     f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
+                     f"{'yes' if r['ok'] else 'no'} |")
+    for c in ctx["conditions"]:
+        m, b = c["metrics"], c["baseline_metrics"]
+        lines += ["", f"## Condition {c['name']}", "", c["verdict"], "",
+                  "| | DEM | baseline |", "|---|---|---|",
+                  f"| RMSE (kN) | {fmt(m['rmse_kN'], 0)} | {fmt(b['rmse_kN'], 0)} |",
+                  f"| NRMSE | {fmt(m['nrmse'], 2)} | {fmt(b['nrmse'], 2)} |",
+                  f"| band fraction | {fmt(m['band_fraction'], 2)} | "
+                  f"{fmt(b['band_fraction'], 2)} |"]
+    return "\n".join(lines) + "\n"
