@@ -193,26 +193,29 @@ PAPER_TABLE2_IN_ENGINE = {
 }
 
 
-def cmd_table2(args) -> int:
-    out = Path(args.out or DEFAULT_OUT)
-    t0 = time.perf_counter()
+def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> dict:
+    """Calibrate each job's layer in ``out``, reusing finished calibrations and resuming
+    unfinished ones; {layer: calibrated document}."""
     docs = {}
-    layers = [layer_key(v) for v in args.layers.split(",")] if args.layers else list(LAYER_KEYS)
-    with make_executor(_workers(args), args.scheduler) as pool:
-        for key in layers:
-            done = out / f"calibrated_{key}.json"
-            if done.is_file():  # reuse a finished calibration
-                docs[key] = json.loads(done.read_text())
-                if not args.json:
-                    print(f"{key}: reusing {done}", file=sys.stderr)
-                continue
-            resume = (out / f"history_{key}.jsonl").is_file()
-            docs[key] = calibrate_layer(_job(args, key, pool), out, pool, resume=resume,
-                                        progress=not args.json)
-            if not args.json:
-                _print_calibrated(docs[key])
-    rows = table2_rows(docs)
+    for job in jobs:
+        key = layer_key(job.layer)
+        done = out / f"calibrated_{key}.json"
+        if done.is_file():  # reuse a finished calibration
+            docs[key] = json.loads(done.read_text())
+            if log:
+                log(f"{key}: reusing {done}")
+            continue
+        resume = (out / f"history_{key}.jsonl").is_file()
+        docs[key] = calibrate_layer(job, out, pool, resume=resume, progress=progress)
+        if log:
+            _print_calibrated(docs[key])
+    return docs
+
+
+def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
+    """table2.csv, table2.md and table2.json (a --params file) from calibrated layers."""
     import pandas as pd
+    rows = table2_rows(docs)
     write_csv(out / "table2.csv", pd.DataFrame(rows))
     (out / "table2.md.tmp").write_text(table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
     (out / "table2.md.tmp").replace(out / "table2.md")
@@ -221,9 +224,22 @@ def cmd_table2(args) -> int:
                                                       "verification_evaluations", "wall_s",
                                                       "seeds", "stopped", "targets")}
                               for k, d in docs.items()},
-             "wall_s": round(time.perf_counter() - t0, 1), "versions": versions(),
-             "command": " ".join(sys.argv)}
+             "wall_s": round(wall_s, 1), "versions": versions(), "command": " ".join(sys.argv)}
     write_json(out / "table2.json", table)
+    return table
+
+
+def cmd_table2(args) -> int:
+    out = Path(args.out or DEFAULT_OUT)
+    t0 = time.perf_counter()
+    layers = [layer_key(v) for v in args.layers.split(",")] if args.layers else list(LAYER_KEYS)
+    for key in layers:
+        _job(args, key)  # bad options are reported before any cluster starts
+    log = None if args.json else (lambda text: print(text, file=sys.stderr))
+    with make_executor(_workers(args), args.scheduler) as pool:
+        docs = calibrate_layers([_job(args, key, pool) for key in layers], out, pool,
+                                progress=not args.json, log=log)
+    table = write_table2(out, docs, time.perf_counter() - t0)
     if args.json:
         print(json.dumps(table, indent=2, default=str))
     else:

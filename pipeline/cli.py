@@ -77,6 +77,34 @@ def build_parser() -> argparse.ArgumentParser:
                       help="jacking output folder (repeat for several runs)")
     cmp_.add_argument("--json", action="store_true", help="print the metrics as JSON")
     cmp_.set_defaults(func=_cmd_compare)
+    from .run import RUN_PRESETS
+    notes = "; ".join(f"{k}: {v.note}" for k, v in RUN_PRESETS.items())
+    run = sub.add_parser(
+        "run", help="the main job: calibrate all layers, jack both conditions, compare, report",
+        description="From nothing to OUT/report.html: calibrate the five layers to paper "
+                    "Table 1 (reusing finished calibrations), run conditions a and b with the "
+                    "calibrated parameters on --seeds site seeds, compare with the six test "
+                    "piles and the design-method baseline, write the report and print its "
+                    f"path. Run it again after an interruption: nothing finished is redone. "
+                    f"Presets — {notes}.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    run.add_argument("--preset", choices=list(RUN_PRESETS), default="quick",
+                     help="calibration budget, specimen and pile sizes")
+    run.add_argument("--seeds", type=_positive_int, default=1, help="site seeds per condition")
+    run.add_argument("--workers", type=_positive_int, default=None,
+                     help="parallel tasks (default: all cores, at least 4)")
+    run.add_argument("--scheduler", default=None, metavar="ADDR|local",
+                     help="Dask scheduler address or 'local' (default: local process pool)")
+    run.add_argument("--out", default="jackdem-out/run", help="output folder")
+    run.add_argument("--cache", default=None, help="settled-container cache folder")
+    run.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    run.set_defaults(func=_cmd_run)
+    rep = sub.add_parser("report", help="write OUT/report.html and report.md from OUT",
+                         description="Build the report from OUT/calibration and OUT/jack/* "
+                                     "(the layout 'jackdem run' writes).",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    rep.add_argument("--out", default="jackdem-out/run", help="folder with calibration/, jack/")
+    rep.set_defaults(func=_cmd_report)
     return parser
 
 
@@ -172,6 +200,38 @@ def _cmd_jack(args) -> int:
         print(f"condition {cfg.condition}, preset {cfg.preset}: {meta['rows']} rows, "
               f"{meta['particles']} discs, {meta['timings_s']['total']:.0f} s; max inertial "
               f"number {meta['max_inertial_number']:.2e}; written to {out}/")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from calib.executor import default_workers, make_executor
+    from dem.errors import SimulationError
+
+    from .run import run_all
+    try:
+        with make_executor(args.workers or default_workers(), args.scheduler) as pool:
+            report = run_all(args.preset, args.seeds, args.out, pool, cache_dir=args.cache,
+                             progress=not args.json)
+    except (ValueError, SimulationError, OSError) as exc:
+        print(f"jackdem run: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(report, indent=2, default=str))
+    else:
+        t = report["timings_s"]
+        print(f"report: {report['html']} (calibration {t['calibration']:.0f} s, pile runs "
+              f"{t['pile_runs']:.0f} s, total {t['total']:.0f} s)")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import build_report
+    try:
+        report = build_report(args.out)
+    except (ValueError, OSError) as exc:
+        print(f"jackdem report: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"report: {report['html']}")
     return 0
 
 

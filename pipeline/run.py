@@ -1,0 +1,119 @@
+"""`jackdem run`: from nothing to the report, resuming wherever it was interrupted.
+
+1. Calibrate all five layers (``OUT/calibration``; finished ones reused, unfinished ones
+   resumed from their history).
+2. Run both site conditions with the calibrated parameters (``OUT/calibration/
+   table2.json``), on ``--seeds`` site seeds each, as tasks on the same executor as the
+   calibration (``OUT/jack/<condition>-<preset>-seed<k>``; finished runs are skipped,
+   interrupted ones resume from their last checkpoint).
+3. Compare with the six test piles and write ``OUT/report.html`` and ``OUT/report.md``.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from calib.biaxial import QUASI_STATIC
+
+from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
+                          VERIFY_PARTICLES, LayerCalibration)
+from .field import LAYER_KEYS
+
+
+@dataclass(frozen=True)
+class RunPreset:
+    """Calibration and pile settings of one ``jackdem run`` preset."""
+
+    pile_preset: str
+    budget: int
+    search_particles: int
+    verify_particles: int
+    verify_seeds: tuple[int, ...]
+    note: str
+
+
+RUN_PRESETS = {
+    "test": RunPreset("test", 12, 150, 150, (101, 102),
+                      "a tour in minutes: 150-disc specimens, the space-filling design only, "
+                      "2 verification seeds, the 1 m test pile"),
+    "quick": RunPreset("quick", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
+                       DEFAULT_VERIFY_SEEDS, "full calibration, the quick pile (~10,500 discs)"),
+    "paper": RunPreset("paper", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
+                       DEFAULT_VERIFY_SEEDS, "full calibration, the paper-size pile "
+                                             "(~35,000 discs)"),
+}
+
+
+def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
+    """One pile run as an executor task (one numba thread; resumes from a checkpoint)."""
+    from .jacking import JackingConfig, run_jacking
+
+    cfg = JackingConfig(**config)
+    return run_jacking(cfg, out, resume=True, cache_dir=cache_dir, progress=False)
+
+
+def _finished(run_dir: Path, config: dict) -> bool:
+    meta = run_dir / "run.json"
+    if not meta.is_file():
+        return False
+    info = json.loads(meta.read_text())
+    return bool(info.get("complete")) and all(
+        info.get("config", {}).get(k) == v for k, v in config.items() if k != "threads")
+
+
+def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bool = True,
+            log=print) -> dict:
+    from tqdm import tqdm
+
+    from .calibrate_cli import calibrate_layers, write_table2
+    from calib.calibrate import completed
+    from .report import build_report
+
+    if preset not in RUN_PRESETS:
+        raise ValueError(f"--preset {preset!r}: allowed {', '.join(RUN_PRESETS)}")
+    if seeds < 1:
+        raise ValueError(f"--seeds {seeds}: must be >= 1")
+    spec = RUN_PRESETS[preset]
+    out = Path(out)
+    cal_dir = out / "calibration"
+    cal_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    batch = getattr(executor, "workers", None) or 4
+    jobs = [LayerCalibration(layer=key, budget=spec.budget, batch=batch,
+                             search_particles=spec.search_particles,
+                             verify_particles=spec.verify_particles,
+                             verify_seeds=spec.verify_seeds, settings=QUASI_STATIC)
+            for key in LAYER_KEYS]
+    docs = calibrate_layers(jobs, cal_dir, executor, progress=progress,
+                            log=lambda text: log(text, file=sys.stderr))
+    write_table2(cal_dir, docs, time.perf_counter() - t0)
+    t_cal = time.perf_counter() - t0
+    params = str((cal_dir / "table2.json").resolve())
+    tasks = []
+    for condition in ("a", "b"):
+        for seed in range(seeds):
+            config = {"condition": condition, "preset": spec.pile_preset, "params_file": params,
+                      "seed": seed, "threads": 1}
+            run_dir = out / "jack" / f"{condition}-{spec.pile_preset}-seed{seed}"
+            if _finished(run_dir, config):
+                log(f"{run_dir}: finished, reused", file=sys.stderr)
+                continue
+            tasks.append((run_dir, config))
+    t1 = time.perf_counter()
+    futures = [executor.submit(jack_task, config, str(run_dir),
+                               str(cache_dir) if cache_dir else None)
+               for run_dir, config in tasks]
+    with tqdm(total=len(futures), desc="pile runs", unit="run", disable=not progress,
+              file=sys.stderr) as bar:
+        for future in completed(futures):
+            future.result()
+            bar.update(1)
+    t_jack = time.perf_counter() - t1
+    report = build_report(out)
+    report["timings_s"] = {"calibration": t_cal, "pile_runs": t_jack,
+                           "total": time.perf_counter() - t0}
+    report["preset"] = preset
+    return report
