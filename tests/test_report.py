@@ -1,0 +1,80 @@
+"""The report (pipeline.report) from run-shaped outputs: every section, every image
+embedded, nothing external; and clear errors for missing inputs."""
+import json
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.cli import main
+from pipeline.compare import field_piles
+
+
+def write_outputs(out, conditions="ab", seeds=(0, 1)):
+    """Calibration and jacking folders as 'jackdem run' lays them out (curves: the field
+    mean scaled, so the metrics are known)."""
+    cal = out / "calibration"
+    cal.mkdir(parents=True)
+    for key in ("medium_sand", "coarse_sand"):
+        doc = {"layers": {key: {"fric": 1.0, "kratio": 2.0, "emod": 4e7}},
+               "parameters_paper_units": {"fric": 1.0, "kratio": 2.0, "emod_kPa": 4e4,
+                                          "cb_tens_kPa": 0.0},
+               "verified": {"phi_c0_deg": {"target": 30.0, "tolerance": 1.0, "mean": 30.2,
+                                           "se": 0.3, "ok": True},
+                            "es_MPa": {"target": 25.7, "tolerance": 2.57, "mean": 24.9,
+                                       "se": 0.4, "ok": True}},
+               "evaluations": 36, "verification_evaluations": 4, "wall_s": 600.0}
+        (cal / f"calibrated_{key}.json").write_text(json.dumps(doc))
+    (cal / "table2.json").write_text(json.dumps({"units": "SI", "layers": {}}))
+    z = np.round(np.arange(0.02, 6.0001, 0.02), 4)
+    for condition in conditions:
+        mean = field_piles(condition).groupby("depth_m")["total_kN"].mean()
+        for seed in seeds:
+            run = out / "jack" / f"{condition}-test-seed{seed}"
+            run.mkdir(parents=True)
+            total = np.interp(z, mean.index, mean.to_numpy()) * (0.9 + 0.1 * seed)
+            plug = np.minimum(0.8 * z, 1.5)
+            pd.DataFrame({"depth_m": z, "total_kN": total, "outer_kN": 0.3 * total,
+                          "inner_kN": 0.3 * total, "tip_kN": 0.4 * total,
+                          "plug_length_m": plug, "plr": plug / z,
+                          "ifr": np.gradient(plug, z)}).to_csv(run / "jacking.csv", index=False)
+            (run / "run.json").write_text(json.dumps({
+                "config": {"condition": condition, "preset": "test", "seed": seed},
+                "complete": True, "particles": 2000, "max_inertial_number": 2e-4,
+                "max_inertial_number_below_1m": 1e-4, "timings_s": {"total": 60.0}}))
+
+
+def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
+    write_outputs(tmp_path)
+    assert main(["report", "--out", str(tmp_path)]) == 0
+    html = (tmp_path / "report.html").read_text()
+    for anchor in ("calibration", "table2", "convergence", "condition-a", "condition-b",
+                   "baseline"):
+        assert f'id="{anchor}"' in html
+    images = re.findall(r'<img src="([^"]+)"', html)
+    assert len(images) == 6  # resistance, plug, friction for each condition
+    assert all(src.startswith("data:image/png;base64,") for src in images)
+    assert not re.search(r'(?:src|href)="https?:', html)
+    for words in ("Reported key points", "Slope changes", "Soil plug", "Friction parts",
+                  "Design-method baseline", "quasi-static"):
+        assert words in html
+    md = (tmp_path / "report.md").read_text()
+    assert "## Condition a" in md and "## Condition b" in md and "baseline" in md
+    # the verdict says the numbers: 0.9x and 1.0x the field mean, averaged 0.95x
+    assert "RMSE" in html and "post-peak drop" in html
+
+
+def test_report_errors_name_what_is_missing(tmp_path, capsys):
+    assert main(["report", "--out", str(tmp_path)]) == 2
+    assert "table2.json" in capsys.readouterr().err
+    write_outputs(tmp_path, conditions="")
+    assert main(["report", "--out", str(tmp_path)]) == 2
+    assert "no jacking runs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv", [["run", "--preset", "huge"], ["run", "--seeds", "0"]])
+def test_run_rejects_bad_options(argv, capsys):
+    with pytest.raises(SystemExit):
+        main(argv)
+    assert "--" in capsys.readouterr().err
