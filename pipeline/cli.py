@@ -209,9 +209,10 @@ def _cmd_run(args) -> int:
 
     from .run import run_all
     try:
-        with make_executor(args.workers or default_workers(), args.scheduler) as pool:
+        workers = args.workers or default_workers()
+        with make_executor(workers, args.scheduler) as pool:
             report = run_all(args.preset, args.seeds, args.out, pool, cache_dir=args.cache,
-                             progress=not args.json)
+                             progress=not args.json, batch=workers)
     except (ValueError, SimulationError, OSError) as exc:
         print(f"jackdem run: error: {exc}", file=sys.stderr)
         return 2

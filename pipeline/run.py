@@ -36,8 +36,8 @@ class RunPreset:
 
 
 RUN_PRESETS = {
-    "test": RunPreset("test", 12, 150, 150, (101, 102),
-                      "a tour in minutes: 150-disc specimens, the space-filling design only, "
+    "test": RunPreset("test", 16, 150, 150, (101, 102),
+                      "a tour in minutes: 150-disc specimens, the design and a batch, "
                       "2 verification seeds, the 1 m test pile"),
     "quick": RunPreset("quick", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
                        DEFAULT_VERIFY_SEEDS, "full calibration, the quick pile (~10,500 discs)"),
@@ -65,7 +65,7 @@ def _finished(run_dir: Path, config: dict) -> bool:
 
 
 def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bool = True,
-            log=print) -> dict:
+            log=print, batch: int = 4) -> dict:
     from tqdm import tqdm
 
     from .calibrate_cli import calibrate_layers, write_table2
@@ -81,7 +81,7 @@ def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bo
     cal_dir = out / "calibration"
     cal_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    batch = getattr(executor, "workers", None) or 4
+    batch = getattr(executor, "workers", None) or batch
     jobs = [LayerCalibration(layer=key, budget=spec.budget, batch=batch,
                              search_particles=spec.search_particles,
                              verify_particles=spec.verify_particles,
