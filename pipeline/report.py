@@ -124,7 +124,10 @@ def verdict(condition: str, m: dict) -> str:
     if m.get("nrmse") is not None:
         quality = ("close to" if m["nrmse"] < 0.15 else "roughly like" if m["nrmse"] < 0.35
                    else "far from")
-        parts.append(f"The simulated resistance is {quality} the field piles: RMSE "
+        lo, hi = m.get("depth_range_m") or (None, None)
+        if hi is not None:
+            parts.append(f"Over {lo:.1f}-{hi:.1f} m of penetration:")
+        parts.append(f"the simulated resistance is {quality} the field piles: RMSE "
                      f"{m['rmse_kN']:.0f} kN ({100 * m['nrmse']:.0f} % of the field peak), "
                      f"inside the band of the three piles at {100 * m['band_fraction']:.0f} % "
                      "of the depths.")
