@@ -108,8 +108,12 @@ class SearchSpace:
 class Target:
     """A macro output to hit: ``value`` ± ``tolerance`` (absolute, in the output's units).
 
-    ``log``: model and judge the output on a log scale (a modulus: its tolerance is
-    relative, and log Es is close to linear in log emod).
+    The output is modelled and judged on a transformed scale:
+    ``log``: log y (a modulus: its tolerance is relative, and log Es is close to linear in
+    log emod). ``soft_scale`` s: asinh(y/s), linear within ±s and logarithmic beyond — for
+    a cohesion that spans 0 to hundreds of kPa over the search space (it grows with the
+    bond strength, on a log scale) but is judged within a few kPa near a small target,
+    and may come out slightly negative for weak bonds.
     """
 
     output: str
@@ -117,6 +121,7 @@ class Target:
     tolerance: float
     log: bool = False
     source: str = ""
+    soft_scale: float | None = None
 
     def __post_init__(self):
         if not (math.isfinite(self.value) and math.isfinite(self.tolerance)
@@ -126,26 +131,44 @@ class Target:
         if self.log and self.value <= 0:
             raise ValueError(f"target {self.output} = {self.value!r} is on a log scale: must "
                              "be > 0")
+        if self.soft_scale is not None and not (self.soft_scale > 0 and not self.log):
+            raise ValueError(f"target {self.output}: soft_scale = {self.soft_scale!r} must be "
+                             "> 0 and excludes log")
 
     def transform(self, y):
         y = np.asarray(y, float)
         if self.log:
             with np.errstate(invalid="ignore", divide="ignore"):
                 return np.log(np.where(y > 0, y, np.nan))
+        if self.soft_scale:
+            return np.arcsinh(y / self.soft_scale)
         return y
+
+    def inverse(self, x):
+        """Back from the transformed scale to the output's units."""
+        x = np.asarray(x, float)
+        if self.log:
+            return np.exp(x)
+        if self.soft_scale:
+            return self.soft_scale * np.sinh(x)
+        return x
 
     @property
     def t_value(self) -> float:
-        return math.log(self.value) if self.log else self.value
+        return float(self.transform(self.value))
 
     @property
     def t_tolerance(self) -> float:
-        """Tolerance on the transformed scale (log(1 + relative) for a log target)."""
-        return math.log(1.0 + self.tolerance / self.value) if self.log else self.tolerance
+        """Tolerance on the transformed scale: log(1 + relative) for a log target, the
+        half-width of the transformed tolerance band otherwise."""
+        if self.log:
+            return math.log(1.0 + self.tolerance / self.value)
+        lo, hi = self.transform([self.value - self.tolerance, self.value + self.tolerance])
+        return float(hi - lo) / 2
 
     def to_dict(self) -> dict:
         return {"output": self.output, "value": self.value, "tolerance": self.tolerance,
-                "log": self.log, "source": self.source}
+                "log": self.log, "source": self.source, "soft_scale": self.soft_scale}
 
 
 def _gp(ndim: int, seed: int):
@@ -424,7 +447,7 @@ def estimate(model: OutputModel, u: np.ndarray) -> Estimate:
     out = Estimate(u=np.asarray(u), misfit=float(model.misfit(u[None, :])[0]))
     for k, t in enumerate(model.targets):
         m = float(mean[0, k])
-        out.mean[t.output] = math.exp(m) if t.log else m
+        out.mean[t.output] = float(t.inverse(m))
         out.sd[t.output] = float(sd[0, k])
         out.probability[t.output] = float(prob[k])
     return out

@@ -114,10 +114,9 @@ def convergence_figure(history: list[dict], config):
             x = np.array([r["after"] for r in estimates])
             m = np.array([r["mean"][t.output] for r in estimates])
             s = np.array([r["sd"][t.output] for r in estimates])
-            if t.log:
-                lo, hi = err(m * np.exp(-1.96 * s)), err(m * np.exp(1.96 * s))
-            else:
-                lo, hi = err(m - 1.96 * s), err(m + 1.96 * s)
+            # the band is symmetric on the modelled scale (log, asinh or linear)
+            tm = t.transform(m)
+            lo, hi = err(t.inverse(tm - 1.96 * s)), err(t.inverse(tm + 1.96 * s))
             ax.plot(x, err(m), "-", color="tab:blue", label="posterior mean at the incumbent")
             ax.fill_between(x, lo, hi, color="tab:blue", alpha=0.2, label="95 % band")
         tol = 100 * t.tolerance / t.value if t.log else t.tolerance

@@ -66,7 +66,10 @@ def layer_targets(layer) -> tuple[Target, ...]:
     es = Target("es_MPa", t1["es_MPa"], ES_REL_TOL * t1["es_MPa"], log=True, source=src)
     if is_bonded(key):
         c = t1["c_kPa"]
-        return (Target("c_kPa", c, max(2.0, 0.1 * c), source=src),
+        # c spans 0 to hundreds of kPa over the bond strengths searched: modelled on an
+        # asinh scale that is linear within ± its tolerance (see calib.fit.Target)
+        tol = max(2.0, 0.1 * c)
+        return (Target("c_kPa", c, tol, source=src, soft_scale=tol),
                 Target("phi_deg", t1["phi_deg"], PHI_TOL_DEG, source=src), es)
     return (Target("phi_c0_deg", t1["phi_deg"], PHI_TOL_DEG,
                    source=src + "; c '/' read as the fit with c = 0"), es)

@@ -220,3 +220,31 @@ def test_fit_rejects_bad_space_and_targets():
         Target("phi_deg", 30.0, 0.0)
     with pytest.raises(CalibrationError, match="verify_seeds"):
         standin_config(verify_seeds=(10_001, 10_002))
+
+
+def test_bonded_layer_with_small_cohesion_target(tmp_path):
+    """Four parameters, c = 5 kPa on an asinh scale (c spans 0-185 kPa over the bond
+    strengths), φ and Es: the answer's noise-free truth at the verification size is
+    within tolerance."""
+    space = SearchSpace((Dimension("fric", 0.05, 3.0, log=True),
+                         Dimension("cb_tens", 1e3, 2e6, log=True),
+                         Dimension("kratio", 1.0, 5.0), Dimension("emod", 2e6, 3e8, log=True)),
+                        (("cb_shears", "cb_tens"),))
+    targets = (Target("c_kPa", 5.0, 2.0, soft_scale=2.0), Target("phi_deg", 18.0, 1.0),
+               Target("es_MPa", 12.5, 1.25, log=True))
+    cfg = CalibrationConfig("bonded stand-in", space, targets, budget=48, batch=4, seed=0,
+                            verify_particles=1600, reported=())
+    ev = StandInEvaluator()
+    result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
+    truth = ev.truth(result.point, 1600)
+    assert result.point["cb_shears"] == result.point["cb_tens"]
+    assert abs(truth["c_kPa"] - 5.0) <= 2.0
+    assert abs(truth["phi_deg"] - 18.0) <= 1.0
+    assert abs(truth["es_MPa"] / 12.5 - 1.0) <= 0.10
+
+
+def test_soft_scale_target_is_linear_near_zero_and_logarithmic_far():
+    t = Target("c_kPa", 5.0, 2.0, soft_scale=2.0)
+    assert t.inverse(t.transform([-1.0, 0.0, 5.0, 300.0])) == pytest.approx(
+        [-1.0, 0.0, 5.0, 300.0])
+    assert t.t_tolerance == pytest.approx((np.arcsinh(3.5) - np.arcsinh(1.5)) / 2)
