@@ -248,3 +248,24 @@ def test_soft_scale_target_is_linear_near_zero_and_logarithmic_far():
     assert t.inverse(t.transform([-1.0, 0.0, 5.0, 300.0])) == pytest.approx(
         [-1.0, 0.0, 5.0, 300.0])
     assert t.t_tolerance == pytest.approx((np.arcsinh(3.5) - np.arcsinh(1.5)) / 2)
+
+
+def test_shipped_calibration_is_a_parameter_file_within_tolerance():
+    """field_data/calibration/table2.json (jackdem table2 output) reads as a --params file
+    for every layer, and each layer's verification met every Table 1 tolerance."""
+    from pipeline.calibration import layer_targets
+    from pipeline.field import LAYER_KEYS
+    from pipeline.soils import layer_parameters, read_parameter_file
+
+    path = ROOT / "field_data" / "calibration" / "table2.json"
+    table = read_parameter_file(path)
+    assert set(table) == set(LAYER_KEYS)
+    doc = json.loads(path.read_text())
+    for key in LAYER_KEYS:
+        params, source = layer_parameters(key, path)
+        assert str(path) in source and params["emod"] == table[key]["emod"]
+        verified = doc["calibrations"][key]["verified"]
+        for target in layer_targets(key):
+            entry = verified[target.output]
+            assert abs(entry["mean"] - target.value) <= target.tolerance, (key, entry)
+            assert entry["se"] < target.tolerance and entry["n"] >= 4
