@@ -88,9 +88,12 @@ class CalibrationConfig:
         if len(self.verify_seeds) < 2 or len(set(self.verify_seeds)) != len(self.verify_seeds):
             raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)} must be at least 2 "
                                    "distinct seeds")
-        if any(s >= SEARCH_SEED_BASE for s in self.verify_seeds):
-            raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)}: seeds >= "
-                                   f"{SEARCH_SEED_BASE} are the search's own")
+        # a repeated verification adds 1000 to each seed; all must stay below the search's
+        top = SEARCH_SEED_BASE - 1000 * (MAX_VERIFICATIONS - 1)
+        if any(s < 0 or s >= top for s in self.verify_seeds):
+            raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)}: allowed 0.."
+                                   f"{top - 1} (seeds from {SEARCH_SEED_BASE} are the "
+                                   "search's own; a repeated verification adds 1000)")
         for name in ("search_particles", "verify_particles", "bias_batch"):
             if int(getattr(self, name)) < 1:
                 raise CalibrationError(f"{name} = {getattr(self, name)!r} must be >= 1")
@@ -351,8 +354,7 @@ class Calibration:
 
     # ---- the loop ---------------------------------------------------------------------
     def _next_action(self, batch_no: int):
-        """('plan', phase, points, seeds, particles) or ('verify', estimate) or
-        ('stop', reason)."""
+        """('plan', phase, points, seeds, particles) or ('verify', estimate, why)."""
         cfg = self.config
         planned = self._planned()
         n_search = self._search_count()
@@ -398,8 +400,9 @@ class Calibration:
                 cfg.search_particles)
 
     def _needs_bias(self) -> bool:
-        """The size bias is measured once, at the first confident incumbent; after that only
-        failed verifications add to it (their specimens are the verification size)."""
+        """The size bias is measured once, at the incumbent when the search has settled;
+        after that only failed verifications add to it (their specimens are the
+        verification size)."""
         return not self._large_rows()
 
     def _record_estimate(self, est, model, n_search: int) -> None:
