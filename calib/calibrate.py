@@ -23,7 +23,7 @@ import json
 import math
 import os
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,8 +33,6 @@ from .fit import (SearchSpace, Target, estimate, fit_outputs, initial_design, ne
 #: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index; verification seeds
 #: are the user's (default 101-104), so the two never meet
 SEARCH_SEED_BASE = 10_000
-#: most bias evaluations (verification size) spent before going to verification anyway
-MAX_BIAS_EVALUATIONS = 8
 MAX_VERIFICATIONS = 3
 MIN_SEARCH_BATCHES = 2
 
@@ -236,11 +234,10 @@ class Calibration:
                                        f"({', '.join(diff)} differ); resume with the same "
                                        "options or use another --out")
             self.wall_s_before = sum(r.get("wall_s", 0.0) for r in self.history.of_type("session"))
+        elif self.history.path.exists() and not resume:
+            raise CalibrationError(f"{self.history.path} exists: pass --resume to continue "
+                                   "it, or choose another --out")
         else:
-            if self.history.path.exists():
-                if not resume:
-                    raise CalibrationError(f"{self.history.path} exists: pass --resume to "
-                                           "continue it, or choose another --out")
             self.history.append(header)
 
     # ---- bookkeeping ------------------------------------------------------------------
@@ -279,12 +276,10 @@ class Calibration:
             result = future.result()
             item = by_index[result["index"]]
             self.history.append({"type": "evaluation", **item, **result})
-            self._tick(result)
+            self._tick(item)
 
-    def _tick(self, result: dict) -> None:
-        if self.progress is None:
-            return
-        if self._planned()[result["index"]]["phase"] != "verify":
+    def _tick(self, item: dict) -> None:
+        if self.progress is not None and item["phase"] != "verify":
             self.progress.update(1)
 
     # ---- data for the surrogates ------------------------------------------------------------
@@ -415,7 +410,7 @@ class Calibration:
                                                       model.offsets.tolist())),
             "offset_se": dict(zip([t.output for t in model.targets],
                                   (self.offset_se if self.offset_se is not None
-                                   else model.offset_se).tolist())),
+                                   else np.zeros(len(model.targets))).tolist())),
             "noise_sd": dict(zip([t.output for t in model.targets], model.noise_sd.tolist()))})
 
     def verification_seeds(self, attempt: int) -> list[int]:
@@ -442,9 +437,9 @@ class Calibration:
     def run(self, resume: bool = False) -> CalibrationResult:
         t0 = time.perf_counter()
         self._start(resume)
-        if self.progress is not None:
-            self.progress.update(min(self._search_count(), len(
-                [e for e in self._evaluations().values() if e["phase"] != "verify"])))
+        if self.progress is not None:  # a resumed run starts its bar at what is done
+            self.progress.update(sum(1 for e in self._evaluations().values()
+                                     if e["phase"] != "verify"))
         self._execute_pending()
         # an unfinished verification's verdict is given now
         verdicts = {r["batch"] for r in self.history.of_type("verdict")}

@@ -9,7 +9,7 @@ import copy
 import math
 import platform
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -165,7 +165,6 @@ class LabEvaluator:
     sigma3_kPa: tuple[float, ...] = DEFAULT_SIGMA3_KPA
 
     def __call__(self, point: dict, seed: int, particles: int) -> dict:
-        from dataclasses import replace
         sample = replace(self.sample.with_params(**point), n=int(particles))
         summary = evaluate(sample, self.sigma3_kPa, self.settings, seed=seed,
                            threads=1).summary()

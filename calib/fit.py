@@ -249,8 +249,9 @@ class OutputModel:
 
     targets: tuple[Target, ...]
     gps: list
-    offsets: np.ndarray  # additive corrections per target (transformed scale), e.g. size bias
-    offset_se: np.ndarray
+    # additive corrections per target (transformed scale), e.g. the size bias; their own
+    # uncertainty is left to the verification (see calib.calibrate)
+    offsets: np.ndarray
     noise_sd: np.ndarray  # learned scatter of one evaluation per target (transformed scale)
 
     def predict(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -258,10 +259,10 @@ class OutputModel:
         included: arrays of shape (m, k)."""
         u = np.atleast_2d(u)
         means, sds = [], []
-        for gp, off, off_se in zip(self.gps, self.offsets, self.offset_se):
+        for gp, off in zip(self.gps, self.offsets):
             mu, sd = gp.predict(u, return_std=True)
             means.append(mu + off)
-            sds.append(np.sqrt(sd**2 + off_se**2))
+            sds.append(sd)
         return np.column_stack(means), np.column_stack(sds)
 
     def scaled_errors(self, mean: np.ndarray) -> np.ndarray:
@@ -304,7 +305,7 @@ NOISE_FLOOR_FRACTION = 0.4
 
 
 def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: int = 0,
-                offsets=None, offset_se=None) -> OutputModel:
+                offsets=None) -> OutputModel:
     """Fit one GP per target on points ``u`` (n × d, unit cube) and raw outputs (each n);
     NaN outputs (failed evaluations) are left out of that output's GP. Replicated points
     set a floor under each GP's noise term."""
@@ -322,7 +323,6 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
     n = len(gps)
     return OutputModel(tuple(targets), gps,
                        np.zeros(n) if offsets is None else np.asarray(offsets, float),
-                       np.zeros(n) if offset_se is None else np.asarray(offset_se, float),
                        np.asarray(noise))
 
 
@@ -384,7 +384,7 @@ def _believer(model: OutputModel, u_new: np.ndarray, u: list, ys: list) -> Outpu
         ys[k] = np.append(ys[k], mean[0, k] - model.offsets[k])
         u[k] = np.vstack([u[k], u_new])
         gps.append(gp.conditioned(u[k], ys[k]))
-    return OutputModel(model.targets, gps, model.offsets, model.offset_se, model.noise_sd)
+    return OutputModel(model.targets, gps, model.offsets, model.noise_sd)
 
 
 def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.ndarray],

@@ -98,6 +98,13 @@ def static_capacity(condition: str, depths_m, inputs: BaselineInputs | None = No
     return frame
 
 
+def _soil(row: pd.Series, inputs: BaselineInputs) -> tuple[float, float, float]:
+    """(γ kN/m³, c kPa, δ rad) of a Table 1 layer; c = 0 where Table 1 prints "/"."""
+    c = 0.0 if math.isnan(row["c_kPa"]) else float(row["c_kPa"])
+    delta = math.radians(max(float(row["phi_deg"]) - inputs.delta_offset_deg, 0.0))
+    return float(row["unit_weight_kN_m3"]), c, delta
+
+
 def _steps(z0: float, z1: float, step: float):
     """Midpoints and widths of sub-steps covering [z0, z1]."""
     n = max(1, int(math.ceil((z1 - z0) / step - 1e-9)))
@@ -111,25 +118,19 @@ def _capacity_at(z, plug, profile, layers, inputs, d_out, d_in, a_ann, a_in) -> 
     sigma = 0.0
     if z > 0:
         for zm, dz in zip(*_steps(0.0, z, inputs.step_m)):
-            row = _layer_at(profile, layers, zm)
-            gamma = float(row["unit_weight_kN_m3"])
-            c = 0.0 if math.isnan(row["c_kPa"]) else float(row["c_kPa"])
-            delta = math.radians(max(float(row["phi_deg"]) - inputs.delta_offset_deg, 0.0))
+            gamma, c, delta = _soil(_layer_at(profile, layers, zm), inputs)
             sigma_mid = sigma + gamma * dz / 2
             outer += math.pi * d_out * (inputs.adhesion * c + k * sigma_mid * math.tan(delta)) * dz
             sigma += gamma * dz
     tip = _layer_at(profile, layers, max(z - 1e-9, 0.0))
-    c_tip = 0.0 if math.isnan(tip["c_kPa"]) else float(tip["c_kPa"])
+    _, c_tip, _ = _soil(tip, inputs)
     nq, nc = bearing_factors(float(tip["phi_deg"]))
     q_b = nq * sigma + nc * c_tip
     # the plug: from its top (z − plug) down to the tip, Randolph et al. (1991) in each step
     friction, s_plug = 0.0, 0.0
     if plug > 0:
         for zm, dz in zip(*_steps(z - plug, z, inputs.step_m)):
-            row = _layer_at(profile, layers, zm)
-            gamma = float(row["unit_weight_kN_m3"])
-            c = 0.0 if math.isnan(row["c_kPa"]) else float(row["c_kPa"])
-            delta = math.radians(max(float(row["phi_deg"]) - inputs.delta_offset_deg, 0.0))
+            gamma, c, delta = _soil(_layer_at(profile, layers, zm), inputs)
             a = 4.0 * k * math.tan(delta) / d_in
             # exact solution of dσ/dh = γ + a·σ over the step, and its integral
             if a > 0:

@@ -7,11 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from calib.calibrate import CalibrationError
 from calib.evaluate import versions
 from calib.executor import default_workers, make_executor
 from dem.atomic import write_csv, write_json
-from dem.errors import SimulationError
 
 from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                           VERIFY_PARTICLES, LayerCalibration, calibrate_layer, parse_bounds,
@@ -248,7 +246,7 @@ def cmd_table2(args) -> int:
     return 0
 
 
-def _common(p, verify: bool = False) -> None:
+def _common(p) -> None:
     p.add_argument("--particles", type=int, default=VERIFY_PARTICLES,
                    help="discs per verification specimen (the size at which the properties "
                         "are judged; see README 'Specimen size')")
@@ -309,7 +307,7 @@ def add_calibration_parsers(sub) -> None:
                      help="parameter file, e.g. calibrated_LAYER.json or table2.json")
     ver.add_argument("--seeds", default=",".join(map(str, DEFAULT_VERIFY_SEEDS)),
                      help="specimen seeds")
-    _common(ver, verify=True)
+    _common(ver)
     ver.set_defaults(func=cmd_verify)
 
     t2 = sub.add_parser(
@@ -321,12 +319,3 @@ def add_calibration_parsers(sub) -> None:
     _search_options(t2)
     _common(t2)
     t2.set_defaults(func=cmd_table2)
-
-
-def run(args) -> int:
-    """Run a calibration sub-command with clear errors instead of tracebacks."""
-    try:
-        return args.func(args)
-    except (ValueError, CalibrationError, SimulationError, RuntimeError) as exc:
-        print(f"jackdem {args.command}: error: {exc}", file=sys.stderr)
-        return 2

@@ -14,7 +14,6 @@ every layer. Tolerances on the verified mean: |Δφ| ≤ 1°, |Δc| ≤ max(2 kP
 """
 from __future__ import annotations
 
-import json
 import platform
 import sys
 import time
@@ -22,15 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC, LoadingSettings
-from calib.calibrate import (Calibration, CalibrationConfig, CalibrationError, run_evaluation,
-                             summarise)
+from calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
 from calib.evaluate import LabEvaluator, versions
 from calib.fit import Dimension, SearchSpace, Target
 from dem.atomic import save_figure, write_json
 
-from .field import LAYER_KEYS, layer_key, load_layers
-from .soils import (PARAMETER_RANGES, layer_parameters, site_targets, soil_sample,
-                    table2_parameters)
+from .field import layer_key, load_layers
+from .soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
+                    soil_sample, table2_parameters)
 
 #: default bounds (SI) per searched parameter: wide enough for all five layers (our
 #: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
@@ -81,15 +79,7 @@ def parse_bounds(text: str | None) -> dict:
         return {}
     path = Path(text)
     if path.suffix == ".json" or path.is_file():
-        if not path.is_file():
-            raise ValueError(f"--bounds {text}: file not found")
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--bounds {text}: not valid JSON ({exc})") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"--bounds {text}: expected a JSON object {{name: [low, high]}}")
-        items = data.items()
+        items = read_json_object(path, f"--bounds {text}", "bounds file").items()
     else:
         items = []
         for item in text.split(","):

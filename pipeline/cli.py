@@ -205,17 +205,12 @@ def _cmd_jack(args) -> int:
 
 def _cmd_run(args) -> int:
     from calib.executor import default_workers, make_executor
-    from dem.errors import SimulationError
 
     from .run import run_all
-    try:
-        workers = args.workers or default_workers()
-        with make_executor(workers, args.scheduler) as pool:
-            report = run_all(args.preset, args.seeds, args.out, pool, cache_dir=args.cache,
-                             progress=not args.json, batch=workers)
-    except (ValueError, SimulationError, OSError) as exc:
-        print(f"jackdem run: error: {exc}", file=sys.stderr)
-        return 2
+    workers = args.workers or default_workers()
+    with make_executor(workers, args.scheduler) as pool:
+        report = run_all(args.preset, args.seeds, args.out, pool, cache_dir=args.cache,
+                         progress=not args.json, batch=workers)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
@@ -227,22 +222,13 @@ def _cmd_run(args) -> int:
 
 def _cmd_report(args) -> int:
     from .report import build_report
-    try:
-        report = build_report(args.out)
-    except (ValueError, OSError) as exc:
-        print(f"jackdem report: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"report: {report['html']}")
+    print(f"report: {build_report(args.out)['html']}")
     return 0
 
 
 def _cmd_compare(args) -> int:
     from .compare import compare_runs
-    try:
-        metrics = compare_runs(args.run)
-    except (ValueError, OSError) as exc:
-        print(f"jackdem compare: error: {exc}", file=sys.stderr)
-        return 2
+    metrics = compare_runs(args.run)
     if args.json:
         print(json.dumps(metrics, indent=2))
         return 0
@@ -318,10 +304,17 @@ def main(argv=None) -> int:
         return 0
     if args.command == "lab":
         return _cmd_lab(args)
-    if args.command in ("calibrate", "verify", "table2"):
-        from .calibrate_cli import run
-        return run(args)
-    return args.func(args)
+    if args.command in ("bench", "jack"):
+        return args.func(args)
+    # one error boundary for the other commands: bad input and failed simulations (field
+    # data, parameter files, bounds, schedulers, run folders) end with a message, not a
+    # traceback
+    from dem.errors import SimulationError
+    try:
+        return args.func(args)
+    except (ValueError, SimulationError, RuntimeError, OSError) as exc:
+        print(f"jackdem {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -260,7 +260,7 @@ def compare_runs(run_dirs) -> dict:
     """Metrics of each condition found among ``run_dirs`` (jacking output folders; several
     folders of one condition are site seeds), plus the plug stages of each run."""
     by_condition: dict[str, list] = {}
-    stages: dict[str, list] = {}
+    stages: dict[str, dict] = {}
     for run_dir in run_dirs:
         frame, info = load_run(run_dir)
         condition = info.get("config", {}).get("condition") or info.get("condition")
@@ -268,9 +268,10 @@ def compare_runs(run_dirs) -> dict:
             raise CompareError(f"{run_dir}: run.json does not say the condition")
         by_condition.setdefault(condition, []).append(frame)
         if "plug_length_m" in frame:
-            stages[str(run_dir)] = plug_stages(frame, len(PAPER_PLUG_STAGES[condition]))
+            stages.setdefault(condition, {})[str(run_dir)] = plug_stages(
+                frame, len(PAPER_PLUG_STAGES[condition]))
     out = {c: compare_condition(frames, c) for c, frames in sorted(by_condition.items())}
     for c in out:
-        out[c]["plug_stages"] = {d: s for d, s in stages.items()}
+        out[c]["plug_stages"] = stages.get(c, {})
         out[c]["paper_plug_stages_m"] = PAPER_PLUG_STAGES[c]
     return out

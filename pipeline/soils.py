@@ -62,20 +62,26 @@ def check_parameters(params: dict, where: str) -> dict:
     return out
 
 
+def read_json_object(path: Path, label: str, what: str) -> dict:
+    """The JSON object in ``path``; errors start with ``label`` and name ``what`` it is."""
+    if not path.is_file():
+        raise ParameterFileError(f"{label}: {what} not found")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ParameterFileError(f"{label}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ParameterFileError(f"{label}: top level must be a JSON object")
+    return data
+
+
 def read_parameter_file(path) -> dict[str, dict]:
     """{layer key: parameters} from a JSON parameter file (see the module docstring).
 
     A file without a ``layers`` table gives its parameters under the key ``"*"`` (any
     layer). Keys starting with ``_`` are comments and ignored."""
     path = Path(path)
-    if not path.is_file():
-        raise ParameterFileError(f"{path}: parameter file not found")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ParameterFileError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ParameterFileError(f"{path}: top level must be a JSON object")
+    data = read_json_object(path, f"{path}", "parameter file")
     units = data.get("units", "SI")
     if units != "SI":
         raise ParameterFileError(f"{path}: units = {units!r}; only 'SI' (Pa) is accepted")

@@ -3,7 +3,6 @@ known answer through noise, a killed run resumes without losing or re-running an
 the Dask path gives the same evaluations, a tiny real calibration improves on its design,
 and bad input gets a clear error."""
 import json
-import os
 import signal
 import subprocess
 import sys
