@@ -16,6 +16,7 @@ from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES
                           verify_parameters)
 from .field import LAYER_KEYS, layer_key, load_layers
 from .soils import site_targets, table2_parameters
+from .helpformat import DefaultsFormatter
 
 DEFAULT_OUT = "jackdem-out/calibration"
 
@@ -276,7 +277,7 @@ def _search_options(p) -> None:
 
 
 def add_calibration_parsers(sub) -> None:
-    fmt = dict(formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    fmt = dict(formatter_class=DefaultsFormatter)
     keys = ", ".join(LAYER_KEYS)
     cal = sub.add_parser(
         "calibrate", help="Bayesian calibration of one layer to paper Table 1",

@@ -8,6 +8,8 @@ import argparse
 import json
 import sys
 
+from .helpformat import DefaultsFormatter
+
 
 def _positive_int(text: str) -> int:
     try:
@@ -51,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "±5 %% of the mean) deformed in pure shear, so neighbour lists are "
                     "rebuilt; linear law with friction, shear history and rotation on. "
                     "JIT compilation is excluded from the timing.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsFormatter)
     bench.add_argument("--particles", type=_positive_int, default=20_000, help="number of discs")
     bench.add_argument("--steps", type=_positive_int, default=2_000, help="timed steps")
     bench.add_argument("--threads", type=_positive_int, default=None,
@@ -72,7 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "the resistance gradient, peak and post-peak drop (condition a), mutation "
                     "at the coarse sand and final value (condition b), plug stages. Several "
                     "runs of one condition are site seeds: their mean is compared.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsFormatter)
     cmp_.add_argument("--run", action="append", required=True, metavar="DIR",
                       help="jacking output folder (repeat for several runs)")
     cmp_.add_argument("--json", action="store_true", help="print the metrics as JSON")
@@ -87,22 +89,25 @@ def build_parser() -> argparse.ArgumentParser:
                     "piles and the design-method baseline, write the report and print its "
                     f"path. Run it again after an interruption: nothing finished is redone. "
                     f"Presets — {notes}.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsFormatter)
     run.add_argument("--preset", choices=list(RUN_PRESETS), default="quick",
                      help="calibration budget, specimen and pile sizes")
-    run.add_argument("--seeds", type=_positive_int, default=1, help="site seeds per condition")
+    run.add_argument("--seeds", type=_positive_int, default=2,
+                     help="site seeds per condition; 2 or more give the report a seed band")
     run.add_argument("--workers", type=_positive_int, default=None,
                      help="parallel tasks (default: all cores, at least 4)")
     run.add_argument("--scheduler", default=None, metavar="ADDR|local",
                      help="Dask scheduler address or 'local' (default: local process pool)")
     run.add_argument("--out", default="jackdem-out/run", help="output folder")
-    run.add_argument("--cache", default=None, help="settled-container cache folder")
+    run.add_argument("--cache", default=None,
+                     help="settled-container cache folder (default: $JACKDEM_CACHE or "
+                          "jackdem-out/cache)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
     rep = sub.add_parser("report", help="write OUT/report.html and report.md from OUT",
                          description="Build the report from OUT/calibration and OUT/jack/* "
                                      "(the layout 'jackdem run' writes).",
-                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                         formatter_class=DefaultsFormatter)
     rep.add_argument("--out", default="jackdem-out/run", help="folder with calibration/, jack/")
     rep.set_defaults(func=_cmd_report)
     return parser
@@ -118,7 +123,7 @@ def _add_jack_parser(sub) -> None:
                     "container (cached), the two-wall open-ended pile pushed at constant "
                     "speed. Writes jacking.csv, run.json, resistance.png, plug.png and "
                     f"particle snapshots. Presets — {presets}.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        formatter_class=DefaultsFormatter)
     jack.add_argument("--config", metavar="FILE", default=None,
                       help="re-run a configuration: an earlier run.json or a JSON object of "
                            "JackingConfig fields (other options are then ignored, except "

@@ -21,6 +21,7 @@ from dem.atomic import save_figure, write_csv, write_json
 
 from .field import LAYER_KEYS, layer_key
 from .soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
+from .helpformat import DefaultsFormatter
 
 
 def _floats(text: str, name: str) -> list[float]:
@@ -188,7 +189,7 @@ def add_lab_parser(sub) -> None:
                                      " with the paper's Table 2 parameters or a parameter "
                                      "file.")
     kinds = lab.add_subparsers(dest="test", metavar="TEST", required=True)
-    common = dict(formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    common = dict(formatter_class=DefaultsFormatter)
     specs = [
         ("biaxial", "three biaxial tests → c, φ, E50, ν (CSV curves, JSON, PNG)", cmd_biaxial),
         ("oedometer", "oedometer test → Es(1-2) (CSV, JSON, PNG)", cmd_oedometer),
