@@ -155,16 +155,21 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
                              float(np.nanmax(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
                              else None],
            "piles": {}}
+    # normalise by the field's peak over the depths compared, so a short run is judged
+    # against the resistance it could have reached, not the one 5 m deeper
+    reached = np.isfinite(sim)
     for pile in wide.columns:
         f = wide[pile].to_numpy()
         w = prov[pile].map(PROVENANCE_WEIGHTS).to_numpy(float)
         rmse = weighted_rmse(sim, f, w)
-        peak = float(np.nanmax(f))
+        peak = float(np.nanmax(f[reached])) if reached.any() else math.nan
         out["piles"][pile] = {"rmse_kN": rmse, "nrmse": rmse / peak if peak else math.nan}
     w_mean = prov.apply(lambda col: col.map(PROVENANCE_WEIGHTS)).mean(axis=1).to_numpy(float)
     out["rmse_kN"] = weighted_rmse(sim, field_mean, w_mean)
-    out["nrmse"] = out["rmse_kN"] / float(np.nanmax(field_mean))
-    out["nrmse_definition"] = "weighted RMSE / peak of the field curve"
+    peak_reached = float(np.nanmax(field_mean[reached])) if reached.any() else math.nan
+    out["nrmse"] = out["rmse_kN"] / peak_reached if peak_reached else math.nan
+    out["nrmse_definition"] = ("weighted RMSE / peak of the mean field curve over the depths "
+                               "the simulation reached")
     lo, hi = wide.min(axis=1).to_numpy(), wide.max(axis=1).to_numpy()
     ok = np.isfinite(sim)
     out["band_fraction"] = float(np.mean((sim[ok] >= lo[ok]) & (sim[ok] <= hi[ok]))) \
@@ -181,6 +186,13 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     if condition == "a":
         f = peak_and_drop(depths, field_mean)
         s = peak_and_drop(depths, sim)
+        # a run that stops above the field peak (plus the drop window) has no peak to compare
+        deepest = out["depth_range_m"][1]
+        if deepest is None or deepest < f["peak_depth_m"] + 1.0 - 1e-9:
+            s = {"peak_kN": None, "peak_depth_m": None, "drop_ratio": None}
+            out["peak_note"] = (f"the simulation ends at {deepest or 0:.1f} m, above the field "
+                                f"peak at {f['peak_depth_m']:.1f} m and its 1 m drop window: "
+                                "peak and drop not compared")
         out.update({"peak_kN": s["peak_kN"], "peak_depth_m": s["peak_depth_m"],
                     "drop_ratio": s["drop_ratio"], "field_peak_kN": f["peak_kN"],
                     "field_peak_depth_m": f["peak_depth_m"], "field_drop_ratio": f["drop_ratio"],

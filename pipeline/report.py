@@ -128,9 +128,11 @@ def verdict(condition: str, m: dict) -> str:
         if hi is not None:
             parts.append(f"Over {lo:.1f}-{hi:.1f} m of penetration:")
         parts.append(f"the simulated resistance is {quality} the field piles: RMSE "
-                     f"{m['rmse_kN']:.0f} kN ({100 * m['nrmse']:.0f} % of the field peak), "
+                     f"{m['rmse_kN']:.0f} kN ({100 * m['nrmse']:.0f} % of the field peak over those depths), "
                      f"inside the band of the three piles at {100 * m['band_fraction']:.0f} % "
                      "of the depths.")
+    if m.get("peak_note"):
+        parts.append(m["peak_note"][0].upper() + m["peak_note"][1:] + ".")
     if condition == "a" and m.get("peak_kN") is not None:
         ratio = m["peak_kN"] / m["field_peak_kN"]
         parts.append(f"Its peak is {m['peak_kN']:.0f} kN at {m['peak_depth_m']:.1f} m against "

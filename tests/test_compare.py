@@ -35,6 +35,21 @@ def test_condition_a_peak_and_drop_of_the_field_mean():
     assert metrics["field_drop_ratio"] == pytest.approx(0.5, abs=0.05)  # "about 50 %"
 
 
+def test_a_short_run_is_judged_on_the_depths_it_reached():
+    # a 1 m run at half the field mean: NRMSE against the field peak within 0-1 m, not the
+    # 837 kN at 2 m, and no peak comparison (the field peak lies below the run)
+    full = field_mean_run("a")
+    short = full[full["depth_m"] <= 1.0].assign(total_kN=lambda f: 0.5 * f["total_kN"])
+    metrics = compare_condition([short], "a")
+    within = full[(full["depth_m"] >= 0.2 - 1e-9) & (full["depth_m"] <= 1.0 + 1e-9)]
+    assert metrics["nrmse"] == pytest.approx(metrics["rmse_kN"] / within["total_kN"].max())
+    # against the deep peak the same error would look several times smaller
+    assert metrics["nrmse"] > 2 * metrics["rmse_kN"] / metrics["field_peak_kN"]
+    assert metrics["peak_kN"] is None and "not compared" in metrics["peak_note"]
+    assert compare_condition([full], "a")["peak_kN"] == pytest.approx(
+        metrics["field_peak_kN"])
+
+
 def test_change_points_found_and_shift_measured():
     z = np.round(np.arange(0, 6.01, 0.2), 6)
 

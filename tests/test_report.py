@@ -2,6 +2,8 @@
 embedded, nothing external; and clear errors for missing inputs."""
 import json
 import re
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -63,6 +65,38 @@ def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
     assert "## Condition a" in md and "## Condition b" in md and "baseline" in md
     # the verdict says the numbers: 0.9x and 1.0x the field mean, averaged 0.95x
     assert "RMSE" in html and "post-peak drop" in html
+
+
+TEST_PRESET_RUN = Path(__file__).with_name("data") / "run_test_preset"
+
+
+def test_report_from_a_real_test_preset_run(tmp_path, capsys):
+    """The report of real 'jackdem run --preset test' outputs (tests/data/run_test_preset):
+    every section, the five layers' convergence plots and six figures embedded, the
+    failed verifications shown as failed, and compare --json with the issue's keys."""
+    out = tmp_path / "run"
+    shutil.copytree(TEST_PRESET_RUN, out)
+    assert main(["report", "--out", str(out)]) == 0
+    html = (out / "report.html").read_text()
+    for anchor in ("calibration", "table2", "convergence", "condition-a", "condition-b",
+                   "baseline"):
+        assert f'id="{anchor}"' in html
+    images = re.findall(r'<img src="([^"]+)"', html)
+    assert len(images) == 5 + 6 and all(i.startswith("data:image/png;base64,") for i in images)
+    assert not re.search(r'(?:src|href)="https?:', html)
+    md = (out / "report.md").read_text()
+    for key in ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"):
+        assert key in md
+    assert "| no |" in md  # 150-disc specimens do not verify: shown, not hidden
+    # a 1 m run cannot be judged on the 2 m peak, and the verdict says so
+    assert "peak and drop not compared" in md
+    capsys.readouterr()
+    runs = sorted(str(p) for p in (out / "jack").glob("a-*"))
+    assert main(["compare", "--json"] + sum((["--run", r] for r in runs), [])) == 0
+    metrics = json.loads(capsys.readouterr().out)["a"]
+    assert metrics["runs"] == 2 and metrics["depth_range_m"] == [0.2, 1.0]
+    assert {"rmse_kN", "nrmse", "band_fraction", "key_points", "change_points",
+            "peak_kN", "drop_ratio", "seed_spread_kN"} <= set(metrics)
 
 
 def test_report_errors_name_what_is_missing(tmp_path, capsys):
