@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from calib.calibrate import CalibrationError
 from calib.evaluate import versions
 from calib.executor import default_workers, make_executor
 from dem.atomic import write_csv, write_json
@@ -199,8 +200,16 @@ def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> 
     for job in jobs:
         key = layer_key(job.layer)
         done = out / f"calibrated_{key}.json"
-        if done.is_file():  # reuse a finished calibration
+        if done.is_file():  # reuse a finished calibration made with the same settings
             docs[key] = json.loads(done.read_text())
+            wanted = {"budget": job.budget, "search_particles": job.search_particles,
+                      "verify_particles": job.verify_particles}
+            differ = {k: docs[key].get(k) for k, v in wanted.items() if docs[key].get(k) != v}
+            if differ:
+                raise CalibrationError(
+                    f"{done} was made with {', '.join(f'{k}={v}' for k, v in differ.items())}"
+                    f"; this job wants {', '.join(f'{k}={wanted[k]}' for k in differ)}: use "
+                    "another --out, or delete the file to recalibrate")
             if log:
                 log(f"{key}: reusing {done}")
             continue

@@ -98,7 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="parallel tasks (default: all cores, at least 4)")
     run.add_argument("--scheduler", default=None, metavar="ADDR|local",
                      help="Dask scheduler address or 'local' (default: local process pool)")
-    run.add_argument("--out", default="jackdem-out/run", help="output folder")
+    run.add_argument("--out", default=None,
+                     help="output folder (default: jackdem-out/run-PRESET; a folder keeps one "
+                          "preset's calibrations)")
     run.add_argument("--cache", default=None,
                      help="settled-container cache folder (default: $JACKDEM_CACHE or "
                           "jackdem-out/cache)")
@@ -108,7 +110,8 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Build the report from OUT/calibration and OUT/jack/* "
                                      "(the layout 'jackdem run' writes).",
                          formatter_class=DefaultsFormatter)
-    rep.add_argument("--out", default="jackdem-out/run", help="folder with calibration/, jack/")
+    rep.add_argument("--out", default="jackdem-out/run-quick",
+                     help="folder with calibration/, jack/ (a 'jackdem run' output)")
     rep.set_defaults(func=_cmd_report)
     return parser
 
@@ -214,7 +217,8 @@ def _cmd_run(args) -> int:
     from .run import run_all
     workers = args.workers or default_workers()
     with make_executor(workers, args.scheduler) as pool:
-        report = run_all(args.preset, args.seeds, args.out, pool, cache_dir=args.cache,
+        out = args.out or f"jackdem-out/run-{args.preset}"
+        report = run_all(args.preset, args.seeds, out, pool, cache_dir=args.cache,
                          progress=not args.json, batch=workers)
     if args.json:
         print(json.dumps(report, indent=2, default=str))

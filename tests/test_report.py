@@ -99,6 +99,15 @@ def test_report_from_a_real_test_preset_run(tmp_path, capsys):
             "peak_kN", "drop_ratio", "seed_spread_kN"} <= set(metrics)
 
 
+def test_run_will_not_reuse_another_presets_calibrations(tmp_path, capsys):
+    out = tmp_path / "run"
+    shutil.copytree(TEST_PRESET_RUN, out)
+    assert main(["run", "--preset", "quick", "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "calibrated_artificial_fill.json was made with budget=16" in err
+    assert "search_particles=800" in err
+
+
 def test_report_errors_name_what_is_missing(tmp_path, capsys):
     assert main(["report", "--out", str(tmp_path)]) == 2
     assert "table2.json" in capsys.readouterr().err
