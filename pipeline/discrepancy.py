@@ -1,0 +1,477 @@
+"""The discrepancy workflow: where the model disagrees with a measurement, which missing
+effect explains it, add that effect, and show the gap shrink.
+
+1. **Where.** The residual (measured mean minus simulation) on the measurement's grid,
+   standardised by the measurement noise (:func:`pipeline.measured.noise_sd`) and the
+   model's own point-to-point scatter. It is then cut into segments by change-point
+   segmentation (``ruptures`` Pelt, l2 cost, penalty 3·ln n). A segment is significant
+   when its χ² exceeds the noise at p < α, Bonferroni-corrected over the segments. Each
+   segment is labelled with what the model knows there (test and strain range, or depth,
+   layer and boundary crossings).
+2. **Which effect.** Each candidate of :mod:`pipeline.effects` is switched on, one
+   parameter at a time, at a probe value half the parameter's range from "off". The
+   change in output is the candidate's signature, computed with the model, not assumed.
+   A bounded linear least-squares fit of the signatures to the residual estimates the
+   parameters. One more model run at that estimate checks it. The candidate's evidence
+   is the smallest χ² seen, and its score is ΔBIC = χ²_now − (χ²_candidate + k·ln N):
+   k parameters, N points.
+3. **Add it.** When the disagreement is significant (p < α overall) and the best ΔBIC
+   exceeds :data:`BIC_STRONG`, the best candidate's parameters are fitted with
+   scikit-optimize. The GP starts from the runs already made. The effect is then kept.
+4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
+   Significant, but no candidate clears the bar: "unexplained", with where, how large,
+   and how much each candidate would have closed.
+
+Every model run is stored as a line of ``evaluations.jsonl`` in the output folder (fsynced)
+and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from calib.fit import Dimension
+
+from .effects import EFFECTS, LAB, PILE, check_effects, lab_applicable, merge
+from .measured import Measured, difference_sd, noise_sd
+
+ALPHA = 0.01
+#: ΔBIC above 10 is "very strong" evidence (Kass & Raftery 1995)
+BIC_STRONG = 10.0
+PROBE_STEP = 0.5  # probe distance from "off" in the parameter's unit range
+
+
+# ---- model runs -----------------------------------------------------------------------
+
+def effects_key(effects: dict) -> str:
+    return hashlib.sha256(json.dumps(effects, sort_keys=True).encode()).hexdigest()[:16]
+
+
+class EvaluationStore:
+    """Model outputs by effect set, kept in a JSON-lines file so nothing finished is lost."""
+
+    def __init__(self, path: Path | None):
+        self.path = path
+        self.items: dict[str, dict] = {}
+        if path is not None and path.is_file():
+            for line in path.read_text().splitlines():
+                try:
+                    rec = json.loads(line)
+                except json.JSONDecodeError:  # a line cut by an interruption
+                    continue
+                self.items[rec["key"]] = rec
+
+    def get(self, effects: dict):
+        rec = self.items.get(effects_key(effects))
+        return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
+
+    def put(self, effects: dict, outputs: dict, seconds: float) -> None:
+        rec = {"key": effects_key(effects), "effects": effects, "seconds": seconds,
+               "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
+        self.items[rec["key"]] = rec
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with open(self.path, "a") as fh:
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+
+
+@dataclass
+class Runner:
+    """Runs a model for many effect sets on an executor, through the store."""
+
+    model: object  # LabModel or PileModel (pipeline.discrepancy_models)
+    measured: Measured
+    executor: object
+    store: EvaluationStore
+    log: object = None
+    runs: int = 0
+    seconds: float = 0.0
+
+    def outputs(self, effect_sets: list[dict]) -> list[dict]:
+        from calib.calibrate import completed
+
+        todo = {}
+        for eff in effect_sets:
+            if self.store.get(eff) is None:
+                todo.setdefault(effects_key(eff), eff)
+        if todo:
+            t0 = time.perf_counter()
+            futures = {}
+            for key, eff in todo.items():
+                for fut in self.model.submit(self.executor, eff):
+                    futures[fut] = key
+            raw: dict[str, list] = {}
+            for fut in completed(list(futures)):
+                raw.setdefault(futures[fut], []).append(fut.result())
+            for key, eff in todo.items():
+                self.store.put(eff, self.model.on_grid(raw[key], self.measured),
+                               (time.perf_counter() - t0) / len(todo))
+            self.runs += len(todo)
+            self.seconds += time.perf_counter() - t0
+            if self.log:
+                self.log(f"  {len(todo)} model run(s), {time.perf_counter() - t0:.0f} s")
+        return [self.store.get(eff) for eff in effect_sets]
+
+
+# ---- residuals and segments -----------------------------------------------------------
+
+@dataclass
+class Residual:
+    z: dict[str, np.ndarray]  # standardised residual per channel (NaN: not compared)
+    sd: dict[str, np.ndarray]  # the SD used
+
+    @property
+    def values(self) -> np.ndarray:
+        v = np.concatenate([self.z[k] for k in self.z])
+        return v[np.isfinite(v)]
+
+    @property
+    def chi2(self) -> float:
+        return float(np.sum(self.values ** 2))
+
+    @property
+    def n(self) -> int:
+        return int(self.values.size)
+
+    @property
+    def rms(self) -> float:
+        return math.sqrt(self.chi2 / self.n) if self.n else math.nan
+
+    def p_value(self) -> float:
+        from scipy.stats import chi2
+        return float(chi2.sf(self.chi2, self.n))
+
+
+def model_scatter(sim: dict) -> dict[str, float]:
+    """The simulation's own point-to-point scatter per channel (DEM curves jitter; two
+    runs that differ only in a parameter jitter differently)."""
+    return {k: (difference_sd(v) if np.isfinite(difference_sd(v)) else 0.0)
+            for k, v in sim.items()}
+
+
+def residual(measured: Measured, sim: dict, meas_sd: dict, scatter: dict) -> Residual:
+    z, sds = {}, {}
+    for c in measured.channels:
+        sd = np.sqrt(meas_sd[c.name] ** 2 + scatter.get(c.name, 0.0) ** 2)
+        z[c.name] = (c.mean - sim[c.name]) / sd
+        sds[c.name] = sd
+    return Residual(z, sds)
+
+
+def segments(measured: Measured, res: Residual, label, alpha: float = ALPHA) -> list[dict]:
+    """Change-point segments of each channel's standardised residual, with χ², p and
+    whether the segment is significant (Bonferroni over all segments)."""
+    import ruptures as rpt
+    from scipy.stats import chi2
+
+    found = []
+    for c in measured.channels:
+        z = res.z[c.name]
+        ok = np.isfinite(z)
+        x, zz = c.x[ok], z[ok]
+        if zz.size == 0:
+            continue
+        if zz.size >= 6:
+            ends = rpt.Pelt(model="l2", min_size=2, jump=1).fit(zz.reshape(-1, 1)).predict(
+                pen=3.0 * math.log(zz.size))
+        else:
+            ends = [zz.size]
+        start = 0
+        for end in ends:
+            seg = zz[start:end]
+            found.append({"channel": c.name, "x_from": float(x[start]),
+                          "x_to": float(x[end - 1]), "points": int(seg.size),
+                          "chi2": float(np.sum(seg ** 2)), "mean_z": float(np.mean(seg)),
+                          "rms_z": float(np.sqrt(np.mean(seg ** 2))),
+                          "p": float(chi2.sf(np.sum(seg ** 2), seg.size)),
+                          "label": label(c, float(x[start]), float(x[end - 1]))})
+            start = end
+    for s in found:
+        s["significant"] = s["p"] < alpha / max(1, len(found))
+        s["direction"] = "model too low" if s["mean_z"] > 0 else "model too high"
+    return found
+
+
+def segment_gaps(measured: Measured, segs: list[dict], res: Residual) -> list[dict]:
+    """RMS standardised residual of ``res`` inside each segment of ``segs``."""
+    out = []
+    for s in segs:
+        c = next(ch for ch in measured.channels if ch.name == s["channel"])
+        inside = (c.x >= s["x_from"] - 1e-12) & (c.x <= s["x_to"] + 1e-12)
+        z = res.z[c.name][inside]
+        z = z[np.isfinite(z)]
+        out.append(float(np.sqrt(np.mean(z ** 2))) if z.size else math.nan)
+    return out
+
+
+# ---- candidates -----------------------------------------------------------------------
+
+@dataclass
+class Candidate:
+    effect: str
+    dims: list[Dimension]
+    tried: list[tuple[np.ndarray, float]] = field(default_factory=list)  # (unit point, χ²)
+    evidence: dict = field(default_factory=dict)
+
+    @property
+    def k(self) -> int:
+        return len(self.dims)
+
+    def values(self, u) -> dict:
+        # clipped: exp(log) at a log bound can land a rounding error outside it
+        return {d.name: float(np.clip(d.from_unit(ui), d.low, d.high))
+                for d, ui in zip(self.dims, np.atleast_1d(u))}
+
+    def off_unit(self) -> np.ndarray:
+        off = EFFECTS[self.effect].off()
+        return np.array([float(d.to_unit(off[d.name])) for d in self.dims])
+
+
+def candidate_list(model, names, current: dict) -> tuple[list[Candidate], dict]:
+    cands, skipped = [], {}
+    for name in names:
+        if name not in EFFECTS:
+            raise ValueError(f"--candidates: unknown effect {name!r}; allowed "
+                             f"{', '.join(EFFECTS)}")
+        if name in current:
+            continue
+        reason = model.not_applicable(name)
+        if reason:
+            skipped[name] = reason
+            continue
+        params = model.relevant_parameters(name)
+        if not params:
+            skipped[name] = "no parameter acts within the measured range"
+            continue
+        dims = [Dimension(p.name, p.low, p.high, p.log) for p in params]
+        cands.append(Candidate(name, dims))
+    return cands, skipped
+
+
+def _with(current: dict, cand: Candidate, u) -> dict:
+    return merge(current, {cand.effect: cand.values(u)})
+
+
+def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
+         res_now: Residual, meas_sd, scatter) -> list[dict]:
+    """Signatures, linear estimates, a check run each, and ΔBIC; best first."""
+    from scipy.optimize import lsq_linear
+
+    measured = runner.measured
+    probes = []
+    for cand in cands:
+        u0 = cand.off_unit()
+        cand.tried.append((u0, res_now.chi2))  # "off" is the model as it stands
+        for j in range(cand.k):
+            u = u0.copy()
+            u[j] = u0[j] + PROBE_STEP if u0[j] <= 0.5 else u0[j] - PROBE_STEP
+            probes.append((cand, j, u))
+    outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
+    sig: dict[str, list] = {}
+    for (cand, j, u), out in zip(probes, outs):
+        r = residual(measured, out, meas_sd, scatter)
+        cand.tried.append((u, r.chi2))
+        sig.setdefault(cand.effect, []).append((j, u, out))
+    z_now = np.concatenate([res_now.z[c.name] for c in measured.channels])
+    sd_all = np.concatenate([res_now.sd[c.name] for c in measured.channels])
+    sim_all = np.concatenate([sim_now[c.name] for c in measured.channels])
+    checks = []
+    for cand in cands:
+        u0 = cand.off_unit()
+        cols, steps = [], []
+        for j, u, out in sig[cand.effect]:
+            s = np.concatenate([out[c.name] for c in measured.channels])
+            cols.append((s - sim_all) / sd_all)  # a parameter moved up raises the model
+            steps.append(u[j] - u0[j])
+        S = np.array(cols).T
+        ok = np.all(np.isfinite(S), axis=1) & np.isfinite(z_now)
+        steps = np.array(steps)
+        lo = np.minimum((0 - u0) / steps, (1 - u0) / steps)
+        hi = np.maximum((0 - u0) / steps, (1 - u0) / steps)
+        fit = lsq_linear(S[ok], z_now[ok], bounds=(lo, hi))
+        u_hat = np.clip(u0 + fit.x * steps, 0, 1)
+        cand.evidence = {"chi2_linear": float(np.sum((z_now[ok] - S[ok] @ fit.x) ** 2)),
+                         "estimate_linear": cand.values(u_hat),
+                         "signature_alignment": float(_cosine(S[ok], z_now[ok]))}
+        if np.max(np.abs(u_hat - u0)) > 1e-6:
+            checks.append((cand, u_hat))
+    outs = runner.outputs([_with(current, c, u) for c, u in checks])
+    for (cand, u), out in zip(checks, outs):
+        cand.tried.append((u, residual(measured, out, meas_sd, scatter).chi2))
+    table = []
+    n = res_now.n
+    for cand in cands:
+        u_best, chi2_best = min(cand.tried, key=lambda t: t[1])
+        chi2_best = min(chi2_best, res_now.chi2)
+        dbic = res_now.chi2 - (chi2_best + cand.k * math.log(n))
+        table.append({"name": cand.effect, "parameters": cand.values(u_best), "k": cand.k,
+                      "chi2_before": res_now.chi2, "chi2_best": chi2_best,
+                      "delta_bic": dbic, "closes": 1.0 - chi2_best / res_now.chi2,
+                      "runs": len(cand.tried), **cand.evidence})
+    table.sort(key=lambda row: -row["delta_bic"])
+    return table
+
+
+def _cosine(S: np.ndarray, z: np.ndarray) -> float:
+    """How well the best single signature column points along the residual (|cos|)."""
+    if S.size == 0 or not np.any(z):
+        return 0.0
+    norms = np.linalg.norm(S, axis=0) * np.linalg.norm(z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.abs(S.T @ z) / norms
+    return float(np.nanmax(cos)) if np.isfinite(cos).any() else 0.0
+
+
+def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
+               calls: int, batch: int, seed: int) -> tuple[dict, float]:
+    """scikit-optimize GP search of the candidate's parameters, started from the runs
+    already made for it (log χ² as the objective); the best run found."""
+    from skopt import Optimizer
+
+    measured = runner.measured
+    opt = Optimizer([(0.0, 1.0)] * cand.k, base_estimator="GP", acq_func="EI",
+                    n_initial_points=1, random_state=seed)
+    opt.tell([list(map(float, u)) for u, _ in cand.tried],
+             [math.log(max(c, 1e-9)) for _, c in cand.tried])
+    left = calls
+    while left > 0:
+        xs = opt.ask(n_points=min(batch, left))
+        outs = runner.outputs([_with(current, cand, np.array(x)) for x in xs])
+        chis = [residual(measured, o, meas_sd, scatter).chi2 for o in outs]
+        opt.tell(xs, [math.log(max(c, 1e-9)) for c in chis])
+        cand.tried += [(np.array(x), c) for x, c in zip(xs, chis)]
+        left -= len(xs)
+    u_best, chi2_best = min(cand.tried, key=lambda t: t[1])
+    return cand.values(u_best), chi2_best
+
+
+# ---- the workflow ---------------------------------------------------------------------
+
+def diagnose(measured: Measured, model, executor, candidates="all", rounds: int = 2,
+             fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
+             seed: int = 0, base_effects: dict | None = None, log=None) -> dict:
+    """Run the workflow; returns the JSON-ready result (see the module docstring)."""
+    if rounds < 1:
+        raise ValueError(f"rounds = {rounds}: must be >= 1")
+    names = list(EFFECTS) if candidates in ("all", None) else list(candidates)
+    names = [n for n in names if model.kind in EFFECTS[n].models] if candidates in (
+        "all", None) else names
+    for n in names:
+        if n in EFFECTS and model.kind not in EFFECTS[n].models:
+            raise ValueError(f"--candidates: {n} applies to {'/'.join(EFFECTS[n].models)} "
+                             f"models, not {model.kind}")
+    t0 = time.perf_counter()
+    store = EvaluationStore(out / "evaluations.jsonl" if out else None)
+    batch = int(getattr(executor, "workers", None) or getattr(executor, "_max_workers", 1) or 1)
+    runner = Runner(model, measured, executor, store, log)
+    meas_sd, how = noise_sd(measured)
+    current = check_effects(base_effects or {}, model.kind)
+    sim0 = runner.outputs([current])[0]
+    scatter = model_scatter(sim0)
+    res0 = residual(measured, sim0, meas_sd, scatter)
+    segs0 = segments(measured, res0, model.label, alpha)
+    sims = {"before": sim0}
+    named, rounds_out, verdict = [], [], None
+    sim_now, res_now = sim0, res0
+    for r in range(rounds):
+        p = res_now.p_value()
+        if log:
+            log(f"round {r + 1}: chi2 {res_now.chi2:.1f} over {res_now.n} points, "
+                f"rms z {res_now.rms:.2f}, p {p:.2g}")
+        if p >= alpha:
+            verdict = ("no missing effect found: the disagreement is within the noise"
+                       if not named else "the remaining disagreement is within the noise")
+            break
+        cands, skipped = candidate_list(model, names, current)
+        if not cands:
+            verdict = "significant disagreement, and no candidate left to try"
+            break
+        table = rank(runner, cands, current, sim_now, res_now, meas_sd, scatter)
+        best = table[0]
+        round_doc = {"round": r + 1, "chi2": res_now.chi2, "points": res_now.n,
+                     "rms_z": res_now.rms, "p_value": p, "ranking": table,
+                     "not_applicable": skipped}
+        if best["delta_bic"] <= BIC_STRONG:
+            round_doc["decision"] = "no candidate explains the disagreement"
+            rounds_out.append(round_doc)
+            verdict = "significant disagreement that no candidate explains"
+            break
+        cand = next(c for c in cands if c.effect == best["name"])
+        values, chi2_fit = fit_effect(runner, cand, current, meas_sd, scatter, fit_calls,
+                                      batch, seed + r)
+        trial = merge(current, {cand.effect: values})
+        sim_new = runner.outputs([trial])[0]
+        res_new = residual(measured, sim_new, meas_sd, scatter)
+        dbic = res_now.chi2 - (res_new.chi2 + cand.k * math.log(res_now.n))
+        segs = segments(measured, res_now, model.label, alpha)
+        after = segment_gaps(measured, segs, res_new)
+        for s, a in zip(segs, after):
+            s["rms_z_after"] = a
+        where = sorted(segs, key=lambda s: -(s["rms_z"] - (s["rms_z_after"] or 0)))[:3]
+        round_doc.update({"decision": f"add {cand.effect}", "fitted": values,
+                          "chi2_after": res_new.chi2, "delta_bic_fitted": dbic,
+                          "segments": segs})
+        rounds_out.append(round_doc)
+        if dbic <= BIC_STRONG:
+            verdict = "significant disagreement that no candidate explains (the best, " \
+                      f"{cand.effect}, lost its evidence when fitted)"
+            break
+        named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
+                      "where": [{k: s[k] for k in ("label", "channel", "x_from", "x_to",
+                                                   "rms_z", "rms_z_after", "significant")}
+                                for s in where]})
+        current, sim_now, res_now = trial, sim_new, res_new
+        sims[f"after {cand.effect}"] = sim_new
+    else:
+        verdict = (f"{', '.join(e['name'] for e in named)} added; the disagreement is still "
+                   "significant after the last round" if res_now.p_value() < alpha else
+                   "the remaining disagreement is within the noise")
+    if verdict is None:
+        verdict = "stopped"
+    final_after = segment_gaps(measured, segs0, res_now)
+    for s, a in zip(segs0, final_after):
+        s["rms_z_after"] = a
+    result = {
+        "model": model.kind, "measured": measured.source, "model_setup": model.describe(),
+        "named_effects": named, "verdict": verdict,
+        "found": bool(named), "effects": current,
+        "gap_before": {"rms_z": res0.rms, "chi2": res0.chi2, "points": res0.n,
+                       "p_value": res0.p_value()},
+        "gap_after": {"rms_z": res_now.rms, "chi2": res_now.chi2, "points": res_now.n,
+                      "p_value": res_now.p_value()},
+        "gap_shrink": 1.0 - res_now.rms / res0.rms if res0.rms else 0.0,
+        "gap_definition": "RMS of the residual standardised by measurement noise and model "
+                          "scatter (1 = within the noise)",
+        "segments": segs0,
+        "ranking": rounds_out[0]["ranking"] if rounds_out else [],
+        "rounds": rounds_out, "noise": how, "alpha": alpha, "bic_threshold": BIC_STRONG,
+        "runs": runner.runs, "seconds": time.perf_counter() - t0,
+    }
+    result["_sims"] = sims  # for the plots; dropped before writing JSON
+    return result
+
+
+def clean(result: dict) -> dict:
+    """JSON-ready copy (NaN → None, no arrays)."""
+    def c(v):
+        if isinstance(v, dict):
+            return {k: c(x) for k, x in v.items() if not k.startswith("_")}
+        if isinstance(v, (list, tuple)):
+            return [c(x) for x in v]
+        if isinstance(v, (float, np.floating)):
+            return None if not math.isfinite(float(v)) else float(v)
+        if isinstance(v, (np.integer,)):
+            return int(v)
+        if isinstance(v, np.bool_):
+            return bool(v)
+        return v
+    return c(result)

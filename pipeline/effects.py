@@ -1,0 +1,208 @@
+"""Physical effects the calibrated models leave out, as switchable model options.
+
+One registry (:data:`EFFECTS`). Each effect declares its parameters (unit, "off" value,
+bounds, scale) and the models it applies to (``lab``, ``pile``). An effect is off unless
+a configuration names it, as ``{"effects": {"rolling_resistance": {"rr_fric": 0.2}}}``
+in a ``--params`` file, or the ``effects`` field of a jacking config. A parameter left
+out keeps its off value. The physics lives in the models:
+
+* lab: :func:`apply_lab` edits the soil sample and the loading before a test;
+* pile: :mod:`pipeline.site` (soil materials before settling, layer boundaries) and
+  :mod:`pipeline.jacking` (pile–soil contacts, top-layer disturbance, speed, force mapping)
+  read the values through :func:`value`.
+
+Adding a candidate means adding an entry here. Only new physics touches a model.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from .field import LAYER_KEYS
+
+LAB, PILE = "lab", "pile"
+
+
+@dataclass(frozen=True)
+class EffectParameter:
+    """One parameter of an effect. ``off`` gives back the model without the effect."""
+
+    name: str
+    unit: str
+    off: float
+    low: float
+    high: float
+    log: bool = False
+    doc: str = ""
+
+    def check(self, effect: str, value) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or not (self.low <= value <= self.high):
+            raise ValueError(f"effects.{effect}.{self.name} = {value!r} is out of range: "
+                             f"allowed {self.low:g}..{self.high:g}"
+                             + ("" if self.unit == "-" else f" {self.unit}"))
+        return float(value)
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    summary: str
+    models: tuple[str, ...]
+    parameters: tuple[EffectParameter, ...]
+
+    def parameter(self, name: str) -> EffectParameter:
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise ValueError(f"effects.{self.name}: unknown parameter {name!r}; allowed "
+                         f"{', '.join(p.name for p in self.parameters)}")
+
+    def off(self) -> dict[str, float]:
+        return {p.name: p.off for p in self.parameters}
+
+    def describe(self) -> dict:
+        return {"name": self.name, "summary": self.summary, "models": list(self.models),
+                "parameters": [{"name": p.name, "unit": p.unit, "off": p.off, "low": p.low,
+                                "high": p.high, "log": p.log, "doc": p.doc}
+                               for p in self.parameters]}
+
+
+def _per_layer(doc: str) -> tuple[EffectParameter, ...]:
+    return tuple(EffectParameter(key, "-", 1.0, 0.1, 3.0, log=True, doc=f"{doc} in {key}")
+                 for key in LAYER_KEYS)
+
+
+EFFECTS: dict[str, Effect] = {e.name: e for e in (
+    Effect("rolling_resistance",
+           "particle shape as rolling resistance (PFC rrlinear) in every soil, and at "
+           "pile-soil contacts (the minimum mixing rule would switch it off there)",
+           (LAB, PILE),
+           (EffectParameter("rr_fric", "-", 0.0, 0.0, 0.5,
+                            doc="rolling-resistance coefficient"),)),
+    Effect("bond_strength_ratio",
+           "contact-bond shear strength a multiple of the tensile strength (Table 2 ties "
+           "them 1:1), in the bonded layers",
+           (LAB, PILE),
+           (EffectParameter("shear_to_tension", "-", 1.0, 0.2, 5.0, log=True,
+                            doc="cb_shears / cb_tens"),)),
+    Effect("loading_rate",
+           "loading faster than the quasi-static protocol (inertia; the rate study shows "
+           "rate raises bonded-soil cohesion)",
+           (LAB, PILE),
+           (EffectParameter("factor", "-", 1.0, 1.0, 30.0, log=True,
+                            doc="platen or pile speed / the protocol's"),)),
+    Effect("interface_friction",
+           "pile-soil friction a multiple of the soil-soil friction, per layer",
+           (PILE,), _per_layer("pile-soil fric / soil fric")),
+    Effect("layer_boundary_offset",
+           "layer boundaries deeper (+) or shallower (-) than profiles.json (Table 1 "
+           "thicknesses vary strongly across the site)",
+           (PILE,),
+           tuple(EffectParameter(f"boundary_{k}_m", "m", 0.0, -0.6, 0.6,
+                                 doc=f"shift of the {k}. layer boundary from the top")
+                 for k in (1, 2, 3))),
+    Effect("shallow_disturbance",
+           "the top layer loosened by pile shaking (paper Sec. 3: 'large shaking of the "
+           "test pile' in the filling sand): friction and bond strength lowered after "
+           "settling",
+           (PILE,),
+           (EffectParameter("strength_loss", "-", 0.0, 0.0, 0.9,
+                            doc="fraction of the top layer's fric and bond strength lost"),)),
+    Effect("shaft_factor_3d",
+           "the 2D-to-3D mapping of shaft friction (a plane-strain wall is not a pipe's "
+           "curved face): outer and inner friction scaled",
+           (PILE,),
+           (EffectParameter("factor", "-", 1.0, 0.3, 3.0, log=True,
+                            doc="multiplier on the mapped outer and inner friction"),)),
+)}
+
+
+def check_effects(effects, model: str | None = None, where: str = "effects") -> dict:
+    """Validate ``{name: {parameter: value}}``: known names, known parameters in range,
+    and (given ``model``) effects that apply to it. Missing parameters take their off
+    value. Returns a plain, complete copy."""
+    if effects is None:
+        return {}
+    if not isinstance(effects, dict):
+        raise ValueError(f"{where} must be an object {{effect: {{parameter: value}}}}, got "
+                         f"{type(effects).__name__}")
+    out = {}
+    for name, values in effects.items():
+        if name not in EFFECTS:
+            raise ValueError(f"{where}: unknown effect {name!r}; allowed {', '.join(EFFECTS)}")
+        effect = EFFECTS[name]
+        if model is not None and model not in effect.models:
+            raise ValueError(f"{where}.{name} applies to {'/'.join(effect.models)} models, "
+                             f"not {model}")
+        if not isinstance(values, dict):
+            raise ValueError(f"{where}.{name} must be an object of parameters, got "
+                             f"{values!r}")
+        full = effect.off()
+        for key, v in values.items():
+            full[key] = effect.parameter(key).check(name, v)
+        out[name] = full
+    return out
+
+
+def value(effects: dict | None, name: str, parameter: str) -> float:
+    """The parameter's value in ``effects``, or its off value when the effect is absent."""
+    effect = EFFECTS[name]
+    if effects and name in effects and parameter in effects[name]:
+        return float(effects[name][parameter])
+    return effect.parameter(parameter).off
+
+
+def merge(*layers: dict | None) -> dict:
+    """Later effect dictionaries override earlier ones, parameter by parameter."""
+    out: dict = {}
+    for effects in layers:
+        for name, values in (effects or {}).items():
+            out.setdefault(name, {}).update(values)
+    return out
+
+
+def lab_applicable(name: str, sample) -> str | None:
+    """None if the effect can act on this lab sample, else the reason it cannot."""
+    effect = EFFECTS[name]
+    if LAB not in effect.models:
+        return f"{name} is a pile-only effect"
+    if name == "bond_strength_ratio" and not sample.bonded:
+        return "the layer is not bonded"
+    return None
+
+
+def apply_lab(sample, settings, effects: dict | None):
+    """(sample, loading settings) with the lab effects of ``effects`` switched on."""
+    effects = check_effects(effects, LAB)
+    if "rolling_resistance" in effects:
+        sample = sample.with_params(rr_fric=value(effects, "rolling_resistance", "rr_fric"))
+    if "bond_strength_ratio" in effects and sample.bonded:
+        ratio = value(effects, "bond_strength_ratio", "shear_to_tension")
+        sample = sample.with_params(cb_shears=ratio * sample.material.cb_tens)
+    if "loading_rate" in effects:
+        settings = replace(settings, rate=settings.rate * value(effects, "loading_rate",
+                                                                "factor"))
+    return sample, settings
+
+
+def soil_params_with_effects(params: dict, bonded: bool, effects: dict | None) -> dict:
+    """A layer's micro-parameters with the soil-level pile effects (rolling resistance,
+    bond strength ratio) applied before the site is generated."""
+    params = dict(params)
+    if effects and "rolling_resistance" in effects:
+        params["rr_fric"] = value(effects, "rolling_resistance", "rr_fric")
+    if effects and "bond_strength_ratio" in effects and bonded:
+        params["cb_shears"] = value(effects, "bond_strength_ratio", "shear_to_tension") \
+            * params["cb_tens"]
+    return params
+
+
+def help_text() -> str:
+    """Every effect with its parameters, for ``--help``."""
+    lines = []
+    for e in EFFECTS.values():
+        ps = ", ".join(f"{p.name} [{p.low:g}..{p.high:g}{' ' + p.unit if p.unit != '-' else ''}"
+                       f", off {p.off:g}]" for p in e.parameters)
+        lines.append(f"{e.name} ({'/'.join(e.models)}): {ps}")
+    return "; ".join(lines)

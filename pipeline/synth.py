@@ -1,0 +1,133 @@
+"""Synthetic "measurements" with a hidden effect: the model with effects the baseline
+lacks, plus noise, written in the format of real data (:mod:`pipeline.measured`).
+
+The hidden truth goes into a sidecar ``<file>.json`` that the workflow never reads. Only
+this module and the tests that check a diagnosis against it do.
+
+Twin experiment: the data come from the same specimen or site seed the diagnosis uses
+(``model_seed``, 0 by default). So the hidden effect and the noise are the whole
+difference, and a diagnosis can be checked against a known answer. Pass another seed to
+add seed-to-seed scatter as well.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from calib.evaluate import DEFAULT_SIGMA3_KPA, versions
+from calib.oedometer import DEFAULT_STAGES_KPA
+from dem.atomic import write_csv, write_json
+
+from .discrepancy_models import LAB_CURVE_SETTINGS, LAB_STRAIN_GRID, lab_task, smooth_on
+from .effects import LAB, PILE, check_effects, help_text
+from .measured import Channel, lab_channel_name, write_lab, write_pile
+
+
+def parse_effect_option(text: str) -> dict:
+    """``NAME.PARAM=VALUE[,NAME.PARAM=VALUE]`` (or ``NAME=VALUE`` for a one-parameter
+    effect) into ``{name: {param: value}}``."""
+    from .effects import EFFECTS
+
+    out: dict = {}
+    for item in filter(None, (t.strip() for t in (text or "").split(","))):
+        if "=" not in item:
+            raise ValueError(f"--effect {item!r}: expected NAME=VALUE or NAME.PARAM=VALUE; "
+                             f"effects: {help_text()}")
+        lhs, rhs = item.split("=", 1)
+        name, _, param = lhs.partition(".")
+        if name not in EFFECTS:
+            raise ValueError(f"--effect: unknown effect {name!r}; allowed {', '.join(EFFECTS)}")
+        effect = EFFECTS[name]
+        if not param:
+            if len(effect.parameters) != 1:
+                raise ValueError(f"--effect {name} has parameters "
+                                 f"{', '.join(p.name for p in effect.parameters)}: write "
+                                 f"{name}.PARAM=VALUE")
+            param = effect.parameters[0].name
+        try:
+            v = float(rhs)
+        except ValueError:
+            raise ValueError(f"--effect {lhs}={rhs!r}: not a number") from None
+        out.setdefault(name, {})[param] = v
+    return out
+
+
+def _noisy(y: np.ndarray, rel: float, rng) -> np.ndarray:
+    """Gaussian noise of SD rel × the curve's RMS (one level per curve, like a
+    transducer's)."""
+    rms = float(np.sqrt(np.nanmean(y ** 2)))
+    return y + rng.normal(0.0, rel * rms, size=y.shape)
+
+
+def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int = 800,
+              params_file=None, model_seed: int = 0, sigma3_kPa=DEFAULT_SIGMA3_KPA,
+              stages_kPa=DEFAULT_STAGES_KPA) -> tuple:
+    """(frame in the lab format, provenance) of one noisy specimen with ``effects``."""
+    from .field import layer_key
+    from .soils import layer_parameters, soil_sample
+
+    key = layer_key(layer)
+    effects = check_effects(effects, LAB, "--effect")
+    params, source = layer_parameters(key, params_file)
+    sample = soil_sample(key, params, n=particles)
+    raw = lab_task(sample, LAB_CURVE_SETTINGS, tuple(sigma3_kPa), tuple(stages_kPa),
+                   model_seed, effects)
+    rng = np.random.default_rng(seed)
+    channels = []
+    for s3 in sorted(sigma3_kPa):
+        for q in ("q_kPa", "volumetric_strain"):
+            x, y = raw[lab_channel_name("biaxial", s3, q)]
+            clean = smooth_on(x, y, LAB_STRAIN_GRID)
+            channels.append(Channel(lab_channel_name("biaxial", s3, q), LAB_STRAIN_GRID,
+                                    _noisy(clean, noise, rng)[None, :], "axial_strain", q,
+                                    "biaxial", float(s3)))
+    x, y = raw[lab_channel_name("oedometer", None, "strain")]
+    channels.append(Channel(lab_channel_name("oedometer", None, "strain"), np.asarray(x),
+                            _noisy(np.asarray(y), noise, rng)[None, :], "stress_kPa",
+                            "strain", "oedometer", None))
+    meta = {"kind": "synthetic lab measurement", "layer": key, "hidden_effects": effects,
+            "noise_relative": noise, "noise_seed": seed, "model_seed": model_seed,
+            "particles": particles, "parameters": params, "parameter_source": source,
+            "loading": LAB_CURVE_SETTINGS.__dict__.copy(), "versions": versions()}
+    return write_lab(channels), meta
+
+
+def synth_pile(condition: str, effects: dict, noise: float, seed: int, preset: str = "test",
+               params_file=None, model_seed: int = 0, replicates: int = 3, out_dir=None,
+               cache_dir=None, threads=None) -> tuple:
+    """(frame in the field-curve format, provenance): three replicate "piles", each the
+    pile run with ``effects`` plus independent noise, on the field's 0.2 m grid."""
+    from .discrepancy_models import pile_run
+
+    effects = check_effects(effects, PILE, "--effect")
+    frame, info = pile_run(condition, preset, params_file, model_seed, effects, out_dir,
+                           cache_dir, threads)
+    depths = np.round(np.arange(0.2, float(frame["depth_m"].max()) + 1e-9, 0.2), 6)
+    clean = smooth_on(frame["depth_m"], frame["total_kN"], depths)
+    rng = np.random.default_rng(seed)
+    rms = float(np.sqrt(np.mean(clean ** 2)))
+    ys = np.array([clean + rng.normal(0.0, noise * rms, size=clean.shape)
+                   for _ in range(replicates)])
+    channel = Channel("total_kN", depths, ys, "depth_m", "total_kN", "jacking")
+    meta = {"kind": "synthetic pile measurement", "condition": condition, "preset": preset,
+            "hidden_effects": effects, "noise_relative": noise, "noise_seed": seed,
+            "model_seed": model_seed, "replicates": replicates, "run": info,
+            "versions": versions()}
+    return write_pile(condition, channel, "synthetic"), meta
+
+
+def write_synth(path, frame, meta) -> None:
+    path = Path(path)
+    meta = dict(meta, file=path.name, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    write_csv(path, frame)
+    write_json(path.with_suffix(".json"), meta)
+
+
+def hidden_truth(path) -> dict:
+    """The effects a synthetic file hides (for checking a diagnosis, never for making
+    one)."""
+    return json.loads(Path(path).with_suffix(".json").read_text())["hidden_effects"]
