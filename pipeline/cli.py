@@ -106,6 +106,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "jackdem-out/cache)")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
+    from .discrepancy_cli import add_parsers as add_discrepancy_parsers
+    add_discrepancy_parsers(sub, _positive_int)
     rep = sub.add_parser("report", help="write OUT/report.html and report.md from OUT",
                          description="Build the report from OUT/calibration and OUT/jack/* "
                                      "(the layout 'jackdem run' writes).",

@@ -15,8 +15,9 @@ effect explains it, add that effect, and show the gap shrink.
    parameters. One more model run at that estimate checks it. The candidate's evidence
    is the smallest χ² seen, and its score is ΔBIC = χ²_now − (χ²_candidate + k·ln N):
    k parameters, N points.
-3. **Add it.** When the disagreement is significant (p < α overall) and the best ΔBIC
-   exceeds :data:`BIC_STRONG`, the best candidate's parameters are fitted with
+3. **Add it.** When the disagreement is significant (p < α overall), the best ΔBIC
+   exceeds :data:`BIC_STRONG` and the best candidate closes at least half of the χ²
+   beyond the noise (:data:`MIN_EXCESS_CLOSED`), its parameters are fitted with
    scikit-optimize. The GP starts from the runs already made. The effect is then kept.
 4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
    Significant, but no candidate clears the bar: "unexplained", with where, how large,
@@ -32,6 +33,7 @@ import json
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +48,9 @@ ALPHA = 0.01
 #: ΔBIC above 10 is "very strong" evidence (Kass & Raftery 1995)
 BIC_STRONG = 10.0
 PROBE_STEP = 0.5  # probe distance from "off" in the parameter's unit range
+#: an effect explains a disagreement only if it closes at least this fraction of the χ²
+#: beyond the noise (χ² − N); a shape that trims a corner of it is not the missing effect
+MIN_EXCESS_CLOSED = 0.5
 
 
 # ---- model runs -----------------------------------------------------------------------
@@ -313,9 +318,11 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
         u_best, chi2_best = min(cand.tried, key=lambda t: t[1])
         chi2_best = min(chi2_best, res_now.chi2)
         dbic = res_now.chi2 - (chi2_best + cand.k * math.log(n))
+        excess = max(res_now.chi2 - n, 1e-9)
         table.append({"name": cand.effect, "parameters": cand.values(u_best), "k": cand.k,
                       "chi2_before": res_now.chi2, "chi2_best": chi2_best,
                       "delta_bic": dbic, "closes": 1.0 - chi2_best / res_now.chi2,
+                      "closes_excess": (res_now.chi2 - chi2_best) / excess,
                       "runs": len(cand.tried), **cand.evidence})
     table.sort(key=lambda row: -row["delta_bic"])
     return table
@@ -344,7 +351,9 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
              [math.log(max(c, 1e-9)) for _, c in cand.tried])
     left = calls
     while left > 0:
-        xs = opt.ask(n_points=min(batch, left))
+        with warnings.catch_warnings():  # a repeated point is replaced by a random one
+            warnings.filterwarnings("ignore", "The objective has been evaluated")
+            xs = opt.ask(n_points=min(batch, left))
         outs = runner.outputs([_with(current, cand, np.array(x)) for x in xs])
         chis = [residual(measured, o, meas_sd, scatter).chi2 for o in outs]
         opt.tell(xs, [math.log(max(c, 1e-9)) for c in chis])
@@ -389,7 +398,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                 f"rms z {res_now.rms:.2f}, p {p:.2g}")
         if p >= alpha:
             verdict = ("no missing effect found: the disagreement is within the noise"
-                       if not named else "the remaining disagreement is within the noise")
+                       if not named else f"{_names(named)} added; the remaining "
+                                         "disagreement is within the noise")
             break
         cands, skipped = candidate_list(model, names, current)
         if not cands:
@@ -400,10 +410,11 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         round_doc = {"round": r + 1, "chi2": res_now.chi2, "points": res_now.n,
                      "rms_z": res_now.rms, "p_value": p, "ranking": table,
                      "not_applicable": skipped}
-        if best["delta_bic"] <= BIC_STRONG:
+        if best["delta_bic"] <= BIC_STRONG or best["closes_excess"] < MIN_EXCESS_CLOSED:
             round_doc["decision"] = "no candidate explains the disagreement"
             rounds_out.append(round_doc)
-            verdict = "significant disagreement that no candidate explains"
+            verdict = ((f"{_names(named)} added; " if named else "") +
+                       "significant disagreement that no candidate explains")
             break
         cand = next(c for c in cands if c.effect == best["name"])
         values, chi2_fit = fit_effect(runner, cand, current, meas_sd, scatter, fit_calls,
@@ -416,8 +427,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         after = segment_gaps(measured, segs, res_new)
         for s, a in zip(segs, after):
             s["rms_z_after"] = a
-        where = sorted(segs, key=lambda s: -(s["rms_z"] - (s["rms_z_after"] or 0)))[:3]
+        # where the effect closes most of the gap: the largest drops in segment χ²
+        where = sorted(segs, key=lambda s: -s["points"] * (
+            s["rms_z"] ** 2 - (s["rms_z_after"] or 0.0) ** 2))[:3]
         round_doc.update({"decision": f"add {cand.effect}", "fitted": values,
+                          "fit_trace": [{"parameters": cand.values(u), "chi2": c}
+                                        for u, c in sorted(cand.tried, key=lambda t: t[1])],
                           "chi2_after": res_new.chi2, "delta_bic_fitted": dbic,
                           "segments": segs})
         rounds_out.append(round_doc)
@@ -432,9 +447,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         current, sim_now, res_now = trial, sim_new, res_new
         sims[f"after {cand.effect}"] = sim_new
     else:
-        verdict = (f"{', '.join(e['name'] for e in named)} added; the disagreement is still "
-                   "significant after the last round" if res_now.p_value() < alpha else
-                   "the remaining disagreement is within the noise")
+        verdict = (f"{_names(named)} added; the disagreement is still significant after "
+                   "the last round" if res_now.p_value() < alpha else
+                   f"{_names(named)} added; the remaining disagreement is within the noise")
     if verdict is None:
         verdict = "stopped"
     final_after = segment_gaps(measured, segs0, res_now)
@@ -458,6 +473,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     }
     result["_sims"] = sims  # for the plots; dropped before writing JSON
     return result
+
+
+def _names(named: list[dict]) -> str:
+    return ", ".join(e["name"] for e in named)
 
 
 def clean(result: dict) -> dict:

@@ -123,3 +123,112 @@ def lab_peaks(measured: Measured) -> dict[float, float]:
     """Axial strain at the measured q peak per confining stress (for labels)."""
     return {c.sigma3_kPa: float(c.x[int(np.nanargmax(c.mean))]) for c in measured.channels
             if c.test == "biaxial" and c.quantity == "q_kPa"}
+
+
+def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict, out_dir,
+             cache_dir=None, threads=None):
+    """One pile run with effects (resumes a finished or interrupted run in ``out_dir``):
+    (jacking.csv frame, run.json)."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    import pandas as pd
+
+    from .jacking import JackingConfig, run_jacking
+
+    cfg = JackingConfig(condition=condition, preset=preset, params_file=params_file,
+                        seed=seed, effects=effects, snapshot_depths=(), threads=threads)
+    out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="jackdem-"))
+    meta_file = out / "run.json"
+    if meta_file.is_file() and json.loads(meta_file.read_text()).get("complete") and \
+            json.loads(meta_file.read_text())["config"].get("effects") == cfg.resolved().effects:
+        meta = json.loads(meta_file.read_text())
+    else:
+        meta = run_jacking(cfg, out, resume=(out / "checkpoint" / "progress.json").is_file(),
+                           cache_dir=cache_dir, progress=False)
+    return pd.read_csv(out / "jacking.csv"), meta
+
+
+def pile_task(condition, preset, params_file, seed, effects, out_dir, cache_dir):
+    frame, meta = pile_run(condition, preset, params_file, seed, effects, out_dir, cache_dir,
+                           threads=1)
+    return (frame["depth_m"].to_numpy(), frame["total_kN"].to_numpy(),
+            {"seconds": meta["timings_s"]["total"], "particles": meta["particles"]})
+
+
+@dataclass
+class PileModel:
+    """Pile runs of one condition and preset with the calibrated parameters, on ``seeds``
+    site seeds (their mean is compared); each run in ``work_dir/<effects>-s<seed>``."""
+
+    condition: str
+    preset: str
+    params_file: str | None
+    work_dir: str
+    seeds: tuple[int, ...] = (0,)
+    cache_dir: str | None = None
+    kind: str = PILE
+
+    def __post_init__(self):
+        from .jacking import JackingConfig
+        from .site import profile_in_container
+
+        cfg = JackingConfig(condition=self.condition, preset=self.preset,
+                            params_file=self.params_file).resolved()
+        self.depth_m = float(cfg.depth)
+        self.layers = profile_in_container(self.condition, cfg.spec.depth_m)
+        from .soils import layer_parameters, soil_sample
+        self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
+            layer["key"], self.params_file)[0]).bonded for layer in self.layers}
+
+    def submit(self, executor, effects: dict) -> list:
+        from .discrepancy import effects_key
+        return [executor.submit(pile_task, self.condition, self.preset, self.params_file,
+                                seed, effects,
+                                f"{self.work_dir}/{effects_key(effects)}-s{seed}",
+                                self.cache_dir) for seed in self.seeds]
+
+    def on_grid(self, raws: list, measured: Measured) -> dict:
+        c = measured.channels[0]
+        curves = [smooth_on(z, r, c.x) for z, r, _ in raws]
+        return {c.name: np.mean(curves, axis=0)}
+
+    def pushed_layers(self) -> list[dict]:
+        return [layer for layer in self.layers if layer["top_m"] < self.depth_m]
+
+    def not_applicable(self, name: str) -> str | None:
+        if PILE not in EFFECTS[name].models:
+            return f"{name} is a lab-only effect"
+        if name == "bond_strength_ratio" and not any(
+                self.bonded[layer["key"]] for layer in self.pushed_layers()):
+            return "no bonded layer within the pushed depth"
+        return None
+
+    def relevant_parameters(self, name: str):
+        params = list(EFFECTS[name].parameters)
+        if name == "interface_friction":
+            keys = {layer["key"] for layer in self.pushed_layers()}
+            params = [p for p in params if p.name in keys]
+        if name == "layer_boundary_offset":
+            # boundary k can matter if it lies within reach of the pushed depth
+            tops = [layer["top_m"] for layer in self.layers[1:4]]
+            params = [p for k, p in enumerate(params) if k < len(tops)
+                      and tops[k] - 0.6 < self.depth_m]
+        return params
+
+    def label(self, channel: Channel, z0: float, z1: float) -> str:
+        inside = [layer["key"] for layer in self.layers
+                  if layer["top_m"] < z1 + 1e-9 and layer["bottom_m"] > z0 - 1e-9]
+        text = f"depth {z0:.1f}-{z1:.1f} m in {', '.join(inside)}"
+        crossings = [f"{a['key']}/{b['key']} at {b['top_m']:g} m"
+                     for a, b in zip(self.layers, self.layers[1:])
+                     if z0 - 0.2 <= b["top_m"] <= z1 + 0.2]
+        if crossings:
+            text += "; crosses " + ", ".join(crossings)
+        return text
+
+    def describe(self) -> dict:
+        return {"condition": self.condition, "preset": self.preset,
+                "params_file": self.params_file, "seeds": list(self.seeds),
+                "depth_m": self.depth_m, "layers": self.layers}

@@ -27,7 +27,9 @@ from calib.evaluate import versions
 from dem import Simulation
 from dem.atomic import save_figure, write_csv, write_json
 
+from .effects import PILE, check_effects, merge, value
 from .pile import Pile, PileGeometry, add_pile, pile_material
+from .soils import read_effects
 from .site import PRESETS, Preset, build_site, preset
 
 CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
@@ -51,6 +53,8 @@ class JackingConfig:
     depth: final tip depth below the surface (m; None: the preset's).
     record_m: penetration between recorded rows. checkpoint_m: between checkpoints.
     snapshot_depths: tip depths at which particle pictures are drawn (None: preset's).
+    effects: physical effects switched on, ``{name: {parameter: value}}`` (see
+        :mod:`pipeline.effects`); merged over the parameter file's ``effects``.
     """
 
     condition: str = "a"
@@ -65,11 +69,14 @@ class JackingConfig:
     checkpoint_m: float = 0.2
     snapshot_depths: tuple[float, ...] | None = None
     layer_radii: tuple[tuple[str, float, float], ...] = ()
+    effects: dict = field(default_factory=dict)
     threads: int | None = None
 
     def __post_init__(self):
         if self.condition not in ("a", "b"):
             raise ValueError(f"condition = {self.condition!r} is unknown: allowed a, b")
+        object.__setattr__(self, "effects", check_effects(self.effects, PILE,
+                                                          "JackingConfig.effects"))
         preset(self.preset).with_layer_radii(self.layer_radii)  # validates the radii
         checks = [("pile_fric", self.pile_fric, 0.0, 10.0), ("speed", self.speed, 1e-4, 5.0),
                   ("density_scale", self.density_scale, 1.0, 1e6),
@@ -109,13 +116,22 @@ class JackingConfig:
         return cls(**data)
 
     @property
+    def pile_speed(self) -> float:
+        """The speed the pile moves at: ``speed`` times the loading-rate effect's factor
+        (of a resolved config)."""
+        return self.speed * value(self.effects, "loading_rate", "factor")
+
+    @property
     def spec(self) -> Preset:
         """The preset, with this run's per-layer radii."""
         return PRESETS[self.preset].with_layer_radii(self.layer_radii)
 
     def resolved(self) -> "JackingConfig":
+        """Preset defaults filled in and the parameter file's effects merged under this
+        config's (so run.json says everything that was switched on)."""
         s = self.spec
         return replace(self, speed=self.speed if self.speed is not None else s.speed,
+                       effects=merge(read_effects(self.params_file, PILE), self.effects),
                        density_scale=(self.density_scale if self.density_scale is not None
                                       else s.density_scale),
                        depth=self.depth if self.depth is not None else s.penetration_m,
@@ -164,7 +180,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
     factors = geometry.factors()
 
     site = build_site(cfg.condition, cfg.spec, cfg.seed, cfg.params_file, cache_dir,
-                      threads=cfg.threads)
+                      threads=cfg.threads, effects=cfg.effects)
     setup_seconds = time.perf_counter() - t_start
     layers = site.layers
     if resume and progress_file.is_file():
@@ -203,7 +219,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
     def inertial(depth: float) -> float:
         # the interval's largest I is at its shallowest depth (lowest confining stress)
         sigma_v = max(_vertical_stress(layers, depth - cfg.record_m), 1e3)
-        return (cfg.speed / geometry.outer_diameter) * d_mean * math.sqrt(
+        return (cfg.pile_speed / geometry.outer_diameter) * d_mean * math.sqrt(
             rho * cfg.density_scale / sigma_v)
 
     done_before = len(rows)
@@ -268,7 +284,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         "site": site.info, "layers": [{k: v for k, v in layer.items()} for layer in layers],
         "surface_y_m": surface, "pile": pile_info,
         "geometric_factors": {"formulas": geometry.formulas(), "values": factors},
-        "timestep_s": sim.dt, "density_scale": cfg.density_scale, "speed_m_s": cfg.speed,
+        "timestep_s": sim.dt, "density_scale": cfg.density_scale, "speed_m_s": cfg.pile_speed,
         "max_inertial_number": float(frame["inertial_number"].max()) if len(frame) else None,
         "max_inertial_number_below_1m": (float(frame.loc[frame["depth_m"] >= 1.0,
                                                          "inertial_number"].max())
@@ -301,9 +317,10 @@ def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,
               cfg: JackingConfig, factors: dict, inertial: float, sim: Simulation) -> dict:
     """One jacking.csv row from the interval's averaged forces (N/m)."""
     outer, inner, tip, whole = acc.forces / acc.samples
+    shaft = value(cfg.effects, "shaft_factor_3d", "factor")  # 1 unless the effect is on
     row = {"depth_m": round(depth, 6),
-           "outer_kN": outer * factors["outer_m"] / 1e3,
-           "inner_kN": inner * factors["inner_m"] / 1e3,
+           "outer_kN": shaft * outer * factors["outer_m"] / 1e3,
+           "inner_kN": shaft * inner * factors["inner_m"] / 1e3,
            "tip_kN": tip * factors["tip_m"] / 1e3,
            # the pile's whole-body force, accumulated separately from the segments
            "total_2d_kN_per_m": whole / 1e3,
@@ -329,11 +346,26 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     sim = site.sim
     soil = [sim.materials[layer["material"]] for layer in site.layers]
     pile_id = sim.materials.add(pile_material(soil))
+    effects = cfg.effects
+    rr_pile = value(effects, "rolling_resistance", "rr_fric")
     for layer in site.layers:
         k = layer["material"]
         mat = sim.materials[k]
-        sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio,
-                               fric=mat.fric if cfg.pile_fric is None else cfg.pile_fric)
+        fric = mat.fric if cfg.pile_fric is None else cfg.pile_fric
+        fric *= value(effects, "interface_friction", layer["key"])
+        # rolling resistance at pile-soil contacts only when the effect asks for it (the
+        # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
+        sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio, fric=fric,
+                               rr_fric=rr_pile)
+    loss = value(effects, "shallow_disturbance", "strength_loss")
+    if loss > 0:
+        # the top layer shaken loose: its soil-soil friction and bond strengths drop
+        # (bonds made at settling keep existing; they read strength from the pair table)
+        k = site.layers[0]["material"]
+        mat = sim.materials[k]
+        sim.materials.set_pair(k, k, fric=mat.fric * (1 - loss),
+                               cb_tens=mat.cb_tens * (1 - loss),
+                               cb_shears=mat.cb_shears * (1 - loss))
     # the tip starts about one max radius above the surface, a whole number of rows up,
     # so that rows are counted from the surface (row k: tip depth k·record_m)
     gap = float(sim.particles.radius.max())
@@ -346,9 +378,9 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     sim.rebuild()
     # a fixed timestep makes each recording interval an exact number of steps
     dt0 = sim.safety * sim.critical_timestep()
-    steps_per_row = max(10, int(math.ceil(cfg.record_m / (cfg.speed * dt0) / 10)) * 10)
-    sim.set_timestep(cfg.record_m / (cfg.speed * steps_per_row))
-    sim.set_group_velocity(pile.group, 0.0, -cfg.speed)
+    steps_per_row = max(10, int(math.ceil(cfg.record_m / (cfg.pile_speed * dt0) / 10)) * 10)
+    sim.set_timestep(cfg.record_m / (cfg.pile_speed * steps_per_row))
+    sim.set_group_velocity(pile.group, 0.0, -cfg.pile_speed)
     sim.step, sim.time = 0, 0.0  # the jacking clock starts with the pile
     info = {"group": pile.group, "first_segment": pile.first_segment,
             "centre_x": pile.centre_x, "tip0_y": pile.tip0_y, "surface_y": site.surface_y,

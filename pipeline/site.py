@@ -21,6 +21,8 @@ from pathlib import Path
 from dem import Material, Materials, Simulation, Walls
 from dem.generate import Region, SizeDistribution, fill_regions
 
+from .effects import soil_params_with_effects
+from .effects import value as effect_value
 from .field import load_layers, load_profiles
 from .soils import DEFAULT_POROSITY, layer_parameters, soil_sample
 
@@ -95,14 +97,30 @@ def preset(name: str) -> Preset:
     return PRESETS[name]
 
 
-def profile_in_container(condition: str, depth_m: float) -> list[dict]:
-    """The condition's layers cut at the container depth."""
+#: a shifted boundary never thins a layer below this (m)
+MIN_LAYER_THICKNESS_M = 0.1
+
+
+def profile_in_container(condition: str, depth_m: float, effects: dict | None = None
+                         ) -> list[dict]:
+    """The condition's layers cut at the container depth, with the layer-boundary
+    offsets of ``effects`` (boundary k is the k-th from the top; positive is deeper)."""
     profiles = load_profiles()
     if condition not in profiles:
         raise ValueError(f"condition = {condition!r} is unknown: allowed "
                          f"{', '.join(sorted(profiles))}")
+    layers = [dict(layer) for layer in profiles[condition]]
+    for k in range(1, len(layers)):
+        if k > 3:
+            break
+        shift = effect_value(effects, "layer_boundary_offset", f"boundary_{k}_m")
+        if shift:
+            z = layers[k]["top_m"] + shift
+            z = max(z, layers[k - 1]["top_m"] + MIN_LAYER_THICKNESS_M)
+            z = min(z, layers[k]["bottom_m"] - MIN_LAYER_THICKNESS_M)
+            layers[k - 1]["bottom_m"] = layers[k]["top_m"] = z
     out = []
-    for layer in profiles[condition]:
+    for layer in layers:
         if layer["top_m"] >= depth_m:
             break
         out.append({"key": layer["key"], "top_m": float(layer["top_m"]),
@@ -110,13 +128,16 @@ def profile_in_container(condition: str, depth_m: float) -> list[dict]:
     return out
 
 
-def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAULT_POROSITY
-                   ) -> tuple[Materials, list[dict], int]:
+def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAULT_POROSITY,
+                   effects: dict | None = None) -> tuple[Materials, list[dict], int]:
     """Materials: one per layer (ids 0..), then the container wall. Returns also each
-    layer's parameter source and whether it is bonded."""
+    layer's parameter source and whether it is bonded. The soil-level effects (rolling
+    resistance, bond strength ratio) act here, before the site settles."""
     items, meta = [], []
     for layer in layers:
         params, source = layer_parameters(layer["key"], params_file)
+        bonded = soil_sample(layer["key"], params, porosity=porosity).bonded
+        params = soil_params_with_effects(params, bonded, effects)
         sample = soil_sample(layer["key"], params, porosity=porosity)
         items.append(sample.material)
         meta.append({"key": layer["key"], "parameters": params, "parameter_source": source,
@@ -140,9 +161,14 @@ def container_walls(width: float, height: float, wall_id: int, materials) -> Wal
     return walls
 
 
-def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict]) -> str:
+def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
+              layers: list[dict]) -> str:
+    """Hash of everything the settled container depends on: recipe, condition, preset,
+    seed, each layer's parameters and its depths (profiles.json or shifted)."""
+    depths = [(layer["key"], layer["top_m"], layer["bottom_m"]) for layer in layers]
     text = json.dumps({"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
-                       "seed": int(seed), "layers": meta}, sort_keys=True, default=str)
+                       "seed": int(seed), "layers": meta, "depths": depths},
+                      sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -152,16 +178,17 @@ def default_cache_dir() -> Path:
 
 def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
                cache_dir: Path | None = None, threads: int | None = None, progress=None,
-               settle_ratio: float = 1e-3, max_settle_steps: int = 400_000) -> Site:
+               settle_ratio: float = 1e-3, max_settle_steps: int = 400_000,
+               effects: dict | None = None) -> Site:
     """Generate (or load from the cache) the settled, bonded container."""
-    layers = profile_in_container(condition, spec.depth_m)
-    materials, meta, wall_id = site_materials(layers, params_file, spec.porosity)
+    layers = profile_in_container(condition, spec.depth_m, effects)
+    materials, meta, wall_id = site_materials(layers, params_file, spec.porosity, effects)
     for k, layer in enumerate(layers):
         layer["material"] = k
         layer["bonded"] = meta[k]["bonded"]
         layer["unit_weight_kN_m3"] = float(load_layers().loc[layer["key"],
                                                              "unit_weight_kN_m3"])
-    key = cache_key(condition, spec, seed, meta)
+    key = cache_key(condition, spec, seed, meta, layers)
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = cache_dir / f"settled-{condition}-{spec.name}-s{seed}-{key}.npz"
     info = {"cache_file": str(path), "cache_key": key, "layers": meta,

@@ -100,8 +100,24 @@ def read_parameter_file(path) -> dict[str, dict]:
             params = {k: v for k, v in params.items() if not k.startswith("_")}
             out[key] = check_parameters(params, f"{path}: layers.{name}")
         return out
-    params = {k: v for k, v in data.items() if k != "units" and not k.startswith("_")}
+    params = {k: v for k, v in data.items()
+              if k not in ("units", "effects") and not k.startswith("_")}
     return {"*": check_parameters(params, str(path))}
+
+
+def read_effects(path, model: str | None = None) -> dict:
+    """The ``effects`` object of a parameter file ({} when it has none), checked against
+    the registry of :mod:`pipeline.effects`."""
+    from .effects import check_effects
+
+    if path is None:
+        return {}
+    path = Path(path)
+    data = read_json_object(path, f"{path}", "parameter file")
+    try:
+        return check_effects(data.get("effects"), model, f"{path}: effects")
+    except ValueError as exc:
+        raise ParameterFileError(str(exc)) from None
 
 
 def layer_parameters(layer, params_file=None, root: Path = FIELD_DATA) -> tuple[dict, str]:

@@ -1,0 +1,184 @@
+"""``jackdem synth`` and ``jackdem discrepancy``."""
+from __future__ import annotations
+
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+from .effects import EFFECTS, help_text
+from .helpformat import DefaultsFormatter
+
+
+def add_parsers(sub, positive_int) -> None:
+    effects = help_text()
+    syn = sub.add_parser(
+        "synth", help="write 'measured' data from the model with a hidden effect",
+        description="Run the lab tests of one layer or a pile run of one condition with "
+                    "effects the baseline lacks, add noise, and write the result in the "
+                    "format of real measurements (lab: curves at each σ3 and the "
+                    "oedometer; pile: the field-curve format, three replicate piles with "
+                    "independent noise). The truth goes into FILE's sidecar .json, which "
+                    f"the diagnosis never reads. Effects: {effects}.",
+        formatter_class=DefaultsFormatter)
+    syn.add_argument("--model", choices=("lab", "pile"), required=True)
+    syn.add_argument("--effect", default="",
+                     help="NAME=VALUE or NAME.PARAM=VALUE, comma-separated (empty: none, a "
+                          "null case)")
+    syn.add_argument("--layer", help="lab: layer key or number (1-5)")
+    syn.add_argument("--condition", choices=("a", "b"), help="pile: site condition")
+    syn.add_argument("--preset", default="test", help="pile preset")
+    syn.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
+    syn.add_argument("--params", default=None,
+                     help="parameter file (default: paper Table 2)")
+    syn.add_argument("--noise", type=float, required=True,
+                     help="noise SD relative to each curve's RMS (e.g. 0.02)")
+    syn.add_argument("--seed", type=int, required=True, help="noise seed")
+    syn.add_argument("--model-seed", type=int, default=0,
+                     help="specimen or site seed of the data (the diagnosis uses 0)")
+    syn.add_argument("--cache", default=None, help="settled-container cache (pile)")
+    syn.add_argument("--out", required=True, help="CSV file to write")
+    syn.set_defaults(func=cmd_synth)
+
+    dis = sub.add_parser(
+        "discrepancy", help="find where model and measurement disagree and which effect "
+                            "explains it",
+        description="Standardised residuals between the measurement and the model, "
+                    "significant segments (change points), each candidate effect's "
+                    "signature computed with the model and scored by ΔBIC, the best one "
+                    "fitted with scikit-optimize if significant, repeated for --rounds; "
+                    "writes OUT/discrepancy.json, curves.png, gaps.png, discrepancy.html "
+                    "and keeps every model run in OUT/evaluations.jsonl (a rerun reuses "
+                    f"them). Candidates: {', '.join(EFFECTS)}.",
+        formatter_class=DefaultsFormatter)
+    dis.add_argument("--measured", required=True, help="measurement CSV (lab or pile format)")
+    dis.add_argument("--model", choices=("lab", "pile"), required=True)
+    dis.add_argument("--layer", help="lab: layer key or number (1-5)")
+    dis.add_argument("--condition", choices=("a", "b"),
+                     help="pile: condition (default: the file's)")
+    dis.add_argument("--params", default=None,
+                     help="calibrated parameter file (default: paper Table 2)")
+    dis.add_argument("--candidates", default="all", help="all, or NAME,NAME,...")
+    dis.add_argument("--preset", default="quick", help="pile preset of the model runs")
+    dis.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
+    dis.add_argument("--seeds", default="0", help="model seeds, comma-separated (mean used)")
+    dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
+    dis.add_argument("--fit-calls", type=positive_int, default=8,
+                     help="model runs of the scikit-optimize fit of a named effect")
+    dis.add_argument("--workers", type=positive_int, default=None,
+                     help="parallel model runs (default: all cores, at least 4)")
+    dis.add_argument("--scheduler", default=None, metavar="ADDR|local",
+                     help="Dask scheduler address or 'local' (default: local process pool)")
+    dis.add_argument("--cache", default=None, help="settled-container cache (pile)")
+    dis.add_argument("--out", default="jackdem-out/discrepancy", help="output folder")
+    dis.add_argument("--json", action="store_true", help="print the result as JSON")
+    dis.set_defaults(func=cmd_discrepancy)
+
+
+def cmd_synth(args) -> int:
+    from .synth import parse_effect_option, synth_lab, synth_pile, write_synth
+
+    effects = parse_effect_option(args.effect)
+    if not (0 <= args.noise <= 1):
+        raise ValueError(f"--noise {args.noise}: allowed 0..1 (relative to the curve RMS)")
+    t0 = time.perf_counter()
+    if args.model == "lab":
+        if not args.layer:
+            raise ValueError("--model lab needs --layer")
+        frame, meta = synth_lab(args.layer, effects, args.noise, args.seed, args.particles,
+                                args.params, args.model_seed)
+    else:
+        if not args.condition:
+            raise ValueError("--model pile needs --condition")
+        frame, meta = synth_pile(args.condition, effects, args.noise, args.seed, args.preset,
+                                 args.params, args.model_seed, cache_dir=args.cache)
+    meta["seconds"] = time.perf_counter() - t0
+    meta["command"] = " ".join(sys.argv)
+    write_synth(args.out, frame, meta)
+    print(f"{args.out}: {len(frame)} rows ({args.model}, hidden: {effects or 'none'}); "
+          f"truth in {Path(args.out).with_suffix('.json')}")
+    return 0
+
+
+def build_model(args, measured):
+    from .discrepancy_models import LabModel, PileModel
+    from .field import layer_key
+    from .soils import layer_parameters, soil_sample
+
+    seeds = tuple(int(s) for s in str(args.seeds).split(",") if s.strip())
+    if not seeds:
+        raise ValueError(f"--seeds {args.seeds!r}: give at least one seed")
+    if args.model == "lab":
+        if not args.layer:
+            raise ValueError("--model lab needs --layer")
+        key = layer_key(args.layer)
+        params, _ = layer_parameters(key, args.params)
+        return LabModel.for_measured(key, soil_sample(key, params, n=args.particles),
+                                     measured, seeds)
+    condition = args.condition or measured.condition
+    if args.condition and measured.condition and args.condition != measured.condition:
+        raise ValueError(f"--condition {args.condition} but {args.measured} holds condition "
+                         f"{measured.condition}")
+    return PileModel(condition, args.preset,
+                     str(Path(args.params).resolve()) if args.params else None,
+                     str(Path(args.out).resolve() / "runs"), seeds,
+                     str(Path(args.cache).resolve()) if args.cache else None)
+
+
+def run_diagnosis(args, log=None) -> dict:
+    from calib.evaluate import versions
+    from calib.executor import default_workers, make_executor
+    from dem.atomic import save_figure, write_json
+
+    from .discrepancy import clean, diagnose
+    from .discrepancy_report import (curves_figure, gap_figure, png_data, render_page,
+                                     render_section)
+    from .measured import read_measured
+
+    measured = read_measured(args.measured, args.model)
+    model = build_model(args, measured)
+    names = "all" if args.candidates == "all" else [
+        n.strip() for n in args.candidates.split(",") if n.strip()]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = args.workers or default_workers()
+    with make_executor(workers, args.scheduler) as pool:
+        result = diagnose(measured, model, pool, names, rounds=args.rounds,
+                          fit_calls=args.fit_calls, out=out, log=log)
+    save_figure(out / "curves.png", curves_figure(measured, result), dpi=100)
+    save_figure(out / "gaps.png", gap_figure(result), dpi=100)
+    title = (f"{args.model} model, {model.describe().get('layer') or 'condition ' + model.condition}"
+             f", {Path(args.measured).name}")
+    doc = clean(result)
+    doc.update({"title": title, "command": " ".join(sys.argv), "versions": versions(),
+                "machine": platform.platform(), "workers": workers,
+                "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
+                            "evaluations.jsonl"]})
+    section = render_section(doc, png_data(curves_figure(measured, result)),
+                             png_data(gap_figure(result)), title, out.name)
+    tmp = out / "discrepancy.html.tmp"
+    tmp.write_text(render_page(section, title))
+    tmp.replace(out / "discrepancy.html")
+    write_json(out / "discrepancy.json", doc)
+    return doc
+
+
+def cmd_discrepancy(args) -> int:
+    doc = run_diagnosis(args, log=None if args.json else
+                        (lambda text: print(text, file=sys.stderr)))
+    if args.json:
+        print(json.dumps(doc, indent=2))
+        return 0
+    print(f"{doc['verdict']}")
+    for e in doc["named_effects"]:
+        params = ", ".join(f"{k} = {v:.3g}" for k, v in e["parameters"].items())
+        print(f"  named: {e['name']} ({params}), ΔBIC {e['delta_bic']:.0f}; where: "
+              f"{e['where'][0]['label'] if e['where'] else '-'}")
+    print(f"  gap (RMS standardised residual): {doc['gap_before']['rms_z']:.2f} -> "
+          f"{doc['gap_after']['rms_z']:.2f} ({100 * doc['gap_shrink']:.0f} % smaller), "
+          f"{doc['runs']} model runs, {doc['seconds']:.0f} s")
+    print("  ranking: " + "; ".join(f"{r['name']} ΔBIC {r['delta_bic']:.0f}"
+                                    for r in doc["ranking"]))
+    print(f"written to {args.out}/")
+    return 0

@@ -1,0 +1,121 @@
+"""Figures and the HTML section of a discrepancy diagnosis (also part of the main report)."""
+from __future__ import annotations
+
+import base64
+import io
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .measured import Measured, noise_sd  # noqa: E402
+
+
+def curves_figure(measured: Measured, result: dict):
+    """Measured (mean ± 2 SE) beside the model before and after each added effect."""
+    sims = result["_sims"]
+    sd, _ = noise_sd(measured)
+    n = len(measured.channels)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    styles = ["k--"] + ["r-", "b-", "g-"]
+    for ax, c in zip(axes.flat, measured.channels):
+        x = c.x
+        if measured.model == "pile":
+            ax.errorbar(c.mean, x, xerr=2 * sd[c.name], fmt="o", ms=3, color="tab:blue",
+                        label="measured (±2 SE)")
+            for k in range(c.replicates):
+                ax.plot(c.y[k], x, color="tab:blue", lw=0.5, alpha=0.4)
+            for (name, sim), style in zip(sims.items(), styles):
+                ax.plot(sim[c.name], x, style, label=f"model {name}")
+            ax.set_ylim(float(np.nanmax(x)) + 0.1, 0)
+            ax.set(xlabel="resistance (kN)", ylabel="tip depth (m)")
+        else:
+            scale = 100.0 if c.x_name == "axial_strain" else 1.0
+            ax.errorbar(x * scale, c.mean, yerr=2 * sd[c.name], fmt="o", ms=3,
+                        color="tab:blue", label="measured (±2 SE)")
+            for (name, sim), style in zip(sims.items(), styles):
+                ax.plot(x * scale, sim[c.name], style, label=f"model {name}")
+            ax.set(xlabel="axial strain (%)" if scale == 100 else c.x_name, ylabel=c.quantity)
+        ax.set_title(c.name, fontsize=9)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def gap_figure(result: dict):
+    """RMS standardised residual per segment, before and after (1 = the noise level)."""
+    segs = result["segments"]
+    fig, ax = plt.subplots(figsize=(8.0, 0.35 * len(segs) + 1.6))
+    y = np.arange(len(segs))
+    before = [s["rms_z"] for s in segs]
+    after = [s.get("rms_z_after") or 0.0 for s in segs]
+    ax.barh(y - 0.2, before, 0.4, color="tab:grey", label="before")
+    ax.barh(y + 0.2, after, 0.4, color="tab:red", label="after")
+    ax.axvline(1.0, color="k", ls=":", lw=1)
+    ax.set_yticks(y, [s["label"] + (" *" if s["significant"] else "") for s in segs],
+                  fontsize=7)
+    ax.invert_yaxis()
+    ax.set(xlabel="RMS standardised residual (1 = noise; * significant before)",
+           title=f"gap {result['gap_before']['rms_z']:.2f} -> {result['gap_after']['rms_z']:.2f}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def png_data(fig) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+SECTION = """
+<section class="discrepancy" id="discrepancy-{{ slug }}">
+<h3>Discrepancy diagnosis: {{ title }}</h3>
+<p><b>{{ r.verdict }}.</b>
+{% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
+({% for k, v in e.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %};
+ΔBIC {{ '%.0f' % e.delta_bic }}).{% endfor %}
+Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
+{{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
+{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s.</p>
+<table><tr><th>candidate</th><th>k</th><th>best parameters</th><th>χ² before</th>
+<th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th></tr>
+{% for row in r.ranking %}<tr><td>{{ row.name }}</td><td>{{ row.k }}</td>
+<td>{% for k, v in row.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}</td>
+<td>{{ '%.1f' % row.chi2_before }}</td><td>{{ '%.1f' % row.chi2_best }}</td>
+<td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
+<td>{{ row.runs }}</td></tr>{% endfor %}</table>
+{% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
+{% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
+<p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
+Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
+ΔBIC &gt; {{ r.bic_threshold }}.</p>
+<img src="{{ curves }}" alt="curves {{ slug }}"><img src="{{ gaps }}" alt="gaps {{ slug }}">
+</section>
+"""
+
+
+def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slug: str) -> str:
+    from jinja2 import Environment
+    env = Environment(autoescape=True)
+    return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
+                                           title=title, slug=slug)
+
+
+PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>{{ title }}</title>
+<style>body{font-family:sans-serif;max-width:1100px;margin:auto}img{max-width:100%}
+table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;padding:2px 6px}
+</style></head><body>{{ body | safe }}</body></html>"""
+
+
+def render_page(section_html: str, title: str) -> str:
+    from jinja2 import Environment
+    return Environment(autoescape=True).from_string(PAGE).render(body=section_html, title=title)

@@ -1,0 +1,208 @@
+"""The discrepancy workflow (pipeline.discrepancy): noise estimates, the effect registry,
+the where/which/add loop on an analytic model with known signatures, and, on the DEM
+lab model, hidden effects named, recovered and closed, and a null case left alone."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calib.executor import SerialExecutor
+from pipeline.cli import main
+from pipeline.discrepancy import diagnose
+from pipeline.effects import EFFECTS, check_effects, value
+from pipeline.measured import Channel, Measured, difference_sd, noise_sd
+from pipeline.synth import hidden_truth, parse_effect_option
+
+PARAMS = str(Path(__file__).resolve().parents[1] / "field_data" / "calibration" / "table2.json")
+
+
+# ---- registry and options -------------------------------------------------------------
+
+def test_registry_has_six_or_more_effects_with_off_values_inside_their_bounds():
+    assert len(EFFECTS) >= 6
+    for effect in EFFECTS.values():
+        assert effect.models and set(effect.models) <= {"lab", "pile"}
+        for p in effect.parameters:
+            assert p.low <= p.off <= p.high, (effect.name, p.name)
+    assert sum("lab" in e.models for e in EFFECTS.values()) >= 3
+
+
+@pytest.mark.parametrize("effects, words", [
+    ({"warp_drive": {}}, "unknown effect 'warp_drive'"),
+    ({"rolling_resistance": {"rr_fric": 0.9}}, "rr_fric = 0.9 is out of range: allowed 0..0.5"),
+    ({"rolling_resistance": {"mu": 0.1}}, "unknown parameter 'mu'"),
+    ({"shaft_factor_3d": {"factor": 2.0}}, "applies to pile models, not lab"),
+    ({"rolling_resistance": 0.2}, "must be an object of parameters"),
+])
+def test_bad_effects_are_named(effects, words):
+    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        check_effects(effects, "lab")
+
+
+def test_effect_options_parse_and_fill_off_values():
+    effects = parse_effect_option("rolling_resistance=0.2,interface_friction.medium_sand=1.5")
+    assert effects == {"rolling_resistance": {"rr_fric": 0.2},
+                       "interface_friction": {"medium_sand": 1.5}}
+    full = check_effects(effects, "pile")
+    assert full["interface_friction"]["coarse_sand"] == 1.0  # the off value
+    assert value(full, "interface_friction", "medium_sand") == 1.5
+    assert value({}, "loading_rate", "factor") == 1.0
+    with pytest.raises(ValueError, match="write interface_friction.PARAM=VALUE"):
+        parse_effect_option("interface_friction=2")
+
+
+# ---- noise ----------------------------------------------------------------------------
+
+def test_noise_from_second_differences_recovers_a_known_sd():
+    rng = np.random.default_rng(3)
+    x = np.linspace(0, 1, 400)
+    smooth = 100 * np.sin(3 * x) + 40 * np.exp(-((x - 0.5) / 0.05) ** 2)  # with a peak
+    assert difference_sd(smooth + rng.normal(0, 0.5, x.size)) == pytest.approx(0.5, rel=0.15)
+
+
+def test_noise_from_replicates_is_the_standard_error_of_their_mean():
+    rng = np.random.default_rng(4)
+    x = np.linspace(0.2, 6, 30)
+    y = np.array([50 * x + rng.normal(0, 2.0, x.size) for _ in range(3)])
+    sd, how = noise_sd(Measured("pile", [Channel("total_kN", x, y, "depth_m", "total_kN")]))
+    assert np.median(sd["total_kN"]) == pytest.approx(2.0 / math.sqrt(3), rel=0.35)
+    assert "3 replicates" in how["total_kN"]
+
+
+# ---- the loop on an analytic model ----------------------------------------------------
+
+X = np.linspace(0.0, 1.0, 40)
+SHAPES = {"rolling_resistance": lambda v: 300 * v["rr_fric"] * np.sin(np.pi * X),
+          "loading_rate": lambda v: 8 * np.log(v["factor"]) * X ** 3,
+          "bond_strength_ratio": lambda v: 10 * np.log(v["shear_to_tension"]) * (X < 0.3)}
+
+
+def analytic_curve(effects):
+    y = 50 + 20 * X
+    for name, values in effects.items():
+        y = y + SHAPES[name](values)
+    return y
+
+
+class AnalyticModel:
+    """A lab-kind model whose candidate signatures are known shapes."""
+
+    kind = "lab"
+
+    def submit(self, executor, effects):
+        return [executor.submit(analytic_curve, check_effects(effects, "lab"))]
+
+    def on_grid(self, raws, measured):
+        return {"q": raws[0]}
+
+    def not_applicable(self, name):
+        return None
+
+    def relevant_parameters(self, name):
+        return list(EFFECTS[name].parameters)
+
+    def label(self, channel, x0, x1):
+        return f"q, {x0:.2f}-{x1:.2f}"
+
+    def describe(self):
+        return {"model": "analytic"}
+
+
+def measured_from(y, sd=1.0, seed=0):
+    rng = np.random.default_rng(seed)
+    return Measured("lab", [Channel("q", X, (y + rng.normal(0, sd, X.size))[None, :],
+                                    "x", "q", "biaxial", 100.0)], "analytic")
+
+
+def run_analytic(y, **kw):
+    return diagnose(measured_from(y), AnalyticModel(), SerialExecutor(),
+                    candidates=list(SHAPES), **kw)
+
+
+def test_analytic_hidden_effect_is_named_recovered_and_closed():
+    truth = {"rolling_resistance": {"rr_fric": 0.2}}
+    r = run_analytic(analytic_curve(check_effects(truth, "lab")))
+    assert [e["name"] for e in r["named_effects"]] == ["rolling_resistance"]
+    assert r["ranking"][0]["name"] == "rolling_resistance"
+    assert r["named_effects"][0]["parameters"]["rr_fric"] == pytest.approx(0.2, rel=0.05)
+    # after: the noise level (its estimate from 40 points is good to about ±20 %)
+    assert r["gap_shrink"] > 0.8 and r["gap_after"]["rms_z"] < 1.3
+    # the signature is where the effect is: the middle of the curve, not the ends
+    where = r["named_effects"][0]["where"][0]
+    assert where["x_from"] < 0.75 and where["x_to"] > 0.25
+
+
+def test_analytic_null_case_finds_nothing():
+    r = run_analytic(analytic_curve({}))
+    assert not r["found"] and r["verdict"].startswith("no missing effect found")
+    assert r["runs"] == 1  # nothing is tried when the gap is within the noise
+
+
+def test_analytic_unexplained_disagreement_is_said_apart():
+    # a step the model's candidates cannot make: significant, explained by none
+    y = analytic_curve({}) + 6.0 * ((X > 0.55) & (X < 0.7))
+    r = run_analytic(y)
+    assert not r["found"]
+    assert "no candidate explains" in r["verdict"]
+    assert len(r["ranking"]) == 3 and all(row["closes_excess"] < 0.5 for row in r["ranking"])
+    assert any(s["significant"] and 0.5 <= s["x_from"] <= 0.6 for s in r["segments"])
+
+
+# ---- the DEM lab model: hidden effects at 150 discs -----------------------------------
+
+LAB_CASES = [("rolling_resistance=0.15", "rolling_resistance", "rr_fric", 0.15),
+             ("bond_strength_ratio=0.4", "bond_strength_ratio", "shear_to_tension", 0.4),
+             ("loading_rate=20", "loading_rate", "factor", 20.0),
+             ("", None, None, None)]
+
+
+def synth_and_diagnose(tmp_path, effect, capsys, name="case"):
+    data = tmp_path / f"{name}.csv"
+    assert main(["synth", "--model", "lab", "--layer", "filling_sand", "--effect", effect,
+                 "--particles", "150", "--params", PARAMS, "--noise", "0.02", "--seed", "1",
+                 "--out", str(data)]) == 0
+    capsys.readouterr()
+    argv = ["discrepancy", "--measured", str(data), "--model", "lab", "--layer",
+            "filling_sand", "--particles", "150", "--params", PARAMS, "--workers", "2",
+            "--fit-calls", "10", "--out", str(tmp_path / name), "--json"]
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out), data, argv
+
+
+@pytest.mark.parametrize("effect, name, param, truth", LAB_CASES,
+                         ids=[c[1] or "null" for c in LAB_CASES])
+def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, param, truth):
+    r, data, argv = synth_and_diagnose(tmp_path, effect, capsys)
+    if name is None:
+        assert hidden_truth(data) == {}
+        assert not r["found"] and r["verdict"].startswith("no missing effect found")
+        return
+    assert hidden_truth(data) == {name: {param: truth}}
+    assert r["ranking"][0]["name"] == name  # first, ahead of every decoy
+    assert [e["name"] for e in r["named_effects"]] == [name]
+    assert r["named_effects"][0]["parameters"][param] == pytest.approx(truth, rel=0.2)
+    assert r["gap_shrink"] >= 0.6
+    out = tmp_path / "case"
+    assert (out / "curves.png").stat().st_size > 0 and (out / "discrepancy.html").is_file()
+    if name == "rolling_resistance":  # a rerun reuses every finished model run
+        assert main(argv) == 0
+        again = json.loads(capsys.readouterr().out)
+        assert again["runs"] == 0 and again["named_effects"] == r["named_effects"]
+
+
+def test_discrepancy_bad_inputs_get_clear_errors(tmp_path, capsys):
+    assert main(["discrepancy", "--measured", str(tmp_path / "nope.csv"), "--model", "lab",
+                 "--layer", "2"]) == 2
+    assert "file not found" in capsys.readouterr().err
+    bad = tmp_path / "bad.csv"
+    bad.write_text("depth,force\n1,2\n")
+    assert main(["discrepancy", "--measured", str(bad), "--model", "pile"]) == 2
+    assert "column(s) ['pile', 'condition', 'depth_m', 'total_kN'] missing" in capsys.readouterr().err
+    assert main(["synth", "--model", "lab", "--effect", "rolling_resistance=0.1", "--noise",
+                 "0.02", "--seed", "1", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "--model lab needs --layer" in capsys.readouterr().err
+    assert main(["synth", "--model", "lab", "--layer", "2", "--effect", "shaft_factor_3d=2",
+                 "--noise", "0.02", "--seed", "1", "--out", str(tmp_path / "x.csv")]) == 2
+    assert "applies to pile models, not lab" in capsys.readouterr().err
