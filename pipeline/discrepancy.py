@@ -51,6 +51,9 @@ PROBE_STEP = 0.5  # probe distance from "off" in the parameter's unit range
 #: an effect explains a disagreement only if it closes at least this fraction of the χ²
 #: beyond the noise (χ² − N); a shape that trims a corner of it is not the missing effect
 MIN_EXCESS_CLOSED = 0.5
+#: a runner-up within this ΔBIC of the best is not told apart from it by the data
+#: (Kass & Raftery: differences below 6 are at most "positive" evidence)
+AMBIGUITY_BIC = 6.0
 
 
 # ---- model runs -----------------------------------------------------------------------
@@ -440,7 +443,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             verdict = "significant disagreement that no candidate explains (the best, " \
                       f"{cand.effect}, lost its evidence when fitted)"
             break
+        rivals = [row["name"] for row in table[1:]
+                  if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
+                      "indistinguishable_from": rivals,
                       "where": [{k: s[k] for k in ("label", "channel", "x_from", "x_to",
                                                    "rms_z", "rms_z_after", "significant")}
                                 for s in where]})
@@ -476,7 +482,11 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
 
 
 def _names(named: list[dict]) -> str:
-    return ", ".join(e["name"] for e in named)
+    def one(e):
+        rivals = e.get("indistinguishable_from")
+        return e["name"] + (f" (not told apart from {' or '.join(rivals)} by these data)"
+                            if rivals else "")
+    return ", ".join(one(e) for e in named)
 
 
 def clean(result: dict) -> dict:

@@ -208,6 +208,9 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                       "versions": i.get("versions")} for d, i in zip(dirs, infos)],
         })
     context = {
+        "discrepancies": discrepancy_sections(out), "out_name": out.name,
+        "discrepancy_docs": [json.loads(f.read_text()) for f in
+                             sorted((out / "discrepancy").glob("*/discrepancy.json"))],
         "title": title, "rows": rows, "calibrations": calibrations,
         "convergence": {k: _file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
@@ -229,6 +232,20 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "conditions": {c["name"]: c["metrics"] for c in conditions}}
 
 
+def discrepancy_sections(out: Path) -> list[str]:
+    """The HTML section of every diagnosis in OUT/discrepancy/*/ (figures embedded)."""
+    from .discrepancy_report import render_section
+
+    sections = []
+    for doc_file in sorted((out / "discrepancy").glob("*/discrepancy.json")):
+        doc = json.loads(doc_file.read_text())
+        sections.append(render_section(doc, _file_png(doc_file.with_name("curves.png")) or "",
+                                       _file_png(doc_file.with_name("gaps.png")) or "",
+                                       doc.get("title", doc_file.parent.name),
+                                       doc_file.parent.name))
+    return sections
+
+
 def markdown_summary(ctx: dict) -> str:
     fmt = ctx["fmt"]
     lines = [f"# {ctx['title']}", "", "## Calibration (Table 1 targets vs verified mean ± SE)",
@@ -237,6 +254,13 @@ def markdown_summary(ctx: dict) -> str:
         lines.append(f"| {r['layer']} | {r['property']} | {r['target']:g} ± "
                      f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
                      f"{'yes' if r['ok'] else 'no'} |")
+    for d in ctx.get("discrepancy_docs", []):
+        lines += ["", f"## Discrepancy: {d.get('title')}", "", f"{d['verdict']}; gap "
+                  f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
+                  "standardised residual)."]
+        for e in d["named_effects"]:
+            params = ", ".join(f"{k} = {v:.3g}" for k, v in e["parameters"].items())
+            lines.append(f"- named: {e['name']} ({params})")
     for c in ctx["conditions"]:
         m, b = c["metrics"], c["baseline_metrics"]
         lines += ["", f"## Condition {c['name']}", "", c["verdict"], "",

@@ -4,10 +4,12 @@ lacks, plus noise, written in the format of real data (:mod:`pipeline.measured`)
 The hidden truth goes into a sidecar ``<file>.json`` that the workflow never reads. Only
 this module and the tests that check a diagnosis against it do.
 
-Twin experiment: the data come from the same specimen or site seed the diagnosis uses
-(``model_seed``, 0 by default). So the hidden effect and the noise are the whole
-difference, and a diagnosis can be checked against a known answer. Pass another seed to
-add seed-to-seed scatter as well.
+Twin experiment: the data come from the specimen or site seeds the diagnosis uses (lab:
+``model_seed``, 0 by default; pile: one site seed per replicate pile, ``model_seed`` + 0, 1,
+2, which a diagnosis with ``--seeds 0,1,2`` averages). So the hidden effect and the noise
+are the whole difference, up to the chaotic divergence of DEM runs that differ in a
+parameter, and a diagnosis can be checked against a known answer. Other seeds add
+seed-to-seed scatter as well.
 """
 from __future__ import annotations
 
@@ -98,24 +100,33 @@ def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int
 
 def synth_pile(condition: str, effects: dict, noise: float, seed: int, preset: str = "test",
                params_file=None, model_seed: int = 0, replicates: int = 3, out_dir=None,
-               cache_dir=None, threads=None) -> tuple:
-    """(frame in the field-curve format, provenance): three replicate "piles", each the
-    pile run with ``effects`` plus independent noise, on the field's 0.2 m grid."""
+               cache_dir=None, threads=None, grid_m: float = 0.1) -> tuple:
+    """(frame in the field-curve format, provenance): ``replicates`` "piles", each a pile
+    run with ``effects`` on its own site seed (``model_seed``, +1, ...; three piles stand in
+    three places of one site) plus independent noise, every ``grid_m`` of depth (the
+    field's grid is 0.2 m; the 1 m test pile needs a finer one to say anything)."""
     from .discrepancy_models import pile_run
 
     effects = check_effects(effects, PILE, "--effect")
-    frame, info = pile_run(condition, preset, params_file, model_seed, effects, out_dir,
-                           cache_dir, threads)
-    depths = np.round(np.arange(0.2, float(frame["depth_m"].max()) + 1e-9, 0.2), 6)
-    clean = smooth_on(frame["depth_m"], frame["total_kN"], depths)
     rng = np.random.default_rng(seed)
-    rms = float(np.sqrt(np.mean(clean ** 2)))
-    ys = np.array([clean + rng.normal(0.0, noise * rms, size=clean.shape)
-                   for _ in range(replicates)])
-    channel = Channel("total_kN", depths, ys, "depth_m", "total_kN", "jacking")
+    ys, runs, depths = [], [], None
+    for k in range(replicates):
+        run_dir = None if out_dir is None else Path(out_dir) / f"pile{k + 1}"
+        frame, info = pile_run(condition, preset, params_file, model_seed + k, effects,
+                               run_dir, cache_dir, threads)
+        if depths is None:
+            depths = np.round(np.arange(grid_m, float(frame["depth_m"].max()) + 1e-9,
+                                        grid_m), 6)
+        clean = smooth_on(frame["depth_m"], frame["total_kN"], depths)
+        rms = float(np.sqrt(np.mean(clean ** 2)))
+        ys.append(clean + rng.normal(0.0, noise * rms, size=clean.shape))
+        runs.append({"site_seed": model_seed + k, "particles": info.get("particles"),
+                     "seconds": info.get("timings_s", {}).get("total")})
+    channel = Channel("total_kN", depths, np.array(ys), "depth_m", "total_kN", "jacking")
     meta = {"kind": "synthetic pile measurement", "condition": condition, "preset": preset,
             "hidden_effects": effects, "noise_relative": noise, "noise_seed": seed,
-            "model_seed": model_seed, "replicates": replicates, "run": info,
+            "site_seeds": [model_seed + k for k in range(replicates)], "grid_m": grid_m,
+            "parameters": params_file or "paper Table 2", "runs": runs,
             "versions": versions()}
     return write_pile(condition, channel, "synthetic"), meta
 

@@ -3,6 +3,8 @@ the where/which/add loop on an analytic model with known signatures, and, on the
 lab model, hidden effects named, recovered and closed, and a null case left alone."""
 import json
 import math
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -190,6 +192,15 @@ def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, p
         assert main(argv) == 0
         again = json.loads(capsys.readouterr().out)
         assert again["runs"] == 0 and again["named_effects"] == r["named_effects"]
+        # and the main report takes the diagnosis in, figures embedded
+        run = tmp_path / "run"
+        shutil.copytree(Path(__file__).with_name("data") / "run_test_preset", run)
+        shutil.copytree(out, run / "discrepancy" / "lab-filling-sand")
+        assert main(["report", "--out", str(run)]) == 0
+        html = (run / "report.html").read_text()
+        assert 'id="discrepancy"' in html and 'id="discrepancy-lab-filling-sand"' in html
+        assert len(re.findall(r'<img src="data:image/png;base64,', html)) == 11 + 2
+        assert "named: rolling_resistance" in (run / "report.md").read_text()
 
 
 def test_discrepancy_bad_inputs_get_clear_errors(tmp_path, capsys):
