@@ -136,7 +136,8 @@ def run_diagnosis(args, log=None) -> dict:
                                      render_section)
     from .measured import read_measured
 
-    measured = read_measured(args.measured, args.model)
+    measured = read_measured(args.measured, args.model,
+                             args.condition if args.model == "pile" else None)
     model = build_model(args, measured)
     names = "all" if args.candidates == "all" else [
         n.strip() for n in args.candidates.split(",") if n.strip()]

@@ -69,8 +69,9 @@ def lab_channel_name(test: str, sigma3: float | None, quantity: str) -> str:
     return f"{test} {sigma3:g} kPa: {quantity}" if test == "biaxial" else f"{test}: {quantity}"
 
 
-def read_measured(path, model: str) -> Measured:
-    """Read a lab or pile measurement file, with errors naming what is wrong."""
+def read_measured(path, model: str, condition: str | None = None) -> Measured:
+    """Read a lab or pile measurement file, with errors naming what is wrong. A pile file
+    with several conditions (``field_data/piles/curves.csv``) needs ``condition``."""
     path = Path(path)
     if model not in ("lab", "pile"):
         raise ValueError(f"--model {model!r}: allowed lab, pile")
@@ -87,7 +88,7 @@ def read_measured(path, model: str) -> Measured:
                          f"{model} file has {', '.join(need)}")
     if frame.empty:
         raise ValueError(f"{path}: no rows")
-    return _lab(frame, path) if model == "lab" else _pile(frame, path)
+    return _lab(frame, path) if model == "lab" else _pile(frame, path, condition)
 
 
 def _lab(frame: pd.DataFrame, path: Path) -> Measured:
@@ -105,10 +106,16 @@ def _lab(frame: pd.DataFrame, path: Path) -> Measured:
     return Measured("lab", channels, str(path))
 
 
-def _pile(frame: pd.DataFrame, path: Path) -> Measured:
+def _pile(frame: pd.DataFrame, path: Path, condition: str | None) -> Measured:
     conditions = sorted(frame["condition"].astype(str).unique())
+    if condition is not None:
+        if condition not in conditions:
+            raise ValueError(f"{path}: no piles of condition {condition!r} (has "
+                             f"{', '.join(conditions)})")
+        frame, conditions = frame[frame["condition"].astype(str) == condition], [condition]
     if len(conditions) != 1:
-        raise ValueError(f"{path}: one condition per file, found {conditions}")
+        raise ValueError(f"{path}: piles of conditions {conditions}: choose one with "
+                         "--condition")
     wide = frame.pivot_table(index="depth_m", columns="pile", values="total_kN",
                              aggfunc="mean").sort_index()
     wide = wide[wide.index > 0]  # R(0) = 0 in every curve: no information

@@ -52,7 +52,8 @@ def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
     from .jacking import JackingConfig, run_jacking
 
     cfg = JackingConfig(**config)
-    return run_jacking(cfg, out, resume=True, cache_dir=cache_dir, progress=False)
+    resume = (Path(out) / "checkpoint" / "progress.json").is_file()
+    return run_jacking(cfg, out, resume=resume, cache_dir=cache_dir, progress=False)
 
 
 def _finished(run_dir: Path, config: dict) -> bool:

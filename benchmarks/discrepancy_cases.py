@@ -1,0 +1,106 @@
+"""Hidden-effect cases for the discrepancy workflow, timed: does it name the hidden effect
+first, recover its parameter within 20 % and shrink the gap by 60 % or more, and leave a
+null case alone?
+
+Lab cases (150-disc filling-sand specimens, as in tests/test_discrepancy.py) and pile
+cases at the ``test`` preset (three replicate piles on site seeds 0, 1, 2; the diagnosis
+averages the same seeds). Uses our shipped calibration (field_data/calibration/table2.json).
+
+    python benchmarks/discrepancy_cases.py --model pile            # the pile cases
+    python benchmarks/discrepancy_cases.py --model lab --particles 800
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PARAMS = str(ROOT / "field_data" / "calibration" / "table2.json")
+
+LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.4", "loading_rate=20", ""]
+PILE_CASES = [("a", "shaft_factor_3d=2"), ("a", "shallow_disturbance=0.6"),
+              ("b", "interface_friction.artificial_fill=2.5"), ("a", "")]
+
+
+def one_case(model: str, effect: str, condition: str | None, work: Path, particles: int,
+             workers: int, cache: Path) -> dict:
+    from pipeline.cli import main
+    from pipeline.synth import hidden_truth, parse_effect_option
+
+    name = (effect or "null").replace("=", "-").replace(".", "-")
+    data = work / f"{model}-{name}.csv"
+    common = ["--params", PARAMS]
+    if model == "lab":
+        where = ["--layer", "filling_sand", "--particles", str(particles)]
+    else:
+        where = ["--condition", condition, "--preset", "test", "--cache", str(cache)]
+    t0 = time.perf_counter()
+    assert main(["synth", "--model", model, "--effect", effect, "--noise", "0.03",
+                 "--seed", "1", "--out", str(data)] + where + common) == 0
+    t_synth = time.perf_counter() - t0
+    out = work / f"diag-{model}-{name}"
+    seeds = ["--seeds", "0,1,2"] if model == "pile" else []
+    t1 = time.perf_counter()
+    assert main(["discrepancy", "--measured", str(data), "--model", model, "--out", str(out),
+                 "--workers", str(workers), "--fit-calls", "10"] + where + common + seeds) == 0
+    t_diag = time.perf_counter() - t1
+    doc = json.loads((out / "discrepancy.json").read_text())
+    truth = hidden_truth(data)
+    row = {"case": effect or "null", "condition": condition, "named": [
+        e["name"] for e in doc["named_effects"]], "first_ranked": (doc["ranking"][0]["name"]
+                                                                   if doc["ranking"] else None),
+        "gap_before": doc["gap_before"]["rms_z"], "gap_after": doc["gap_after"]["rms_z"],
+        "gap_shrink": doc["gap_shrink"], "runs": doc["runs"], "synth_s": t_synth,
+        "diagnosis_s": t_diag, "verdict": doc["verdict"]}
+    if truth:
+        (hidden, values), = truth.items()
+        given = parse_effect_option(effect)[hidden]
+        (param, value), = given.items()
+        fitted = next((e["parameters"].get(param) for e in doc["named_effects"]
+                       if e["name"] == hidden), None)
+        row.update({"hidden": hidden, "truth": value, "fitted": fitted,
+                    "error": None if fitted is None else fitted / value - 1,
+                    "pass": (row["first_ranked"] == hidden and row["named"][:1] == [hidden]
+                             and fitted is not None and abs(fitted / value - 1) <= 0.2
+                             and doc["gap_shrink"] >= 0.6)})
+    else:
+        row["pass"] = not doc["named_effects"] and doc["verdict"].startswith("no missing")
+    return row
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", choices=("lab", "pile"), default="pile")
+    parser.add_argument("--particles", type=int, default=150)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--only", default=None, help="run only cases containing this text")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix="jackdem-discrepancy-"))
+    cache = work / "cache"
+    cases = ([(None, e) for e in LAB_CASES] if args.model == "lab" else PILE_CASES)
+    rows = []
+    for condition, effect in cases:
+        if args.only and args.only not in (effect or "null"):
+            continue
+        row = one_case(args.model, effect, condition, work, args.particles, args.workers, cache)
+        rows.append(row)
+        print(f"{row['case']:<45} cond {row['condition'] or '-'}: named {row['named'] or '-'}"
+              f", fitted {row.get('fitted')}, gap {row['gap_before']:.2f} -> "
+              f"{row['gap_after']:.2f} ({100 * row['gap_shrink']:.0f} %), {row['runs']} runs, "
+              f"{row['diagnosis_s']:.0f} s -> {'PASS' if row['pass'] else 'FAIL'}",
+              file=sys.stderr, flush=True)
+    if args.json:
+        print(json.dumps(rows, indent=2, default=str))
+    print(f"{sum(r['pass'] for r in rows)}/{len(rows)} cases pass; work folder {work}",
+          file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
