@@ -46,11 +46,15 @@ def write_csv(path, frame, **kwargs) -> Path:
 
 
 def save_figure(path, fig, **kwargs) -> Path:
-    """Save a matplotlib figure atomically (format from the suffix)."""
+    """Save a matplotlib figure atomically (format from the suffix) and close it, so a
+    worker making figures run after run does not keep them all."""
+    import matplotlib.pyplot as plt
+
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format=fmt, **kwargs)
+    plt.close(fig)
     return path
 
 

@@ -1,7 +1,6 @@
 """`jackdem calibrate`, `jackdem verify` and `jackdem table2`."""
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time

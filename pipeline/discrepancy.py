@@ -41,7 +41,7 @@ import numpy as np
 
 from calib.fit import Dimension
 
-from .effects import EFFECTS, LAB, PILE, check_effects, lab_applicable, merge
+from .effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
 
 ALPHA = 0.01

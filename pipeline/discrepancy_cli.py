@@ -132,8 +132,8 @@ def run_diagnosis(args, log=None) -> dict:
     from dem.atomic import save_figure, write_json
 
     from .discrepancy import clean, diagnose
-    from .discrepancy_report import (curves_figure, gap_figure, png_data, render_page,
-                                     render_section)
+    from .discrepancy_report import curves_figure, gap_figure, render_page, render_section
+    from .report import file_png
     from .measured import read_measured
 
     measured = read_measured(args.measured, args.model,
@@ -156,8 +156,8 @@ def run_diagnosis(args, log=None) -> dict:
                 "machine": platform.platform(), "workers": workers,
                 "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
                             "evaluations.jsonl"]})
-    section = render_section(doc, png_data(curves_figure(measured, result)),
-                             png_data(gap_figure(result)), title, out.name)
+    section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
+                             title, out.name)
     tmp = out / "discrepancy.html.tmp"
     tmp.write_text(render_page(section, title))
     tmp.replace(out / "discrepancy.html")

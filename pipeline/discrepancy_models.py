@@ -6,7 +6,6 @@ parameters can act on it, and what it knows at a place (labels).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np

@@ -1,8 +1,6 @@
 """Figures and the HTML section of a discrepancy diagnosis (also part of the main report)."""
 from __future__ import annotations
 
-import base64
-import io
 import math
 
 import matplotlib
@@ -67,13 +65,6 @@ def gap_figure(result: dict):
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
-
-
-def png_data(fig) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 SECTION = """

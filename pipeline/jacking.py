@@ -27,7 +27,8 @@ from calib.evaluate import versions
 from dem import Simulation
 from dem.atomic import save_figure, write_csv, write_json
 
-from .effects import PILE, check_effects, merge, value
+from .effects import PILE, check_effects, merge
+from .effects import value as effect_value
 from .pile import Pile, PileGeometry, add_pile, pile_material
 from .soils import read_effects
 from .site import PRESETS, Preset, build_site, preset
@@ -119,7 +120,7 @@ class JackingConfig:
     def pile_speed(self) -> float:
         """The speed the pile moves at: ``speed`` times the loading-rate effect's factor
         (of a resolved config)."""
-        return self.speed * value(self.effects, "loading_rate", "factor")
+        return self.speed * effect_value(self.effects, "loading_rate", "factor")
 
     @property
     def spec(self) -> Preset:
@@ -317,7 +318,7 @@ def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,
               cfg: JackingConfig, factors: dict, inertial: float, sim: Simulation) -> dict:
     """One jacking.csv row from the interval's averaged forces (N/m)."""
     outer, inner, tip, whole = acc.forces / acc.samples
-    shaft = value(cfg.effects, "shaft_factor_3d", "factor")  # 1 unless the effect is on
+    shaft = effect_value(cfg.effects, "shaft_factor_3d", "factor")  # 1 unless the effect is on
     row = {"depth_m": round(depth, 6),
            "outer_kN": shaft * outer * factors["outer_m"] / 1e3,
            "inner_kN": shaft * inner * factors["inner_m"] / 1e3,
@@ -347,17 +348,17 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     soil = [sim.materials[layer["material"]] for layer in site.layers]
     pile_id = sim.materials.add(pile_material(soil))
     effects = cfg.effects
-    rr_pile = value(effects, "rolling_resistance", "rr_fric")
+    rr_pile = effect_value(effects, "rolling_resistance", "rr_fric")
     for layer in site.layers:
         k = layer["material"]
         mat = sim.materials[k]
         fric = mat.fric if cfg.pile_fric is None else cfg.pile_fric
-        fric *= value(effects, "interface_friction", layer["key"])
+        fric *= effect_value(effects, "interface_friction", layer["key"])
         # rolling resistance at pile-soil contacts only when the effect asks for it (the
         # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
         sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio, fric=fric,
                                rr_fric=rr_pile)
-    loss = value(effects, "shallow_disturbance", "strength_loss")
+    loss = effect_value(effects, "shallow_disturbance", "strength_loss")
     if loss > 0:
         # the top layer shaken loose: its soil-soil friction and bond strengths drop
         # (bonds made at settling keep existing; they read strength from the pair table)

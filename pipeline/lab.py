@@ -5,7 +5,6 @@ versions, timings) beside the curves and figures, so a result says where it came
 """
 from __future__ import annotations
 
-import argparse
 import math
 import platform
 import sys

@@ -40,7 +40,7 @@ def _png(fig) -> str:
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _file_png(path: Path) -> str | None:
+def file_png(path: Path) -> str | None:
     if not path.is_file():
         return None
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
@@ -212,7 +212,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         "discrepancy_docs": [json.loads(f.read_text()) for f in
                              sorted((out / "discrepancy").glob("*/discrepancy.json"))],
         "title": title, "rows": rows, "calibrations": calibrations,
-        "convergence": {k: _file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
+        "convergence": {k: file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
         "layers": layers.reset_index().to_dict(orient="records"),
         "fmt": lambda v, d=1: "—" if v is None or (isinstance(v, float) and math.isnan(v))
@@ -239,8 +239,8 @@ def discrepancy_sections(out: Path) -> list[str]:
     sections = []
     for doc_file in sorted((out / "discrepancy").glob("*/discrepancy.json")):
         doc = json.loads(doc_file.read_text())
-        sections.append(render_section(doc, _file_png(doc_file.with_name("curves.png")) or "",
-                                       _file_png(doc_file.with_name("gaps.png")) or "",
+        sections.append(render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
+                                       file_png(doc_file.with_name("gaps.png")) or "",
                                        doc.get("title", doc_file.parent.name),
                                        doc_file.parent.name))
     return sections

@@ -14,7 +14,6 @@ seed-to-seed scatter as well.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 

@@ -1,0 +1,83 @@
+"""Pile-level effects act where the registry says, by the amount it says (test preset)."""
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline.field import load_profiles
+from pipeline.jacking import JackingConfig, _install_pile, run_jacking
+from pipeline.pile import PileGeometry
+from pipeline.site import MIN_LAYER_THICKNESS_M, build_site, profile_in_container
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+def short_run(tmp_path, cache, **effects):
+    cfg = JackingConfig(condition="a", preset="test", depth=0.2, snapshot_depths=(),
+                        effects=effects)
+    meta = run_jacking(cfg, tmp_path, cache_dir=cache, progress=False)
+    return meta, pd.read_csv(tmp_path / "jacking.csv")
+
+
+def test_shaft_factor_scales_the_shaft_parts_and_nothing_else(tmp_path, cache):
+    _, plain = short_run(tmp_path / "plain", cache)
+    meta, scaled = short_run(tmp_path / "scaled", cache, shaft_factor_3d={"factor": 2.0})
+    # the same DEM run (same site, same seed): only the mapping to kN changes
+    assert np.allclose(scaled["outer_kN"], 2 * plain["outer_kN"])
+    assert np.allclose(scaled["inner_kN"], 2 * plain["inner_kN"])
+    assert np.allclose(scaled["tip_kN"], plain["tip_kN"])
+    assert np.allclose(scaled["total_kN"], scaled[["outer_kN", "inner_kN", "tip_kN"]].sum(axis=1))
+    assert meta["config"]["effects"] == {"shaft_factor_3d": {"factor": 2.0}}
+
+
+def test_loading_rate_moves_the_pile_faster(tmp_path, cache):
+    meta, _ = short_run(tmp_path, cache, loading_rate={"factor": 3.0})
+    assert meta["speed_m_s"] == pytest.approx(3 * 0.1)  # the test preset's 0.1 m/s
+
+
+def test_pile_soil_contacts_get_the_interface_effects(cache):
+    effects = {"interface_friction": {"filling_sand": 2.0},
+               "rolling_resistance": {"rr_fric": 0.1},
+               "shallow_disturbance": {"strength_loss": 0.5}}
+    cfg = JackingConfig(condition="a", preset="test", effects=effects).resolved()
+    site = build_site("a", cfg.spec, 0, None, cache, effects=cfg.effects)
+    soil = site.sim.materials[0]
+    assert soil.rr_fric == pytest.approx(0.1)  # rolling resistance in the soil itself
+    sim, info = _install_pile(site, cfg, PileGeometry())
+    pair = sim.materials.mixed(0, info["material"])
+    assert pair["fric"] == pytest.approx(2.0 * soil.fric)
+    # the minimum mixing rule would give 0 with the pile's rr_fric = 0
+    assert pair["rr_fric"] == pytest.approx(0.1)
+    top = sim.materials.mixed(0, 0)
+    assert top["fric"] == pytest.approx(0.5 * soil.fric)
+    assert top["cb_tens"] == pytest.approx(0.5 * soil.cb_tens)
+
+
+def test_layer_boundary_offsets_shift_and_never_invert_layers():
+    base = profile_in_container("a", 10.0)
+    shifted = profile_in_container("a", 10.0, {"layer_boundary_offset": {
+        "boundary_1_m": 0.4, "boundary_2_m": 0.0, "boundary_3_m": -0.6}})
+    assert shifted[0]["bottom_m"] == shifted[1]["top_m"] == pytest.approx(base[1]["top_m"] + 0.4)
+    # silty clay (4.0-4.5 m) cannot lose its bottom above its top
+    assert shifted[3]["top_m"] - shifted[2]["top_m"] >= MIN_LAYER_THICKNESS_M - 1e-12
+    assert [layer["key"] for layer in shifted] == [layer["key"] for layer in base]
+    assert len(load_profiles()["a"]) == len(base)
+
+
+def test_parameter_file_effects_are_merged_and_checked(tmp_path):
+    good = tmp_path / "p.json"
+    good.write_text(json.dumps({"units": "SI", "layers": {},
+                                "effects": {"shaft_factor_3d": {"factor": 1.5}}}))
+    cfg = JackingConfig(condition="b", preset="test", params_file=str(good),
+                        effects={"loading_rate": {"factor": 2.0}}).resolved()
+    assert cfg.effects == {"shaft_factor_3d": {"factor": 1.5}, "loading_rate": {"factor": 2.0}}
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"units": "SI", "effects": {"shaft_factor_3d": {"factor": 9}}}))
+    with pytest.raises(ValueError, match="factor = 9 is out of range: allowed 0.3..3"):
+        JackingConfig(condition="b", preset="test", params_file=str(bad)).resolved()
+    with pytest.raises(ValueError, match="JackingConfig.effects: unknown effect 'magic'"):
+        JackingConfig(effects={"magic": {}})
