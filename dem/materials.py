@@ -162,6 +162,12 @@ class Materials:
                     table[f, a, b] = mix[name]
         return table
 
+    def fingerprint(self) -> int:
+        """Changes whenever a material or a pair override does (however it was edited), so
+        a simulation can tell that its pair table is stale."""
+        overrides = tuple(sorted((k, tuple(sorted(v.items()))) for k, v in self.overrides.items()))
+        return hash((tuple(self.items), overrides))
+
     def damp_array(self) -> np.ndarray:
         return np.array([m.damp for m in self.items], dtype=np.float64)
 

@@ -22,6 +22,35 @@ from .state import Contacts, Particles, Walls
 # Gershgorin bound, see _update_timestep), so the safety factor stays under √2
 MAX_SAFETY = 1.4
 
+def _check_safety(value) -> float:
+    value = float(value)
+    if not (0.0 < value <= MAX_SAFETY):
+        raise ValueError(f"Simulation.safety = {value!r} is out of range: allowed "
+                         f"(0, {MAX_SAFETY}]")
+    return value
+
+
+def _check_density_scale(value) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and value >= 1.0):
+        raise ValueError(f"Simulation.density_scale = {value!r} is out of range: allowed >= 1")
+    return value
+
+
+def _check_gravity(value) -> tuple[float, float]:
+    try:
+        gx, gy = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Simulation.gravity = {value!r}: expected (gx, gy) in m/s²") from None
+    if not (math.isfinite(gx) and math.isfinite(gy)):
+        raise ValueError(f"Simulation.gravity = {value!r}: components must be finite")
+    return (gx, gy)
+
+
+#: settings checked on every assignment, not only at construction
+_CHECKED_SETTINGS = {"safety": _check_safety, "density_scale": _check_density_scale,
+                     "gravity": _check_gravity}
+
 _CAUSES = {
     K.ERR_NAN: "position or velocity became NaN/inf",
     K.ERR_SPEED: "velocity exploded (moved more than a quarter radius in one step)",
@@ -92,13 +121,6 @@ class Simulation:
             self.walls = w = Walls.empty()
         self.materials.check_ids(w.material, "Walls.material")
         self.materials.check_ids(p.material, "Particles.material")
-        self.gravity = (float(self.gravity[0]), float(self.gravity[1]))
-        if not (0.0 < self.safety <= MAX_SAFETY):
-            raise ValueError(f"Simulation.safety = {self.safety!r} is out of range: allowed "
-                             f"(0, {MAX_SAFETY}]")
-        if not (math.isfinite(self.density_scale) and self.density_scale >= 1.0):
-            raise ValueError(f"Simulation.density_scale = {self.density_scale!r} is out of "
-                             "range: allowed >= 1")
         if self.dt is not None:
             if not (math.isfinite(self.dt) and self.dt > 0):
                 raise ValueError(f"Simulation.dt = {self.dt!r} is out of range: allowed > 0")
@@ -120,6 +142,15 @@ class Simulation:
                                  f"allowed 1..{numba.config.NUMBA_NUM_THREADS}")
         self.materials_changed()
         self._alloc_work()
+
+    def __setattr__(self, name, value):
+        # these are assigned by callers after construction too (a jacking run sets the
+        # density scale): every assignment gets the constructor's checks
+        if name in _CHECKED_SETTINGS:
+            value = _CHECKED_SETTINGS[name](value)
+            if name == "density_scale" and "_stale" in self.__dict__:
+                object.__setattr__(self, "_stale", True)  # the next rebuild redoes dt
+        object.__setattr__(self, name, value)
 
     # ------------------------------------------------------------------ set-up helpers
     def _default_domain(self):
@@ -145,10 +176,16 @@ class Simulation:
         self._chunk_disp2 = np.zeros(max(1, min(256, n // 64 + 1)))
 
     def materials_changed(self) -> None:
-        """Call after editing ``materials`` so the kernels see the new pair table."""
+        """Rebuild the kernels' pair table from ``materials``. Stepping, rebuilding and the
+        timestep check call it themselves when the materials were edited."""
         table = self.materials.pair_table()
         self._table = np.concatenate([table, 1.0 / table[1:2]], axis=0)  # + 1/kratio
         self._damp = self.materials.damp_array()
+        self._materials_fp = self.materials.fingerprint()
+
+    def _refresh_materials(self) -> None:
+        if self.materials.fingerprint() != self._materials_fp:
+            self.materials_changed()
 
     def request_rebuild(self) -> None:
         """Force a neighbour-list rebuild before the next step (e.g. after radii changed)."""
@@ -161,6 +198,7 @@ class Simulation:
     # ------------------------------------------------------------------ neighbour lists
     def rebuild(self) -> None:
         """Rebuild particle and wall pair lists, carrying contact history over."""
+        self._refresh_materials()
         if self.sort_every and self.rebuilds_since_sort >= self.sort_every:
             self._spatial_sort()
         self._sync_servo()
@@ -213,6 +251,7 @@ class Simulation:
 
     def critical_timestep(self) -> float:
         """Safe-timestep bound for the current contacts (see neighbors.critical_timestep)."""
+        self._refresh_materials()
         p, c = self.particles, self.contacts
         return float(critical_timestep(p.radius, self.mass_inertial, p.material, self._table,
                                        c.pp_start, c.pp_j, c.pw_start, c.pw_w,
@@ -305,6 +344,7 @@ class Simulation:
         ``materials`` optionally restricts bonding to pairs where both particles have one
         of the given material ids. Returns the number of new bonds.
         """
+        self._refresh_materials()
         if self._stale:
             self.rebuild()
         p, c = self.particles, self.contacts
@@ -335,8 +375,10 @@ class Simulation:
             raise ValueError(f"cycle nsteps = {nsteps!r} must be a whole number >= 0")
         if every < 1:
             raise ValueError(f"cycle every = {every!r} must be >= 1")
-        if self.threads is not None:
-            numba.set_num_threads(int(self.threads))
+        # None means all cores, not whatever the previous simulation left set
+        numba.set_num_threads(int(self.threads) if self.threads is not None
+                              else numba.config.NUMBA_NUM_THREADS)
+        self._refresh_materials()
         done = 0
         nsteps = int(nsteps)
         while done < nsteps:
