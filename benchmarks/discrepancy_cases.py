@@ -22,8 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "field_data" / "calibration" / "table2.json")
 
 LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.4", "loading_rate=20", ""]
-PILE_CASES = [("a", "shaft_factor_3d=2"), ("a", "shallow_disturbance=0.6"),
-              ("b", "interface_friction.artificial_fill=2.5"), ("a", "")]
+# the calibrated top layers have little friction (fric 0.05-0.07; their bonds carry the
+# strength), so a shaft factor has little to scale in the 1 m test pile: the cases below
+# act on bonds, rolling and the pile-soil friction instead
+PILE_CASES = [("a", "shallow_disturbance=0.6"), ("b", "rolling_resistance=0.3"),
+              ("a", "interface_friction.filling_sand=2.5"), ("a", "")]
 
 
 def one_case(model: str, effect: str, condition: str | None, work: Path, particles: int,
