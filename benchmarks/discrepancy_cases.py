@@ -25,7 +25,8 @@ LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.4", "loading_rate
 # the calibrated top layers have little friction (fric 0.05-0.07; their bonds carry the
 # strength), so a shaft factor has little to scale in the 1 m test pile: the cases below
 # act on bonds, rolling and the pile-soil friction instead
-PILE_CASES = [("a", "shallow_disturbance=0.6"), ("b", "rolling_resistance=0.3"),
+PILE_CASES = [("a", "shallow_disturbance=0.6"), ("a", "rolling_resistance=0.3"),
+              ("a", "loading_rate=5"), ("b", "rolling_resistance=0.3"),
               ("a", "interface_friction.filling_sand=2.5"), ("a", "")]
 
 
