@@ -35,7 +35,8 @@ def one_case(model: str, effect: str, condition: str | None, work: Path, particl
     from pipeline.cli import main
     from pipeline.synth import hidden_truth, parse_effect_option
 
-    name = (effect or "null").replace("=", "-").replace(".", "-")
+    name = (effect or "null").replace("=", "-").replace(".", "-") + (
+        f"-{condition}" if condition else "")
     data = work / f"{model}-{name}.csv"
     common = ["--params", PARAMS]
     if model == "lab":

@@ -63,10 +63,13 @@ def effects_key(effects: dict) -> str:
 
 
 class EvaluationStore:
-    """Model outputs by effect set, kept in a JSON-lines file so nothing finished is lost."""
+    """Model outputs by effect set, kept in a JSON-lines file so nothing finished is lost.
+    Keys include the model's description, so a folder reused for another model, layer or
+    condition never hands back the wrong runs."""
 
-    def __init__(self, path: Path | None):
+    def __init__(self, path: Path | None, model_key: dict | None = None):
         self.path = path
+        self.model_key = json.dumps(model_key or {}, sort_keys=True, default=str)
         self.items: dict[str, dict] = {}
         if path is not None and path.is_file():
             for line in path.read_text().splitlines():
@@ -76,12 +79,15 @@ class EvaluationStore:
                     continue
                 self.items[rec["key"]] = rec
 
+    def key(self, effects: dict) -> str:
+        return effects_key({"model": self.model_key, "effects": effects})
+
     def get(self, effects: dict):
-        rec = self.items.get(effects_key(effects))
+        rec = self.items.get(self.key(effects))
         return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
 
     def put(self, effects: dict, outputs: dict, seconds: float) -> None:
-        rec = {"key": effects_key(effects), "effects": effects, "seconds": seconds,
+        rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
                "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
         self.items[rec["key"]] = rec
         if self.path is not None:
@@ -110,7 +116,7 @@ class Runner:
         todo = {}
         for eff in effect_sets:
             if self.store.get(eff) is None:
-                todo.setdefault(effects_key(eff), eff)
+                todo.setdefault(self.store.key(eff), eff)
         if todo:
             t0 = time.perf_counter()
             futures = {}
@@ -382,7 +388,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             raise ValueError(f"--candidates: {n} applies to {'/'.join(EFFECTS[n].models)} "
                              f"models, not {model.kind}")
     t0 = time.perf_counter()
-    store = EvaluationStore(out / "evaluations.jsonl" if out else None)
+    store = EvaluationStore(out / "evaluations.jsonl" if out else None,
+                            {"model": model.describe(), "grid": [c.x.tolist()
+                                                                 for c in measured.channels]})
     batch = int(getattr(executor, "workers", None) or getattr(executor, "_max_workers", 1) or 1)
     runner = Runner(model, measured, executor, store, log)
     meas_sd, how = noise_sd(measured)

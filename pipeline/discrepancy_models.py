@@ -140,9 +140,11 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
                         seed=seed, effects=effects, snapshot_depths=(), threads=threads)
     out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="jackdem-"))
     meta_file = out / "run.json"
-    if meta_file.is_file() and json.loads(meta_file.read_text()).get("complete") and \
-            json.loads(meta_file.read_text())["config"].get("effects") == cfg.resolved().effects:
-        meta = json.loads(meta_file.read_text())
+    wanted = {"condition": condition, "preset": preset, "params_file": params_file,
+              "seed": seed, "effects": cfg.resolved().effects}
+    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+    if meta.get("complete") and all(meta["config"].get(k) == v for k, v in wanted.items()):
+        pass  # this very run is finished: reuse it
     else:
         meta = run_jacking(cfg, out, resume=(out / "checkpoint" / "progress.json").is_file(),
                            cache_dir=cache_dir, progress=False)
@@ -185,7 +187,8 @@ class PileModel:
         from .discrepancy import effects_key
         return [executor.submit(pile_task, self.condition, self.preset, self.params_file,
                                 seed, effects,
-                                f"{self.work_dir}/{effects_key(effects)}-s{seed}",
+                                f"{self.work_dir}/{self.condition}-{self.preset}-"
+                                f"{effects_key(effects)}-s{seed}",
                                 self.cache_dir) for seed in self.seeds]
 
     def on_grid(self, raws: list, measured: Measured) -> dict:
