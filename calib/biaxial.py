@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from dem import Simulation
+from dem.constants import BOND_GAP_FACTOR
 from dem.errors import SimulationError
 from dem.simulation import MAX_SAFETY
 
@@ -97,6 +98,8 @@ class LoadingSettings:
 # speed at 50 kPa, √σ3-scaled above (a quarter less work), but medium sand comes out
 # 1.3 ± 0.5° stronger, so it is only an option.
 QUASI_STATIC = LoadingSettings(rate=0.01)
+#: servo gain α of the lab walls, in consolidation and in shearing
+SERVO_GAIN = 0.3
 SIGMA3_SCALED = LoadingSettings(rate=0.01, rate_reference_kPa=50.0)
 
 
@@ -127,7 +130,8 @@ def _servo_all(sim: Simulation, sigma: float, walls=(BOTTOM, RIGHT, TOP, LEFT),
     width, height = box_size(sim)
     for g in walls:
         span = width if g in (BOTTOM, TOP) else height
-        sim.set_servo(g, target_force=sigma * span, direction=_INTO[g], alpha=0.3, vmax=vmax)
+        sim.set_servo(g, target_force=sigma * span, direction=_INTO[g], alpha=SERVO_GAIN,
+                      vmax=vmax)
 
 
 def consolidate(sim: Simulation, sigma3: float, settings: LoadingSettings,
@@ -189,13 +193,13 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
     sigma3 = sigma3_kPa * 1e3
     consolidate(sim, sigma3, settings)
     n_consolidated = porosity(sim)
-    bonds = sim.install_bonds(gap=1e-9 * sample.rmin, materials=[SOIL]) if sample.bonded else 0
+    bonds = sim.install_bonds(gap=BOND_GAP_FACTOR * sample.rmin, materials=[SOIL]) if sample.bonded else 0
     lost_before = sim.lost_bonds
 
     width0, height0 = box_size(sim)
     speed = settings.platen_speed(sigma3_kPa)
     for g in (RIGHT, LEFT):
-        sim.set_servo(g, target_force=sigma3 * height0, direction=_INTO[g], alpha=0.3,
+        sim.set_servo(g, target_force=sigma3 * height0, direction=_INTO[g], alpha=SERVO_GAIN,
                       vmax=speed * 5)
     half = 0.5 * speed
     steps_start = sim.step

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import pandas as pd
 
 from dem import Simulation
+from dem.constants import BOND_GAP_FACTOR
 
 from .biaxial import LoadingSettings, consolidate
 from .macro import oedometer_modulus
@@ -58,7 +59,7 @@ def run_oedometer(sample: SoilSample, stages_kPa=DEFAULT_STAGES_KPA,
         consolidate(sim, stress * 1e3, settings, walls=(TOP,))
         if k == 0 and sample.bonded:
             # bonds form in the seated specimen, as in the biaxial test after consolidation
-            bonds = sim.install_bonds(gap=1e-9 * sample.rmin, materials=[SOIL])
+            bonds = sim.install_bonds(gap=BOND_GAP_FACTOR * sample.rmin, materials=[SOIL])
         _, height = box_size(sim)
         rows.append((stress, (height0 - height) / height0, porosity(sim)))
     curve = pd.DataFrame(rows, columns=["stress_kPa", "strain", "porosity"])

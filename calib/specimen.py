@@ -15,12 +15,12 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from dem import Material, Materials, Simulation, Walls
-from dem.generate import SizeDistribution, radius_expansion
+from dem.constants import STANDARD_GRAVITY
+# wall-group ids of a specimen box are dem.generate's (box_walls order)
+from dem.generate import BOTTOM, LEFT, RIGHT, TOP, SizeDistribution, radius_expansion
 
-#: wall-group ids of a specimen box (same order as dem.generate.box_walls)
-BOTTOM, RIGHT, TOP, LEFT = 0, 1, 2, 3
 SOIL, WALL = 0, 1  # material ids inside a specimen
-GRAVITY_MS2 = 9.81
+GRAVITY_MS2 = STANDARD_GRAVITY
 # A frictionless packing at a lab porosity (~0.18) is below jamming, so it never reaches
 # a small unbalanced-force ratio; a short settle is enough because consolidation follows.
 GENERATION_RELAX_STEPS = 2000

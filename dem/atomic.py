@@ -5,7 +5,6 @@ in the middle of writing.
 """
 from __future__ import annotations
 
-import json
 import os
 import tempfile
 from contextlib import contextmanager
@@ -26,47 +25,3 @@ def atomic_open(path, mode: str = "w"):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-
-
-def write_text(path, text: str) -> Path:
-    with atomic_open(path, "w") as fh:
-        fh.write(text)
-    return Path(path)
-
-
-def write_json(path, data) -> Path:
-    return write_text(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
-
-
-def write_csv(path, frame, **kwargs) -> Path:
-    """Write a pandas DataFrame as CSV atomically."""
-    with atomic_open(path, "w") as fh:
-        frame.to_csv(fh, index=False, **kwargs)
-    return Path(path)
-
-
-def save_figure(path, fig, **kwargs) -> Path:
-    """Save a matplotlib figure atomically (format from the suffix) and close it, so a
-    worker making figures run after run does not keep them all."""
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    fmt = path.suffix.lstrip(".") or "png"
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format=fmt, **kwargs)
-    plt.close(fig)
-    return path
-
-
-def _jsonable(value):
-    try:
-        import numpy as np
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
 
+from .constants import STANDARD_GRAVITY
 from .materials import Materials
 from .simulation import Simulation
 from .state import Particles, Walls
@@ -277,7 +278,7 @@ def _finish(sim: Simulation, materials: Materials) -> Simulation:
 
 def gravity_deposition(box, n: int, sizes: SizeDistribution, material: int,
                        materials: Materials, seed: int = 0, wall_material: int | None = None,
-                       gravity: float = 9.81, ratio: float = 1e-3, max_steps: int = 300_000,
+                       gravity: float = STANDARD_GRAVITY, ratio: float = 1e-3, max_steps: int = 300_000,
                        deposition_damp: float = 0.1,
                        threads: int | None = None, progress=None) -> Simulation:
     """Rain ``n`` discs into the open box (x0, y0, x1, y1) and settle them under gravity.

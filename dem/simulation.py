@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from . import kernels as K
+from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY
 from .errors import SimulationError
 from .materials import Materials
 from .neighbors import (build_pair_list, build_wall_list, critical_timestep, incidence,
@@ -97,7 +98,7 @@ class Simulation:
     particles: Particles
     walls: Walls
     materials: Materials
-    gravity: tuple[float, float] = (0.0, -9.81)
+    gravity: tuple[float, float] = (0.0, -STANDARD_GRAVITY)
     dt: float | None = None
     safety: float = 0.8
     skin: float | None = None
@@ -299,7 +300,7 @@ class Simulation:
         self.walls.group_vel[group] = (vx, vy)
 
     def set_servo(self, group: int, target_force: float | None = None, direction=(0.0, -1.0),
-                  alpha: float = 0.5, vmax: float = 1.0,
+                  alpha: float = DEFAULT_SERVO_GAIN, vmax: float = 1.0,
                   target_stress: float | None = None) -> None:
         """Servo wall ``group`` along ``direction`` (into the sample) to a compressive
         force ``target_force`` (N per metre of thickness), or to ``target_stress`` (Pa)

@@ -9,12 +9,12 @@ from pathlib import Path
 from calib.calibrate import CalibrationError
 from calib.evaluate import versions
 from calib.executor import default_workers, make_executor
-from dem.atomic import write_csv, write_json
 
 from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                           VERIFY_PARTICLES, LayerCalibration, calibrate_layer, parse_bounds,
                           verify_parameters)
 from .field import LAYER_KEYS, layer_key, load_layers
+from .io import write_csv, write_json
 from .soils import site_targets, table2_parameters
 from .helpformat import DefaultsFormatter
 

@@ -24,9 +24,9 @@ from calib.biaxial import QUASI_STATIC, LoadingSettings
 from calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
 from calib.evaluate import LabEvaluator, versions
 from calib.fit import Dimension, SearchSpace, Target
-from dem.atomic import save_figure, write_json
 
 from .field import layer_key, load_layers
+from .io import save_figure, write_json
 from .soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
                     soil_sample, table2_parameters)
 

@@ -129,7 +129,7 @@ def build_model(args, measured):
 def run_diagnosis(args, log=None) -> dict:
     from calib.evaluate import versions
     from calib.executor import default_workers, make_executor
-    from dem.atomic import save_figure, write_json
+    from .io import save_figure, write_json, write_text
 
     from .discrepancy import clean, diagnose
     from .discrepancy_report import curves_figure, gap_figure, render_page, render_section
@@ -158,9 +158,7 @@ def run_diagnosis(args, log=None) -> dict:
                             "evaluations.jsonl"]})
     section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
                              title, out.name)
-    tmp = out / "discrepancy.html.tmp"
-    tmp.write_text(render_page(section, title))
-    tmp.replace(out / "discrepancy.html")
+    write_text(out / "discrepancy.html", render_page(section, title))
     write_json(out / "discrepancy.json", doc)
     return doc
 

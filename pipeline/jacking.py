@@ -25,10 +25,10 @@ import pandas as pd
 
 from calib.evaluate import versions
 from dem import Simulation
-from dem.atomic import save_figure, write_csv, write_json
 
 from .effects import PILE, check_effects, merge
 from .effects import value as effect_value
+from .io import save_figure, write_csv, write_json
 from .pile import Pile, PileGeometry, add_pile, pile_material
 from .soils import read_effects
 from .site import PRESETS, Preset, build_site, preset

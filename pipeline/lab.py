@@ -16,9 +16,9 @@ from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate, versions
 from calib.executor import make_executor
 from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
 from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
-from dem.atomic import save_figure, write_csv, write_json
 
 from .field import LAYER_KEYS, layer_key
+from .io import save_figure, write_csv, write_json
 from .soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
 from .helpformat import DefaultsFormatter
 

@@ -28,6 +28,7 @@ from .baseline import BaselineInputs, static_capacity  # noqa: E402
 from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
 from .compare import PAPER_PLUG_STAGES  # noqa: E402
 from .field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
+from .io import write_text  # noqa: E402
 from .soils import table2_parameters  # noqa: E402
 
 TEMPLATE = Path(__file__).with_name("report.html.j2")
@@ -221,13 +222,8 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
     env = Environment(loader=FileSystemLoader(TEMPLATE.parent),
                       autoescape=select_autoescape(["html"]))
     html = env.get_template(TEMPLATE.name).render(**context)
-    tmp = out / "report.html.tmp"
-    tmp.write_text(html)
-    tmp.replace(out / "report.html")
-    md = markdown_summary(context)
-    tmp = out / "report.md.tmp"
-    tmp.write_text(md)
-    tmp.replace(out / "report.md")
+    write_text(out / "report.html", html)
+    write_text(out / "report.md", markdown_summary(context))
     return {"html": str(out / "report.html"), "markdown": str(out / "report.md"),
             "conditions": {c["name"]: c["metrics"] for c in conditions}}
 

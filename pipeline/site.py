@@ -19,6 +19,7 @@ from pathlib import Path
 
 
 from dem import Material, Materials, Simulation, Walls
+from dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
 from dem.generate import Region, SizeDistribution, fill_regions
 
 from .effects import soil_params_with_effects
@@ -219,10 +220,10 @@ def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_
     sim = fill_regions(regions, walls, materials, seed=seed, threads=threads,
                        progress=progress, domain=domain, max_relax_steps=2000)
     t_fill = time.perf_counter() - t0
-    sim.gravity = (0.0, -9.81)
+    sim.gravity = (0.0, -STANDARD_GRAVITY)
     settled = sim.relax(ratio=settle_ratio, max_steps=max_settle_steps, progress=progress)
     bonded = [layer["material"] for layer in layers if layer["bonded"]]
-    gap = 1e-9 * float(sim.particles.radius.min())
+    gap = BOND_GAP_FACTOR * float(sim.particles.radius.min())
     bonds = sim.install_bonds(gap=gap, materials=bonded) if bonded else 0
     info.update({"generation_seconds": t_fill, "settle_seconds": time.perf_counter() - t0
                  - t_fill, "settle_steps": sim.step, "settled": bool(settled),

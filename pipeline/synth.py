@@ -21,10 +21,10 @@ import numpy as np
 
 from calib.evaluate import DEFAULT_SIGMA3_KPA, versions
 from calib.oedometer import DEFAULT_STAGES_KPA
-from dem.atomic import write_csv, write_json
 
 from .discrepancy_models import LAB_CURVE_SETTINGS, LAB_STRAIN_GRID, lab_task, smooth_on
 from .effects import LAB, PILE, check_effects, help_text
+from .io import write_csv, write_json
 from .measured import Channel, lab_channel_name, write_lab, write_pile
 
 

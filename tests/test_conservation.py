@@ -41,7 +41,7 @@ def test_momentum_conserved_in_free_cluster(rng):
     scale = np.sum(p.mass * np.hypot(*p.vel.T))
     assert np.all(np.abs(sim.momentum() - p0) < 1e-10 * scale)
     assert angular(sim) == pytest.approx(l0, abs=1e-9 * scale)
-    assert sim.contact_count() >= 0 and sim.rebuilds > 1
+    assert sim.rebuilds > 1  # the discs moved far enough to need new neighbour lists
 
 
 def test_same_results_for_one_and_two_threads():

@@ -103,3 +103,49 @@ def test_unbonded_contact_carries_no_tension():
     sim.particles.fixity[:] = FIX_X | FIX_Y | FIX_SPIN
     sim.cycle(2000)  # moves 2e-5 m: 1e-5 m past touching
     assert sim.contacts.pp_fn[0] == 0.0
+
+
+def test_rolling_moment_is_kr_times_relative_rotation_with_kr_ks_rbar_squared():
+    """Two touching equal discs held in place, one spun at a fixed rate: the rolling
+    moment grows as kr·θ with kr = ks·R̄², R̄ = r1·r2/(r1 + r2) = R/2 (below its limit)."""
+    kratio, rr = 2.0, 1.0
+    mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, rr_fric=rr, damp=0.0)
+    overlap = 1e-4
+    sim = pair_sim(mat, [[0, 0], [2 * R - overlap, 0]], [[0, 0], [0, 0]], radius=R, dt=1e-6)
+    sim.particles.fixity[:] = FIX_X | FIX_Y | FIX_SPIN
+    omega = 1e-3
+    sim.particles.spin[1] = omega
+    steps = 1000
+    sim.cycle(steps)
+    theta = omega * steps * sim.dt
+    ks, rbar = KN / kratio, R / 2
+    assert abs(sim.contacts.pp_mr[0]) == pytest.approx(ks * rbar**2 * theta, rel=1e-6)
+    assert abs(sim.contacts.pp_mr[0]) < rr * rbar * KN * overlap  # below the rolling limit
+
+
+def test_mixing_rules_and_a_pair_override():
+    from dem import Materials
+    soft = Material("soft", emod=1e6, kratio=1.0, fric=0.6, rr_fric=0.2, cb_tens=5e3,
+                    cb_shears=4e3)
+    hard = Material("hard", emod=3e6, kratio=3.0, fric=0.2, rr_fric=0.5)
+    mats = Materials([soft, hard])
+    mix = mats.mixed(0, 1)
+    assert mix["emod"] == pytest.approx(2 * 1e6 * 3e6 / 4e6)  # two half-springs in series
+    assert mix["kratio"] == pytest.approx(2.0)
+    assert (mix["fric"], mix["rr_fric"], mix["cb_tens"]) == (0.2, 0.2, 0.0)
+    mats.set_pair(1, 0, fric=0.9)
+    table = mats.pair_table()
+    assert table[2, 0, 1] == table[2, 1, 0] == 0.9  # either order, both entries
+    assert table[2, 0, 0] == 0.6 and table[2, 1, 1] == 0.2  # other pairs untouched
+    with pytest.raises(ValueError, match="unknown parameter 'friction'"):
+        mats.set_pair(0, 1, friction=0.1)
+
+
+def test_critical_timestep_of_two_touching_discs_by_hand():
+    kratio = 2.0
+    mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, damp=0.0)
+    sim = pair_sim(mat, [[0, 0], [2 * R - 1e-5, 0]], [[0, 0], [0, 0]], radius=R)
+    sim.rebuild()
+    # each disc: one neighbour, kn = A·E/L = E, ks = kn / kratio: sqrt(m / (kn + 3 ks))
+    assert sim.critical_timestep() == pytest.approx(math.sqrt(M / (KN + 3 * KN / kratio)))
+    assert sim.dt == pytest.approx(sim.safety * sim.critical_timestep())

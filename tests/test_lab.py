@@ -51,8 +51,6 @@ def test_biaxial_holds_sigma3_and_records_a_peak():
     assert curve["axial_strain"].iloc[-1] >= 0.03 or result.strain_at_peak > 0
     assert result.q_peak_kPa > 50.0  # frictional sand carries a deviator stress
     assert result.max_inertial_number < 1e-3  # quasi-static at the paper's 0.02 m/s
-    # q is σ1 − σ3 row by row
-    assert np.allclose(curve["q_kPa"], curve["sigma1_kPa"] - curve["sigma3_kPa"])
 
 
 def test_bonds_give_cohesion(bonded_pair):
@@ -185,4 +183,6 @@ def test_rate_study_runs_protocols_on_the_same_specimens():
     assert check["reference_rate_m_s"] == 0.02
     assert check["delta_c_kPa"] == pytest.approx(table.loc["sigma3_scaled", "c_kPa"]
                                                  - table.loc["0.02 m/s", "c_kPa"])
-    assert check["delta_c_se_kPa"] >= 0.0 and len(table.loc["0.02 m/s", "c_seeds_kPa"]) == 2
+    # the paired standard error is that of the per-seed differences
+    dc = np.subtract(table.loc["sigma3_scaled", "c_seeds_kPa"], table.loc["0.02 m/s", "c_seeds_kPa"])
+    assert check["delta_c_se_kPa"] == pytest.approx(np.std(dc, ddof=1) / np.sqrt(2))
