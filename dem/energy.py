@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .kernels import T_EMOD, T_KRATIO, T_RR
+from .laws import pair_kn, pair_rbar, wall_kn
 
 
 def strain_energy(sim) -> float:
@@ -20,11 +21,10 @@ def strain_energy(sim) -> float:
         d = np.hypot(*(p.pos[j] - p.pos[i]).T)
         overlap = rsum - d
         a, b = p.material[i], p.material[j]
-        kn = 2.0 * np.minimum(ri, rj) * table[T_EMOD, a, b] / rsum
+        kn = pair_kn.py_func(ri, rj, table[T_EMOD, a, b])
         ks = kn / table[T_KRATIO, a, b]
         active = (overlap > 0) | (c.pp_bond != 0)
-        reff = ri * rj / rsum
-        kr = ks * reff**2
+        kr = ks * pair_rbar.py_func(ri, rj) ** 2
         e = 0.5 * kn * overlap**2 + 0.5 * c.pp_fs**2 / ks
         with np.errstate(divide="ignore", invalid="ignore"):
             e += np.where(table[T_RR, a, b] > 0, 0.5 * c.pp_mr**2 / kr, 0.0)
@@ -32,8 +32,12 @@ def strain_energy(sim) -> float:
     if c.pw_w.size:
         i = np.repeat(np.arange(p.n), np.diff(c.pw_start))
         a, b = p.material[i], w.material[c.pw_w]
-        kn = 2.0 * table[T_EMOD, a, b]
+        kn = wall_kn.py_func(table[T_EMOD, a, b])
         ks = kn / table[T_KRATIO, a, b]
         overlap = np.where(c.pw_fn != 0, c.pw_fn / kn, 0.0)
-        energy += float(np.sum(0.5 * kn * overlap**2 + 0.5 * c.pw_fs**2 / ks))
+        e = 0.5 * kn * overlap**2 + 0.5 * c.pw_fs**2 / ks
+        kr = ks * p.radius[i] ** 2  # R̄ = r at a wall, as in the wall kernel
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e += np.where(table[T_RR, a, b] > 0, 0.5 * c.pw_mr**2 / kr, 0.0)
+        energy += float(np.sum(e))
     return energy

@@ -23,7 +23,7 @@ import math
 
 from numba import njit, prange
 
-from .laws import linear_bond_rolling
+from .laws import linear_bond_rolling, pair_kn, pair_rbar, wall_kn
 
 # status codes returned by run_steps
 OK, NEEDS_REBUILD, ERR_NAN, ERR_SPEED, ERR_ESCAPE = 0, 1, 2, 3, 4
@@ -59,13 +59,12 @@ def _pair_law(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, be
     vn = -(dvx * nx + dvy * ny)
     vt = -dvx * ny + dvy * nx - (wi * ai + wj * aj)
     area = 2.0 * min(ri, rj)
-    inv_rsum = 1.0 / rsum
-    kn = area * emod * inv_rsum
+    kn = pair_kn(ri, rj, emod)
     ks = kn * inv_kratio
     c_visc = 0.0
     if beta > 0.0:
         c_visc = 2.0 * beta * math.sqrt(mi * mj / (mi + mj) * kn)
-    reff = ri * rj * inv_rsum
+    reff = pair_rbar(ri, rj)
     kr = ks * reff * reff if rr > 0.0 else 0.0
     fn, fs, mr, b, _ = linear_bond_rolling(
         overlap, vn, vt, wj - wi, dt, kn, ks, c_visc, fric, kr, rr * reff,
@@ -220,7 +219,7 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
         vt = -dvx * ny + dvy * nx - spin[i] * ai
         mati = material[i]
         matw = wmaterial[w]
-        kn = 2.0 * table[T_EMOD, mati, matw]  # A = 2r, L = r
+        kn = wall_kn(table[T_EMOD, mati, matw])
         ks = kn * table[T_INV_KRATIO, mati, matw]
         beta = table[T_BETA, mati, matw]
         c_visc = 2.0 * beta * math.sqrt(mass_in[i] * kn) if beta > 0.0 else 0.0

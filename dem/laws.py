@@ -22,7 +22,29 @@ Laws (Itasca PFC 6 documentation, contact models ``linear``, ``linearcbond``, ``
 """
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
+
+
+# Stiffness from PFC's deformability method, kn = A·E*/L, ks = kn/kratio, kr = ks·R̄²: the
+# one home of these formulas (kernels, the critical timestep and the strain energy use
+# them; np.minimum lets the plain-Python version take arrays, as the energy does).
+@njit(inline="always", cache=True)
+def pair_kn(ri, rj, emod):
+    """Disc pair: A = 2·min(ri, rj) (1 m thick), L = ri + rj."""
+    return 2.0 * np.minimum(ri, rj) * emod * (1.0 / (ri + rj))
+
+
+@njit(inline="always", cache=True)
+def wall_kn(emod):
+    """Disc on a rigid wall: A = 2r, L = r."""
+    return 2.0 * emod
+
+
+@njit(inline="always", cache=True)
+def pair_rbar(ri, rj):
+    """Effective rolling radius R̄ = ri·rj/(ri + rj) (a wall contact uses R̄ = r)."""
+    return ri * rj * (1.0 / (ri + rj))
 
 
 @njit(inline="always", cache=True)

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import segment_distance
+from .laws import pair_kn, wall_kn
 
 
 @njit(cache=True)
@@ -256,14 +257,13 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
         for k in range(pp_start[i], pp_start[i + 1]):
             j = pp_j[k]
             b = material[j]
-            rsum = radius[i] + radius[j]
-            kn = 2.0 * min(radius[i], radius[j]) * table[0, a, b] / rsum
+            kn = pair_kn(radius[i], radius[j], table[0, a, b])
             kk = kn + 3.0 * kn / table[1, a, b]
             ksum[i] += kk
             ksum[j] += kk
         for k in range(pw_start[i], pw_start[i + 1]):
             b = wmaterial[pw_w[k]]
-            kn = 2.0 * table[0, a, b]
+            kn = wall_kn(table[0, a, b])
             ksum[i] += kn + 3.0 * kn / table[1, a, b]
     best = np.inf
     for i in range(n):

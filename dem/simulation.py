@@ -6,18 +6,19 @@ steps, progress); the steps themselves run inside :func:`dem.kernels.run_steps`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numba
 import numpy as np
 
+from . import checkpoint
 from . import kernels as K
 from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY
 from .errors import SimulationError
 from .materials import Materials
 from .neighbors import (build_pair_list, build_wall_list, critical_timestep, incidence,
                         spatial_order)
-from .state import Contacts, Particles, Walls
+from .state import Contacts, Particles, Servo, Walls
 
 # automatic dt = safety · sqrt(m/Σk); leapfrog is stable below √2 · sqrt(m/Σk) (the
 # Gershgorin bound, see _update_timestep), so the safety factor stays under √2
@@ -52,27 +53,15 @@ def _check_gravity(value) -> tuple[float, float]:
 _CHECKED_SETTINGS = {"safety": _check_safety, "density_scale": _check_density_scale,
                      "gravity": _check_gravity}
 
+def _fields(obj, prefix: str) -> dict:
+    return {f"{prefix}.{f.name}": getattr(obj, f.name) for f in fields(obj)}
+
+
 _CAUSES = {
     K.ERR_NAN: "position or velocity became NaN/inf",
     K.ERR_SPEED: "velocity exploded (moved more than a quarter radius in one step)",
     K.ERR_ESCAPE: "particle left the domain",
 }
-
-
-@dataclass
-class Servo:
-    """Per wall group servo settings (see :func:`dem.kernels.servo_update`)."""
-
-    on: np.ndarray
-    target: np.ndarray
-    direction: np.ndarray
-    alpha: np.ndarray
-    vmax: np.ndarray
-
-    @classmethod
-    def for_groups(cls, ng: int) -> "Servo":
-        return cls(np.zeros(ng, np.int64), np.zeros(ng), np.zeros((ng, 2)), np.full(ng, 0.5),
-                   np.full(ng, 1.0))
 
 
 @dataclass
@@ -467,11 +456,48 @@ class Simulation:
         return strain_energy(self)
 
     # ------------------------------------------------------------------ checkpoints
+    #: scalar settings and counters that a restored run needs, beside the arrays
+    STATE_SCALARS = ("dt", "safety", "skin", "density_scale", "sort_every", "time", "step",
+                     "rebuilds", "rebuilds_since_sort", "lost_bonds", "threads")
+
+    def export_state(self) -> tuple[dict, dict]:
+        """(JSON-ready metadata, named arrays): everything later steps depend on, so that
+        :meth:`from_state` continues bit-identically. The checkpoint file format is
+        :mod:`dem.checkpoint`'s business; this is the simulation's."""
+        meta = {"gravity": list(self.gravity), "domain": list(self.domain),
+                "dt_fixed": self._dt_fixed, "stale": self._stale,
+                "materials": self.materials.to_json(),
+                **{k: getattr(self, k) for k in self.STATE_SCALARS}}
+        arrays = {**_fields(self.particles, "p"), **_fields(self.walls, "w"),
+                  **_fields(self.contacts, "c"), **_fields(self.servo, "s"),
+                  "force": self.force, "torque": self.torque}
+        return meta, arrays
+
+    @classmethod
+    def from_state(cls, meta: dict, arrays) -> "Simulation":
+        """The simulation :meth:`export_state` described (arrays are copied)."""
+        def build(kind, prefix):
+            return kind(**{f.name: np.array(arrays[f"{prefix}.{f.name}"], copy=True)
+                           for f in fields(kind)})
+
+        sim = cls(build(Particles, "p"), build(Walls, "w"), Materials.from_json(meta["materials"]),
+                  gravity=tuple(meta["gravity"]), dt=meta["dt"] if meta["dt_fixed"] else None,
+                  safety=meta["safety"], skin=meta["skin"], density_scale=meta["density_scale"],
+                  domain=tuple(meta["domain"]), sort_every=meta["sort_every"],
+                  threads=meta["threads"], servo=build(Servo, "s"),
+                  contacts=build(Contacts, "c"))
+        for k in ("dt", "time", "step", "rebuilds", "rebuilds_since_sort", "lost_bonds"):
+            setattr(sim, k, meta[k])
+        sim._stale = meta["stale"]
+        sim.force = np.array(arrays["force"], copy=True)
+        sim.torque = np.array(arrays["torque"], copy=True)
+        sim._alloc_work()
+        return sim
+
     def save(self, path) -> None:
-        from .checkpoint import save
-        save(self, path)
+        """Checkpoint to ``path`` (.npz, written atomically)."""
+        checkpoint.write(path, *self.export_state())
 
     @classmethod
     def load(cls, path) -> "Simulation":
-        from .checkpoint import load
-        return load(path)
+        return cls.from_state(*checkpoint.read(path))

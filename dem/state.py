@@ -197,3 +197,19 @@ class Contacts:
     def pair_i(self) -> np.ndarray:
         """Row index i of every pair, shape (m,)."""
         return np.repeat(np.arange(self.pp_start.size - 1), np.diff(self.pp_start))
+
+
+@dataclass
+class Servo:
+    """Per wall group servo settings (see :func:`dem.kernels.servo_update`)."""
+
+    on: np.ndarray
+    target: np.ndarray
+    direction: np.ndarray
+    alpha: np.ndarray
+    vmax: np.ndarray
+
+    @classmethod
+    def for_groups(cls, ng: int) -> "Servo":
+        return cls(np.zeros(ng, np.int64), np.zeros(ng), np.zeros((ng, 2)), np.full(ng, 0.5),
+                   np.full(ng, 1.0))

@@ -149,3 +149,29 @@ def test_critical_timestep_of_two_touching_discs_by_hand():
     # each disc: one neighbour, kn = A·E/L = E, ks = kn / kratio: sqrt(m / (kn + 3 ks))
     assert sim.critical_timestep() == pytest.approx(math.sqrt(M / (KN + 3 * KN / kratio)))
     assert sim.dt == pytest.approx(sim.safety * sim.critical_timestep())
+
+
+def test_wall_rolling_moment_and_its_energy():
+    """A disc pressed into a wall and spun: the wall's rolling moment is kr·θ with
+    kr = ks·r² (R̄ = r at a wall), and the strain energy counts its ½M²/kr."""
+    from dem import Materials, Particles, Simulation, Walls
+
+    kratio, overlap = 2.0, 1e-4
+    mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, rr_fric=1.0, damp=0.0)
+    mats = Materials([mat])
+    walls = Walls.empty()
+    walls.add_group([((-1.0, 0.0), (1.0, 0.0))], 0, mats)
+    particles = Particles.create(np.array([[0.0, R - overlap]]), R, 0, mats)
+    sim = Simulation(particles, walls, mats, gravity=(0, 0), dt=1e-6, sort_every=0)
+    sim.particles.fixity[:] = FIX_X | FIX_Y | FIX_SPIN
+    omega, steps = 1.0, 1000  # 1 mrad: the moment stays below rr·r·Fn = 2 N·m
+    sim.particles.spin[0] = omega
+    sim.cycle(steps)
+    kn = 2 * EMOD  # A = 2r, L = r
+    ks = kn / kratio
+    kr = ks * R**2
+    moment = sim.contacts.pw_mr[0]
+    assert abs(moment) == pytest.approx(kr * omega * steps * sim.dt, rel=1e-6)
+    spring = 0.5 * kn * overlap**2 + 0.5 * sim.contacts.pw_fs[0] ** 2 / ks
+    assert sim.strain_energy() == pytest.approx(spring + 0.5 * moment**2 / kr, rel=1e-9)
+    assert 0.5 * moment**2 / kr > 1e-3 * spring  # so leaving it out would fail the line above
