@@ -44,7 +44,8 @@ def one_case(model: str, effect: str, condition: str | None, work: Path, particl
     else:
         where = ["--condition", condition, "--preset", "test", "--cache", str(cache)]
     t0 = time.perf_counter()
-    assert main(["synth", "--model", model, "--effect", effect, "--noise", "0.03",
+    noise = "0.02" if model == "lab" else "0.03"  # as in tests/test_discrepancy.py for lab
+    assert main(["synth", "--model", model, "--effect", effect, "--noise", noise,
                  "--seed", "1", "--out", str(data)] + where + common) == 0
     t_synth = time.perf_counter() - t0
     out = work / f"diag-{model}-{name}"

@@ -9,10 +9,11 @@ effect explains it, add that effect, and show the gap shrink.
    segment is labelled with what the model knows there (test and strain range, or depth,
    layer and boundary crossings).
 2. **Which effect.** Each candidate of :mod:`pipeline.effects` is switched on, one
-   parameter at a time, at a probe value half the parameter's range from "off". The
-   change in output is the candidate's signature, computed with the model, not assumed.
-   A bounded linear least-squares fit of the signatures to the residual estimates the
-   parameters. One more model run at that estimate checks it. The candidate's evidence
+   parameter at a time, at a probe value half the parameter's range from "off" (on both
+   sides where "off" lies inside the range). The change in output is the candidate's
+   signature, computed with the model, not assumed. A bounded least-squares fit of the
+   signatures to the residual (piecewise linear around "off") estimates the parameters.
+   One more model run at that estimate checks it. The candidate's evidence
    is the smallest χ² seen, and its score is ΔBIC = χ²_now − (χ²_candidate + k·ln N):
    k parameters, N points.
 3. **Add it.** When the disagreement is significant (p < α overall), the best ΔBIC
@@ -286,9 +287,16 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
         u0 = cand.off_unit()
         cand.tried.append((u0, res_now.chi2))  # "off" is the model as it stands
         for j in range(cand.k):
-            u = u0.copy()
-            u[j] = u0[j] + PROBE_STEP if u0[j] <= 0.5 else u0[j] - PROBE_STEP
-            probes.append((cand, j, u))
+            # an "off" value inside the range is probed on both sides: the response need
+            # not be symmetric (weaker shear bonds break early; stronger ones hardly
+            # matter), so one side's signature says little about the other
+            for side in (+1.0, -1.0):
+                room = 1.0 - u0[j] if side > 0 else u0[j]
+                if room < 0.05:
+                    continue
+                u = u0.copy()
+                u[j] = u0[j] + side * min(PROBE_STEP, room)
+                probes.append((cand, j, u))
     outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
     sig: dict[str, list] = {}
     for (cand, j, u), out in zip(probes, outs):
@@ -301,18 +309,21 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
     checks = []
     for cand in cands:
         u0 = cand.off_unit()
-        cols, steps = [], []
+        # one column per probe (parameter and side), a coefficient in [0, 1] scaling that
+        # probe's step: a piecewise-linear model of the response around "off"
+        cols, steps, which = [], [], []
         for j, u, out in sig[cand.effect]:
             s = np.concatenate([out[c.name] for c in measured.channels])
-            cols.append((s - sim_all) / sd_all)  # a parameter moved up raises the model
+            cols.append((s - sim_all) / sd_all)
             steps.append(u[j] - u0[j])
+            which.append(j)
         S = np.array(cols).T
         ok = np.all(np.isfinite(S), axis=1) & np.isfinite(z_now)
-        steps = np.array(steps)
-        lo = np.minimum((0 - u0) / steps, (1 - u0) / steps)
-        hi = np.maximum((0 - u0) / steps, (1 - u0) / steps)
-        fit = lsq_linear(S[ok], z_now[ok], bounds=(lo, hi))
-        u_hat = np.clip(u0 + fit.x * steps, 0, 1)
+        fit = lsq_linear(S[ok], z_now[ok], bounds=(0.0, 1.0))
+        u_hat = u0.copy()
+        for a, step, j in zip(fit.x, steps, which):
+            u_hat[j] += a * step
+        u_hat = np.clip(u_hat, 0, 1)
         cand.evidence = {"chi2_linear": float(np.sum((z_now[ok] - S[ok] @ fit.x) ** 2)),
                          "estimate_linear": cand.values(u_hat),
                          "signature_alignment": float(_cosine(S[ok], z_now[ok]))}
