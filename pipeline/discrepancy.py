@@ -309,17 +309,19 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
     checks = []
     for cand in cands:
         u0 = cand.off_unit()
-        # one column per probe (parameter and side), a coefficient in [0, 1] scaling that
-        # probe's step: a piecewise-linear model of the response around "off"
-        cols, steps, which = [], [], []
+        # one column per probe (parameter and side), a coefficient >= 0 scaling that probe's
+        # step up to the end of the range: a piecewise-linear model around "off"
+        cols, steps, which, reach = [], [], [], []
         for j, u, out in sig[cand.effect]:
             s = np.concatenate([out[c.name] for c in measured.channels])
             cols.append((s - sim_all) / sd_all)
-            steps.append(u[j] - u0[j])
+            step = u[j] - u0[j]
+            steps.append(step)
             which.append(j)
+            reach.append(((1.0 - u0[j]) if step > 0 else u0[j]) / abs(step))
         S = np.array(cols).T
         ok = np.all(np.isfinite(S), axis=1) & np.isfinite(z_now)
-        fit = lsq_linear(S[ok], z_now[ok], bounds=(0.0, 1.0))
+        fit = lsq_linear(S[ok], z_now[ok], bounds=(np.zeros(len(reach)), np.array(reach)))
         u_hat = u0.copy()
         for a, step, j in zip(fit.x, steps, which):
             u_hat[j] += a * step
