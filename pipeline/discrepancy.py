@@ -393,13 +393,14 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     """Run the workflow; returns the JSON-ready result (see the module docstring)."""
     if rounds < 1:
         raise ValueError(f"rounds = {rounds}: must be >= 1")
-    names = list(EFFECTS) if candidates in ("all", None) else list(candidates)
-    names = [n for n in names if model.kind in EFFECTS[n].models] if candidates in (
-        "all", None) else names
-    for n in names:
-        if n in EFFECTS and model.kind not in EFFECTS[n].models:
-            raise ValueError(f"--candidates: {n} applies to {'/'.join(EFFECTS[n].models)} "
-                             f"models, not {model.kind}")
+    if candidates in ("all", None):
+        names = [n for n, e in EFFECTS.items() if model.kind in e.models]
+    else:
+        names = list(candidates)
+        for n in names:
+            if n in EFFECTS and model.kind not in EFFECTS[n].models:
+                raise ValueError(f"--candidates: {n} applies to {'/'.join(EFFECTS[n].models)}"
+                                 f" models, not {model.kind}")
     t0 = time.perf_counter()
     store = EvaluationStore(out / "evaluations.jsonl" if out else None,
                             {"model": model.describe(), "grid": [c.x.tolist()
