@@ -120,16 +120,18 @@ class Runner:
                 todo.setdefault(self.store.key(eff), eff)
         if todo:
             t0 = time.perf_counter()
-            futures = {}
+            futures, raw = {}, {}
             for key, eff in todo.items():
-                for fut in self.model.submit(self.executor, eff):
-                    futures[fut] = key
-            raw: dict[str, list] = {}
+                submitted = self.model.submit(self.executor, eff)
+                raw[key] = [None] * len(submitted)
+                for idx, fut in enumerate(submitted):
+                    futures[fut] = (key, idx)
             for fut in completed(list(futures)):
-                raw.setdefault(futures[fut], []).append(fut.result())
-            for key, eff in todo.items():
-                self.store.put(eff, self.model.on_grid(raw[key], self.measured),
-                               (time.perf_counter() - t0) / len(todo))
+                key, idx = futures[fut]
+                raw[key][idx] = fut.result()  # in seed order, whatever the finishing order
+                if all(r is not None for r in raw[key]):  # stored once all its seeds are in
+                    self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
+                                   time.perf_counter() - t0)
             self.runs += len(todo)
             self.seconds += time.perf_counter() - t0
             if self.log:
