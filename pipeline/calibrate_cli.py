@@ -16,7 +16,7 @@ from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES
 from .field import LAYER_KEYS, layer_key, load_layers
 from .io import write_csv, write_json
 from .soils import site_targets, table2_parameters
-from .helpformat import DefaultsFormatter
+from .cli_common import DefaultsFormatter
 
 DEFAULT_OUT = "jackdem-out/calibration"
 

@@ -8,17 +8,7 @@ import argparse
 import json
 import sys
 
-from .helpformat import DefaultsFormatter
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
-    return value
+from .cli_common import DefaultsFormatter, add_executor_options, positive_int
 
 
 def _cmd_bench(args) -> int:
@@ -54,9 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "rebuilt; linear law with friction, shear history and rotation on. "
                     "JIT compilation is excluded from the timing.",
         formatter_class=DefaultsFormatter)
-    bench.add_argument("--particles", type=_positive_int, default=20_000, help="number of discs")
-    bench.add_argument("--steps", type=_positive_int, default=2_000, help="timed steps")
-    bench.add_argument("--threads", type=_positive_int, default=None,
+    bench.add_argument("--particles", type=positive_int, default=20_000, help="number of discs")
+    bench.add_argument("--steps", type=positive_int, default=2_000, help="timed steps")
+    bench.add_argument("--threads", type=positive_int, default=None,
                        help="numba threads (default: all cores)")
     bench.add_argument("--seed", type=int, default=0, help="random seed for the radii")
     bench.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -92,12 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=DefaultsFormatter)
     run.add_argument("--preset", choices=list(RUN_PRESETS), default="quick",
                      help="calibration budget, specimen and pile sizes")
-    run.add_argument("--seeds", type=_positive_int, default=2,
+    run.add_argument("--seeds", type=positive_int, default=2,
                      help="site seeds per condition; 2 or more give the report a seed band")
-    run.add_argument("--workers", type=_positive_int, default=None,
-                     help="parallel tasks (default: all cores, at least 4)")
-    run.add_argument("--scheduler", default=None, metavar="ADDR|local",
-                     help="Dask scheduler address or 'local' (default: local process pool)")
+    add_executor_options(run, "tasks")
     run.add_argument("--out", default=None,
                      help="output folder (default: jackdem-out/run-PRESET; a folder keeps one "
                           "preset's calibrations)")
@@ -107,7 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
     from .discrepancy_cli import add_parsers as add_discrepancy_parsers
-    add_discrepancy_parsers(sub, _positive_int)
+    add_discrepancy_parsers(sub)
     rep = sub.add_parser("report", help="write OUT/report.html and report.md from OUT",
                          description="Build the report from OUT/calibration and OUT/jack/* "
                                      "(the layout 'jackdem run' writes).",
@@ -153,7 +140,7 @@ def _add_jack_parser(sub) -> None:
                       help="per-layer disc radii in m, e.g. coarse_sand=0.022:0.036 "
                            "(default: the preset's radii for every layer)")
     jack.add_argument("--seed", type=int, default=0, help="generation seed")
-    jack.add_argument("--threads", type=_positive_int, default=None,
+    jack.add_argument("--threads", type=positive_int, default=None,
                       help="numba threads (default: all cores)")
     jack.add_argument("--resume", action="store_true",
                       help="continue from the last checkpoint in --out")

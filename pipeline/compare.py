@@ -209,7 +209,7 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     if spread is not None:
         out["seed_spread_kN"] = {"max": float(np.nanmax(spread)),
                                  "mean": float(np.nanmean(spread))}
-    return _clean(out)
+    return json_ready(out)
 
 
 def key_point_errors(condition: str, depths, sim) -> list[dict]:
@@ -226,16 +226,18 @@ def key_point_errors(condition: str, depths, sim) -> list[dict]:
     return rows
 
 
-def _clean(value):
+def json_ready(value):
     """NaN → None, numpy scalars → floats, so the metrics are valid JSON."""
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return None if not math.isfinite(float(value)) else float(value)
     if isinstance(value, np.integer):
         return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
     return value
 
 
@@ -261,7 +263,7 @@ def plug_stages(frame: pd.DataFrame, n_stages: int = 3) -> list[dict]:
                        "plr_end": float(pp[-1] / zz[-1]) if zz[-1] > 0 else None,
                        "kind": "growth (coring)" if ifr > 0.5 else "stagnation (plugging)"})
         start = end
-    return _clean(stages)
+    return json_ready(stages)
 
 
 #: paper Sec. 4.3.1: stages of the simulated plug length

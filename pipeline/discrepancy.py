@@ -171,8 +171,7 @@ class Residual:
 def model_scatter(sim: dict) -> dict[str, float]:
     """The simulation's own point-to-point scatter per channel (DEM curves jitter; two
     runs that differ only in a parameter jitter differently)."""
-    return {k: (difference_sd(v) if np.isfinite(difference_sd(v)) else 0.0)
-            for k, v in sim.items()}
+    return {k: float(np.nan_to_num(difference_sd(v))) for k, v in sim.items()}
 
 
 def residual(measured: Measured, sim: dict, meas_sd: dict, scatter: dict) -> Residual:
@@ -514,17 +513,7 @@ def _names(named: list[dict]) -> str:
 
 
 def clean(result: dict) -> dict:
-    """JSON-ready copy (NaN → None, no arrays)."""
-    def c(v):
-        if isinstance(v, dict):
-            return {k: c(x) for k, x in v.items() if not k.startswith("_")}
-        if isinstance(v, (list, tuple)):
-            return [c(x) for x in v]
-        if isinstance(v, (float, np.floating)):
-            return None if not math.isfinite(float(v)) else float(v)
-        if isinstance(v, (np.integer,)):
-            return int(v)
-        if isinstance(v, np.bool_):
-            return bool(v)
-        return v
-    return c(result)
+    """JSON-ready copy: NaN → None, numpy scalars → Python, the private ``_sims`` (curves
+    for the figures) left out."""
+    from .compare import json_ready
+    return json_ready({k: v for k, v in result.items() if not k.startswith("_")})

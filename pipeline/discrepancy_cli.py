@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 
 from .effects import EFFECTS, help_text
-from .helpformat import DefaultsFormatter
+from .cli_common import DefaultsFormatter, add_executor_options, positive_int
 
 
-def add_parsers(sub, positive_int) -> None:
+def add_parsers(sub) -> None:
     effects = help_text()
     syn = sub.add_parser(
         "synth", help="write 'measured' data from the model with a hidden effect",
@@ -66,10 +66,7 @@ def add_parsers(sub, positive_int) -> None:
     dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
     dis.add_argument("--fit-calls", type=positive_int, default=8,
                      help="model runs of the scikit-optimize fit of a named effect")
-    dis.add_argument("--workers", type=positive_int, default=None,
-                     help="parallel model runs (default: all cores, at least 4)")
-    dis.add_argument("--scheduler", default=None, metavar="ADDR|local",
-                     help="Dask scheduler address or 'local' (default: local process pool)")
+    add_executor_options(dis, "model runs")
     dis.add_argument("--cache", default=None, help="settled-container cache (pile)")
     dis.add_argument("--out", default="jackdem-out/discrepancy", help="output folder")
     dis.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -108,20 +108,13 @@ class LabModel:
     def label(self, channel: Channel, x0: float, x1: float) -> str:
         if channel.test == "oedometer":
             return f"{channel.name}, {x0:g}-{x1:g} kPa"
-        text = f"{channel.name}, axial strain {100 * x0:.2f}-{100 * x1:.2f} %"
-        return text
+        return f"{channel.name}, axial strain {100 * x0:.2f}-{100 * x1:.2f} %"
 
     def describe(self) -> dict:
         return {"layer": self.layer, "particles": int(self.sample.n), "seeds": list(self.seeds),
                 "sigma3_kPa": list(self.sigma3_kPa), "oedometer_stages_kPa":
                 list(self.stages_kPa), "loading": asdict(self.settings),
                 "material": asdict(self.sample.material), "bonded": self.sample.bonded}
-
-
-def lab_peaks(measured: Measured) -> dict[float, float]:
-    """Axial strain at the measured q peak per confining stress (for labels)."""
-    return {c.sigma3_kPa: float(c.x[int(np.nanargmax(c.mean))]) for c in measured.channels
-            if c.test == "biaxial" and c.quantity == "q_kPa"}
 
 
 def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict, out_dir,

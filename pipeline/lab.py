@@ -20,7 +20,7 @@ from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
 from .field import LAYER_KEYS, layer_key
 from .io import save_figure, write_csv, write_json
 from .soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
-from .helpformat import DefaultsFormatter
+from .cli_common import DefaultsFormatter
 
 
 def _floats(text: str, name: str) -> list[float]:

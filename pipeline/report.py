@@ -208,10 +208,10 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                       "seconds": (i.get("timings_s") or {}).get("total"),
                       "versions": i.get("versions")} for d, i in zip(dirs, infos)],
         })
+    diagnoses = discrepancy_sections(out)
     context = {
-        "discrepancies": discrepancy_sections(out), "out_name": out.name,
-        "discrepancy_docs": [json.loads(f.read_text()) for f in
-                             sorted((out / "discrepancy").glob("*/discrepancy.json"))],
+        "discrepancies": [d["html"] for d in diagnoses], "out_name": out.name,
+        "discrepancy_docs": [d["doc"] for d in diagnoses],
         "title": title, "rows": rows, "calibrations": calibrations,
         "convergence": {k: file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
@@ -228,18 +228,19 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "conditions": {c["name"]: c["metrics"] for c in conditions}}
 
 
-def discrepancy_sections(out: Path) -> list[str]:
-    """The HTML section of every diagnosis in OUT/discrepancy/*/ (figures embedded)."""
+def discrepancy_sections(out: Path) -> list[dict]:
+    """Every diagnosis in OUT/discrepancy/*/: its document and its HTML section (figures
+    embedded)."""
     from .discrepancy_report import render_section
 
-    sections = []
+    found = []
     for doc_file in sorted((out / "discrepancy").glob("*/discrepancy.json")):
         doc = json.loads(doc_file.read_text())
-        sections.append(render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
-                                       file_png(doc_file.with_name("gaps.png")) or "",
-                                       doc.get("title", doc_file.parent.name),
-                                       doc_file.parent.name))
-    return sections
+        html = render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
+                              file_png(doc_file.with_name("gaps.png")) or "",
+                              doc.get("title", doc_file.parent.name), doc_file.parent.name)
+        found.append({"doc": doc, "html": html})
+    return found
 
 
 def markdown_summary(ctx: dict) -> str:

@@ -47,17 +47,24 @@ def write_outputs(out, conditions="ab", seeds=(0, 1)):
                 "max_inertial_number_below_1m": 1e-4, "timings_s": {"total": 60.0}}))
 
 
-def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
-    write_outputs(tmp_path)
-    assert main(["report", "--out", str(tmp_path)]) == 0
-    html = (tmp_path / "report.html").read_text()
+def built_report(out):
+    """Build OUT's report; check every section is there, every image is embedded and
+    nothing is fetched from outside; return the HTML and its image sources."""
+    assert main(["report", "--out", str(out)]) == 0
+    html = (out / "report.html").read_text()
     for anchor in ("calibration", "table2", "convergence", "condition-a", "condition-b",
                    "baseline"):
         assert f'id="{anchor}"' in html
     images = re.findall(r'<img src="([^"]+)"', html)
-    assert len(images) == 6  # resistance, plug, friction for each condition
     assert all(src.startswith("data:image/png;base64,") for src in images)
     assert not re.search(r'(?:src|href)="https?:', html)
+    return html, images
+
+
+def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
+    write_outputs(tmp_path)
+    html, images = built_report(tmp_path)
+    assert len(images) == 6  # resistance, plug, friction for each condition
     for words in ("Reported key points", "Slope changes", "Soil plug", "Friction parts",
                   "Design-method baseline", "quasi-static"):
         assert words in html
@@ -76,14 +83,8 @@ def test_report_from_a_real_test_preset_run(tmp_path, capsys):
     failed verifications shown as failed, and compare --json with the issue's keys."""
     out = tmp_path / "run"
     shutil.copytree(TEST_PRESET_RUN, out)
-    assert main(["report", "--out", str(out)]) == 0
-    html = (out / "report.html").read_text()
-    for anchor in ("calibration", "table2", "convergence", "condition-a", "condition-b",
-                   "baseline"):
-        assert f'id="{anchor}"' in html
-    images = re.findall(r'<img src="([^"]+)"', html)
-    assert len(images) == 5 + 6 and all(i.startswith("data:image/png;base64,") for i in images)
-    assert not re.search(r'(?:src|href)="https?:', html)
+    html, images = built_report(out)
+    assert len(images) == 5 + 6
     md = (out / "report.md").read_text()
     for key in ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"):
         assert key in md
