@@ -21,7 +21,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "field_data" / "calibration" / "table2.json")
 
-LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.4", "loading_rate=20", ""]
+LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.3", "loading_rate=20", ""]
 # the calibrated top layers have little friction (fric 0.05-0.07; their bonds carry the
 # strength), so a shaft factor has little to scale in the 1 m test pile: the cases below
 # act on bonds, rolling and the pile-soil friction instead

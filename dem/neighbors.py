@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit, prange
 
 from .kernels import segment_distance
-from .laws import pair_kn, wall_kn
+from .laws import wall_kn
 
 
 @njit(cache=True)
@@ -257,7 +257,10 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
         for k in range(pp_start[i], pp_start[i + 1]):
             j = pp_j[k]
             b = material[j]
-            kn = pair_kn(radius[i], radius[j], table[0, a, b])
+            # kn of pair_kn, written with a division: one ulp of dt sends a chaotic
+            # packing elsewhere, and the shipped calibrations were verified with this
+            # rounding (the kernels keep pair_kn's multiply-by-reciprocal)
+            kn = 2.0 * min(radius[i], radius[j]) * table[0, a, b] / (radius[i] + radius[j])
             kk = kn + 3.0 * kn / table[1, a, b]
             ksum[i] += kk
             ksum[j] += kk

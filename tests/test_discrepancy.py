@@ -155,7 +155,7 @@ def test_analytic_unexplained_disagreement_is_said_apart():
 # ---- the DEM lab model: hidden effects at 150 discs -----------------------------------
 
 LAB_CASES = [("rolling_resistance=0.15", "rolling_resistance", "rr_fric", 0.15),
-             ("bond_strength_ratio=0.4", "bond_strength_ratio", "shear_to_tension", 0.4),
+             ("bond_strength_ratio=0.3", "bond_strength_ratio", "shear_to_tension", 0.3),
              ("loading_rate=20", "loading_rate", "factor", 20.0),
              ("", None, None, None)]
 
