@@ -1,13 +1,14 @@
 """Njit kernels: pair forces, wall forces, force summation + integration, the step loop.
 
-Two paths through a step, chosen by the thread count, that give identical numbers:
-
-* one thread: each pair's force is added straight onto its two particles in pair order;
-* several threads: each pair's force goes to its own slot of a per-pair array and every
-  particle then gathers its forces in parallel through the transposed incidence (pairs
-  where it is j) and its CSR row (pairs where it is i). Pairs are stored i < j in
-  ascending rows, so both paths add a particle's forces in the same order; there are no
-  atomics, so results do not depend on the thread count.
+Forces are summed without atomics and in an order that does not depend on the thread
+count. Particles are cut into ``nchunk`` consecutive row blocks (:func:`chunking`, a
+function of the pair list only). Pairs are stored i < j in ascending rows, so a block's
+pairs touch its own particles and, through j, a short band of particles just after it.
+Each block adds its pairs' forces in pair order straight onto its own particles and, for
+j beyond the block, into its private overflow rows; integration then adds, per particle,
+the overflow rows of the earlier blocks that reach it, in block order. One thread runs
+the blocks one after another, several run them in parallel: the same numbers. A system
+of up to ``CHUNK_ROWS`` particles is one block, which is plain pair-order scatter.
 
 The per-contact arithmetic lives in helpers that take and return scalars only: handing
 an array to a function costs atomic reference-count updates per array and call in serial
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit, prange
 
 from .laws import linear_bond_rolling, pair_kn, pair_rbar, wall_kn
@@ -72,19 +74,74 @@ def _pair_law(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, be
     return fn, fs, mr, b, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs + mr, aj * fs - mr
 
 
-@njit(cache=True, fastmath=FAST)
-def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material, table, dt,
-                     pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque):
-    """Contact forces of pairs k0..k1−1, updating their history.
+#: particles per row block; a system up to this size is one block (plain scatter)
+CHUNK_ROWS = 2048
 
-    ``scatter`` (the one-thread path) adds each force straight onto ``force``/``torque``:
-    pairs are stored i < j in ascending rows, so a particle receives its forces in the
-    order :func:`integrate_span` sums them. Otherwise the forces go to the per-pair
-    slots ``pp_out`` (m, 4): force on i (x, y), torque on i, torque on j — interleaved so
-    the gather reads one cache line per pair. A flat loop over pairs, not a loop per
-    particle over its few pairs, which costs a mispredicted loop exit per particle.
+
+def chunk_count(n: int, block_rows: int = CHUNK_ROWS) -> int:
+    """Row blocks for ``n`` particles: 1 up to ``block_rows``, else a multiple of 4 with
+    about block_rows/2 to block_rows particles each, so 2 or 4 threads get equal shares.
+    Not a function of the thread count: the summation order, hence every number, is the
+    same for any number of threads."""
+    if n <= block_rows:
+        return 1
+    return 4 * -(-n // (4 * block_rows))
+
+
+@njit(cache=True)
+def chunking(n, nchunk, pp_start, pp_j):
+    """Row blocks of the pair list. Returns (rows, ovf_start, jmax, first):
+
+    * ``rows`` (nchunk+1,): block c owns particles rows[c]..rows[c+1]−1 and their pairs;
+    * ``jmax`` (nchunk,): the largest j of block c's pairs (at least its last row);
+    * ``ovf_start`` (nchunk+1,): block c's overflow rows, one per particle
+      rows[c+1]..jmax[c], are ovf[ovf_start[c]:ovf_start[c+1]];
+    * ``first`` (nchunk,): the first block whose overflow reaches into block c.
     """
-    for k in range(k0, k1):
+    rows = np.empty(nchunk + 1, np.int64)
+    for c in range(nchunk + 1):
+        rows[c] = c * n // nchunk
+    jmax = np.empty(nchunk, np.int64)
+    ovf_start = np.zeros(nchunk + 1, np.int64)
+    for c in range(nchunk):
+        top = rows[c + 1] - 1
+        for k in range(pp_start[rows[c]], pp_start[rows[c + 1]]):
+            if pp_j[k] > top:
+                top = pp_j[k]
+        jmax[c] = top
+        ovf_start[c + 1] = ovf_start[c] + (top - rows[c + 1] + 1)
+    first = np.empty(nchunk, np.int64)
+    for c in range(nchunk):
+        first[c] = c
+        for c2 in range(c):
+            if jmax[c2] >= rows[c]:
+                first[c] = c2
+                break
+    return rows, ovf_start, jmax, first
+
+
+@njit(cache=True, fastmath=FAST)
+def pair_forces_span(c, rows, ovf_start, pos, vel, spin, radius, mass_in, material, table,
+                     dt, pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, ovf, force,
+                     torque):
+    """Contact forces of row block ``c``'s pairs, updating their history, added in pair
+    order onto the block's own particles (``force``/``torque``, zeroed here first) and,
+    for a j beyond the block, onto its overflow rows ``ovf`` (fx, fy, torque). A flat
+    loop over pairs, not a loop per particle over its few pairs, which costs a
+    mispredicted loop exit per particle.
+    """
+    r0 = rows[c]
+    r1 = rows[c + 1]
+    base = ovf_start[c] - r1  # overflow row of particle p >= r1: base + p
+    for p in range(r0, r1):
+        force[p, 0] = 0.0
+        force[p, 1] = 0.0
+        torque[p] = 0.0
+    for q in range(ovf_start[c], ovf_start[c + 1]):
+        ovf[q, 0] = 0.0
+        ovf[q, 1] = 0.0
+        ovf[q, 2] = 0.0
+    for k in range(pp_start[r0], pp_start[r1]):
         i = pp_i[k]
         j = pp_j[k]
         dx = pos[j, 0] - pos[i, 0]
@@ -96,11 +153,6 @@ def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material,
             pp_fn[k] = 0.0
             pp_fs[k] = 0.0
             pp_mr[k] = 0.0
-            if not scatter:
-                pp_out[k, 0] = 0.0
-                pp_out[k, 1] = 0.0
-                pp_out[k, 2] = 0.0
-                pp_out[k, 3] = 0.0
             continue
         a = material[i]
         b = material[j]
@@ -111,36 +163,30 @@ def pair_forces_span(k0, k1, scatter, pos, vel, spin, radius, mass_in, material,
             table[T_FRIC, a, b], table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k],
             pp_mr[k], bonded)
         pp_bond[k] = 1 if bonded else 0
-        if scatter:
-            force[i, 0] += fx
-            force[i, 1] += fy
-            torque[i] += ti
+        force[i, 0] += fx
+        force[i, 1] += fy
+        torque[i] += ti
+        if j < r1:
             force[j, 0] -= fx
             force[j, 1] -= fy
             torque[j] += tj
         else:
-            pp_out[k, 0] = fx
-            pp_out[k, 1] = fy
-            pp_out[k, 2] = ti
-            pp_out[k, 3] = tj
+            q = base + j
+            ovf[q, 0] -= fx
+            ovf[q, 1] -= fy
+            ovf[q, 2] += tj
 
 
-# parallel tasks per thread: a task's call hands arrays over, which costs reference-count
-# updates that the threads contend for, so a few large tasks beat many small ones
-TASKS_PER_THREAD = 4
-
-
+# the per-block tasks hand arrays over, which costs reference-count updates that the
+# threads contend for, so the blocks are few and large (see chunk_count)
 @njit(parallel=True, cache=True)
-def pair_forces(threads, pos, vel, spin, radius, mass_in, material, table, dt,
-                pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque):
-    """Particle–particle contact forces into the per-pair slots, in parallel chunks (the
-    multi-thread path; ``force``/``torque`` are not touched)."""
-    m = pp_j.shape[0]
-    nchunk = max(1, min(m, TASKS_PER_THREAD * threads))
-    for c in prange(nchunk):
-        pair_forces_span(c * m // nchunk, (c + 1) * m // nchunk, False, pos, vel, spin,
-                         radius, mass_in, material, table, dt, pp_i, pp_j, pp_fs, pp_mr,
-                         pp_bond, pp_fn, pp_out, force, torque)
+def pair_forces(rows, ovf_start, pos, vel, spin, radius, mass_in, material, table, dt,
+                pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, ovf, force, torque):
+    """Particle–particle contact forces of all row blocks, blocks in parallel."""
+    for c in prange(rows.shape[0] - 1):
+        pair_forces_span(c, rows, ovf_start, pos, vel, spin, radius, mass_in, material,
+                         table, dt, pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, ovf,
+                         force, torque)
 
 
 @njit(inline="always", cache=True)
@@ -305,37 +351,29 @@ def _advance(fx, fy, tq, x, y, vx, vy, w, m_in, i_in, damp, fix, dt):
 
 
 @njit(cache=True, fastmath=FAST)
-def integrate_span(lo, hi, gather, pos, vel, spin, mass, inertia, material, fixity,
-                   damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out, in_start, in_pair,
-                   pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos):
-    """Sum the forces on particles lo..hi−1, apply gravity and local damping, advance
-    them one step. Returns their largest squared displacement since the last rebuild.
+def integrate_span(c, rows, ovf_start, jmax, first, pos, vel, spin, mass, inertia,
+                   material, fixity, damp_mat, dt, gx, gy, inertia_scale, ovf, pw_start,
+                   pw_fx, pw_fy, pw_t, force, torque, ref_pos):
+    """Sum the forces on row block ``c``'s particles, apply gravity and local damping,
+    advance them one step. Returns their largest squared displacement since the last
+    rebuild.
 
-    ``gather`` (the multi-thread path) sums the per-pair slots: pairs where the particle
-    is j, then pairs where it is i — the order in which :func:`pair_forces_span` adds them
-    on the one-thread path, where ``force``/``torque`` already hold those sums. Wall
-    forces and gravity follow in both. Writes the unbalanced force/torque (before
-    damping) to ``force``/``torque``.
+    A particle's pair forces are its block's sum (in ``force``/``torque``) plus the
+    overflow rows of the earlier blocks that reach it, in block order; wall forces and
+    gravity follow. Writes the unbalanced force/torque (before damping) to
+    ``force``/``torque``.
     """
     dmax = 0.0
-    for i in range(lo, hi):
-        if gather:
-            fx = 0.0
-            fy = 0.0
-            tq = 0.0
-            for q in range(in_start[i], in_start[i + 1]):
-                k = in_pair[q]
-                fx -= pp_out[k, 0]
-                fy -= pp_out[k, 1]
-                tq += pp_out[k, 3]
-            for k in range(pp_start[i], pp_start[i + 1]):
-                fx += pp_out[k, 0]
-                fy += pp_out[k, 1]
-                tq += pp_out[k, 2]
-        else:
-            fx = force[i, 0]
-            fy = force[i, 1]
-            tq = torque[i]
+    for i in range(rows[c], rows[c + 1]):
+        fx = force[i, 0]
+        fy = force[i, 1]
+        tq = torque[i]
+        for c2 in range(first[c], c):
+            if i <= jmax[c2]:
+                q = ovf_start[c2] + i - rows[c2 + 1]
+                fx += ovf[q, 0]
+                fy += ovf[q, 1]
+                tq += ovf[q, 2]
         for k in range(pw_start[i], pw_start[i + 1]):
             fx += pw_fx[k]
             fy += pw_fy[k]
@@ -359,18 +397,17 @@ def integrate_span(lo, hi, gather, pos, vel, spin, mass, inertia, material, fixi
 
 
 @njit(parallel=True, cache=True)
-def gather_integrate(threads, pos, vel, spin, mass, inertia, material, fixity, damp_mat,
-                     dt, gx, gy, inertia_scale, pp_start, pp_out, in_start, in_pair,
-                     pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos, chunk_disp2):
-    """:func:`integrate_span` with gathering, on a few chunks of particles per thread
-    (the multi-thread path). Returns the largest squared displacement."""
-    n = pos.shape[0]
-    nchunk = max(1, min(n, chunk_disp2.shape[0], TASKS_PER_THREAD * threads))
+def integrate(rows, ovf_start, jmax, first, pos, vel, spin, mass, inertia, material, fixity,
+              damp_mat, dt, gx, gy, inertia_scale, ovf, pw_start, pw_fx, pw_fy, pw_t, force,
+              torque, ref_pos, chunk_disp2):
+    """:func:`integrate_span` of all row blocks in parallel. Returns the largest squared
+    displacement."""
+    nchunk = rows.shape[0] - 1
     for c in prange(nchunk):
         chunk_disp2[c] = integrate_span(
-            c * n // nchunk, (c + 1) * n // nchunk, True, pos, vel, spin, mass, inertia,
-            material, fixity, damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out,
-            in_start, in_pair, pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos)
+            c, rows, ovf_start, jmax, first, pos, vel, spin, mass, inertia, material,
+            fixity, damp_mat, dt, gx, gy, inertia_scale, ovf, pw_start, pw_fx, pw_fy, pw_t,
+            force, torque, ref_pos)
     return chunk_disp2[:nchunk].max()
 
 
@@ -422,21 +459,22 @@ def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, ta
               pos, vel, spin, radius, mass, inertia, material, fixity,
               p1, p2, wgroup, wmaterial, wall_force, group_vel, group_force, group_stiffness,
               servo_on, servo_target, servo_dir, servo_alpha, servo_vmax,
-              pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, in_start, in_pair,
+              pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn,
               pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, ref_pos, ref_p1,
-              pp_out, pw_fx, pw_fy, pw_t, pw_kn, force, torque, chunk_disp2):
+              rows, ovf_start, jmax, first, ovf, pw_fx, pw_fy, pw_t, pw_kn, force, torque,
+              chunk_disp2):
     """Advance up to ``nsteps`` steps. Returns (status, steps_done, particle).
 
-    With one of numba's ``threads`` the contact forces are added straight onto the
-    particles; with more they go through per-pair slots and a parallel gather (same
-    numbers, see the module note).
+    One thread runs the row blocks (see the module note) one after another, more run
+    them in parallel; the numbers are the same.
 
     Stops early with NEEDS_REBUILD as soon as a particle moved more than skin/2 since the
     last rebuild (or a wall did), before the stale list could miss a contact, and with an
     ERR_* status when a particle blew up (the particle index is returned).
     """
     mass_in = mass * inertia_scale
-    serial = threads == 1
+    serial = threads == 1 or rows.shape[0] == 2
+    nchunk = rows.shape[0] - 1
     for s in range(nsteps):
         wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                     p1, p2, wgroup, wmaterial, group_vel, pw_start, pw_i, pw_w,
@@ -444,22 +482,24 @@ def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, ta
         accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, wall_force, group_force,
                          group_stiffness)
         if serial:
-            force[:, :] = 0.0
-            torque[:] = 0.0
-            pair_forces_span(0, pp_j.shape[0], True, pos, vel, spin, radius, mass_in,
-                             material, table, dt, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn,
-                             pp_out, force, torque)
-            disp2 = integrate_span(0, pos.shape[0], False, pos, vel, spin, mass, inertia,
-                                   material, fixity, damp_mat, dt, gx, gy, inertia_scale,
-                                   pp_start, pp_out, in_start, in_pair, pw_start, pw_fx,
-                                   pw_fy, pw_t, force, torque, ref_pos)
+            for c in range(nchunk):
+                pair_forces_span(c, rows, ovf_start, pos, vel, spin, radius, mass_in,
+                                 material, table, dt, pp_start, pp_i, pp_j, pp_fs, pp_mr,
+                                 pp_bond, pp_fn, ovf, force, torque)
+            disp2 = 0.0
+            for c in range(nchunk):
+                disp2 = max(disp2, integrate_span(
+                    c, rows, ovf_start, jmax, first, pos, vel, spin, mass, inertia,
+                    material, fixity, damp_mat, dt, gx, gy, inertia_scale, ovf, pw_start,
+                    pw_fx, pw_fy, pw_t, force, torque, ref_pos))
         else:
-            pair_forces(threads, pos, vel, spin, radius, mass_in, material, table, dt,
-                        pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, pp_out, force, torque)
-            disp2 = gather_integrate(threads, pos, vel, spin, mass, inertia, material, fixity,
-                                     damp_mat, dt, gx, gy, inertia_scale, pp_start, pp_out,
-                                     in_start, in_pair, pw_start, pw_fx, pw_fy, pw_t, force,
-                                     torque, ref_pos, chunk_disp2)
+            pair_forces(rows, ovf_start, pos, vel, spin, radius, mass_in, material, table,
+                        dt, pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn, ovf, force,
+                        torque)
+            disp2 = integrate(rows, ovf_start, jmax, first, pos, vel, spin, mass, inertia,
+                              material, fixity, damp_mat, dt, gx, gy, inertia_scale, ovf,
+                              pw_start, pw_fx, pw_fy, pw_t, force, torque, ref_pos,
+                              chunk_disp2)
         servo_update(dt, group_force, group_stiffness, group_vel, servo_on, servo_target,
                      servo_dir, servo_alpha, servo_vmax)
         wall_d2 = move_walls(dt, p1, p2, wgroup, group_vel, ref_p1)

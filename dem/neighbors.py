@@ -139,24 +139,6 @@ def _carry_history(new_start, new_j, old_start, old_j, old_fs, old_mr, old_bond,
                 new_bond[k] = old_bond[lo]
 
 
-@njit(cache=True)
-def incidence(pp_start, pp_j, n):
-    """Transposed CSR: for each particle, the pair indices where it is j (ascending)."""
-    m = pp_j.shape[0]
-    in_start = np.zeros(n + 1, np.int64)
-    for k in range(m):
-        in_start[pp_j[k] + 1] += 1
-    for i in range(n):
-        in_start[i + 1] += in_start[i]
-    fill = in_start[:-1].copy()
-    in_pair = np.empty(m, np.int64)
-    for k in range(m):
-        j = pp_j[k]
-        in_pair[fill[j]] = k
-        fill[j] += 1
-    return in_start, in_pair
-
-
 def build_pair_list(pos, radius, skin, old_start, old_j, old_fs, old_mr, old_bond):
     """New particle pair list with history carried over from the old one."""
     n = pos.shape[0]

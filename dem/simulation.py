@@ -16,8 +16,7 @@ from . import kernels as K
 from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY
 from .errors import SimulationError
 from .materials import Materials
-from .neighbors import (build_pair_list, build_wall_list, critical_timestep, incidence,
-                        spatial_order)
+from .neighbors import build_pair_list, build_wall_list, critical_timestep, spatial_order
 from .state import Contacts, Particles, Servo, Walls
 
 # automatic dt = safety · sqrt(m/Σk); leapfrog is stable below √2 · sqrt(m/Σk) (the
@@ -82,6 +81,8 @@ class Simulation:
         the initial bounding box of particles and walls, enlarged by its size on each side.
     sort_every: spatially re-sort particles every this many rebuilds (0: never).
     threads: numba threads (default: all cores).
+    block_rows: particles per row block of the force summation (see :mod:`dem.kernels`);
+        the numbers depend on it, never on ``threads``.
     """
 
     particles: Particles
@@ -95,6 +96,7 @@ class Simulation:
     domain: tuple[float, float, float, float] | None = None
     sort_every: int = 25
     threads: int | None = None
+    block_rows: int = K.CHUNK_ROWS
     time: float = 0.0
     step: int = 0
     rebuilds: int = 0
@@ -130,6 +132,9 @@ class Simulation:
             if not (1 <= int(self.threads) <= numba.config.NUMBA_NUM_THREADS):
                 raise ValueError(f"Simulation.threads = {self.threads!r} is out of range: "
                                  f"allowed 1..{numba.config.NUMBA_NUM_THREADS}")
+        if not (int(self.block_rows) == self.block_rows and self.block_rows >= 1):
+            raise ValueError(f"Simulation.block_rows = {self.block_rows!r} is out of range: "
+                             "allowed a whole number >= 1")
         self.materials_changed()
         self._alloc_work()
 
@@ -154,16 +159,19 @@ class Simulation:
 
     def _alloc_work(self):
         c = self.contacts
-        m, mw, n = c.npairs, c.pw_w.shape[0], self.particles.n
-        self._pp_out = np.zeros((m, 4))
+        mw, n = c.pw_w.shape[0], self.particles.n
         self._pp_i = c.pair_i()
         self._pw_i = np.repeat(np.arange(n), np.diff(c.pw_start))
         self._pw_out = [np.zeros(mw) for _ in range(4)]
         if not hasattr(self, "force") or self.force.shape[0] != n:
             self.force = np.zeros((n, 2))
             self.torque = np.zeros(n)
-        # chunks of the parallel gather, each reporting its largest displacement
-        self._chunk_disp2 = np.zeros(max(1, min(256, n // 64 + 1)))
+        # row blocks of the force summation (kernels module note), from the new pair list
+        nchunk = K.chunk_count(n, int(self.block_rows))
+        self._rows, self._ovf_start, self._jmax, self._first = K.chunking(
+            n, nchunk, c.pp_start, c.pp_j)
+        self._ovf = np.zeros((int(self._ovf_start[-1]), 3))
+        self._chunk_disp2 = np.zeros(nchunk)
 
     def materials_changed(self) -> None:
         """Rebuild the kernels' pair table from ``materials``. Stepping, rebuilding and the
@@ -197,12 +205,11 @@ class Simulation:
             c.ref_p1 = np.full((w.n, 2), np.inf)
         start, pj, fs, mr, bond, lost = build_pair_list(
             p.pos, p.radius, self.skin, c.pp_start, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond)
-        in_start, in_pair = incidence(start, pj, p.n)
         pw_start, pw_w, pw_fs, pw_mr = build_wall_list(
             p.pos, p.radius, self.skin, w.p1, w.p2, c.pw_start, c.pw_w, c.pw_fs, c.pw_mr)
-        self.contacts = Contacts(start, pj, fs, mr, bond, np.zeros(pj.shape[0]), in_start,
-                                 in_pair, pw_start, pw_w, pw_fs, pw_mr, np.zeros(pw_w.shape[0]),
-                                 p.pos.copy(), w.p1.copy())
+        self.contacts = Contacts(start, pj, fs, mr, bond, np.zeros(pj.shape[0]), pw_start,
+                                 pw_w, pw_fs, pw_mr, np.zeros(pw_w.shape[0]), p.pos.copy(),
+                                 w.p1.copy())
         self.lost_bonds += lost
         self.rebuilds += 1
         self.rebuilds_since_sort += 1
@@ -214,7 +221,7 @@ class Simulation:
         """Reorder particles by cell so that neighbours sit close in memory.
 
         Only called at the start of :meth:`rebuild`: the pair rows and history are remapped
-        here, the incidence lists are left stale because the rebuild replaces them.
+        here, and the rebuild then makes the new lists from them.
         """
         p, c = self.particles, self.contacts
         order = spatial_order(p.pos, p.radius, self.skin)
@@ -235,7 +242,7 @@ class Simulation:
         self.torque = self.torque[order]
         self.contacts = Contacts(
             pp_start, hi[srt], c.pp_fs[srt], c.pp_mr[srt], c.pp_bond[srt], c.pp_fn[srt],
-            c.in_start, c.in_pair, pw_start, c.pw_w[wsrt], c.pw_fs[wsrt], c.pw_mr[wsrt],
+            pw_start, c.pw_w[wsrt], c.pw_fs[wsrt], c.pw_mr[wsrt],
             c.pw_fn[wsrt], c.ref_pos[order], c.ref_p1)
         self.rebuilds_since_sort = 0
 
@@ -402,9 +409,10 @@ class Simulation:
             w.p1, w.p2, w.group, w.material, w.wall_force, w.group_vel, w.group_force,
             w.group_stiffness,
             s.on, s.target, s.direction, s.alpha, s.vmax,
-            c.pp_start, self._pp_i, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn, c.in_start,
-            c.in_pair, c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos,
-            c.ref_p1, self._pp_out, *self._pw_out, self.force, self.torque, self._chunk_disp2)
+            c.pp_start, self._pp_i, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn,
+            c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,
+            self._rows, self._ovf_start, self._jmax, self._first, self._ovf, *self._pw_out,
+            self.force, self.torque, self._chunk_disp2)
 
     def _raise_blowup(self, status: int, bad: int) -> None:
         p = self.particles
@@ -458,7 +466,7 @@ class Simulation:
     # ------------------------------------------------------------------ checkpoints
     #: scalar settings and counters that a restored run needs, beside the arrays
     STATE_SCALARS = ("dt", "safety", "skin", "density_scale", "sort_every", "time", "step",
-                     "rebuilds", "rebuilds_since_sort", "lost_bonds", "threads")
+                     "rebuilds", "rebuilds_since_sort", "lost_bonds", "threads", "block_rows")
 
     def export_state(self) -> tuple[dict, dict]:
         """(JSON-ready metadata, named arrays): everything later steps depend on, so that
@@ -485,6 +493,8 @@ class Simulation:
                   safety=meta["safety"], skin=meta["skin"], density_scale=meta["density_scale"],
                   domain=tuple(meta["domain"]), sort_every=meta["sort_every"],
                   threads=meta["threads"], servo=build(Servo, "s"),
+                  # checkpoints written before block_rows existed get the default
+                  block_rows=meta.get("block_rows", K.CHUNK_ROWS),
                   contacts=build(Contacts, "c"))
         for k in ("dt", "time", "step", "rebuilds", "rebuilds_since_sort", "lost_bonds"):
             setattr(sim, k, meta[k])

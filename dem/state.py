@@ -157,11 +157,9 @@ class Contacts:
     """Verlet pair lists with contact history.
 
     Particle pairs are stored once (i < j) in CSR rows: pairs of particle ``i`` are
-    ``pp_j[pp_start[i]:pp_start[i+1]]``, sorted by j. ``in_start``/``in_pair`` is the
-    transposed incidence (pairs in which a particle is the ``j``), so forces are gathered
-    per particle without atomics. History per pair: shear force ``pp_fs`` (N/m along
-    t = (-n_y, n_x)), rolling moment ``pp_mr``, bond flag ``pp_bond``; ``pp_fn`` is the last
-    normal force (compression positive). Particle–wall pairs use the ``pw_`` arrays in CSR
+    ``pp_j[pp_start[i]:pp_start[i+1]]``, sorted by j. History per pair: shear force
+    ``pp_fs`` (N/m along t = (-n_y, n_x)), rolling moment ``pp_mr``, bond flag ``pp_bond``;
+    ``pp_fn`` is the last normal force (compression positive). Particle–wall pairs use the ``pw_`` arrays in CSR
     rows per particle. ``ref_pos``/``ref_p1`` are positions at the last rebuild.
     """
 
@@ -171,8 +169,6 @@ class Contacts:
     pp_mr: np.ndarray
     pp_bond: np.ndarray
     pp_fn: np.ndarray
-    in_start: np.ndarray
-    in_pair: np.ndarray
     pw_start: np.ndarray
     pw_w: np.ndarray
     pw_fs: np.ndarray
@@ -186,7 +182,7 @@ class Contacts:
         z = np.zeros(0)
         zi = np.zeros(0, np.int64)
         return cls(np.zeros(n + 1, np.int64), zi.copy(), z.copy(), z.copy(), np.zeros(0, np.uint8),
-                   z.copy(), np.zeros(n + 1, np.int64), zi.copy(), np.zeros(n + 1, np.int64),
+                   z.copy(), np.zeros(n + 1, np.int64),
                    zi.copy(), z.copy(), z.copy(), z.copy(), np.full((n, 2), np.inf),
                    np.full((nw, 2), np.inf))
 

@@ -50,15 +50,18 @@ def test_same_results_for_one_and_two_threads():
     runs = []
     for threads in (1, 2):
         sim = dense_shear_packing(600, seed=3, threads=threads)
+        sim.block_rows = 97  # several row blocks, so two threads really share the work
+        sim.request_rebuild()
         sim.cycle(400)
+        assert sim._rows.size - 1 == 8
         runs.append((sim.particles.pos.copy(), sim.particles.vel.copy(), sim.contacts.pp_fs.copy()))
     for a, b in zip(*runs):
         assert np.array_equal(a, b)
 
 
 def test_one_and_two_threads_agree_with_bonds_rolling_gravity_and_walls(rng):
-    """The one-thread path (forces added straight onto particles) and the multi-thread path
-    (per-pair slots, parallel gather) must give the same numbers with every law in play."""
+    """Row blocks run one after another (one thread) or in parallel (two) must give the
+    same numbers with every law in play."""
     runs = []
     for threads in (1, 2):
         mats = Materials([Material(density=2000.0, emod=1e6, kratio=1.5, fric=0.5, damp=0.7,
@@ -67,7 +70,7 @@ def test_one_and_two_threads_agree_with_bonds_rolling_gravity_and_walls(rng):
         pos = _place_without_overlap((0, 0, 0.2, 0.2), radius, seed=9)
         p = Particles.create(pos, radius, 0, mats)
         sim = Simulation(p, box_walls(0, 0, 0.2, 0.2, 0, mats), mats, threads=threads,
-                         domain=(-5, -5, 5, 5))
+                         domain=(-5, -5, 5, 5), block_rows=40)
         sim.cycle(3000)  # settle under gravity
         bonds = sim.install_bonds(gap=1e-4)
         sim.set_servo(2, target_stress=2e3, direction=(0.0, -1.0))  # press the lid down
@@ -79,3 +82,27 @@ def test_one_and_two_threads_agree_with_bonds_rolling_gravity_and_walls(rng):
     assert np.any(runs[0][6] != 0)  # rolling resistance carried moments
     for a, b in zip(*runs):
         assert np.array_equal(a, b)
+
+
+def test_row_blocks_sum_the_same_forces_as_one_block():
+    """The overflow bookkeeping of the row blocks: from one state, one step with many
+    blocks and with a single block must give the same unbalanced forces (to rounding, as
+    only the order of the additions differs), and the forces must balance (Newton's third
+    law: with no walls and no gravity the pair forces sum to zero)."""
+    from dem.bench import dense_shear_packing
+
+    forces = []
+    for rows in (10**9, 53):
+        sim = dense_shear_packing(900, seed=4, threads=2)
+        sim.walls.p1[:] += 100.0  # move the box away: pair forces only
+        sim.walls.p2[:] += 100.0
+        sim.block_rows = rows
+        sim.request_rebuild()
+        sim.cycle(1)
+        forces.append(sim.force.copy())
+    assert sim._rows.size - 1 == 20
+    scale = np.abs(forces[0]).max()
+    assert scale > 0
+    assert np.allclose(forces[0], forces[1], rtol=0, atol=1e-12 * scale)
+    assert not np.array_equal(forces[0], forces[1])  # another order of additions, really
+    assert np.all(np.abs(forces[1].sum(axis=0)) < 1e-9 * scale)
