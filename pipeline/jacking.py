@@ -45,7 +45,8 @@ class JackingConfig:
     """Everything that defines a pile run (written to run.json).
 
     condition: site condition ``a`` or ``b`` (field_data/profiles.json).
-    preset: ``test``, ``quick`` or ``paper`` (container, particle scale, defaults).
+    preset: a name of :data:`pipeline.site.PRESETS` (container, particle scale, zones,
+        defaults).
     params_file: JSON parameter file per layer (None: paper Table 2).
     pile_fric: pile–soil friction coefficient (None: each layer's own fric, as PFC does
         for wall contacts unless told otherwise).
@@ -90,6 +91,11 @@ class JackingConfig:
             if isinstance(value, bool) or not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"JackingConfig.{name} = {value!r} is out of range: allowed "
                                  f"{lo:g}..{hi:g}")
+        zone = self.spec.zone
+        if zone is not None and self.depth is not None and self.depth > zone.depth_m - 0.3:
+            raise ValueError(f"JackingConfig.depth = {self.depth!r} reaches the coarse discs "
+                             f"of preset {self.preset!r}: allowed <= {zone.depth_m - 0.3:g} m "
+                             f"(its fine zone ends {zone.depth_m:g} m deep)")
         if self.params_file is not None and not Path(self.params_file).is_file():
             raise ValueError(f"params_file = {self.params_file!r}: file not found")
 
@@ -214,7 +220,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
     n_rows = int(round(cfg.depth / cfg.record_m))
     row_offset = pile_info["row_offset"]  # rows before the tip reaches the surface
     rho = float(np.average([sim.materials[layer["material"]].density for layer in layers]))
-    d_mean = float(2 * sim.particles.radius.mean())
+    d_mean = _mean_diameter_near_pile(sim, cfg.spec, pile_info["centre_x"])
     acc = _Interval()
 
     def inertial(depth: float) -> float:
@@ -312,6 +318,15 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
     write_json(out / "run.json", meta)
     return meta
+
+
+def _mean_diameter_near_pile(sim: Simulation, spec: Preset, centre_x: float) -> float:
+    """Mean disc diameter of the soil the pile shears: the fine zone's in a zoned site."""
+    radius = sim.particles.radius
+    if spec.zone is not None:
+        near = np.abs(sim.particles.pos[:, 0] - centre_x) < 0.5 * spec.zone.width_m
+        radius = radius[near] if near.any() else radius
+    return float(2 * radius.mean())
 
 
 def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -31,6 +32,40 @@ GENERATOR_VERSION = "site/1"  # bump when the container recipe changes (invalida
 
 
 @dataclass(frozen=True)
+class Zone:
+    """Fine discs where the pile disturbs the soil, coarse ones farther out.
+
+    The fine zone is ``width_m`` wide, centred on the pile's axis, from the surface to
+    ``depth_m`` below it; the preset's (or a layer's) radii fill it. Around it (at the
+    sides and below) a ``transition_m`` band has radii between fine and coarse (the
+    geometric means of the two ranges), so that no size ratio across a zone boundary lets
+    the smaller discs fall through the larger ones' pores (a square pore passes a disc of
+    0.41 × the smaller radius of its four; the defaults keep every step under 2). The rest
+    of the container has ``coarse_rmin``..``coarse_rmax``. Every zone of a layer keeps the
+    layer's porosity, density and contact parameters: PFC's deformability makes the
+    contact stiffness independent of disc size.
+    """
+
+    width_m: float
+    depth_m: float
+    transition_m: float
+    coarse_rmin: float
+    coarse_rmax: float
+
+    def __post_init__(self):
+        for name in ("width_m", "depth_m", "transition_m", "coarse_rmin", "coarse_rmax"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"Zone.{name} = {value!r} is out of range: allowed > 0")
+        if self.coarse_rmax < self.coarse_rmin:
+            raise ValueError(f"Zone coarse radii {self.coarse_rmin!r}..{self.coarse_rmax!r}: "
+                             "allowed coarse_rmin <= coarse_rmax")
+
+    def transition_radii(self, rmin: float, rmax: float) -> tuple[float, float]:
+        return math.sqrt(rmin * self.coarse_rmin), math.sqrt(rmax * self.coarse_rmax)
+
+
+@dataclass(frozen=True)
 class Preset:
     """Container size, particle scale and default loading of a pile run."""
 
@@ -47,6 +82,8 @@ class Preset:
     note: str = ""
     #: per-layer radii overriding (rmin, rmax): ((layer key, rmin, rmax), ...)
     layer_radii: tuple[tuple[str, float, float], ...] = ()
+    #: fine discs near the pile, coarse farther out (None: one size everywhere)
+    zone: Zone | None = None
 
     def radii(self, key: str) -> tuple[float, float]:
         for name, rmin, rmax in self.layer_radii:
@@ -78,6 +115,12 @@ PRESETS = {
     "paper": Preset("paper", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
                     (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
                     note="~35,000 discs in 2.8 m × 10 m, as in paper Sec. 4.1.1"),
+    "zoned": Preset("zoned", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
+                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+                    zone=Zone(width_m=0.6, depth_m=6.6, transition_m=0.15,
+                              coarse_rmin=0.030, coarse_rmax=0.050),
+                    note="~10,000 discs: the paper's 10–18 mm within 0.3 m of the pile axis "
+                         "and to 6.6 m, 30–50 mm farther out"),
 }
 
 
@@ -212,9 +255,7 @@ def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_
               max_settle_steps, info) -> Simulation:
     t0 = time.perf_counter()
     height, width = spec.depth_m, spec.width_m
-    regions = [Region((0.0, height - layer["bottom_m"], width, height - layer["top_m"]),
-                      spec.porosity, SizeDistribution.uniform(*spec.radii(layer["key"])),
-                      layer["material"]) for layer in layers]
+    regions = site_regions(layers, spec)
     walls = container_walls(width, height, wall_id, materials)
     domain = (-width, -0.5 * height, 2 * width, 2 * height)
     sim = fill_regions(regions, walls, materials, seed=seed, threads=threads,
@@ -231,6 +272,63 @@ def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_
                  "particles": sim.particles.n})
     sim.time, sim.step = 0.0, 0
     return sim
+
+
+#: a zone boundary this close to a layer boundary (m) moves onto it: no thin slivers
+SNAP_M = 0.1
+
+
+def site_regions(layers: list[dict], spec: Preset) -> list[Region]:
+    """The boxes that radius expansion fills: one per layer, or with ``spec.zone`` each
+    layer cut into its fine, transition and coarse parts (neighbouring boxes of one kind
+    merged). Depths are below the container top, the pile axis at mid-width."""
+    height, width = spec.depth_m, spec.width_m
+    zone = spec.zone
+    if zone is None:
+        return [Region((0.0, height - layer["bottom_m"], width, height - layer["top_m"]),
+                       spec.porosity, SizeDistribution.uniform(*spec.radii(layer["key"])),
+                       layer["material"]) for layer in layers]
+    cx, half, t = 0.5 * width, 0.5 * zone.width_m, zone.transition_m
+    if cx - half - t <= 0.0:
+        raise ValueError(f"zone width {zone.width_m} m + 2 × transition {t} m does not fit "
+                         f"in the {width} m container")
+    xs = [0.0, cx - half - t, cx - half, cx + half, cx + half + t, width]
+    boundaries = [layer["bottom_m"] for layer in layers]
+    breaks = []
+    for b in (zone.depth_m, zone.depth_m + t):
+        near = min(boundaries, key=lambda z: abs(z - b))
+        breaks.append(near if abs(near - b) < SNAP_M else b)
+    fine_bottom, trans_bottom = breaks
+    if trans_bottom <= fine_bottom:  # both snapped onto one boundary: keep the band
+        trans_bottom = fine_bottom + t
+        breaks[1] = trans_bottom
+
+    def kind(xm: float, dm: float) -> str:
+        if abs(xm - cx) < half and dm < fine_bottom:
+            return "fine"
+        if abs(xm - cx) < half + t and dm < trans_bottom:
+            return "transition"
+        return "coarse"
+
+    regions = []
+    for layer in layers:
+        fine = spec.radii(layer["key"])
+        radii = {"fine": fine, "transition": zone.transition_radii(*fine),
+                 "coarse": (zone.coarse_rmin, zone.coarse_rmax)}
+        top, bottom = layer["top_m"], layer["bottom_m"]
+        ds = sorted({top, bottom} | {b for b in breaks if top < b < bottom})
+        for d0, d1 in zip(ds[:-1], ds[1:]):
+            runs = []  # [kind, x0, x1] merged along the row
+            for x0, x1 in zip(xs[:-1], xs[1:]):
+                k = kind(0.5 * (x0 + x1), 0.5 * (d0 + d1))
+                if runs and runs[-1][0] == k:
+                    runs[-1][2] = x1
+                else:
+                    runs.append([k, x0, x1])
+            for k, x0, x1 in runs:
+                regions.append(Region((x0, height - d1, x1, height - d0), spec.porosity,
+                                      SizeDistribution.uniform(*radii[k]), layer["material"]))
+    return regions
 
 
 def _surface(sim: Simulation, width: float) -> float:
