@@ -1,0 +1,112 @@
+"""The zoned site: fine discs near the pile's path, a graded band, coarse discs outside.
+
+Checks the layout (the boxes tile the container, each kind where it belongs, size steps
+that no disc can fall through), that the settled discs stay in their zones, that every
+zone of a layer has the layer's density, and that the vertical stress does not jump at
+the zone boundary.
+"""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from dem.measure import window_stress
+from pipeline.site import PRESETS, Zone, build_site, profile_in_container, site_regions
+
+# the test container (1 m × 2 m) with a zone: fine 12–20 mm discs within 0.15 m of the
+# axis to 1.3 m deep, a 0.1 m band, 30–45 mm discs outside
+ZONE = Zone(width_m=0.3, depth_m=1.3, transition_m=0.1, coarse_rmin=0.030, coarse_rmax=0.045)
+SPEC = replace(PRESETS["test"], name="test-zoned", zone=ZONE)
+
+
+def layers_of(condition, spec):
+    layers = profile_in_container(condition, spec.depth_m)
+    for k, layer in enumerate(layers):
+        layer["material"] = k
+    return layers
+
+
+def test_regions_tile_the_container_and_sit_where_they_belong():
+    spec = PRESETS["zoned"]
+    layers = layers_of("a", spec)
+    regions = site_regions(layers, spec)
+    area = sum((r.box[2] - r.box[0]) * (r.box[3] - r.box[1]) for r in regions)
+    assert area == pytest.approx(spec.width_m * spec.depth_m)
+    cx, zone = 0.5 * spec.width_m, spec.zone
+    for r in regions:
+        x0, y0, x1, y1 = r.box
+        xm, depth = 0.5 * (x0 + x1), spec.depth_m - 0.5 * (y0 + y1)
+        if r.sizes.rmax <= spec.rmax:  # fine
+            assert abs(xm - cx) < 0.5 * zone.width_m and depth < zone.depth_m
+        elif r.sizes.rmin >= zone.coarse_rmin:  # coarse
+            assert abs(xm - cx) > 0.5 * zone.width_m or depth > zone.depth_m
+    fine = site_regions(layers, replace(spec, zone=None))
+    assert len(fine) == len(layers)
+
+
+def test_no_size_step_lets_the_smaller_discs_through():
+    # a square pore of four discs of radius R passes a disc of (√2 − 1)·R
+    zone = PRESETS["zoned"].zone
+    fine = PRESETS["zoned"].rmin, PRESETS["zoned"].rmax
+    mid = zone.transition_radii(*fine)
+    assert fine[1] < mid[1] < zone.coarse_rmax and fine[0] < mid[0] < zone.coarse_rmin
+    assert (math.sqrt(2) - 1) * mid[0] < fine[0]
+    assert (math.sqrt(2) - 1) * zone.coarse_rmin < mid[0]
+
+
+def test_zone_checks_its_fields():
+    with pytest.raises(ValueError, match="Zone.width_m"):
+        Zone(width_m=0.0, depth_m=1, transition_m=0.1, coarse_rmin=0.03, coarse_rmax=0.04)
+    with pytest.raises(ValueError, match="coarse_rmin <= coarse_rmax"):
+        Zone(width_m=0.3, depth_m=1, transition_m=0.1, coarse_rmin=0.05, coarse_rmax=0.04)
+    with pytest.raises(ValueError, match="does not fit"):
+        site_regions(layers_of("a", SPEC), replace(SPEC, zone=replace(ZONE, width_m=0.9)))
+
+
+def test_pile_may_not_reach_the_coarse_discs():
+    from pipeline.jacking import JackingConfig
+    with pytest.raises(ValueError, match="reaches the coarse discs"):
+        JackingConfig(preset="zoned", depth=6.5)
+
+
+@pytest.fixture(scope="module")
+def settled(tmp_path_factory):
+    return build_site("a", SPEC, seed=0, cache_dir=tmp_path_factory.mktemp("cache"))
+
+
+def test_settled_discs_stay_in_their_zones_with_the_layer_density(settled):
+    sim, cx = settled.sim, 0.5 * SPEC.width_m
+    p = sim.particles
+    depth = settled.surface_y - p.pos[:, 1]
+    off = np.abs(p.pos[:, 0] - cx)
+    mid = ZONE.transition_radii(SPEC.rmin, SPEC.rmax)
+    fine = p.radius < mid[0]  # the ranges touch: count only discs of one zone's sizes
+    coarse = p.radius > mid[1]
+    assert fine.sum() > 300 and coarse.sum() > 100
+    # fine discs inside the fine zone (to within one coarse disc), coarse ones outside
+    assert np.all(off[fine] < 0.5 * ZONE.width_m + 2 * ZONE.coarse_rmax)
+    assert np.all(depth[fine] < ZONE.depth_m + 2 * ZONE.coarse_rmax)
+    assert not np.any((off[coarse] < 0.5 * ZONE.width_m - 2 * SPEC.rmax)
+                      & (depth[coarse] < ZONE.depth_m - 2 * SPEC.rmax))
+    # every zone of a layer: that layer's density
+    for layer in settled.layers:
+        mine = p.material == layer["material"]
+        density = p.mass[mine] / (math.pi * p.radius[mine] ** 2)
+        assert np.allclose(density, sim.materials[layer["material"]].density, rtol=1e-12)
+        assert (mine & fine).any() and (mine & coarse).any()
+
+
+def test_vertical_stress_is_continuous_across_the_zone_boundary(settled):
+    """σyy at 0.3–1.1 m depth: the fine zone and the coarse zones beside it agree, and
+    both are near the geostatic γ·z (loosely: settling compacts the packing somewhat)."""
+    sim, cx, top = settled.sim, 0.5 * SPEC.width_m, settled.surface_y
+    sim.cycle(1)
+    y0, y1 = top - 1.1, top - 0.3
+    inner = window_stress(sim, (cx - 0.15, y0, cx + 0.15, y1))["syy"]
+    outer = 0.5 * (window_stress(sim, (0.03, y0, 0.3, y1))["syy"]
+                   + window_stress(sim, (0.7, y0, 0.97, y1))["syy"])
+    geostatic = settled.layers[0]["unit_weight_kN_m3"] * 1e3 * 0.7
+    assert inner == pytest.approx(outer, rel=0.15)
+    assert inner == pytest.approx(geostatic, rel=0.4)
+    assert outer == pytest.approx(geostatic, rel=0.4)
