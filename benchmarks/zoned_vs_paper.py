@@ -3,8 +3,9 @@ and the container stresses across the zone boundary.
 
 Reads finished `jackdem jack` folders named CONDITION-PRESET-sSEED under --runs (for
 example made with `jackdem jack --condition a --preset paper --seed 1 --out
-RUNS/a-paper-s1 --params field_data/calibration/table2.json`) and the settled sites in
---cache, prints one table per condition and writes zoned_vs_paper.png (and .json) to --out.
+RUNS/a-paper-s1 --params field_data/calibration/table2.json`) and the settled sites they
+name (their run.json), prints one table per condition and writes zoned_vs_paper.png (and
+.json) to --out.
 
 Agreement statistic per quantity: on 0.2 m depth bins (row means), Δ(z) is the zoned
 mean minus the paper mean and s(z) the pooled seed-to-seed standard deviation of one run;
@@ -12,7 +13,7 @@ if both sites gave the same distribution, Δ would scatter with s·sqrt(1/n_zone
 1/n_paper), so z-score rms(Δ / that) ≈ 1 means "within the seed scatter" and ≫ 1 a
 systematic difference.
 
-    python benchmarks/zoned_vs_paper.py --runs RUNS --cache RUNS/cache [--out DIR]
+    python benchmarks/zoned_vs_paper.py --runs RUNS [--zoned quick] [--out DIR]
 """
 import argparse
 import json
@@ -81,23 +82,21 @@ def agreement(zoned: np.ndarray, paper: np.ndarray) -> dict:
     return out
 
 
-def boundary_stresses(cache: Path, condition: str, preset: str, seed: int):
-    """σyy and σxx (kPa) in 0.3 m tall windows at 1–6 m depth: fine zone (0.1–0.25 m from
-    the axis), transition, coarse near (0.5–0.8 m from the axis), from the settled site."""
+def boundary_stresses(meta: dict, zone: dict):
+    """σyy and σxx (kPa) in 0.3 m tall windows at 1–6 m depth, left and right of the axis:
+    in the fine zone (0.10–0.25 m from the axis), the transition band, and the coarse zone
+    (0.5–0.8 m), from the run's settled site (its cache file)."""
     from dem import Simulation
     from dem.measure import window_stress
-    from pipeline.site import PRESETS
 
-    files = sorted(cache.glob(f"settled-{condition}-{preset}-s{seed}-*.npz"))
-    if not files:
+    path = Path(meta["site"]["cache_file"])
+    if not path.is_file():
         return None
-    sim = Simulation.load(files[-1])
-    sim.cycle(1)  # forces of the settled state
-    spec = PRESETS[preset]
-    top = float(sim.particles.pos[:, 1].max())
-    cx = 0.5 * spec.width_m
-    zone = spec.zone or PRESETS["zoned"].zone
-    half, t = 0.5 * zone.width_m, zone.transition_m
+    sim = Simulation.load(path)
+    sim.cycle(1)  # the forces of the settled state
+    top = float(meta["surface_y_m"])
+    cx = 0.5 * float(meta["preset"]["width_m"])
+    half, t = 0.5 * zone["width_m"], zone["transition_m"]
     bands = {"fine": (0.10, 0.25), "transition": (half, half + t), "coarse": (0.5, 0.8)}
     rows = []
     for depth in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0):
@@ -115,12 +114,11 @@ def boundary_stresses(cache: Path, condition: str, preset: str, seed: int):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", default="jackdem-out/zoned-vs-paper")
-    parser.add_argument("--cache", default=None, help="settled sites (default RUNS/cache)")
     parser.add_argument("--out", default=None, help="figure folder (default RUNS)")
-    parser.add_argument("--zoned", default="zoned", help="preset name of the zoned site")
+    parser.add_argument("--zoned", default="quick",
+                        help="preset name of the zoned runs' folders")
     args = parser.parse_args()
     root = Path(args.runs)
-    cache = Path(args.cache) if args.cache else root / "cache"
     out = Path(args.out) if args.out else root
     runs = load_runs(root)
     edges = np.arange(0.0, 6.0 + 1e-9, BIN_M)
@@ -170,15 +168,15 @@ def main():
                       f"  Δ {stats['mean_difference']:+8.2f}  seed SD "
                       f"{stats.get('seed_sd_mean', float('nan')):7.2f}  z_rms "
                       f"{z if z is not None else float('nan'):5.2f}")
-        for name in ("zoned", "paper"):
-            seeds = info.get(f"{name}_seeds") or []
-            if seeds:
-                table = boundary_stresses(cache, cond, args.zoned if name == "zoned" else "paper",
-                                          seeds[0])
+        zone = next((r["meta"]["preset"]["zone"] for r in zoned if r["meta"]["preset"].get("zone")),
+                    None)
+        for name, group in (("zoned", zoned), ("paper", paper)):
+            if group and zone:
+                table = boundary_stresses(group[0]["meta"], zone)
                 if table is not None:
                     info[f"{name}_boundary_stresses_kPa"] = table.round(2).to_dict("records")
-                    print(f"  {name} site seed {seeds[0]}: stresses (kPa) fine | transition | "
-                          "coarse")
+                    print(f"  {name} site, seed {group[0]['seed']}: settled stresses (kPa) in "
+                          "the fine zone | transition | coarse windows")
                     print(table.round(1).to_string(index=False))
         summary[cond] = info
     fig.tight_layout()

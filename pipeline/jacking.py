@@ -50,7 +50,7 @@ class JackingConfig:
     params_file: JSON parameter file per layer (None: paper Table 2).
     pile_fric: pile–soil friction coefficient (None: each layer's own fric, as PFC does
         for wall contacts unless told otherwise).
-    speed: pile speed (m/s; None: the preset's, 0.02 m/s as in the paper for quick/paper).
+    speed: pile speed (m/s; None: the preset's, 0.02 m/s as in the paper but for ``test``).
     density_scale: inertial mass factor (None: the preset's).
     depth: final tip depth below the surface (m; None: the preset's).
     record_m: penetration between recorded rows. checkpoint_m: between checkpoints.

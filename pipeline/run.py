@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC
@@ -40,7 +40,8 @@ RUN_PRESETS = {
                       "a tour in minutes: 150-disc specimens, the design and a batch, "
                       "2 verification seeds, the 1 m test pile"),
     "quick": RunPreset("quick", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
-                       DEFAULT_VERIFY_SEEDS, "full calibration, the quick pile (~10,500 discs)"),
+                       DEFAULT_VERIFY_SEEDS, "full calibration, the zoned quick pile "
+                       "(~9,600 discs, paper resolution near the pile)"),
     "paper": RunPreset("paper", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
                        DEFAULT_VERIFY_SEEDS, "full calibration, the paper-size pile "
                                              "(~35,000 discs)"),
@@ -57,11 +58,16 @@ def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
 
 
 def _finished(run_dir: Path, config: dict) -> bool:
+    """A complete run with this config and the same preset contents (a preset name may be
+    redefined between versions: `quick` became the zoned site)."""
+    from .jacking import JackingConfig
+
     meta = run_dir / "run.json"
     if not meta.is_file():
         return False
     info = json.loads(meta.read_text())
-    return bool(info.get("complete")) and all(
+    spec = json.loads(json.dumps(asdict(JackingConfig(**config).spec)))
+    return bool(info.get("complete")) and info.get("preset") == spec and all(
         info.get("config", {}).get(k) == v for k, v in config.items() if k != "threads")
 
 

@@ -106,21 +106,25 @@ class Preset:
         return replace(self, layer_radii=tuple(checked))
 
 
+#: the fine zone of ``quick``: chosen so that the zoned run agrees with ``paper`` (see
+#: benchmarks/zoned_vs_paper.py and the README's "Zoned site" section)
+QUICK_ZONE = Zone(width_m=0.6, depth_m=6.6, transition_m=0.15, coarse_rmin=0.030,
+                  coarse_rmax=0.050)
+
 PRESETS = {
     "test": Preset("test", 1.0, 2.0, 0.012, 0.020, 1.0, 0.1, 100.0, (0.5, 1.0),
                    note="~2,000 discs, 1 m × 2 m; for tests and trying things"),
-    "quick": Preset("quick", 2.8, 10.0, 0.019, 0.033, 6.0, 0.02, 100.0,
-                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
-                    note="~10,500 discs in the paper's 2.8 m × 10 m container"),
+    "quick": Preset("quick", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
+                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0), zone=QUICK_ZONE,
+                    note="~9,600 discs in 2.8 m × 10 m, zoned: the paper's 10–18 mm within "
+                         "0.3 m of the pile axis and to 6.6 m deep, 30–50 mm farther out"),
+    "coarse": Preset("coarse", 2.8, 10.0, 0.019, 0.033, 6.0, 0.02, 100.0,
+                     (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
+                     note="~10,500 discs of 19–33 mm everywhere (the quick preset before the "
+                          "zoned site; only ~3 discs span the bore)"),
     "paper": Preset("paper", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
                     (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
-                    note="~35,000 discs in 2.8 m × 10 m, as in paper Sec. 4.1.1"),
-    "zoned": Preset("zoned", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
-                    (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
-                    zone=Zone(width_m=0.6, depth_m=6.6, transition_m=0.15,
-                              coarse_rmin=0.030, coarse_rmax=0.050),
-                    note="~10,000 discs: the paper's 10–18 mm within 0.3 m of the pile axis "
-                         "and to 6.6 m, 30–50 mm farther out"),
+                    note="~36,300 discs of 10–18 mm in 2.8 m × 10 m, as in paper Sec. 4.1.1"),
 }
 
 

@@ -28,7 +28,7 @@ def layers_of(condition, spec):
 
 
 def test_regions_tile_the_container_and_sit_where_they_belong():
-    spec = PRESETS["zoned"]
+    spec = PRESETS["quick"]
     layers = layers_of("a", spec)
     regions = site_regions(layers, spec)
     area = sum((r.box[2] - r.box[0]) * (r.box[3] - r.box[1]) for r in regions)
@@ -47,8 +47,8 @@ def test_regions_tile_the_container_and_sit_where_they_belong():
 
 def test_no_size_step_lets_the_smaller_discs_through():
     # a square pore of four discs of radius R passes a disc of (√2 − 1)·R
-    zone = PRESETS["zoned"].zone
-    fine = PRESETS["zoned"].rmin, PRESETS["zoned"].rmax
+    zone = PRESETS["quick"].zone
+    fine = PRESETS["quick"].rmin, PRESETS["quick"].rmax
     mid = zone.transition_radii(*fine)
     assert fine[1] < mid[1] < zone.coarse_rmax and fine[0] < mid[0] < zone.coarse_rmin
     assert (math.sqrt(2) - 1) * mid[0] < fine[0]
@@ -67,7 +67,7 @@ def test_zone_checks_its_fields():
 def test_pile_may_not_reach_the_coarse_discs():
     from pipeline.jacking import JackingConfig
     with pytest.raises(ValueError, match="reaches the coarse discs"):
-        JackingConfig(preset="zoned", depth=6.5)
+        JackingConfig(preset="quick", depth=6.5)
 
 
 @pytest.fixture(scope="module")
