@@ -110,3 +110,19 @@ def test_vertical_stress_is_continuous_across_the_zone_boundary(settled):
     assert inner == pytest.approx(outer, rel=0.15)
     assert inner == pytest.approx(geostatic, rel=0.4)
     assert outer == pytest.approx(geostatic, rel=0.4)
+
+
+def test_lab_properties_do_not_depend_on_disc_size():
+    """Why a layer may keep its contact parameters in every zone: with PFC's deformability
+    stiffness (kn = A·E/L) the lab tests have no length scale but the disc size, so a
+    specimen of discs twice as large (a power of two: every length, mass and timestep
+    scales exactly in floating point) gives the same c, φ, Es and E50 to the last bit."""
+    from calib.evaluate import evaluate
+    from pipeline.soils import layer_parameters, soil_sample
+
+    params, _ = layer_parameters("filling_sand", "field_data/calibration/table2.json")
+    results = [evaluate(soil_sample("filling_sand", params, n=150, rmin=0.010 * k,
+                                    rmax=0.018 * k), seed=0) for k in (1.0, 2.0)]
+    fine, coarse = ((r.c_kPa, r.phi_deg, r.es_MPa, r.e50_MPa) for r in results)
+    assert fine == coarse
+    assert 10.0 < fine[1] < 40.0 and fine[2] > 1.0  # a real result, not NaNs
