@@ -3,7 +3,8 @@
 The container is three rigid, frictionless walls (bottom and two sides). Each soil layer of
 the chosen condition's profile (``field_data/profiles.json``) is a horizontal band with its
 own disc sizes, density (from Table 1's unit weight) and contact parameters (Table 2 or a
-parameter file). All bands are generated together by radius expansion, settled under
+parameter file); a preset with a :class:`Zone` fills each band with fine discs near the
+pile's path and coarse ones farther out (:func:`site_regions`). All bands are generated together by radius expansion, settled under
 gravity to equilibrium, and the bonded layers (Sec. 4.1.2) get their contact bonds. The
 settled state is cached per (condition, preset, seed, parameters) so later runs start at
 once.
