@@ -11,7 +11,8 @@ Agreement statistic per quantity: on 0.2 m depth bins (row means), Δ(z) is the 
 mean minus the paper mean and s(z) the pooled seed-to-seed standard deviation of one run;
 if both sites gave the same distribution, Δ would scatter with s·sqrt(1/n_zoned +
 1/n_paper), so z-score rms(Δ / that) ≈ 1 means "within the seed scatter" and ≫ 1 a
-systematic difference.
+systematic difference. With two seeds a bin's s is itself very uncertain (one degree of
+freedom), so z_pooled divides rms(Δ) by the s pooled over all bins instead.
 
     python benchmarks/zoned_vs_paper.py --runs RUNS [--zoned quick] [--out DIR]
 """
@@ -79,6 +80,11 @@ def agreement(zoned: np.ndarray, paper: np.ndarray) -> dict:
         ok = expected > 0
         out["z_rms"] = float(np.sqrt(np.nanmean((delta[ok] / expected[ok]) ** 2)))
         out["seed_sd_mean"] = float(np.nanmean(s))
+        # with two seeds a bin's SD can be tiny by chance; the variance pooled over all
+        # depths is the steadier yardstick
+        pooled = float(np.sqrt(np.nanmean(np.nanmean(var, axis=0))))
+        out["z_pooled"] = float(np.sqrt(np.nanmean(delta**2)) / (pooled * np.sqrt(1.0 / nz
+                                                                                  + 1.0 / npp)))
     return out
 
 
@@ -164,10 +170,12 @@ def main():
                 stats = agreement(data["zoned"], data["paper"])
                 info[q] = stats
                 z = stats.get("z_rms")
+                zp = stats.get("z_pooled")
                 print(f"  {q:15s} paper {stats['mean_paper']:8.2f}  zoned {stats['mean_zoned']:8.2f}"
                       f"  Δ {stats['mean_difference']:+8.2f}  seed SD "
                       f"{stats.get('seed_sd_mean', float('nan')):7.2f}  z_rms "
-                      f"{z if z is not None else float('nan'):5.2f}")
+                      f"{z if z is not None else float('nan'):5.2f}  z_pooled "
+                      f"{zp if zp is not None else float('nan'):5.2f}")
         zone = next((r["meta"]["preset"]["zone"] for r in zoned if r["meta"]["preset"].get("zone")),
                     None)
         for name, group in (("zoned", zoned), ("paper", paper)):
