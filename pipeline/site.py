@@ -107,8 +107,9 @@ class Preset:
         return replace(self, layer_radii=tuple(checked))
 
 
-#: the fine zone of ``quick``: chosen so that the zoned run agrees with ``paper`` (see
-#: benchmarks/zoned_vs_paper.py and the README's "Zoned site" section)
+#: the zones of ``quick``: set from the bore (six fine discs across) and the pore-size
+#: rule, then checked against ``paper`` on two seeds per condition (README "Zoned site",
+#: benchmarks/zoned_vs_paper.py)
 QUICK_ZONE = Zone(width_m=0.6, depth_m=6.6, transition_m=0.15, coarse_rmin=0.030,
                   coarse_rmax=0.050)
 
