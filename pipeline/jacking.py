@@ -194,10 +194,11 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         state = json.loads(progress_file.read_text())
         if state.get("format") != PROGRESS_FORMAT:
             raise ValueError(f"{progress_file}: not a jackdem jacking checkpoint")
-        if state["config"] != _config_dict(cfg):
+        if not checkpoint_matches(state, cfg):
             raise ValueError(f"{progress_file}: the checkpoint was made with a different "
-                             f"configuration ({state['config']}); run without --resume or "
-                             "with the same options")
+                             f"configuration ({state['config']}) or another definition of "
+                             f"preset {cfg.preset!r}; run without --resume or with the same "
+                             "options")
         sim = Simulation.load(ckpt_dir / state["checkpoint"])
         sim.threads = cfg.threads
         pile_info = state["pile"]
@@ -407,12 +408,24 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     return sim, info
 
 
+def _preset_dict(cfg: JackingConfig) -> dict:
+    return json.loads(json.dumps(asdict(cfg.spec)))
+
+
+def checkpoint_matches(state: dict, config: JackingConfig) -> bool:
+    """Was this progress file (its JSON) written by a run of ``config``? The preset's
+    contents count as well as its name: a name may be redefined between versions."""
+    cfg = config.resolved()
+    return state.get("config") == _config_dict(cfg) and state.get("preset") == _preset_dict(cfg)
+
+
 def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
                 jacking_seconds: float):
     """State first, then the progress file that points at it (both atomic)."""
     name = f"state-{len(rows):05d}.npz"
     sim.save(ckpt_dir / name)
     write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg),
+                               "preset": _preset_dict(cfg),
                                "checkpoint": name, "pile": pile_info, "rows": rows,
                                "snapshots_done": sorted(snapshots),
                                "jacking_seconds": jacking_seconds})

@@ -52,8 +52,13 @@ def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
     """One pile run as an executor task (one numba thread; resumes from a checkpoint)."""
     from .jacking import JackingConfig, run_jacking
 
+    from .jacking import checkpoint_matches
+
     cfg = JackingConfig(**config)
-    resume = (Path(out) / "checkpoint" / "progress.json").is_file()
+    progress = Path(out) / "checkpoint" / "progress.json"
+    # resume only a checkpoint of this very run; one of another preset definition (an
+    # older `quick`) is started afresh
+    resume = progress.is_file() and checkpoint_matches(json.loads(progress.read_text()), cfg)
     return run_jacking(cfg, out, resume=resume, cache_dir=cache_dir, progress=False)
 
 

@@ -104,6 +104,29 @@ def test_resume_reproduces_the_same_rows(tmp_path, cache):
                     cache_dir=cache, progress=False)
 
 
+def test_a_checkpoint_of_another_preset_definition_is_not_resumed(tmp_path, cache):
+    """Same config, but the preset was redefined since (as `quick` became zoned): the
+    resume is refused, and `jackdem run`'s task starts afresh instead."""
+    from pipeline.jacking import checkpoint_matches
+    from pipeline.run import jack_task
+
+    cfg = JackingConfig(condition="b", preset="test", depth=0.1, snapshot_depths=(),
+                        checkpoint_m=0.04)
+    out = tmp_path / "run"
+    run_jacking(cfg, out, cache_dir=cache, progress=False, stop_after_rows=2)
+    progress = out / "checkpoint" / "progress.json"
+    state = json.loads(progress.read_text())
+    assert checkpoint_matches(state, cfg)
+    state["preset"]["rmax"] = 2 * state["preset"]["rmax"]  # the name stays, contents not
+    progress.write_text(json.dumps(state))
+    assert not checkpoint_matches(state, cfg)
+    with pytest.raises(ValueError, match="another definition of preset 'test'"):
+        run_jacking(cfg, out, resume=True, cache_dir=cache, progress=False)
+    meta = jack_task({"condition": "b", "preset": "test", "depth": 0.1,
+                      "snapshot_depths": (), "checkpoint_m": 0.04}, str(out), str(cache))
+    assert meta["complete"] and meta["resumed_from_row"] is None
+
+
 def test_bad_jacking_input_is_named():
     with pytest.raises(ValueError, match="condition"):
         JackingConfig(condition="c")
