@@ -1,8 +1,8 @@
 """Njit kernels: pair forces, wall forces, force summation + integration, the step loop.
 
 Forces are summed without atomics and in an order that does not depend on the thread
-count. Particles are cut into ``nchunk`` consecutive row blocks (:func:`chunking`, a
-function of the pair list only). Pairs are stored i < j in ascending rows, so a block's
+count. Particles are cut into ``nchunk`` consecutive row blocks (:func:`chunk_count` and
+:func:`chunking`: functions of the pair list and ``Simulation.block_rows`` only). Pairs are stored i < j in ascending rows, so a block's
 pairs touch its own particles and, through j, a short band of particles just after it.
 Each block adds its pairs' forces in pair order straight onto its own particles and, for
 j beyond the block, into its private overflow rows; integration then adds, per particle,
