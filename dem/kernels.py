@@ -4,11 +4,12 @@ Forces are summed without atomics and in an order that does not depend on the th
 count. Particles are cut into ``nchunk`` consecutive row blocks (:func:`chunk_count` and
 :func:`chunking`: functions of the pair list and ``Simulation.block_rows`` only). Pairs
 are stored i < j in ascending rows, so a block's pairs touch its own particles and,
-through j, a short band of particles just after it. Each block adds its pairs' forces in pair order straight onto its own particles and, for
-j beyond the block, into its private overflow rows; integration then adds, per particle,
-the overflow rows of the earlier blocks that reach it, in block order. One thread runs
-the blocks one after another, several run them in parallel: the same numbers. A system
-of up to ``CHUNK_ROWS`` particles is one block, which is plain pair-order scatter.
+through j, a short band of particles just after it. Each block adds its pairs' forces in
+pair order straight onto its own particles and, for j beyond the block, into its private
+overflow rows; integration then adds, per particle, the overflow rows of the earlier
+blocks that reach it, in block order. One thread runs the blocks one after another,
+several run them in parallel: the same numbers. A system of up to ``CHUNK_ROWS``
+particles is one block, which is plain pair-order scatter.
 
 The per-contact arithmetic lives in helpers that take and return scalars only: handing
 an array to a function costs atomic reference-count updates per array and call in serial
