@@ -12,14 +12,21 @@ is what the tests check.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+from .kernels import segment_distance
 
 
-def _segment_points(x, y, p1, p2):
-    """Closest points on segments p1–p2 (rounded ends) to points (x, y), elementwise."""
-    ex, ey = (p2 - p1).T
-    t = ((x - p1[:, 0]) * ex + (y - p1[:, 1]) * ey) / (ex * ex + ey * ey)
-    t = np.clip(t, 0.0, 1.0)
-    return p1[:, 0] + t * ex, p1[:, 1] + t * ey
+@njit(cache=True)
+def _contact_points(pos, index, seg, p1, p2):
+    """Closest point on wall segment seg[k] to particle index[k] (rounded ends), as the
+    wall kernel finds it: (m, 2)."""
+    out = np.empty((index.shape[0], 2))
+    for k in range(index.shape[0]):
+        i, w = index[k], seg[k]
+        out[k, 0], out[k, 1], _, _ = segment_distance(pos[i, 0], pos[i, 1], p1[w, 0],
+                                                      p1[w, 1], p2[w, 0], p2[w, 1])
+    return out
 
 
 def window_stress(sim, box) -> dict:
@@ -51,8 +58,7 @@ def window_stress(sim, box) -> dict:
         i = np.repeat(np.arange(p.n), np.diff(c.pw_start))
         active = ((c.pw_fn != 0) | (c.pw_fs != 0)) & inside[i]
         i, seg = i[active], c.pw_w[active]
-        qx, qy = _segment_points(p.pos[i, 0], p.pos[i, 1], w.p1[seg], w.p2[seg])
-        dvec = np.column_stack([qx, qy]) - p.pos[i]
+        dvec = _contact_points(p.pos, i, seg, w.p1, w.p2) - p.pos[i]
         d = np.hypot(*dvec.T)
         n = dvec / d[:, None]
         t = np.column_stack([-n[:, 1], n[:, 0]])

@@ -128,6 +128,11 @@ class JackingConfig:
         (of a resolved config)."""
         return self.speed * effect_value(self.effects, "loading_rate", "factor")
 
+    def preset_record(self) -> dict:
+        """The preset's contents as run.json and checkpoints record them (JSON types), so
+        that a run of a since redefined preset name can be told apart."""
+        return json.loads(json.dumps(asdict(self.spec)))
+
     @property
     def spec(self) -> Preset:
         """The preset, with this run's per-layer radii."""
@@ -286,7 +291,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         bar.close()
     frame = _write_rows(out, rows)
     meta = {
-        "config": _config_dict(cfg), "preset": asdict(cfg.spec),
+        "config": _config_dict(cfg), "preset": cfg.preset_record(),
         "complete": len(rows) >= n_rows and not stopped_early, "rows": len(rows),
         "resumed_from_row": resumed_from, "particles": sim.particles.n,
         "site": site.info, "layers": [{k: v for k, v in layer.items()} for layer in layers],
@@ -408,15 +413,11 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     return sim, info
 
 
-def _preset_dict(cfg: JackingConfig) -> dict:
-    return json.loads(json.dumps(asdict(cfg.spec)))
-
-
 def checkpoint_matches(state: dict, config: JackingConfig) -> bool:
     """Was this progress file (its JSON) written by a run of ``config``? The preset's
     contents count as well as its name: a name may be redefined between versions."""
     cfg = config.resolved()
-    return state.get("config") == _config_dict(cfg) and state.get("preset") == _preset_dict(cfg)
+    return state.get("config") == _config_dict(cfg) and state.get("preset") == cfg.preset_record()
 
 
 def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
@@ -425,7 +426,7 @@ def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, 
     name = f"state-{len(rows):05d}.npz"
     sim.save(ckpt_dir / name)
     write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg),
-                               "preset": _preset_dict(cfg),
+                               "preset": cfg.preset_record(),
                                "checkpoint": name, "pile": pile_info, "rows": rows,
                                "snapshots_done": sorted(snapshots),
                                "jacking_seconds": jacking_seconds})

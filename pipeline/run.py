@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC
@@ -71,7 +71,7 @@ def _finished(run_dir: Path, config: dict) -> bool:
     if not meta.is_file():
         return False
     info = json.loads(meta.read_text())
-    spec = json.loads(json.dumps(asdict(JackingConfig(**config).spec)))
+    spec = JackingConfig(**config).preset_record()
     return bool(info.get("complete")) and info.get("preset") == spec and all(
         info.get("config", {}).get(k) == v for k, v in config.items() if k != "threads")
 

@@ -127,17 +127,15 @@ def test_run_rejects_bad_options(argv, capsys):
 def test_run_redoes_a_pile_run_whose_preset_was_redefined(tmp_path):
     """A finished run is reused only if its preset's contents match today's: `quick`
     was redefined as the zoned site, so an old `quick` run must be redone."""
-    from dataclasses import asdict
-
+    from pipeline.jacking import JackingConfig
     from pipeline.run import _finished
-    from pipeline.site import PRESETS
 
     src = TEST_PRESET_RUN / "jack" / "a-test-seed0"
     run = tmp_path / "a-test-seed0"
     shutil.copytree(src, run)
     meta = json.loads((run / "run.json").read_text())
     config = {k: meta["config"][k] for k in ("condition", "preset", "seed")}
-    meta["preset"] = json.loads(json.dumps(asdict(PRESETS["test"])))  # today's test preset
+    meta["preset"] = JackingConfig(**config).preset_record()  # today's test preset
     (run / "run.json").write_text(json.dumps(meta))
     assert _finished(run, config)
     meta["preset"]["rmin"] = 0.5 * meta["preset"]["rmin"]  # the name stays, the contents not
