@@ -13,7 +13,9 @@ effect explains it, add that effect, and show the gap shrink.
    sides where "off" lies inside the range). The change in output is the candidate's
    signature, computed with the model, not assumed. A bounded least-squares fit of the
    signatures to the residual (piecewise linear around "off") estimates the parameters.
-   One more model run at that estimate checks it. The candidate's evidence
+   One more model run at that estimate checks it, for the best estimate and those that
+   close at least a quarter of the excess χ² (the others could not clear the bar of
+   step 3 unless the linear model were badly off). The candidate's evidence
    is the smallest χ² seen, and its score is ΔBIC = χ²_now − (χ²_candidate + k·ln N):
    k parameters, N points.
 3. **Add it.** When the disagreement is significant (p < α overall), the best ΔBIC
@@ -55,6 +57,10 @@ MIN_EXCESS_CLOSED = 0.5
 #: a runner-up within this ΔBIC of the best is not told apart from it by the data
 #: (Kass & Raftery: differences below 6 are at most "positive" evidence)
 AMBIGUITY_BIC = 6.0
+#: a check run is spent on a candidate only when its linear estimate closes at least this
+#: fraction of the excess χ² (half the bar: the linear model may be off by that much);
+#: the best linear estimate is always checked. Pile runs take minutes each.
+CHECK_EXCESS_CLOSED = 0.5 * MIN_EXCESS_CLOSED
 
 
 # ---- model runs -----------------------------------------------------------------------
@@ -329,12 +335,15 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
         u_hat = np.clip(u_hat, 0, 1)
         cand.evidence = {"chi2_linear": float(np.sum((z_now[ok] - S[ok] @ fit.x) ** 2)),
                          "estimate_linear": cand.values(u_hat),
-                         "signature_alignment": float(_cosine(S[ok], z_now[ok]))}
+                         "signature_alignment": float(_cosine(S[ok], z_now[ok])),
+                         "checked": False}
         if np.max(np.abs(u_hat - u0)) > 1e-6:
             checks.append((cand, u_hat))
+    checks = worth_checking(checks, res_now)
     outs = runner.outputs([_with(current, c, u) for c, u in checks])
     for (cand, u), out in zip(checks, outs):
         cand.tried.append((u, residual(measured, out, meas_sd, scatter).chi2))
+        cand.evidence["checked"] = True
     table = []
     n = res_now.n
     for cand in cands:
@@ -349,6 +358,18 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
                       "runs": len(cand.tried), **cand.evidence})
     table.sort(key=lambda row: -row["delta_bic"])
     return table
+
+
+def worth_checking(checks: list, res_now: Residual) -> list:
+    """The check runs worth making: the best linear estimate, and every other whose
+    linear estimate closes at least :data:`CHECK_EXCESS_CLOSED` of the excess χ²."""
+    if not checks:
+        return []
+    excess = max(res_now.chi2 - res_now.n, 1e-9)
+    ordered = sorted(checks, key=lambda cu: cu[0].evidence["chi2_linear"])
+    return ordered[:1] + [(c, u) for c, u in ordered[1:] if
+                          (res_now.chi2 - c.evidence["chi2_linear"]) / excess
+                          >= CHECK_EXCESS_CLOSED]
 
 
 def _cosine(S: np.ndarray, z: np.ndarray) -> float:

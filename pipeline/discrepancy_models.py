@@ -136,8 +136,9 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
     wanted = {"condition": condition, "preset": preset, "params_file": params_file,
               "seed": seed, "effects": cfg.resolved().effects}
     meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
-    if meta.get("complete") and all(meta["config"].get(k) == v for k, v in wanted.items()):
-        pass  # this very run is finished: reuse it
+    if (meta.get("complete") and meta.get("preset") == cfg.preset_record()
+            and all(meta["config"].get(k) == v for k, v in wanted.items())):
+        pass  # this very run, of this very preset definition, is finished: reuse it
     else:
         meta = run_jacking(cfg, out, resume=(out / "checkpoint" / "progress.json").is_file(),
                            cache_dir=cache_dir, progress=False)
@@ -171,6 +172,7 @@ class PileModel:
         cfg = JackingConfig(condition=self.condition, preset=self.preset,
                             params_file=self.params_file).resolved()
         self.depth_m = float(cfg.depth)
+        self.preset_contents = cfg.preset_record()  # a preset name may be redefined
         self.layers = profile_in_container(self.condition, cfg.spec.depth_m)
         from .soils import layer_parameters, soil_sample
         self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
@@ -225,5 +227,6 @@ class PileModel:
 
     def describe(self) -> dict:
         return {"condition": self.condition, "preset": self.preset,
+                "preset_contents": self.preset_contents,
                 "params_file": self.params_file, "seeds": list(self.seeds),
                 "depth_m": self.depth_m, "layers": self.layers}
