@@ -121,27 +121,17 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
              cache_dir=None, threads=None):
     """One pile run with effects (resumes a finished or interrupted run in ``out_dir``):
     (jacking.csv frame, run.json)."""
-    import json
     import tempfile
     from pathlib import Path
 
     import pandas as pd
 
-    from .jacking import JackingConfig, run_jacking
+    from .jacking import JackingConfig, run_or_reuse
 
     cfg = JackingConfig(condition=condition, preset=preset, params_file=params_file,
                         seed=seed, effects=effects, snapshot_depths=(), threads=threads)
     out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="jackdem-"))
-    meta_file = out / "run.json"
-    wanted = {"condition": condition, "preset": preset, "params_file": params_file,
-              "seed": seed, "effects": cfg.resolved().effects}
-    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
-    if (meta.get("complete") and meta.get("preset") == cfg.preset_record()
-            and all(meta["config"].get(k) == v for k, v in wanted.items())):
-        pass  # this very run, of this very preset definition, is finished: reuse it
-    else:
-        meta = run_jacking(cfg, out, resume=(out / "checkpoint" / "progress.json").is_file(),
-                           cache_dir=cache_dir, progress=False)
+    meta = run_or_reuse(cfg, out, cache_dir)
     return pd.read_csv(out / "jacking.csv"), meta
 
 

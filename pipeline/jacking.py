@@ -420,6 +420,32 @@ def checkpoint_matches(state: dict, config: JackingConfig) -> bool:
     return state.get("config") == _config_dict(cfg) and state.get("preset") == cfg.preset_record()
 
 
+def finished_meta(out, config: JackingConfig) -> dict | None:
+    """run.json of a complete run of ``config`` in ``out`` (same options and the same
+    preset contents: a preset name may be redefined between versions), else None."""
+    meta_file = Path(out) / "run.json"
+    if not meta_file.is_file():
+        return None
+    meta = json.loads(meta_file.read_text())
+    cfg = config.resolved()
+    same = (meta.get("config") == _config_dict(cfg)
+            and meta.get("preset") == cfg.preset_record())
+    return meta if meta.get("complete") and same else None
+
+
+def run_or_reuse(config: JackingConfig, out, cache_dir=None) -> dict:
+    """The run's metadata: a finished run of this config in ``out`` is reused, a
+    checkpoint of it resumed, anything else (another config or preset definition) run
+    afresh. For tasks that must not fail on an old folder (no progress bar)."""
+    meta = finished_meta(out, config)
+    if meta is not None:
+        return meta
+    progress = Path(out) / "checkpoint" / "progress.json"
+    resume = progress.is_file() and checkpoint_matches(json.loads(progress.read_text()),
+                                                       config)
+    return run_jacking(config, out, resume=resume, cache_dir=cache_dir, progress=False)
+
+
 def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
                 jacking_seconds: float):
     """State first, then the progress file that points at it (both atomic)."""

@@ -10,7 +10,6 @@
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass
@@ -49,31 +48,19 @@ RUN_PRESETS = {
 
 
 def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
-    """One pile run as an executor task (one numba thread; resumes from a checkpoint)."""
-    from .jacking import JackingConfig, run_jacking
+    """One pile run as an executor task (one numba thread): resumes a checkpoint of this
+    very run; one of another preset definition (an older `quick`) is started afresh."""
+    from .jacking import JackingConfig, run_or_reuse
 
-    from .jacking import checkpoint_matches
-
-    cfg = JackingConfig(**config)
-    progress = Path(out) / "checkpoint" / "progress.json"
-    # resume only a checkpoint of this very run; one of another preset definition (an
-    # older `quick`) is started afresh
-    resume = progress.is_file() and checkpoint_matches(json.loads(progress.read_text()), cfg)
-    return run_jacking(cfg, out, resume=resume, cache_dir=cache_dir, progress=False)
+    return run_or_reuse(JackingConfig(**config), out, cache_dir)
 
 
 def _finished(run_dir: Path, config: dict) -> bool:
     """A complete run with this config and the same preset contents (a preset name may be
     redefined between versions: `quick` became the zoned site)."""
-    from .jacking import JackingConfig
+    from .jacking import JackingConfig, finished_meta
 
-    meta = run_dir / "run.json"
-    if not meta.is_file():
-        return False
-    info = json.loads(meta.read_text())
-    spec = JackingConfig(**config).preset_record()
-    return bool(info.get("complete")) and info.get("preset") == spec and all(
-        info.get("config", {}).get(k) == v for k, v in config.items() if k != "threads")
+    return finished_meta(run_dir, JackingConfig(**config)) is not None
 
 
 def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bool = True,

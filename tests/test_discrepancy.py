@@ -12,7 +12,8 @@ import pytest
 
 from calib.executor import SerialExecutor
 from pipeline.cli import main
-from pipeline.discrepancy import diagnose
+from pipeline.discrepancy import (CHECK_EXCESS_CLOSED, Candidate, Residual, diagnose,
+                                  worth_checking)
 from pipeline.effects import EFFECTS, check_effects, value
 from pipeline.measured import Channel, Measured, difference_sd, noise_sd
 from pipeline.synth import hidden_truth, parse_effect_option
@@ -150,6 +151,23 @@ def test_analytic_unexplained_disagreement_is_said_apart():
     assert "no candidate explains" in r["verdict"]
     assert len(r["ranking"]) == 3 and all(row["closes_excess"] < 0.5 for row in r["ranking"])
     assert any(s["significant"] and 0.5 <= s["x_from"] <= 0.6 for s in r["segments"])
+
+
+def test_check_runs_go_to_the_best_linear_estimate_and_those_near_the_bar():
+    res = Residual({"q": np.full(10, 10.0)}, {"q": np.ones(10)})  # χ² 1000, excess 990
+    assert CHECK_EXCESS_CLOSED == 0.25
+
+    def cand(name, chi2_linear):
+        c = Candidate(name, [])
+        c.evidence = {"chi2_linear": chi2_linear}
+        return c, np.zeros(0)
+
+    checks = [cand("small", 900.0), cand("near", 740.0), cand("best", 100.0),
+              cand("short", 760.0)]  # closes 10 %, 26 %, 91 %, 24 % of the excess
+    assert [c.effect for c, _ in worth_checking(checks, res)] == ["best", "near"]
+    # the best is checked even when no linear estimate comes near the bar
+    assert [c.effect for c, _ in worth_checking(checks[:1], res)] == ["small"]
+    assert worth_checking([], res) == []
 
 
 # ---- the DEM lab model: hidden effects at 150 discs -----------------------------------

@@ -164,3 +164,28 @@ def test_a_run_can_be_repeated_from_its_run_json(full_run, tmp_path):
     bad.write_text(json.dumps({"condition": "a", "speeed": 0.1}))
     with pytest.raises(ValueError, match="unknown config field"):
         JackingConfig.from_file(bad)
+
+
+def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
+        tmp_path, monkeypatch):
+    """`jackdem run` and the discrepancy workflow's pile runs reuse a finished run; a run
+    of another effect set or of an older definition of the preset (as `quick` became
+    zoned) is made afresh."""
+    from pipeline import jacking
+
+    cfg = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=())
+    done = {"complete": True, "config": jacking._config_dict(cfg.resolved()),
+            "preset": cfg.preset_record(), "mark": "finished"}
+    (tmp_path / "run.json").write_text(json.dumps(done))
+    calls = []
+    monkeypatch.setattr(jacking, "run_jacking",
+                        lambda config, out, resume=False, **kw: calls.append(
+                            (config, resume)) or {"mark": "new"})
+    assert jacking.run_or_reuse(cfg, tmp_path)["mark"] == "finished" and calls == []
+    other = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=(),
+                          effects={"shaft_factor_3d": {"factor": 2.0}})
+    assert jacking.run_or_reuse(other, tmp_path)["mark"] == "new"
+    done["preset"]["rmax"] *= 2  # same name, other contents
+    (tmp_path / "run.json").write_text(json.dumps(done))
+    assert jacking.run_or_reuse(cfg, tmp_path)["mark"] == "new"
+    assert [resume for _, resume in calls] == [False, False]  # no checkpoint to resume
