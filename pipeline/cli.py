@@ -91,6 +91,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--cache", default=None,
                      help="settled-container cache folder (default: $JACKDEM_CACHE or "
                           "jackdem-out/cache)")
+    run.add_argument("--diagnose", type=int, default=0, metavar="ROUNDS",
+                     help="also run the discrepancy workflow on the field curves of both "
+                          "conditions with this run's calibration, adding up to ROUNDS "
+                          "effects (0: not; at quick about 30 pile runs per condition and "
+                          "round, hours on 2 cores; resumable). Without it the report shows "
+                          "the diagnoses shipped in field_data/diagnosis/")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
     from .discrepancy_cli import add_parsers as add_discrepancy_parsers
@@ -204,11 +210,15 @@ def _cmd_run(args) -> int:
     from calib.executor import default_workers, make_executor
 
     from .run import run_all
+    if args.diagnose < 0:
+        raise ValueError(f"--diagnose {args.diagnose}: allowed 0 (no diagnosis) or a "
+                         "number of rounds >= 1")
     workers = args.workers or default_workers()
     with make_executor(workers, args.scheduler) as pool:
         out = args.out or f"jackdem-out/run-{args.preset}"
         report = run_all(args.preset, args.seeds, out, pool, cache_dir=args.cache,
-                         progress=not args.json, batch=workers)
+                         progress=not args.json, batch=workers,
+                         diagnose_rounds=args.diagnose)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:

@@ -123,7 +123,10 @@ def build_model(args, measured):
                      str(Path(args.cache).resolve()) if args.cache else None)
 
 
-def run_diagnosis(args, log=None) -> dict:
+def run_diagnosis(args, log=None, executor=None) -> dict:
+    """The diagnosis ``args`` (the ``jackdem discrepancy`` options) describe, on
+    ``executor`` (default: a pool of ``args.workers``); writes ``args.out`` and returns
+    the JSON document."""
     from calib.evaluate import versions
     from calib.executor import default_workers, make_executor
     from .io import save_figure, write_json, write_text
@@ -140,9 +143,14 @@ def run_diagnosis(args, log=None) -> dict:
         n.strip() for n in args.candidates.split(",") if n.strip()]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    workers = args.workers or default_workers()
-    with make_executor(workers, args.scheduler) as pool:
-        result = diagnose(measured, model, pool, names, rounds=args.rounds,
+    if executor is None:
+        workers = args.workers or default_workers()
+        with make_executor(workers, args.scheduler) as pool:
+            result = diagnose(measured, model, pool, names, rounds=args.rounds,
+                              fit_calls=args.fit_calls, out=out, log=log)
+    else:
+        workers = int(getattr(executor, "workers", None) or args.workers or 1)
+        result = diagnose(measured, model, executor, names, rounds=args.rounds,
                           fit_calls=args.fit_calls, out=out, log=log)
     save_figure(out / "curves.png", curves_figure(measured, result), dpi=100)
     save_figure(out / "gaps.png", gap_figure(result), dpi=100)
@@ -158,6 +166,21 @@ def run_diagnosis(args, log=None) -> dict:
     write_text(out / "discrepancy.html", render_page(section, title))
     write_json(out / "discrepancy.json", doc)
     return doc
+
+
+def field_diagnosis_args(condition: str, preset: str, params_file: str, out, cache_dir,
+                         rounds: int = 1):
+    """The options of a field diagnosis (the six test piles' curves, one condition) as
+    ``jackdem run --diagnose`` makes it: every candidate, model seed 0."""
+    import argparse
+
+    from .field import FIELD_DATA
+    return argparse.Namespace(
+        measured=str(FIELD_DATA / "piles" / "curves.csv"), model="pile", layer=None,
+        condition=condition, params=params_file, candidates="all", preset=preset,
+        particles=800, seeds="0", rounds=rounds, fit_calls=8,
+        cache=str(cache_dir) if cache_dir else None, out=str(out), workers=None,
+        scheduler=None)
 
 
 def cmd_discrepancy(args) -> int:

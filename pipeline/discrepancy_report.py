@@ -70,6 +70,7 @@ def gap_figure(result: dict):
 SECTION = """
 <section class="discrepancy" id="discrepancy-{{ slug }}">
 <h3>Discrepancy diagnosis: {{ title }}</h3>
+{% if note %}<p><i>{{ note | safe }}</i></p>{% endif %}
 <p><b>{{ r.verdict }}.</b>
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
 ({% for k, v in e.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %};
@@ -78,12 +79,13 @@ Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} be
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
 {{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s.</p>
 <table><tr><th>candidate</th><th>k</th><th>best parameters</th><th>χ² before</th>
-<th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th></tr>
+<th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th><th>linear estimate</th></tr>
 {% for row in r.ranking %}<tr><td>{{ row.name }}</td><td>{{ row.k }}</td>
 <td>{% for k, v in row.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}</td>
 <td>{{ '%.1f' % row.chi2_before }}</td><td>{{ '%.1f' % row.chi2_best }}</td>
 <td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
-<td>{{ row.runs }}</td></tr>{% endfor %}</table>
+<td>{{ row.runs }}</td>
+<td>{% if row.estimate_linear %}{% for k, v in row.estimate_linear.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
@@ -94,11 +96,13 @@ Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect i
 """
 
 
-def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slug: str) -> str:
+def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slug: str,
+                   note: str = "") -> str:
+    """The HTML section; ``note`` (trusted HTML) says where a shipped diagnosis came from."""
     from jinja2 import Environment
     env = Environment(autoescape=True)
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
-                                           title=title, slug=slug)
+                                           title=title, slug=slug, note=note)
 
 
 PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>{{ title }}</title>

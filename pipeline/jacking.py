@@ -428,7 +428,9 @@ def finished_meta(out, config: JackingConfig) -> dict | None:
         return None
     meta = json.loads(meta_file.read_text())
     cfg = config.resolved()
-    same = (meta.get("config") == _config_dict(cfg)
+    recorded = dict(meta.get("config") or {})
+    recorded["effects"] = recorded.get("effects") or {}  # older runs wrote null for none
+    same = (recorded == _config_dict(cfg)
             and meta.get("preset") == cfg.preset_record())
     return meta if meta.get("complete") and same else None
 

@@ -228,17 +228,37 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "conditions": {c["name"]: c["metrics"] for c in conditions}}
 
 
-def discrepancy_sections(out: Path) -> list[dict]:
-    """Every diagnosis in OUT/discrepancy/*/: its document and its HTML section (figures
-    embedded)."""
-    from .discrepancy_report import render_section
+#: field diagnoses made with the shipped calibration (``jackdem discrepancy --out
+#: field_data/diagnosis/field-a ...``, commands in their JSON), shown in every report
+#: that has no diagnosis of its own under the same name
+SHIPPED_DIAGNOSES = "diagnosis"
 
+
+def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[dict]:
+    """Every diagnosis in OUT/discrepancy/*/, then the shipped field diagnoses that the
+    run has none of its own for: its document and its HTML section (figures embedded)."""
+    from .discrepancy_report import render_section
+    from .field import FIELD_DATA
+
+    own = sorted((out / "discrepancy").glob("*/discrepancy.json"))
+    names = {f.parent.name for f in own}
+    shipped_dir = (shipped_root or FIELD_DATA) / SHIPPED_DIAGNOSES
+    shipped = [f for f in sorted(shipped_dir.glob("*/discrepancy.json"))
+               if f.parent.name not in names]
     found = []
-    for doc_file in sorted((out / "discrepancy").glob("*/discrepancy.json")):
+    for doc_file in own + shipped:
         doc = json.loads(doc_file.read_text())
+        note = ""
+        if doc_file in shipped:
+            doc = {**doc, "shipped": True}
+            note = (f"Shipped with jackdem (field_data/{SHIPPED_DIAGNOSES}/"
+                    f"{doc_file.parent.name}/), made with the shipped calibration "
+                    "(field_data/calibration/table2.json), not this run's: "
+                    "<code>jackdem run --diagnose</code> makes this run's own.")
         html = render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
                               file_png(doc_file.with_name("gaps.png")) or "",
-                              doc.get("title", doc_file.parent.name), doc_file.parent.name)
+                              doc.get("title", doc_file.parent.name), doc_file.parent.name,
+                              note)
         found.append({"doc": doc, "html": html})
     return found
 
@@ -252,7 +272,9 @@ def markdown_summary(ctx: dict) -> str:
                      f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
                      f"{'yes' if r['ok'] else 'no'} |")
     for d in ctx.get("discrepancy_docs", []):
-        lines += ["", f"## Discrepancy: {d.get('title')}", "", f"{d['verdict']}; gap "
+        lines += ["", f"## Discrepancy: {d.get('title')}"
+                  + (" (shipped, made with the shipped calibration)" if d.get("shipped")
+                     else ""), "", f"{d['verdict']}; gap "
                   f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
                   "standardised residual)."]
         for e in d["named_effects"]:

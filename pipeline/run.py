@@ -64,7 +64,10 @@ def _finished(run_dir: Path, config: dict) -> bool:
 
 
 def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bool = True,
-            log=print, batch: int = 4) -> dict:
+            log=print, batch: int = 4, diagnose_rounds: int = 0) -> dict:
+    """Calibrate, jack, compare, report (see ``jackdem run --help``). With
+    ``diagnose_rounds`` > 0 the discrepancy workflow also runs on the field curves of both
+    conditions with this run's calibration, into OUT/discrepancy/field-a and field-b."""
     from tqdm import tqdm
 
     from .calibrate_cli import calibrate_layers, write_table2
@@ -111,8 +114,19 @@ def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bo
             future.result()
             bar.update(1)
     t_jack = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    if diagnose_rounds > 0:
+        from .discrepancy_cli import field_diagnosis_args, run_diagnosis
+        for condition in ("a", "b"):
+            log(f"field diagnosis, condition {condition} (resumable: every finished pile "
+                "run is kept)", file=sys.stderr)
+            run_diagnosis(field_diagnosis_args(condition, spec.pile_preset, params,
+                                               out / "discrepancy" / f"field-{condition}",
+                                               cache_dir, diagnose_rounds),
+                          log=lambda text: log(text, file=sys.stderr), executor=executor)
+    t_diag = time.perf_counter() - t2
     report = build_report(out)
     report["timings_s"] = {"calibration": t_cal, "pile_runs": t_jack,
-                           "total": time.perf_counter() - t0}
+                           "field_diagnosis": t_diag, "total": time.perf_counter() - t0}
     report["preset"] = preset
     return report

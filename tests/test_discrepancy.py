@@ -15,7 +15,9 @@ from pipeline.cli import main
 from pipeline.discrepancy import (CHECK_EXCESS_CLOSED, Candidate, Residual, diagnose,
                                   worth_checking)
 from pipeline.effects import EFFECTS, check_effects, value
+from pipeline.field import FIELD_DATA
 from pipeline.measured import Channel, Measured, difference_sd, noise_sd
+from pipeline.report import SHIPPED_DIAGNOSES
 from pipeline.synth import hidden_truth, parse_effect_option
 
 PARAMS = str(Path(__file__).resolve().parents[1] / "field_data" / "calibration" / "table2.json")
@@ -217,7 +219,10 @@ def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, p
         assert main(["report", "--out", str(run)]) == 0
         html = (run / "report.html").read_text()
         assert 'id="discrepancy"' in html and 'id="discrepancy-lab-filling-sand"' in html
-        assert len(re.findall(r'<img src="data:image/png;base64,', html)) == 11 + 2
+        # two figures per diagnosis: this one and the field diagnoses shipped with jackdem
+        shipped = len(list((FIELD_DATA / SHIPPED_DIAGNOSES).glob("*/discrepancy.json")))
+        assert len(re.findall(r'<img src="data:image/png;base64,', html)) == 11 + 2 * (
+            1 + shipped)
         assert "named: rolling_resistance" in (run / "report.md").read_text()
 
 

@@ -64,7 +64,8 @@ def built_report(out):
 def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
     write_outputs(tmp_path)
     html, images = built_report(tmp_path)
-    assert len(images) == 6  # resistance, plug, friction for each condition
+    # resistance, plug, friction for each condition; two per shipped field diagnosis
+    assert len(images) == 6 + 2 * len(shipped_diagnoses())
     for words in ("Reported key points", "Slope changes", "Soil plug", "Friction parts",
                   "Design-method baseline", "quasi-static"):
         assert words in html
@@ -72,6 +73,37 @@ def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
     assert "## Condition a" in md and "## Condition b" in md and "baseline" in md
     # the verdict says the numbers: 0.9x and 1.0x the field mean, averaged 0.95x
     assert "RMSE" in html and "post-peak drop" in html
+
+
+def shipped_diagnoses():
+    from pipeline.field import FIELD_DATA
+    from pipeline.report import SHIPPED_DIAGNOSES
+    return sorted((FIELD_DATA / SHIPPED_DIAGNOSES).glob("*/discrepancy.json"))
+
+
+def diagnosis_doc(verdict):
+    return {"title": "pile model, condition a", "verdict": verdict, "named_effects": [],
+            "gap_before": {"rms_z": 3.0}, "gap_after": {"rms_z": 1.0}, "gap_shrink": 0.67,
+            "runs": 5, "seconds": 60.0, "ranking": [], "rounds": [], "noise": {},
+            "alpha": 0.01, "bic_threshold": 10.0}
+
+
+def test_shipped_field_diagnoses_are_shown_unless_the_run_has_its_own(tmp_path):
+    from pipeline.report import SHIPPED_DIAGNOSES, discrepancy_sections
+
+    root = tmp_path / "field_data"
+    for name in ("field-a", "field-b"):
+        (root / SHIPPED_DIAGNOSES / name).mkdir(parents=True)
+        (root / SHIPPED_DIAGNOSES / name / "discrepancy.json").write_text(
+            json.dumps(diagnosis_doc(f"shipped {name}")))
+    out = tmp_path / "run"
+    (out / "discrepancy" / "field-b").mkdir(parents=True)
+    (out / "discrepancy" / "field-b" / "discrepancy.json").write_text(
+        json.dumps(diagnosis_doc("this run's own")))
+    found = discrepancy_sections(out, shipped_root=root)
+    assert [d["doc"]["verdict"] for d in found] == ["this run's own", "shipped field-a"]
+    assert "made with the shipped calibration" in found[1]["html"]
+    assert "shipped calibration" not in found[0]["html"] and not found[0]["doc"].get("shipped")
 
 
 TEST_PRESET_RUN = Path(__file__).with_name("data") / "run_test_preset"
@@ -134,10 +166,37 @@ def test_run_redoes_a_pile_run_whose_preset_was_redefined(tmp_path):
     run = tmp_path / "a-test-seed0"
     shutil.copytree(src, run)
     meta = json.loads((run / "run.json").read_text())
-    config = {k: meta["config"][k] for k in ("condition", "preset", "seed")}
+    config = {k: meta["config"][k] for k in ("condition", "preset", "params_file", "seed")}
     meta["preset"] = JackingConfig(**config).preset_record()  # today's test preset
     (run / "run.json").write_text(json.dumps(meta))
     assert _finished(run, config)
     meta["preset"]["rmin"] = 0.5 * meta["preset"]["rmin"]  # the name stays, the contents not
     (run / "run.json").write_text(json.dumps(meta))
     assert not _finished(run, config)
+
+
+def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, monkeypatch,
+                                                                       capsys):
+    """`jackdem run --diagnose N` diagnoses both conditions' field curves with the run's own
+    calibration and pile preset, into OUT/discrepancy/field-a|b, which the report shows."""
+    from pipeline import discrepancy_cli
+    from pipeline.measured import read_measured
+
+    out = tmp_path / "run"
+    shutil.copytree(TEST_PRESET_RUN, out)
+    params = str((out / "calibration" / "table2.json").resolve())
+    for run_json in out.glob("jack/*/run.json"):  # the finished runs, as if made here
+        meta = json.loads(run_json.read_text())
+        meta["config"]["params_file"] = params
+        run_json.write_text(json.dumps(meta))
+    calls = []
+    monkeypatch.setattr(discrepancy_cli, "run_diagnosis",
+                        lambda args, log=None, executor=None: calls.append(args))
+    assert main(["run", "--preset", "test", "--out", str(out), "--workers", "1",
+                 "--diagnose", "2"]) == 0
+    assert [(a.condition, a.preset, a.params, a.rounds, a.out) for a in calls] == [
+        (c, "test", params, 2, str(out / "discrepancy" / f"field-{c}")) for c in "ab"]
+    for a in calls:  # the measured curves it is given are the condition's field piles
+        assert read_measured(a.measured, "pile", a.condition).condition == a.condition
+    assert main(["run", "--diagnose", "-1", "--out", str(out)]) == 2
+    assert "--diagnose -1" in capsys.readouterr().err
