@@ -35,6 +35,7 @@ import hashlib
 import json
 import math
 import os
+import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -118,6 +119,8 @@ class Runner:
     seconds: float = 0.0
 
     def outputs(self, effect_sets: list[dict]) -> list[dict]:
+        from tqdm import tqdm
+
         from calib.calibrate import completed
 
         todo = {}
@@ -132,12 +135,16 @@ class Runner:
                 raw[key] = [None] * len(submitted)
                 for idx, fut in enumerate(submitted):
                     futures[fut] = (key, idx)
-            for fut in completed(list(futures)):
-                key, idx = futures[fut]
-                raw[key][idx] = fut.result()  # in seed order, whatever the finishing order
-                if all(r is not None for r in raw[key]):  # stored once all its seeds are in
-                    self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
-                                   time.perf_counter() - t0)
+            # a bar where there is a log to show it beside (pile runs take minutes each)
+            with tqdm(total=len(futures), desc="model runs", unit="run", file=sys.stderr,
+                      disable=self.log is None, leave=False) as bar:
+                for fut in completed(list(futures)):
+                    key, idx = futures[fut]
+                    raw[key][idx] = fut.result()  # in seed order, whatever finishes first
+                    if all(r is not None for r in raw[key]):  # stored once all seeds are in
+                        self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
+                                       time.perf_counter() - t0)
+                    bar.update(1)
             self.runs += len(todo)
             self.seconds += time.perf_counter() - t0
             if self.log:
