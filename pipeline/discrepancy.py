@@ -135,16 +135,27 @@ class Runner:
                 raw[key] = [None] * len(submitted)
                 for idx, fut in enumerate(submitted):
                     futures[fut] = (key, idx)
+            failed = []
             # a bar where there is a log to show it beside (pile runs take minutes each)
             with tqdm(total=len(futures), desc="model runs", unit="run", file=sys.stderr,
                       disable=self.log is None, leave=False) as bar:
                 for fut in completed(list(futures)):
                     key, idx = futures[fut]
-                    raw[key][idx] = fut.result()  # in seed order, whatever finishes first
+                    bar.update(1)
+                    try:
+                        raw[key][idx] = fut.result()  # in seed order, whatever ends first
+                    except Exception as exc:  # the others go on and are kept
+                        failed.append((todo[key], exc))
+                        continue
                     if all(r is not None for r in raw[key]):  # stored once all seeds are in
                         self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
                                        time.perf_counter() - t0)
-                    bar.update(1)
+            if failed:
+                eff, exc = failed[0]
+                raise RuntimeError(
+                    f"{len(failed)} of {len(futures)} model run(s) failed; the "
+                    f"{len(futures) - len(failed)} others are kept in the evaluation store. "
+                    f"First: effects {eff or 'none'}: {type(exc).__name__}: {exc}") from exc
             self.runs += len(todo)
             self.seconds += time.perf_counter() - t0
             if self.log:

@@ -12,8 +12,8 @@ import pytest
 
 from calib.executor import SerialExecutor
 from pipeline.cli import main
-from pipeline.discrepancy import (CHECK_EXCESS_CLOSED, Candidate, Residual, diagnose,
-                                  worth_checking)
+from pipeline.discrepancy import (CHECK_EXCESS_CLOSED, Candidate, EvaluationStore, Residual,
+                                  Runner, diagnose, worth_checking)
 from pipeline.effects import EFFECTS, check_effects, value
 from pipeline.field import FIELD_DATA
 from pipeline.measured import Channel, Measured, difference_sd, noise_sd
@@ -170,6 +170,29 @@ def test_check_runs_go_to_the_best_linear_estimate_and_those_near_the_bar():
     # the best is checked even when no linear estimate comes near the bar
     assert [c.effect for c, _ in worth_checking(checks[:1], res)] == ["small"]
     assert worth_checking([], res) == []
+
+
+def flaky_curve(effects):
+    if "loading_rate" in effects:
+        raise ValueError("blew up at step 7")
+    return analytic_curve(effects)
+
+
+class FlakyModel(AnalyticModel):
+    def submit(self, executor, effects):
+        return [executor.submit(flaky_curve, check_effects(effects, "lab"))]
+
+
+def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
+    effect_sets = [{"rolling_resistance": {"rr_fric": 0.1}}, {"loading_rate": {"factor": 2.0}},
+                   {"bond_strength_ratio": {"shear_to_tension": 2.0}}]
+    store = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "flaky"})
+    runner = Runner(FlakyModel(), measured_from(analytic_curve({})), SerialExecutor(), store)
+    with pytest.raises(RuntimeError, match=r"1 of 3 model run\(s\) failed.*2 others are kept"
+                                           r".*loading_rate.*blew up at step 7"):
+        runner.outputs(effect_sets)
+    again = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "flaky"})
+    assert [again.get(e) is not None for e in effect_sets] == [True, False, True]
 
 
 # ---- the DEM lab model: hidden effects at 150 discs -----------------------------------
