@@ -254,7 +254,7 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
             note = (f"Shipped with jackdem (field_data/{SHIPPED_DIAGNOSES}/"
                     f"{doc_file.parent.name}/), made with the shipped calibration "
                     "(field_data/calibration/table2.json), not this run's: "
-                    "<code>jackdem run --diagnose</code> makes this run's own.")
+                    "<code>jackdem run --diagnose 1</code> makes this run's own.")
         html = render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
                               file_png(doc_file.with_name("gaps.png")) or "",
                               doc.get("title", doc_file.parent.name), doc_file.parent.name,
