@@ -118,6 +118,18 @@ class Runner:
     runs: int = 0
     seconds: float = 0.0
 
+    def threads_per_task(self, tasks: int) -> int:
+        """Numba threads for each of ``tasks`` runs: on a local pool, the cores that the
+        tasks leave idle are shared out (one check run alone gets every core); a Dask
+        worker's cores are its own business, so there it is one."""
+        from concurrent.futures import ProcessPoolExecutor
+
+        from calib.executor import SerialExecutor
+
+        if not isinstance(self.executor, (ProcessPoolExecutor, SerialExecutor)):
+            return 1
+        return max(1, (os.cpu_count() or 1) // max(1, tasks))
+
     def outputs(self, effect_sets: list[dict]) -> list[dict]:
         from tqdm import tqdm
 
@@ -130,8 +142,9 @@ class Runner:
         if todo:
             t0 = time.perf_counter()
             futures, raw = {}, {}
+            threads = self.threads_per_task(len(todo) * len(getattr(self.model, "seeds", [0])))
             for key, eff in todo.items():
-                submitted = self.model.submit(self.executor, eff)
+                submitted = self.model.submit(self.executor, eff, threads=threads)
                 raw[key] = [None] * len(submitted)
                 for idx, fut in enumerate(submitted):
                     futures[fut] = (key, idx)

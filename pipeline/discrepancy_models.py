@@ -85,7 +85,8 @@ class LabModel:
                              f"or more confining stresses, found {s3}")
         return cls(layer, sample, tuple(s3), tuple(stages), tuple(seeds), settings)
 
-    def submit(self, executor, effects: dict) -> list:
+    def submit(self, executor, effects: dict, threads: int = 1) -> list:
+        # a lab evaluation is seconds: its tests share the cores as processes instead
         return [executor.submit(lab_task, self.sample, self.settings, self.sigma3_kPa,
                                 self.stages_kPa, seed, effects) for seed in self.seeds]
 
@@ -135,9 +136,9 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
     return pd.read_csv(out / "jacking.csv"), meta
 
 
-def pile_task(condition, preset, params_file, seed, effects, out_dir, cache_dir):
+def pile_task(condition, preset, params_file, seed, effects, out_dir, cache_dir, threads=1):
     frame, meta = pile_run(condition, preset, params_file, seed, effects, out_dir, cache_dir,
-                           threads=1)
+                           threads=threads)
     return (frame["depth_m"].to_numpy(), frame["total_kN"].to_numpy(),
             {"seconds": meta["timings_s"]["total"], "particles": meta["particles"]})
 
@@ -168,13 +169,15 @@ class PileModel:
         self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
             layer["key"], self.params_file)[0]).bonded for layer in self.layers}
 
-    def submit(self, executor, effects: dict) -> list:
+    def submit(self, executor, effects: dict, threads: int = 1) -> list:
+        """One task per seed, each on ``threads`` numba threads (the numbers do not
+        depend on it)."""
         from .discrepancy import effects_key
         return [executor.submit(pile_task, self.condition, self.preset, self.params_file,
                                 seed, effects,
                                 f"{self.work_dir}/{self.condition}-{self.preset}-"
                                 f"{effects_key(effects)}-s{seed}",
-                                self.cache_dir) for seed in self.seeds]
+                                self.cache_dir, threads) for seed in self.seeds]
 
     def on_grid(self, raws: list, measured: Measured) -> dict:
         c = measured.channels[0]

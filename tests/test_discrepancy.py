@@ -96,7 +96,7 @@ class AnalyticModel:
 
     kind = "lab"
 
-    def submit(self, executor, effects):
+    def submit(self, executor, effects, threads=1):
         return [executor.submit(analytic_curve, check_effects(effects, "lab"))]
 
     def on_grid(self, raws, measured):
@@ -179,7 +179,7 @@ def flaky_curve(effects):
 
 
 class FlakyModel(AnalyticModel):
-    def submit(self, executor, effects):
+    def submit(self, executor, effects, threads=1):
         return [executor.submit(flaky_curve, check_effects(effects, "lab"))]
 
 
@@ -193,6 +193,20 @@ def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
         runner.outputs(effect_sets)
     again = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "flaky"})
     assert [again.get(e) is not None for e in effect_sets] == [True, False, True]
+
+
+def test_idle_cores_go_to_the_runs_of_a_small_batch(monkeypatch):
+    from concurrent.futures import ProcessPoolExecutor
+
+    from pipeline import discrepancy
+
+    monkeypatch.setattr(discrepancy.os, "cpu_count", lambda: 4)
+    pool = ProcessPoolExecutor(2)  # no process starts before a submit
+    runner = Runner(AnalyticModel(), None, pool, EvaluationStore(None))
+    assert [runner.threads_per_task(n) for n in (1, 2, 3, 8)] == [4, 2, 1, 1]
+    pool.shutdown()
+    remote = Runner(AnalyticModel(), None, object(), EvaluationStore(None))  # e.g. Dask
+    assert remote.threads_per_task(1) == 1
 
 
 # ---- the DEM lab model: hidden effects at 150 discs -----------------------------------
