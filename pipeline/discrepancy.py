@@ -383,12 +383,27 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
         dbic = res_now.chi2 - (chi2_best + cand.k * math.log(n))
         excess = max(res_now.chi2 - n, 1e-9)
         table.append({"name": cand.effect, "parameters": cand.values(u_best), "k": cand.k,
+                      "at_bound": at_bound(cand.effect, cand.values(u_best)),
                       "chi2_before": res_now.chi2, "chi2_best": chi2_best,
                       "delta_bic": dbic, "closes": 1.0 - chi2_best / res_now.chi2,
                       "closes_excess": (res_now.chi2 - chi2_best) / excess,
                       "runs": len(cand.tried), **cand.evidence})
     table.sort(key=lambda row: -row["delta_bic"])
     return table
+
+
+def at_bound(effect: str, values: dict) -> list[str]:
+    """The parameters of ``values`` that sit on a bound of their range (and are not "off"
+    there): the effect would need more than the registry allows."""
+    hits = []
+    for p in EFFECTS[effect].parameters:
+        v = values.get(p.name)
+        if v is None or math.isclose(v, p.off, rel_tol=1e-9, abs_tol=1e-12):
+            continue
+        for bound, word in ((p.low, "bottom"), (p.high, "top")):
+            if math.isclose(v, bound, rel_tol=1e-6, abs_tol=1e-9):
+                hits.append(f"{p.name} at the {word} of its range ({bound:g})")
+    return hits
 
 
 def worth_checking(checks: list, res_now: Residual) -> list:
@@ -491,6 +506,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         if best["delta_bic"] <= BIC_STRONG or best["closes_excess"] < MIN_EXCESS_CLOSED:
             round_doc["decision"] = "no candidate explains the disagreement"
             rounds_out.append(round_doc)
+            for row in table[:2]:  # what the nearest would have done, for the figure
+                if row["closes"] > 0:
+                    out = runner.store.get(merge(current, {row["name"]: row["parameters"]}))
+                    if out is not None:
+                        sims[f"with {row['name']} (closes {100 * row['closes_excess']:.0f} "
+                             "% of the excess)"] = out
             verdict = ((f"{_names(named)} added; " if named else "") +
                        "significant disagreement that no candidate explains")
             break

@@ -20,7 +20,7 @@ def curves_figure(measured: Measured, result: dict):
     cols = min(3, n)
     rows = math.ceil(n / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
-    styles = ["k--"] + ["r-", "b-", "g-"]
+    styles = ["k--"] + ["r-", "b-", "g-"] if result.get("found") else ["k--", "r:", "g:"]
     for ax, c in zip(axes.flat, measured.channels):
         x = c.x
         if measured.model == "pile":
@@ -49,16 +49,20 @@ def curves_figure(measured: Measured, result: dict):
 
 def gap_figure(result: dict):
     """RMS standardised residual per segment, before and after (1 = the noise level)."""
+    import textwrap
+
     segs = result["segments"]
-    fig, ax = plt.subplots(figsize=(8.0, 0.35 * len(segs) + 1.6))
+    labels = [textwrap.fill(s["label"] + (" *" if s["significant"] else ""), 45)
+              for s in segs]
+    lines = sum(label.count("\n") + 1 for label in labels)
+    fig, ax = plt.subplots(figsize=(9.0, 0.3 * lines + 0.25 * len(segs) + 1.6))
     y = np.arange(len(segs))
     before = [s["rms_z"] for s in segs]
     after = [s.get("rms_z_after") or 0.0 for s in segs]
     ax.barh(y - 0.2, before, 0.4, color="tab:grey", label="before")
     ax.barh(y + 0.2, after, 0.4, color="tab:red", label="after")
     ax.axvline(1.0, color="k", ls=":", lw=1)
-    ax.set_yticks(y, [s["label"] + (" *" if s["significant"] else "") for s in segs],
-                  fontsize=7)
+    ax.set_yticks(y, labels, fontsize=7)
     ax.invert_yaxis()
     ax.set(xlabel="RMS standardised residual (1 = noise; * significant before)",
            title=f"gap {result['gap_before']['rms_z']:.2f} -> {result['gap_after']['rms_z']:.2f}")
@@ -77,15 +81,18 @@ SECTION = """
 ΔBIC {{ '%.0f' % e.delta_bic }}).{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
-{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s.</p>
+{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s.
+{% if not r.found and r.ranking and r.ranking[0].delta_bic > 0 %}{% for row in r.ranking[:2] %}
+{{ 'Nearest' if loop.first else 'Next' }}: {{ row.name }} closes {{ '%.0f' % (100 * row.closes_excess) }} % of the χ² beyond the noise{% if row.at_bound %}, with {{ row.at_bound | join(' and ') }}{% endif %}.{% endfor %}
+An effect is named only when it closes at least half.{% endif %}</p>
 <table><tr><th>candidate</th><th>k</th><th>best parameters</th><th>χ² before</th>
-<th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th><th>linear estimate</th></tr>
+<th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th><th>bounds; linear estimate</th></tr>
 {% for row in r.ranking %}<tr><td>{{ row.name }}</td><td>{{ row.k }}</td>
 <td>{% for k, v in row.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}</td>
 <td>{{ '%.1f' % row.chi2_before }}</td><td>{{ '%.1f' % row.chi2_best }}</td>
 <td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
 <td>{{ row.runs }}</td>
-<td>{% if row.estimate_linear %}{% for k, v in row.estimate_linear.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
+<td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{% for k, v in row.estimate_linear.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.

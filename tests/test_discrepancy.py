@@ -153,6 +153,20 @@ def test_analytic_unexplained_disagreement_is_said_apart():
     assert "no candidate explains" in r["verdict"]
     assert len(r["ranking"]) == 3 and all(row["closes_excess"] < 0.5 for row in r["ranking"])
     assert any(s["significant"] and 0.5 <= s["x_from"] <= 0.6 for s in r["segments"])
+    # the figure shows what the nearest candidates would have done
+    assert [k for k in r["_sims"] if k.startswith("with ")] == [
+        f"with {row['name']} (closes {100 * row['closes_excess']:.0f} % of the excess)"
+        for row in r["ranking"][:2] if row["closes"] > 0]
+
+
+def test_a_parameter_on_its_range_bound_is_said():
+    from pipeline.discrepancy import at_bound
+    assert at_bound("rolling_resistance", {"rr_fric": 0.5}) == [
+        "rr_fric at the top of its range (0.5)"]
+    assert at_bound("rolling_resistance", {"rr_fric": 0.0}) == []  # "off", not a bound hit
+    assert at_bound("rolling_resistance", {"rr_fric": 0.3}) == []
+    assert at_bound("bond_strength_ratio", {"shear_to_tension": 0.2}) == [
+        "shear_to_tension at the bottom of its range (0.2)"]
 
 
 def test_check_runs_go_to_the_best_linear_estimate_and_those_near_the_bar():
