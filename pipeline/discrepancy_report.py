@@ -19,7 +19,9 @@ def curves_figure(measured: Measured, result: dict):
     n = len(measured.channels)
     cols = min(3, n)
     rows = math.ceil(n / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False)
+    size = (6.4, 4.6) if measured.model == "pile" else (4.2, 3.2)  # pile: one wide panel
+    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows),
+                             squeeze=False)
     styles = ["k--"] + ["r-", "b-", "g-"] if result.get("found") else ["k--", "r:", "g:"]
     for ax, c in zip(axes.flat, measured.channels):
         x = c.x
@@ -42,7 +44,8 @@ def curves_figure(measured: Measured, result: dict):
         ax.set_title(c.name, fontsize=9)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=7)
+    # pile curves rise to the right, so their lower left is empty
+    axes.flat[0].legend(fontsize=7, loc="lower left" if measured.model == "pile" else "best")
     fig.tight_layout()
     return fig
 
@@ -60,7 +63,8 @@ def gap_figure(result: dict):
     before = [s["rms_z"] for s in segs]
     after = [s.get("rms_z_after") or 0.0 for s in segs]
     ax.barh(y - 0.2, before, 0.4, color="tab:grey", label="before")
-    ax.barh(y + 0.2, after, 0.4, color="tab:red", label="after")
+    ax.barh(y + 0.2, after, 0.4, color="tab:red",
+            label="after" if result.get("found") else "after (nothing added)")
     ax.axvline(1.0, color="k", ls=":", lw=1)
     ax.set_yticks(y, labels, fontsize=7)
     ax.invert_yaxis()
