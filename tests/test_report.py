@@ -116,7 +116,7 @@ def test_report_from_a_real_test_preset_run(tmp_path, capsys):
     out = tmp_path / "run"
     shutil.copytree(TEST_PRESET_RUN, out)
     html, images = built_report(out)
-    assert len(images) == 5 + 6
+    assert len(images) == 5 + 6 + 2 * len(shipped_diagnoses())
     md = (out / "report.md").read_text()
     for key in ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"):
         assert key in md
