@@ -117,6 +117,9 @@ class Runner:
     log: object = None
     runs: int = 0
     seconds: float = 0.0
+    #: effect sets found in the store that this invocation did not run (a rerun's reuse)
+    reused: set = field(default_factory=set)
+    ran: set = field(default_factory=set)
 
     def threads_per_task(self, tasks: int) -> int:
         """Numba threads for each of ``tasks`` runs: on a local pool, the cores that the
@@ -137,8 +140,12 @@ class Runner:
 
         todo = {}
         for eff in effect_sets:
+            key = self.store.key(eff)
             if self.store.get(eff) is None:
-                todo.setdefault(self.store.key(eff), eff)
+                todo.setdefault(key, eff)
+            elif key not in self.ran:
+                self.reused.add(key)
+        self.ran.update(todo)
         if todo:
             t0 = time.perf_counter()
             futures, raw = {}, {}
@@ -571,7 +578,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "segments": segs0,
         "ranking": rounds_out[0]["ranking"] if rounds_out else [],
         "rounds": rounds_out, "noise": how, "alpha": alpha, "bic_threshold": BIC_STRONG,
-        "runs": runner.runs, "seconds": time.perf_counter() - t0,
+        "runs": runner.runs, "runs_reused": len(runner.reused),
+        "seconds": time.perf_counter() - t0,
     }
     result["_sims"] = sims  # for the plots; dropped before writing JSON
     return result

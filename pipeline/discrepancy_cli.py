@@ -196,7 +196,8 @@ def cmd_discrepancy(args) -> int:
               f"{e['where'][0]['label'] if e['where'] else '-'}")
     print(f"  gap (RMS standardised residual): {doc['gap_before']['rms_z']:.2f} -> "
           f"{doc['gap_after']['rms_z']:.2f} ({100 * doc['gap_shrink']:.0f} % smaller), "
-          f"{doc['runs']} model runs, {doc['seconds']:.0f} s")
+          f"{doc['runs']} model runs, {doc['seconds']:.0f} s"
+          + (f", {doc['runs_reused']} reused from the store" if doc.get("runs_reused") else ""))
     print("  ranking: " + "; ".join(f"{r['name']} ΔBIC {r['delta_bic']:.0f}"
                                     for r in doc["ranking"]))
     print(f"written to {args.out}/")

@@ -85,7 +85,7 @@ SECTION = """
 ΔBIC {{ '%.0f' % e.delta_bic }}).{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
-{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s.
+{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from the evaluation store){% endif %}.
 {% if not r.found and r.ranking and r.ranking[0].delta_bic > 0 %}{% for row in r.ranking[:2] %}
 {{ 'Nearest' if loop.first else 'Next' }}: {{ row.name }} closes {{ '%.0f' % (100 * row.closes_excess) }} % of the χ² beyond the noise{% if row.at_bound %}, with {{ row.at_bound | join(' and ') }}{% endif %}.{% endfor %}
 An effect is named only when it closes at least half.{% endif %}</p>

@@ -263,6 +263,7 @@ def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, p
         assert main(argv) == 0
         again = json.loads(capsys.readouterr().out)
         assert again["runs"] == 0 and again["named_effects"] == r["named_effects"]
+        assert again["runs_reused"] == r["runs"]  # every run of the first, none twice
         # and the main report takes the diagnosis in, figures embedded
         run = tmp_path / "run"
         shutil.copytree(Path(__file__).with_name("data") / "run_test_preset", run)
