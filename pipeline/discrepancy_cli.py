@@ -149,7 +149,8 @@ def run_diagnosis(args, log=None, executor=None) -> dict:
             result = diagnose(measured, model, pool, names, rounds=args.rounds,
                               fit_calls=args.fit_calls, out=out, log=log)
     else:
-        workers = int(getattr(executor, "workers", None) or args.workers or 1)
+        workers = int(getattr(executor, "workers", None)
+                      or getattr(executor, "_max_workers", None) or args.workers or 1)
         result = diagnose(measured, model, executor, names, rounds=args.rounds,
                           fit_calls=args.fit_calls, out=out, log=log)
     save_figure(out / "curves.png", curves_figure(measured, result), dpi=100)
