@@ -478,8 +478,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                                  f" models, not {model.kind}")
     t0 = time.perf_counter()
     store = EvaluationStore(out / "evaluations.jsonl" if out else None,
-                            {"model": model.describe(), "grid": [c.x.tolist()
-                                                                 for c in measured.channels]})
+                            {"model": getattr(model, "identity", model.describe)(),
+                             "grid": [c.x.tolist() for c in measured.channels]})
     batch = int(getattr(executor, "workers", None) or getattr(executor, "_max_workers", 1) or 1)
     runner = Runner(model, measured, executor, store, log)
     meas_sd, how = noise_sd(measured)

@@ -164,6 +164,11 @@ class PileModel:
                             params_file=self.params_file).resolved()
         self.depth_m = float(cfg.depth)
         self.preset_contents = cfg.preset_record()  # a preset name may be redefined
+        self.params_sha256 = None
+        if self.params_file:
+            import hashlib
+            from pathlib import Path
+            self.params_sha256 = hashlib.sha256(Path(self.params_file).read_bytes()).hexdigest()
         self.layers = profile_in_container(self.condition, cfg.spec.depth_m)
         from .soils import layer_parameters, soil_sample
         self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
@@ -219,7 +224,12 @@ class PileModel:
         return text
 
     def describe(self) -> dict:
+        return {**self.identity(), "params_file": self.params_file}
+
+    def identity(self) -> dict:
+        """What the runs' outputs depend on, for the evaluation store's keys: the
+        parameter file by its contents, not its path, so a copied store (such as the
+        shipped field diagnosis's) is found from any checkout."""
         return {"condition": self.condition, "preset": self.preset,
-                "preset_contents": self.preset_contents,
-                "params_file": self.params_file, "seeds": list(self.seeds),
-                "depth_m": self.depth_m, "layers": self.layers}
+                "preset_contents": self.preset_contents, "params_sha256": self.params_sha256,
+                "seeds": list(self.seeds), "depth_m": self.depth_m, "layers": self.layers}

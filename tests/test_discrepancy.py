@@ -292,3 +292,21 @@ def test_discrepancy_bad_inputs_get_clear_errors(tmp_path, capsys):
     assert main(["synth", "--model", "lab", "--layer", "2", "--effect", "shaft_factor_3d=2",
                  "--noise", "0.02", "--seed", "1", "--out", str(tmp_path / "x.csv")]) == 2
     assert "applies to pile models, not lab" in capsys.readouterr().err
+
+
+def test_pile_runs_are_stored_by_the_parameter_files_contents_not_its_path(tmp_path):
+    """A copied evaluation store (the shipped field diagnosis's) is found from any
+    checkout; a changed parameter file is another model."""
+    from pipeline.discrepancy_models import PileModel
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(Path(PARAMS).read_text())
+    b.write_text(Path(PARAMS).read_text())
+    same = [PileModel("a", "test", str(p), str(tmp_path / "runs")).identity() for p in (a, b)]
+    assert same[0] == same[1] and str(a) not in json.dumps(same[0])
+    doc = json.loads(Path(PARAMS).read_text())
+    doc["layers"]["filling_sand"]["fric"] *= 1.01
+    b.write_text(json.dumps(doc))
+    assert PileModel("a", "test", str(b), str(tmp_path / "runs")).identity() != same[0]
+    assert PileModel("a", "test", str(b), str(tmp_path / "runs")).describe()["params_file"] \
+        == str(b)  # the document still says which file
