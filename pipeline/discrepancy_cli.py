@@ -1,6 +1,7 @@
 """``jackdem synth`` and ``jackdem discrepancy``."""
 from __future__ import annotations
 
+import contextlib
 import json
 import platform
 import sys
@@ -145,13 +146,13 @@ def run_diagnosis(args, log=None, executor=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     if executor is None:
         workers = args.workers or default_workers()
-        with make_executor(workers, args.scheduler) as pool:
-            result = diagnose(measured, model, pool, names, rounds=args.rounds,
-                              fit_calls=args.fit_calls, out=out, log=log)
-    else:
+        pool = make_executor(workers, args.scheduler)
+    else:  # the caller's pool, left open for the caller
         workers = int(getattr(executor, "workers", None)
                       or getattr(executor, "_max_workers", None) or args.workers or 1)
-        result = diagnose(measured, model, executor, names, rounds=args.rounds,
+        pool = contextlib.nullcontext(executor)
+    with pool as runner_pool:
+        result = diagnose(measured, model, runner_pool, names, rounds=args.rounds,
                           fit_calls=args.fit_calls, out=out, log=log)
     save_figure(out / "curves.png", curves_figure(measured, result), dpi=100)
     save_figure(out / "gaps.png", gap_figure(result), dpi=100)
