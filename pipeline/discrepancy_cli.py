@@ -68,6 +68,12 @@ def add_parsers(sub) -> None:
     dis.add_argument("--fit-calls", type=positive_int, default=8,
                      help="model runs of the scikit-optimize fit of a named effect")
     add_executor_options(dis, "model runs")
+    dis.add_argument("--push-speed", default="auto",
+                     help="pile: the speed (m/s) the measured piles were pushed at, or "
+                          "'unknown'; a loading-rate candidate that would push the model "
+                          "faster is ruled out. auto: the test piles' 0.4 m/min "
+                          "(field_data/test_setup.json, paper Sec. 2.3) when --measured is "
+                          "field_data/piles/curves.csv, else unknown")
     dis.add_argument("--cache", default=None, help="settled-container cache (pile)")
     dis.add_argument("--out", default="jackdem-out/discrepancy", help="output folder")
     dis.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -121,7 +127,30 @@ def build_model(args, measured):
     return PileModel(condition, args.preset,
                      str(Path(args.params).resolve()) if args.params else None,
                      str(Path(args.out).resolve() / "runs"), seeds,
-                     str(Path(args.cache).resolve()) if args.cache else None)
+                     str(Path(args.cache).resolve()) if args.cache else None,
+                     measured_speed(getattr(args, "push_speed", "auto"), args.measured))
+
+
+def measured_speed(option, measured_path) -> float | None:
+    """``--push-speed``: a number (m/s), 'unknown', or 'auto' (the field piles' recorded
+    speed for the shipped field curves, unknown for any other file)."""
+    from .field import FIELD_DATA, load_setup
+
+    text = str(option).strip().lower()
+    if text == "unknown":
+        return None
+    if text == "auto":
+        if Path(measured_path).resolve() == (FIELD_DATA / "piles" / "curves.csv").resolve():
+            return float(load_setup()["jacking"]["speed_m_per_s"])
+        return None
+    try:
+        speed = float(text)
+    except ValueError:
+        speed = float("nan")
+    if not speed > 0 or speed == float("inf"):
+        raise ValueError(f"--push-speed {option!r}: allowed a positive speed in m/s, "
+                         "'unknown' or 'auto'")
+    return speed
 
 
 def run_diagnosis(args, log=None, executor=None) -> dict:
@@ -182,7 +211,7 @@ def field_diagnosis_args(condition: str, preset: str, params_file: str, out, cac
         condition=condition, params=params_file, candidates="all", preset=preset,
         particles=800, seeds="0", rounds=rounds, fit_calls=8,
         cache=str(cache_dir) if cache_dir else None, out=str(out), workers=None,
-        scheduler=None)
+        scheduler=None, push_speed="auto")
 
 
 def cmd_discrepancy(args) -> int:

@@ -154,6 +154,9 @@ class PileModel:
     work_dir: str
     seeds: tuple[int, ...] = (0,)
     cache_dir: str | None = None
+    #: the speed the measured piles were pushed at (m/s; None: unknown), to rule out a
+    #: loading-rate candidate that would push the model faster than they were
+    measured_speed_m_s: float | None = None
     kind: str = PILE
 
     def __post_init__(self):
@@ -163,6 +166,7 @@ class PileModel:
         cfg = JackingConfig(condition=self.condition, preset=self.preset,
                             params_file=self.params_file).resolved()
         self.depth_m = float(cfg.depth)
+        self.speed_m_s = float(cfg.speed)
         self.preset_contents = cfg.preset_record()  # a preset name may be redefined
         self.params_sha256 = None
         if self.params_file:
@@ -198,6 +202,13 @@ class PileModel:
         if name == "bond_strength_ratio" and not any(
                 self.bonded[layer["key"]] for layer in self.pushed_layers()):
             return "no bonded layer within the pushed depth"
+        if name == "loading_rate" and self.measured_speed_m_s is not None \
+                and self.measured_speed_m_s <= self.speed_m_s:
+            # the effect only speeds the model up (factor >= 1): resistance it adds is
+            # inertia that piles pushed more slowly than the model did not have
+            return (f"the measured piles were pushed at {self.measured_speed_m_s:.3g} m/s, "
+                    f"no faster than the model's {self.speed_m_s:.3g} m/s; a faster push "
+                    "would add inertia they did not have")
         return None
 
     def relevant_parameters(self, name: str):
@@ -224,7 +235,8 @@ class PileModel:
         return text
 
     def describe(self) -> dict:
-        return {**self.identity(), "params_file": self.params_file}
+        return {**self.identity(), "params_file": self.params_file,
+                "speed_m_s": self.speed_m_s, "measured_speed_m_s": self.measured_speed_m_s}
 
     def identity(self) -> dict:
         """What the runs' outputs depend on, for the evaluation store's keys: the
