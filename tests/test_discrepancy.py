@@ -310,3 +310,32 @@ def test_pile_runs_are_stored_by_the_parameter_files_contents_not_its_path(tmp_p
     assert PileModel("a", "test", str(b), str(tmp_path / "runs")).identity() != same[0]
     assert PileModel("a", "test", str(b), str(tmp_path / "runs")).describe()["params_file"] \
         == str(b)  # the document still says which file
+
+
+def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(tmp_path):
+    """The effect only speeds the model up; the test piles were jacked at 0.4 m/min (paper
+    Sec. 2.3), a third of the model's 0.02 m/s, so inertia cannot be their missing effect.
+    The measured speed does not change the store's keys."""
+    from pipeline.discrepancy_cli import measured_speed
+    from pipeline.discrepancy_models import PileModel
+    from pipeline.field import FIELD_DATA
+
+    field = measured_speed("auto", FIELD_DATA / "piles" / "curves.csv")
+    assert field == pytest.approx(0.4 / 60)
+    assert measured_speed("auto", tmp_path / "synth.csv") is None  # unknown: a candidate
+    assert measured_speed("unknown", FIELD_DATA / "piles" / "curves.csv") is None
+
+    def model(speed):
+        return PileModel("a", "test", PARAMS, str(tmp_path / "runs"), measured_speed_m_s=speed)
+
+    slow, unknown, fast = model(field), model(None), model(1.0)
+    reason = slow.not_applicable("loading_rate")
+    assert reason and "0.00667 m/s" in reason and f"{slow.speed_m_s:.3g} m/s" in reason
+    assert unknown.not_applicable("loading_rate") is None
+    assert fast.not_applicable("loading_rate") is None  # data pushed faster: a real candidate
+    assert slow.not_applicable("rolling_resistance") is None
+    assert slow.identity() == unknown.identity()
+    assert slow.describe()["measured_speed_m_s"] == field
+    for bad in ("0", "-0.1", "fast", "nan", "inf"):
+        with pytest.raises(ValueError, match="--push-speed"):
+            measured_speed(bad, tmp_path / "synth.csv")
