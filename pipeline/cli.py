@@ -94,8 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--diagnose", type=int, default=0, metavar="ROUNDS",
                      help="also run the discrepancy workflow on the field curves of both "
                           "conditions with this run's calibration, adding up to ROUNDS "
-                          "effects (0: not; at quick about 20-25 pile runs per condition and "
-                          "round, ~1.5 h on 2 cores; resumable). Without it the report shows "
+                          "effects (0: not; at quick about 20-26 pile runs per condition and "
+                          "round, ~1.5-2 h on 2 cores; resumable). Without it the report shows "
                           "the diagnoses shipped in field_data/diagnosis/")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)

@@ -95,6 +95,8 @@ class EvaluationStore:
         return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
 
     def put(self, effects: dict, outputs: dict, seconds: float) -> None:
+        """Keep one run's outputs; ``seconds`` is the wall time from its batch's start to
+        its end (a pile run's own compute time is in its run.json)."""
         rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
                "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
         self.items[rec["key"]] = rec
