@@ -552,6 +552,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                   if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
                       "indistinguishable_from": rivals,
+                      # a fit that ends on its bound would have gone further: the size
+                      # of the effect is then a floor, and the mechanism less certain
+                      "at_bound": at_bound(cand.effect, values),
                       "where": [{k: s[k] for k in ("label", "channel", "x_from", "x_to",
                                                    "rms_z", "rms_z_after", "significant")}
                                 for s in where]})

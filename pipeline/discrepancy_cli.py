@@ -223,7 +223,8 @@ def cmd_discrepancy(args) -> int:
     print(f"{doc['verdict']}")
     for e in doc["named_effects"]:
         params = ", ".join(f"{k} = {v:.3g}" for k, v in e["parameters"].items())
-        print(f"  named: {e['name']} ({params}), ΔBIC {e['delta_bic']:.0f}; where: "
+        bound = "".join(f"; {b}" for b in e.get("at_bound") or [])
+        print(f"  named: {e['name']} ({params}{bound}), ΔBIC {e['delta_bic']:.0f}; where: "
               f"{e['where'][0]['label'] if e['where'] else '-'}")
     print(f"  gap (RMS standardised residual): {doc['gap_before']['rms_z']:.2f} -> "
           f"{doc['gap_after']['rms_z']:.2f} ({100 * doc['gap_shrink']:.0f} % smaller), "

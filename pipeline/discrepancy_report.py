@@ -82,7 +82,7 @@ SECTION = """
 <p><b>{{ r.verdict }}.</b>
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
 ({% for k, v in e.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %};
-ΔBIC {{ '%.0f' % e.delta_bic }}).{% endfor %}
+ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
 {{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from the evaluation store){% endif %}.

@@ -137,6 +137,18 @@ def test_analytic_hidden_effect_is_named_recovered_and_closed():
     # the signature is where the effect is: the middle of the curve, not the ends
     where = r["named_effects"][0]["where"][0]
     assert where["x_from"] < 0.75 and where["x_to"] > 0.25
+    assert r["named_effects"][0]["at_bound"] == []
+
+
+def test_analytic_effect_beyond_its_range_is_named_on_the_bound_and_flagged():
+    # twice the registry's largest rolling resistance: the fit stops at 0.5 and says so
+    truth = analytic_curve({}) + 2 * SHAPES["rolling_resistance"]({"rr_fric": 0.5})
+    r = run_analytic(truth, rounds=1)
+    named = r["named_effects"][0]
+    assert named["name"] == "rolling_resistance"
+    assert named["parameters"]["rr_fric"] == pytest.approx(0.5, rel=1e-6)
+    assert named["at_bound"] == ["rr_fric at the top of its range (0.5)"]
+    assert r["gap_after"]["p_value"] < 0.01  # the other half is left over
 
 
 def test_analytic_null_case_finds_nothing():

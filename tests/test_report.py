@@ -200,3 +200,16 @@ def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, 
         assert read_measured(a.measured, "pile", a.condition).condition == a.condition
     assert main(["run", "--diagnose", "-1", "--out", str(out)]) == 2
     assert "--diagnose -1" in capsys.readouterr().err
+
+
+def test_a_named_effect_on_its_range_bound_is_said_so_in_the_section():
+    from pipeline.discrepancy_report import render_section
+
+    doc = diagnosis_doc("rolling_resistance added")
+    doc["named_effects"] = [{"name": "rolling_resistance", "parameters": {"rr_fric": 0.5},
+                             "delta_bic": 900.0, "indistinguishable_from": [], "where": [],
+                             "at_bound": ["rr_fric at the top of its range (0.5)"]}]
+    html = render_section(doc, "", "", "pile model, condition b", "field-b")
+    assert "rr_fric at the top of its range (0.5): the fit would have gone further" in html
+    doc["named_effects"][0]["at_bound"] = []
+    assert "would have gone further" not in render_section(doc, "", "", "t", "x")
