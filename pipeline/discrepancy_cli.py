@@ -68,7 +68,7 @@ def add_parsers(sub) -> None:
     dis.add_argument("--fit-calls", type=positive_int, default=8,
                      help="model runs of the scikit-optimize fit of a named effect")
     add_executor_options(dis, "model runs")
-    dis.add_argument("--push-speed", default="auto",
+    dis.add_argument("--push-speed", default="auto", metavar="M_PER_S|unknown|auto",
                      help="pile: the speed (m/s) the measured piles were pushed at, or "
                           "'unknown'; a loading-rate candidate that would push the model "
                           "faster is ruled out. auto: the test piles' 0.4 m/min "
