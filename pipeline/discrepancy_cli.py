@@ -215,6 +215,8 @@ def field_diagnosis_args(condition: str, preset: str, params_file: str, out, cac
 
 
 def cmd_discrepancy(args) -> int:
+    from .discrepancy_report import parameter_text
+
     doc = run_diagnosis(args, log=None if args.json else
                         (lambda text: print(text, file=sys.stderr)))
     if args.json:
@@ -222,7 +224,7 @@ def cmd_discrepancy(args) -> int:
         return 0
     print(f"{doc['verdict']}")
     for e in doc["named_effects"]:
-        params = ", ".join(f"{k} = {v:.3g}" for k, v in e["parameters"].items())
+        params = parameter_text(e["parameters"])
         bound = "".join(f"; {b}" for b in e.get("at_bound") or [])
         print(f"  named: {e['name']} ({params}{bound}), ΔBIC {e['delta_bic']:.0f}; where: "
               f"{e['where'][0]['label'] if e['where'] else '-'}")

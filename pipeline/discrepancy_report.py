@@ -12,6 +12,11 @@ import numpy as np  # noqa: E402
 from .measured import Measured, noise_sd  # noqa: E402
 
 
+def parameter_text(values: dict) -> str:
+    """Effect parameters as one reads them: ``rr_fric = 0.5, factor = 3``."""
+    return ", ".join(f"{k} = {v:.3g}" for k, v in values.items())
+
+
 def curves_figure(measured: Measured, result: dict):
     """Measured (mean ± 2 SE) beside the model before and after each added effect."""
     sims = result["_sims"]
@@ -81,7 +86,7 @@ SECTION = """
 {% if note %}<p><i>{{ note | safe }}</i></p>{% endif %}
 <p><b>{{ r.verdict }}.</b>
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
-({% for k, v in e.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %};
+({{ e.parameters | parameter_text }};
 ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
@@ -92,11 +97,11 @@ An effect is named only when it closes at least half.{% endif %}</p>
 <table><tr><th>candidate</th><th>k</th><th>best parameters</th><th>χ² before</th>
 <th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th><th>bounds; linear estimate</th></tr>
 {% for row in r.ranking %}<tr><td>{{ row.name }}</td><td>{{ row.k }}</td>
-<td>{% for k, v in row.parameters.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}</td>
+<td>{{ row.parameters | parameter_text }}</td>
 <td>{{ '%.1f' % row.chi2_before }}</td><td>{{ '%.1f' % row.chi2_best }}</td>
 <td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
 <td>{{ row.runs }}</td>
-<td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{% for k, v in row.estimate_linear.items() %}{{ k }} = {{ '%.3g' % v }}{% if not loop.last %}, {% endif %}{% endfor %}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
+<td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{{ row.estimate_linear | parameter_text }}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
@@ -112,6 +117,7 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     """The HTML section; ``note`` (trusted HTML) says where a shipped diagnosis came from."""
     from jinja2 import Environment
     env = Environment(autoescape=True)
+    env.filters["parameter_text"] = parameter_text
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
                                            title=title, slug=slug, note=note)
 

@@ -27,6 +27,7 @@ import pandas as pd  # noqa: E402
 from .baseline import BaselineInputs, static_capacity  # noqa: E402
 from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
 from .compare import PAPER_PLUG_STAGES  # noqa: E402
+from .discrepancy_report import parameter_text  # noqa: E402
 from .field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
 from .io import write_text  # noqa: E402
 from .soils import table2_parameters  # noqa: E402
@@ -278,7 +279,7 @@ def markdown_summary(ctx: dict) -> str:
                   f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
                   "standardised residual)."]
         for e in d["named_effects"]:
-            params = ", ".join(f"{k} = {v:.3g}" for k, v in e["parameters"].items())
+            params = parameter_text(e["parameters"])
             lines.append(f"- named: {e['name']} ({params})")
     for c in ctx["conditions"]:
         m, b = c["metrics"], c["baseline_metrics"]
