@@ -7,11 +7,9 @@ from __future__ import annotations
 
 import copy
 import math
-import platform
 import time
 from dataclasses import dataclass, field, replace
 
-import numpy as np
 
 from dem import Simulation
 
@@ -136,16 +134,9 @@ def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -
 
 
 def versions() -> dict:
-    import numba
-    import scipy
-
-    from importlib.metadata import PackageNotFoundError, version
-    try:
-        jackdem = version("jackdem")
-    except PackageNotFoundError:  # running from a source tree
-        jackdem = "source"
-    return {"jackdem": jackdem, "python": platform.python_version(), "numpy": np.__version__,
-            "numba": numba.__version__, "scipy": scipy.__version__}
+    """The result-bearing library versions (:func:`dem.provenance.versions`)."""
+    from dem.provenance import versions as library_versions
+    return library_versions()
 
 
 #: outputs of one evaluation that a calibration records

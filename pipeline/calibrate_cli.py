@@ -7,14 +7,14 @@ import time
 from pathlib import Path
 
 from calib.calibrate import CalibrationError
-from calib.evaluate import versions
+from dem.provenance import provenance
 from calib.executor import default_workers, make_executor
 
 from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                           VERIFY_PARTICLES, LayerCalibration, calibrate_layer, parse_bounds,
                           verify_parameters)
 from .field import LAYER_KEYS, layer_key, load_layers
-from .io import write_csv, write_json
+from .io import write_csv, write_json, write_text
 from .soils import site_targets, table2_parameters
 from .cli_common import DefaultsFormatter
 
@@ -224,14 +224,13 @@ def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
     import pandas as pd
     rows = table2_rows(docs)
     write_csv(out / "table2.csv", pd.DataFrame(rows))
-    (out / "table2.md.tmp").write_text(table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
-    (out / "table2.md.tmp").replace(out / "table2.md")
+    write_text(out / "table2.md", table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
     table = {"units": "SI", "layers": {k: d["layers"][k] for k, d in docs.items()},
              "calibrations": {k: {n: d[n] for n in ("verified", "ok", "evaluations",
                                                       "verification_evaluations", "wall_s",
                                                       "seeds", "stopped", "targets")}
                               for k, d in docs.items()},
-             "wall_s": round(wall_s, 1), "versions": versions(), "command": " ".join(sys.argv)}
+             "wall_s": round(wall_s, 1), **provenance()}
     write_json(out / "table2.json", table)
     return table
 

@@ -14,7 +14,6 @@ every layer. Tolerances on the verified mean: |Δφ| ≤ 1°, |Δc| ≤ max(2 kP
 """
 from __future__ import annotations
 
-import platform
 import sys
 import time
 from dataclasses import dataclass
@@ -22,8 +21,9 @@ from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC, LoadingSettings
 from calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
-from calib.evaluate import LabEvaluator, versions
+from calib.evaluate import LabEvaluator
 from calib.fit import Dimension, SearchSpace, Target
+from dem.provenance import portable_path, provenance
 
 from .field import layer_key, load_layers
 from .io import save_figure, write_json
@@ -201,7 +201,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
         "history": f"history_{key}.jsonl", "convergence_plot": f"convergence_{key}.png",
         "parameter_source": "jackdem calibrate (Bayesian optimisation, calib.fit); values "
                             "not searched from paper Table 2",
-        "command": " ".join(sys.argv), "versions": versions(), "machine": platform.platform(),
+        **provenance(),
     }
     from calib.plots import convergence_figure
     save_figure(out / f"convergence_{key}.png", convergence_figure(result.history, config),
@@ -243,8 +243,8 @@ def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICL
         if "note" in entry:
             props[name]["note"] = entry["note"]
     ok = all(p["ok"] for p in props.values() if p["ok"] is not None) and not failed
-    return {"layer": key, "params": str(params_file), "parameters": params,
+    return {"layer": key, "params": portable_path(params_file, Path.cwd()), "parameters": params,
             "parameter_source": source, "seeds": [int(s) for s in seeds],
             "particles": int(particles), "properties": props, "ok": bool(ok),
             "all_outputs": summary, "failed": failed,
-            "seconds": round(time.perf_counter() - t0, 1), "versions": versions()}
+            "seconds": round(time.perf_counter() - t0, 1), **provenance()}

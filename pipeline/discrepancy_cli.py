@@ -3,10 +3,11 @@ from __future__ import annotations
 
 import contextlib
 import json
-import platform
 import sys
 import time
 from pathlib import Path
+
+from dem.provenance import provenance
 
 from .effects import EFFECTS, help_text
 from .cli_common import DefaultsFormatter, add_executor_options, positive_int
@@ -98,7 +99,7 @@ def cmd_synth(args) -> int:
         frame, meta = synth_pile(args.condition, effects, args.noise, args.seed, args.preset,
                                  args.params, args.model_seed, cache_dir=args.cache)
     meta["seconds"] = time.perf_counter() - t0
-    meta["command"] = " ".join(sys.argv)
+    meta.update(provenance())
     write_synth(args.out, frame, meta)
     print(f"{args.out}: {len(frame)} rows ({args.model}, hidden: {effects or 'none'}); "
           f"truth in {Path(args.out).with_suffix('.json')}")
@@ -157,7 +158,6 @@ def run_diagnosis(args, log=None, executor=None) -> dict:
     """The diagnosis ``args`` (the ``jackdem discrepancy`` options) describe, on
     ``executor`` (default: a pool of ``args.workers``); writes ``args.out`` and returns
     the JSON document."""
-    from calib.evaluate import versions
     from calib.executor import default_workers, make_executor
     from .io import save_figure, write_json, write_text
 
@@ -188,8 +188,7 @@ def run_diagnosis(args, log=None, executor=None) -> dict:
     title = (f"{args.model} model, {model.describe().get('layer') or 'condition ' + model.condition}"
              f", {Path(args.measured).name}")
     doc = clean(result)
-    doc.update({"title": title, "command": " ".join(sys.argv), "versions": versions(),
-                "machine": platform.platform(), "workers": workers,
+    doc.update({"title": title, **provenance(), "workers": workers,
                 "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
                             "evaluations.jsonl"]})
     section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),

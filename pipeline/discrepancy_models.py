@@ -235,7 +235,14 @@ class PileModel:
         return text
 
     def describe(self) -> dict:
-        return {**self.identity(), "params_file": self.params_file,
+        from pathlib import Path
+
+        from dem.provenance import portable_path
+        # the diagnosis folder is the work folder's parent; its record stays true when
+        # the folder is copied (the shipped field diagnoses are)
+        params = (portable_path(self.params_file, Path(self.work_dir).parent)
+                  if self.params_file else None)
+        return {**self.identity(), "params_file": params,
                 "speed_m_s": self.speed_m_s, "measured_speed_m_s": self.measured_speed_m_s}
 
     def identity(self) -> dict:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-import platform
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -23,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from calib.evaluate import versions
 from dem import Simulation
+from dem.provenance import portable_path, provenance, resolve_recorded
 
 from .effects import PILE, check_effects, merge
 from .effects import value as effect_value
@@ -102,7 +101,9 @@ class JackingConfig:
     @classmethod
     def from_file(cls, path) -> "JackingConfig":
         """Read a config from JSON: a run.json of an earlier run (its "config") or a plain
-        object of JackingConfig fields — so any result can be re-run from its folder."""
+        object of JackingConfig fields — so any result can be re-run from its folder. A
+        relative ``params_file`` is taken from the file's folder (run.json records it
+        relative to the run)."""
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -120,6 +121,7 @@ class JackingConfig:
         if data.get("snapshot_depths") is not None:
             data["snapshot_depths"] = tuple(data["snapshot_depths"])
         data["layer_radii"] = tuple(tuple(r) for r in data.get("layer_radii", ()))
+        data["params_file"] = resolve_recorded(data.get("params_file"), path.parent)
         return cls(**data)
 
     @property
@@ -199,7 +201,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         state = json.loads(progress_file.read_text())
         if state.get("format") != PROGRESS_FORMAT:
             raise ValueError(f"{progress_file}: not a jackdem jacking checkpoint")
-        if not checkpoint_matches(state, cfg):
+        if not checkpoint_matches(state, cfg, out):
             raise ValueError(f"{progress_file}: the checkpoint was made with a different "
                              f"configuration ({state['config']}) or another definition of "
                              f"preset {cfg.preset!r}; run without --resume or with the same "
@@ -274,7 +276,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
                 _snapshot(s, site, pile, out / f"snapshot_{target:g}m.png", depth, cfg)
                 snapshots_done.add(f"{target:g}")
         if len(rows) % max(1, int(round(cfg.checkpoint_m / cfg.record_m))) == 0:
-            _checkpoint(s, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done,
+            _checkpoint(s, out, progress_file, cfg, pile_info, rows, snapshots_done,
                         earlier_seconds + time.perf_counter() - t_run)
             _write_rows(out, rows)
         if stop_after_rows is not None and len(rows) - done_before >= stop_after_rows:
@@ -291,7 +293,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         bar.close()
     frame = _write_rows(out, rows)
     meta = {
-        "config": _config_dict(cfg), "preset": cfg.preset_record(),
+        "config": _config_dict(cfg, out), "preset": cfg.preset_record(),
         "complete": len(rows) >= n_rows and not stopped_early, "rows": len(rows),
         "resumed_from_row": resumed_from, "particles": sim.particles.n,
         "site": site.info, "layers": [{k: v for k, v in layer.items()} for layer in layers],
@@ -310,13 +312,12 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
         "timings_s": {"setup": setup_seconds, "jacking": run_seconds,
                       "jacking_before_resume": earlier_seconds,
                       "total": time.perf_counter() - t_start},
-        "versions": versions(), "machine": platform.platform(),
-        "command": " ".join(sys.argv),
+        **provenance(),
         "outputs": ["jacking.csv", "run.json", "resistance.png", "plug.png"]
         + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths if f"{d:g}" in snapshots_done],
     }
     if stopped_early:
-        _checkpoint(sim, ckpt_dir, progress_file, cfg, pile_info, rows, snapshots_done,
+        _checkpoint(sim, out, progress_file, cfg, pile_info, rows, snapshots_done,
                     earlier_seconds + run_seconds)
     else:
         from .jack_plots import plug_figure, resistance_figure
@@ -355,8 +356,12 @@ def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,
     return row
 
 
-def _config_dict(cfg: JackingConfig) -> dict:
+def _config_dict(cfg: JackingConfig, run_dir) -> dict:
+    """The config as run.json and progress.json record it: the parameter file relative to
+    the run folder, so a copied or cloned run still finds (and matches) its parameters."""
     d = asdict(cfg)
+    if d["params_file"] is not None:
+        d["params_file"] = portable_path(d["params_file"], run_dir)
     d["snapshot_depths"] = list(d["snapshot_depths"] or [])
     d["layer_radii"] = [list(r) for r in d["layer_radii"]]
     d.pop("threads")  # results do not depend on the thread count
@@ -413,11 +418,13 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     return sim, info
 
 
-def checkpoint_matches(state: dict, config: JackingConfig) -> bool:
-    """Was this progress file (its JSON) written by a run of ``config``? The preset's
-    contents count as well as its name: a name may be redefined between versions."""
+def checkpoint_matches(state: dict, config: JackingConfig, run_dir) -> bool:
+    """Was this progress file (its JSON) of the run in ``run_dir`` written by a run of
+    ``config``? The preset's contents count as well as its name: a name may be redefined
+    between versions."""
     cfg = config.resolved()
-    return state.get("config") == _config_dict(cfg) and state.get("preset") == cfg.preset_record()
+    return (state.get("config") == _config_dict(cfg, run_dir)
+            and state.get("preset") == cfg.preset_record())
 
 
 def finished_meta(out, config: JackingConfig) -> dict | None:
@@ -430,7 +437,7 @@ def finished_meta(out, config: JackingConfig) -> dict | None:
     cfg = config.resolved()
     recorded = dict(meta.get("config") or {})
     recorded["effects"] = recorded.get("effects") or {}  # older runs wrote null for none
-    same = (recorded == _config_dict(cfg)
+    same = (recorded == _config_dict(cfg, out)
             and meta.get("preset") == cfg.preset_record())
     return meta if meta.get("complete") and same else None
 
@@ -444,16 +451,17 @@ def run_or_reuse(config: JackingConfig, out, cache_dir=None) -> dict:
         return meta
     progress = Path(out) / "checkpoint" / "progress.json"
     resume = progress.is_file() and checkpoint_matches(json.loads(progress.read_text()),
-                                                       config)
+                                                       config, out)
     return run_jacking(config, out, resume=resume, cache_dir=cache_dir, progress=False)
 
 
-def _checkpoint(sim, ckpt_dir: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
+def _checkpoint(sim, out: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
                 jacking_seconds: float):
     """State first, then the progress file that points at it (both atomic)."""
+    ckpt_dir = progress_file.parent
     name = f"state-{len(rows):05d}.npz"
     sim.save(ckpt_dir / name)
-    write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg),
+    write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg, out),
                                "preset": cfg.preset_record(),
                                "checkpoint": name, "pile": pile_info, "rows": rows,
                                "snapshots_done": sorted(snapshots),

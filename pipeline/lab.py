@@ -6,16 +6,15 @@ versions, timings) beside the curves and figures, so a result says where it came
 from __future__ import annotations
 
 import math
-import platform
-import sys
 import time
 from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC, LoadingSettings
-from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate, versions
+from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate
 from calib.executor import make_executor
 from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
 from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
+from dem.provenance import provenance
 
 from .field import LAYER_KEYS, layer_key
 from .io import save_figure, write_csv, write_json
@@ -52,8 +51,7 @@ def _setup(args):
     meta = {"layer": key, "parameters": params, "parameter_source": source,
             "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
             "seed": args.seed, "site_targets_table1": site_targets(key),
-            "command": " ".join(sys.argv), "versions": versions(),
-            "machine": platform.platform()}
+            **provenance()}
     return key, sample, settings, out, meta
 
 
@@ -177,7 +175,7 @@ def cmd_table2(args) -> dict:
                "porosity": args.porosity, "seconds": time.perf_counter() - t0,
                "parameter_source": "paper Table 2 (field_data/paper_table2.csv)",
                "targets": "paper Table 1 (field_data/soil_layers.csv)", "details": details,
-               "versions": versions(), "command": " ".join(sys.argv), "layer": "all"}
+               **provenance(), "layer": "all"}
     write_json(out / "table2_through_lab_tests.json", summary)
     return summary
 

@@ -216,6 +216,8 @@ def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
     """Hash of everything the settled container depends on: recipe, condition, preset,
     seed, each layer's parameters and its depths (profiles.json or shifted)."""
     depths = [(layer["key"], layer["top_m"], layer["bottom_m"]) for layer in layers]
+    # the parameters count, not the name of the file they came from
+    meta = [{k: v for k, v in m.items() if k != "parameter_source"} for m in meta]
     text = json.dumps({"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
                        "seed": int(seed), "layers": meta, "depths": depths},
                       sort_keys=True, default=str)
@@ -241,7 +243,7 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
     key = cache_key(condition, spec, seed, meta, layers)
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = cache_dir / f"settled-{condition}-{spec.name}-s{seed}-{key}.npz"
-    info = {"cache_file": str(path), "cache_key": key, "layers": meta,
+    info = {"cache_file": path.name, "cache_key": key, "layers": meta,
             "generator": GENERATOR_VERSION}
     if path.is_file():
         sim = Simulation.load(path)

@@ -131,7 +131,7 @@ def layer_parameters(layer, params_file=None, root: Path = FIELD_DATA) -> tuple[
     if chosen is None:
         raise ParameterFileError(f"{params_file}: no parameters for layer {key!r} (has "
                                  f"{', '.join(sorted(table))})")
-    return {**base, **chosen}, f"{params_file} (missing values from paper Table 2)"
+    return {**base, **chosen}, f"{Path(params_file).name} (missing values from paper Table 2)"
 
 
 def soil_sample(layer, params: dict | None = None, n: int = 800,

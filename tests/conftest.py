@@ -1,3 +1,5 @@
+import os
+
 import numpy as np
 import pytest
 
@@ -13,3 +15,16 @@ def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gra
 @pytest.fixture
 def rng():
     return np.random.default_rng(1234)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def settled_site_cache(tmp_path_factory):
+    """Settled containers go to a pytest temporary folder, not jackdem-out/cache in the
+    folder the suite runs from (a checkout stays clean; runs never share a stale cache)."""
+    old = os.environ.get("JACKDEM_CACHE")
+    os.environ["JACKDEM_CACHE"] = str(tmp_path_factory.mktemp("jackdem-cache"))
+    yield os.environ["JACKDEM_CACHE"]
+    if old is None:
+        os.environ.pop("JACKDEM_CACHE", None)
+    else:
+        os.environ["JACKDEM_CACHE"] = old

@@ -320,8 +320,9 @@ def test_pile_runs_are_stored_by_the_parameter_files_contents_not_its_path(tmp_p
     doc["layers"]["filling_sand"]["fric"] *= 1.01
     b.write_text(json.dumps(doc))
     assert PileModel("a", "test", str(b), str(tmp_path / "runs")).identity() != same[0]
+    # the document still says which file, relative to the diagnosis folder
     assert PileModel("a", "test", str(b), str(tmp_path / "runs")).describe()["params_file"] \
-        == str(b)  # the document still says which file
+        == "b.json"
 
 
 def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(tmp_path):

@@ -5,6 +5,8 @@ the plug stays inside the pile, a frictionless pile has no shaft friction, and a
 run reproduces the uninterrupted one row for row.
 """
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -116,10 +118,10 @@ def test_a_checkpoint_of_another_preset_definition_is_not_resumed(tmp_path, cach
     run_jacking(cfg, out, cache_dir=cache, progress=False, stop_after_rows=2)
     progress = out / "checkpoint" / "progress.json"
     state = json.loads(progress.read_text())
-    assert checkpoint_matches(state, cfg)
+    assert checkpoint_matches(state, cfg, out)
     state["preset"]["rmax"] = 2 * state["preset"]["rmax"]  # the name stays, contents not
     progress.write_text(json.dumps(state))
-    assert not checkpoint_matches(state, cfg)
+    assert not checkpoint_matches(state, cfg, out)
     with pytest.raises(ValueError, match="another definition of preset 'test'"):
         run_jacking(cfg, out, resume=True, cache_dir=cache, progress=False)
     meta = jack_task({"condition": "b", "preset": "test", "depth": 0.1,
@@ -174,7 +176,7 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
     from pipeline import jacking
 
     cfg = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=())
-    done = {"complete": True, "config": jacking._config_dict(cfg.resolved()),
+    done = {"complete": True, "config": jacking._config_dict(cfg.resolved(), tmp_path),
             "preset": cfg.preset_record(), "mark": "finished"}
     (tmp_path / "run.json").write_text(json.dumps(done))
     calls = []
@@ -189,3 +191,32 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
     (tmp_path / "run.json").write_text(json.dumps(done))
     assert jacking.run_or_reuse(cfg, tmp_path)["mark"] == "new"
     assert [resume for _, resume in calls] == [False, False]  # no checkpoint to resume
+
+
+def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, full_run):
+    """run.json names the parameter file relative to the run folder and holds no path of
+    this machine, so a copied or cloned run still finds and matches its parameters (the
+    shipped test data are read on other machines)."""
+    from pipeline.field import LAYER_KEYS
+    from pipeline.jacking import finished_meta
+
+    made = tmp_path / "made"
+    params = made / "calibration" / "table2.json"
+    params.parent.mkdir(parents=True)
+    params.write_text(json.dumps({"units": "SI", "layers": {k: {} for k in LAYER_KEYS}}))
+    cfg = JackingConfig(condition="a", preset="test", depth=0.06, snapshot_depths=(),
+                        params_file=str(params))
+    meta = run_jacking(cfg, made / "jack" / "a", cache_dir=cache, progress=False)
+    # paper values from a file settle like paper values: the cache key holds the
+    # parameters, not the file's name
+    assert meta["site"]["from_cache"]
+    text = (made / "jack" / "a" / "run.json").read_text()
+    assert str(tmp_path) not in text and str(Path.cwd()) not in text
+    assert json.loads(text)["config"]["params_file"] == "../../calibration/table2.json"
+    elsewhere = tmp_path / "elsewhere"
+    shutil.copytree(made, elsewhere)
+    shutil.rmtree(made)
+    again = JackingConfig.from_file(elsewhere / "jack" / "a" / "run.json")
+    assert Path(again.params_file).resolve() == (elsewhere / "calibration" /
+                                                  "table2.json").resolve()
+    assert finished_meta(elsewhere / "jack" / "a", again) is not None

@@ -162,11 +162,12 @@ def test_run_redoes_a_pile_run_whose_preset_was_redefined(tmp_path):
     from pipeline.jacking import JackingConfig
     from pipeline.run import _finished
 
-    src = TEST_PRESET_RUN / "jack" / "a-test-seed0"
-    run = tmp_path / "a-test-seed0"
-    shutil.copytree(src, run)
+    shutil.copytree(TEST_PRESET_RUN, tmp_path / "run")  # run.json's paths are relative
+    run = tmp_path / "run" / "jack" / "a-test-seed0"
     meta = json.loads((run / "run.json").read_text())
-    config = {k: meta["config"][k] for k in ("condition", "preset", "params_file", "seed")}
+    recorded = JackingConfig.from_file(run / "run.json")
+    config = {"condition": recorded.condition, "preset": recorded.preset,
+              "params_file": recorded.params_file, "seed": recorded.seed}
     meta["preset"] = JackingConfig(**config).preset_record()  # today's test preset
     (run / "run.json").write_text(json.dumps(meta))
     assert _finished(run, config)
@@ -185,10 +186,6 @@ def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, 
     out = tmp_path / "run"
     shutil.copytree(TEST_PRESET_RUN, out)
     params = str((out / "calibration" / "table2.json").resolve())
-    for run_json in out.glob("jack/*/run.json"):  # the finished runs, as if made here
-        meta = json.loads(run_json.read_text())
-        meta["config"]["params_file"] = params
-        run_json.write_text(json.dumps(meta))
     calls = []
     monkeypatch.setattr(discrepancy_cli, "run_diagnosis",
                         lambda args, log=None, executor=None: calls.append(args))
