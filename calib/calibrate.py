@@ -19,14 +19,13 @@ search goes on with fresh verification seeds.
 """
 from __future__ import annotations
 
-import json
 import math
-import os
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
+
+from dem.journal import Journal
 
 from .fit import (SearchSpace, Target, estimate, fit_outputs, initial_design, next_batch)
 
@@ -131,48 +130,13 @@ def run_evaluation(evaluator, index: int, point: dict, seed: int, particles: int
             "error": error, "seconds": time.perf_counter() - t0}
 
 
-class History:
-    """Append-only JSON-lines file; every record is on disk before ``append`` returns."""
+class History(Journal):
+    """The calibration's JSON-lines journal (:class:`dem.journal.Journal`: every record on
+    disk before ``append`` returns; a torn tail trimmed, bad lines kept aside). A record
+    is an object with a ``type``."""
 
     def __init__(self, path):
-        self.path = Path(path)
-        self.records: list[dict] = []
-
-    def load(self) -> list[dict]:
-        self.records = []
-        if not self.path.is_file():
-            return self.records
-        with open(self.path) as f:
-            for line in f:
-                line = line.strip()
-                if not line:
-                    continue
-                try:
-                    self.records.append(json.loads(line))
-                except json.JSONDecodeError:
-                    break  # a line cut by a kill: everything before it is intact
-        return self.records
-
-    def truncate_to_records(self) -> None:
-        """Rewrite the file to the records that parsed (drops a half-written last line)."""
-        tmp = self.path.with_suffix(self.path.suffix + ".tmp")
-        with open(tmp, "w") as f:
-            for rec in self.records:
-                f.write(json.dumps(rec) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
-
-    def append(self, record: dict) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path, "a") as f:
-            f.write(json.dumps(record) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
-        self.records.append(record)
-
-    def of_type(self, kind: str) -> list[dict]:
-        return [r for r in self.records if r.get("type") == kind]
+        super().__init__(path, is_record=lambda rec: isinstance(rec.get("type"), str))
 
 
 def completed(futures):
@@ -222,8 +186,7 @@ class Calibration:
     def _start(self, resume: bool) -> None:
         header = {"type": "header", "config": self.config.to_dict()}
         if resume and self.history.path.is_file():
-            records = self.history.load()
-            self.history.truncate_to_records()
+            records = self.history.load()  # a torn last line is trimmed at the next append
             if not records or records[0].get("type") != "header":
                 raise CalibrationError(f"{self.history.path}: not a calibration history")
             old = records[0]["config"]

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from dem.jsonsafe import json_ready
+
 from .field import load_curves, load_key_points, load_profiles
 
 GRID_STEP_M = 0.2
@@ -224,21 +226,6 @@ def key_point_errors(condition: str, depths, sim) -> list[dict]:
                      "error_kN": value - float(f["value"]) if math.isfinite(value) else None,
                      "provenance": "reported"})
     return rows
-
-
-def json_ready(value):
-    """NaN → None, numpy scalars → floats, so the metrics are valid JSON."""
-    if isinstance(value, dict):
-        return {k: json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_ready(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return None if not math.isfinite(float(value)) else float(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
 
 
 def plug_stages(frame: pd.DataFrame, n_stages: int = 3) -> list[dict]:

@@ -44,6 +44,8 @@ from pathlib import Path
 import numpy as np
 
 from calib.fit import Dimension
+from dem.journal import Journal
+from dem.jsonsafe import json_ready
 
 from .effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
@@ -79,12 +81,13 @@ class EvaluationStore:
         self.path = path
         self.model_key = json.dumps(model_key or {}, sort_keys=True, default=str)
         self.items: dict[str, dict] = {}
-        if path is not None and path.is_file():
-            for line in path.read_text().splitlines():
-                try:
-                    rec = json.loads(line)
-                except json.JSONDecodeError:  # a line cut by an interruption
-                    continue
+        self.journal = None
+        if path is not None:
+            # one recovery rule with the calibration history: a line torn by a kill is
+            # trimmed before the next run is appended, so that run is not lost
+            self.journal = Journal(path, is_record=lambda rec: isinstance(rec.get("key"), str)
+                                   and isinstance(rec.get("y"), dict))
+            for rec in self.journal.load():
                 self.items[rec["key"]] = rec
 
     def key(self, effects: dict) -> str:
@@ -100,12 +103,8 @@ class EvaluationStore:
         rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
                "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
         self.items[rec["key"]] = rec
-        if self.path is not None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            with open(self.path, "a") as fh:
-                fh.write(json.dumps(rec) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
+        if self.journal is not None:
+            self.journal.append(rec)
 
 
 @dataclass
@@ -601,5 +600,4 @@ def _names(named: list[dict]) -> str:
 def clean(result: dict) -> dict:
     """JSON-ready copy: NaN → None, numpy scalars → Python, the private ``_sims`` (curves
     for the figures) left out."""
-    from .compare import json_ready
     return json_ready({k: v for k, v in result.items() if not k.startswith("_")})

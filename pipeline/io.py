@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from dem.atomic import atomic_open
+from dem.jsonsafe import json_default
 
 
 def write_text(path, text: str) -> Path:
@@ -15,7 +16,7 @@ def write_text(path, text: str) -> Path:
 
 
 def write_json(path, data) -> Path:
-    return write_text(path, json.dumps(data, indent=2, default=_jsonable) + "\n")
+    return write_text(path, json.dumps(data, indent=2, default=json_default) + "\n")
 
 
 def write_csv(path, frame, **kwargs) -> Path:
@@ -36,17 +37,3 @@ def save_figure(path, fig, **kwargs) -> Path:
         fig.savefig(fh, format=fmt, **kwargs)
     plt.close(fig)
     return path
-
-
-def _jsonable(value):
-    try:
-        import numpy as np
-        if isinstance(value, np.generic):
-            return value.item()
-        if isinstance(value, np.ndarray):
-            return value.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    if isinstance(value, Path):
-        return str(value)
-    raise TypeError(f"{type(value).__name__} is not JSON serialisable")

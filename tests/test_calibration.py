@@ -262,7 +262,7 @@ def test_shipped_calibration_is_a_parameter_file_within_tolerance():
     doc = json.loads(path.read_text())
     for key in LAYER_KEYS:
         params, source = layer_parameters(key, path)
-        assert str(path) in source and params["emod"] == table[key]["emod"]
+        assert path.name in source and params["emod"] == table[key]["emod"]
         verified = doc["calibrations"][key]["verified"]
         for target in layer_targets(key):
             entry = verified[target.output]
