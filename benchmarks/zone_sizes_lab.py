@@ -15,7 +15,7 @@ import time
 
 from calib.evaluate import evaluate
 from calib.executor import make_executor
-from pipeline.site import PRESETS
+from pipeline.pile.site import PRESETS
 from pipeline.soils import layer_parameters, soil_sample
 
 LAYERS = ["artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"]

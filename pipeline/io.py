@@ -2,6 +2,7 @@
 a resumed run never sees half a file): text, JSON, CSV, figures."""
 from __future__ import annotations
 
+import base64
 import json
 from pathlib import Path
 
@@ -37,3 +38,10 @@ def save_figure(path, fig, **kwargs) -> Path:
         fig.savefig(fh, format=fmt, **kwargs)
     plt.close(fig)
     return path
+
+
+def file_png(path: Path) -> str | None:
+    """A PNG file as a data URI for an HTML page (None when the file is missing)."""
+    if not path.is_file():
+        return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")

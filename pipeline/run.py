@@ -17,9 +17,10 @@ from pathlib import Path
 
 from calib.biaxial import QUASI_STATIC
 
-from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
+from .calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                           VERIFY_PARTICLES, LayerCalibration)
 from .field import LAYER_KEYS
+from .pile.jacking import JackingConfig, finished_meta, run_or_reuse
 
 
 @dataclass(frozen=True)
@@ -47,43 +48,64 @@ RUN_PRESETS = {
 }
 
 
-def jack_task(config: dict, out: str, cache_dir: str | None) -> dict:
+@dataclass(frozen=True)
+class RunConfig:
+    """What ``jackdem run`` does: the preset (:data:`RUN_PRESETS`), site seeds per
+    condition, the output folder, the settled-site cache (None: the default), rounds of
+    the field diagnosis (0: none) and the calibration batch when the executor does not
+    say its size."""
+
+    preset: str = "quick"
+    seeds: int = 2
+    out: str = "jackdem-out/run-quick"
+    cache_dir: str | None = None
+    diagnose_rounds: int = 0
+    batch: int = 4
+
+    def __post_init__(self):
+        if self.preset not in RUN_PRESETS:
+            raise ValueError(f"--preset {self.preset!r}: allowed {', '.join(RUN_PRESETS)}")
+        if self.seeds < 1:
+            raise ValueError(f"--seeds {self.seeds}: must be >= 1")
+        if self.diagnose_rounds < 0:
+            raise ValueError(f"--diagnose {self.diagnose_rounds}: allowed 0 (no diagnosis) "
+                             "or a number of rounds >= 1")
+
+    @property
+    def spec(self) -> RunPreset:
+        return RUN_PRESETS[self.preset]
+
+
+def jack_task(config: JackingConfig, out: str, cache_dir: str | None) -> dict:
     """One pile run as an executor task (one numba thread): resumes a checkpoint of this
     very run; one of another preset definition (an older `quick`) is started afresh."""
-    from .jacking import JackingConfig, run_or_reuse
-
-    return run_or_reuse(JackingConfig(**config), out, cache_dir)
+    return run_or_reuse(config, out, cache_dir)
 
 
-def _finished(run_dir: Path, config: dict) -> bool:
+def _finished(run_dir: Path, config: JackingConfig) -> bool:
     """A complete run with this config and the same preset contents (a preset name may be
     redefined between versions: `quick` became the zoned site)."""
-    from .jacking import JackingConfig, finished_meta
-
-    return finished_meta(run_dir, JackingConfig(**config)) is not None
+    return finished_meta(run_dir, config) is not None
 
 
-def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bool = True,
-            log=print, batch: int = 4, diagnose_rounds: int = 0) -> dict:
+def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> dict:
     """Calibrate, jack, compare, report (see ``jackdem run --help``). With
-    ``diagnose_rounds`` > 0 the discrepancy workflow also runs on the field curves of both
-    conditions with this run's calibration, into OUT/discrepancy/field-a and field-b."""
+    ``config.diagnose_rounds`` > 0 the discrepancy workflow also runs on the field curves
+    of both conditions with this run's calibration, into OUT/discrepancy/field-a and
+    field-b. Returns the report's summary with the stages' timings."""
     from tqdm import tqdm
 
-    from .calibrate_cli import calibrate_layers, write_table2
     from calib.calibrate import completed
-    from .report import build_report
 
-    if preset not in RUN_PRESETS:
-        raise ValueError(f"--preset {preset!r}: allowed {', '.join(RUN_PRESETS)}")
-    if seeds < 1:
-        raise ValueError(f"--seeds {seeds}: must be >= 1")
-    spec = RUN_PRESETS[preset]
-    out = Path(out)
+    from .calibration.table2 import calibrate_layers, write_table2
+    from .report.render import build_report
+
+    spec = config.spec
+    out = Path(config.out)
     cal_dir = out / "calibration"
     cal_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    batch = getattr(executor, "workers", None) or batch
+    batch = getattr(executor, "workers", None) or config.batch
     jobs = [LayerCalibration(layer=key, budget=spec.budget, batch=batch,
                              search_particles=spec.search_particles,
                              verify_particles=spec.verify_particles,
@@ -96,18 +118,18 @@ def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bo
     params = str((cal_dir / "table2.json").resolve())
     tasks = []
     for condition in ("a", "b"):
-        for seed in range(seeds):
-            config = {"condition": condition, "preset": spec.pile_preset, "params_file": params,
-                      "seed": seed, "threads": 1}
+        for seed in range(config.seeds):
+            jack = JackingConfig(condition=condition, preset=spec.pile_preset,
+                                 params_file=params, seed=seed, threads=1)
             run_dir = out / "jack" / f"{condition}-{spec.pile_preset}-seed{seed}"
-            if _finished(run_dir, config):
+            if _finished(run_dir, jack):
                 log(f"{run_dir}: finished, reused", file=sys.stderr)
                 continue
-            tasks.append((run_dir, config))
+            tasks.append((run_dir, jack))
     t1 = time.perf_counter()
-    futures = [executor.submit(jack_task, config, str(run_dir),
-                               str(cache_dir) if cache_dir else None)
-               for run_dir, config in tasks]
+    cache_dir = str(config.cache_dir) if config.cache_dir else None
+    futures = [executor.submit(jack_task, jack, str(run_dir), cache_dir)
+               for run_dir, jack in tasks]
     with tqdm(total=len(futures), desc="pile runs", unit="run", disable=not progress,
               file=sys.stderr) as bar:
         for future in completed(futures):
@@ -115,18 +137,18 @@ def run_all(preset: str, seeds: int, out, executor, cache_dir=None, progress: bo
             bar.update(1)
     t_jack = time.perf_counter() - t1
     t2 = time.perf_counter()
-    if diagnose_rounds > 0:
-        from .discrepancy_cli import field_diagnosis_args, run_diagnosis
+    if config.diagnose_rounds > 0:
+        from .discrepancy.run import DiagnosisConfig, run_diagnosis
         for condition in ("a", "b"):
             log(f"field diagnosis, condition {condition} (resumable: every finished pile "
                 "run is kept)", file=sys.stderr)
-            run_diagnosis(field_diagnosis_args(condition, spec.pile_preset, params,
-                                               out / "discrepancy" / f"field-{condition}",
-                                               cache_dir, diagnose_rounds),
+            run_diagnosis(DiagnosisConfig.field(condition, spec.pile_preset, params,
+                                                out / "discrepancy" / f"field-{condition}",
+                                                cache_dir, config.diagnose_rounds),
                           log=lambda text: log(text, file=sys.stderr), executor=executor)
     t_diag = time.perf_counter() - t2
     report = build_report(out)
     report["timings_s"] = {"calibration": t_cal, "pile_runs": t_jack,
                            "field_diagnosis": t_diag, "total": time.perf_counter() - t0}
-    report["preset"] = preset
+    report["preset"] = config.preset
     return report

@@ -17,7 +17,7 @@ from calib.calibrate import Calibration, CalibrationConfig, CalibrationError, Hi
 from calib.executor import SerialExecutor, make_executor
 from calib.fit import Dimension, SearchSpace, Target
 from calib.standin import StandInEvaluator
-from pipeline.cli import main
+from pipeline.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
@@ -252,7 +252,7 @@ def test_soft_scale_target_is_linear_near_zero_and_logarithmic_far():
 def test_shipped_calibration_is_a_parameter_file_within_tolerance():
     """field_data/calibration/table2.json (jackdem table2 output) reads as a --params file
     for every layer, and each layer's verification met every Table 1 tolerance."""
-    from pipeline.calibration import layer_targets
+    from pipeline.calibration.layers import layer_targets
     from pipeline.field import LAYER_KEYS
     from pipeline.soils import layer_parameters, read_parameter_file
 

@@ -2,7 +2,7 @@ import json
 import subprocess
 import sys
 
-from pipeline.cli import main
+from pipeline.cli.main import main
 
 
 def test_bench_json_keys(capsys):

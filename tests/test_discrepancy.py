@@ -11,14 +11,15 @@ import numpy as np
 import pytest
 
 from calib.executor import SerialExecutor
-from pipeline.cli import main
-from pipeline.discrepancy import (CHECK_EXCESS_CLOSED, Candidate, EvaluationStore, Residual,
-                                  Runner, diagnose, worth_checking)
+from pipeline.cli.main import main
+from pipeline.discrepancy.store import EvaluationStore, Runner
+from pipeline.discrepancy.workflow import (CHECK_EXCESS_CLOSED, Candidate, Residual, diagnose,
+                                           worth_checking)
 from pipeline.effects import EFFECTS, check_effects, value
 from pipeline.field import FIELD_DATA
-from pipeline.measured import Channel, Measured, difference_sd, noise_sd
-from pipeline.report import SHIPPED_DIAGNOSES
-from pipeline.synth import hidden_truth, parse_effect_option
+from pipeline.discrepancy.measured import Channel, Measured, difference_sd, noise_sd
+from pipeline.report.render import SHIPPED_DIAGNOSES
+from pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
 PARAMS = str(Path(__file__).resolve().parents[1] / "field_data" / "calibration" / "table2.json")
 
@@ -122,6 +123,11 @@ def measured_from(y, sd=1.0, seed=0):
 
 
 def run_analytic(y, **kw):
+    """The diagnosis document (run_analytic_diagnosis for the curves too)."""
+    return run_analytic_diagnosis(y, **kw).document
+
+
+def run_analytic_diagnosis(y, **kw):
     return diagnose(measured_from(y), AnalyticModel(), SerialExecutor(),
                     candidates=list(SHAPES), **kw)
 
@@ -160,19 +166,20 @@ def test_analytic_null_case_finds_nothing():
 def test_analytic_unexplained_disagreement_is_said_apart():
     # a step the model's candidates cannot make: significant, explained by none
     y = analytic_curve({}) + 6.0 * ((X > 0.55) & (X < 0.7))
-    r = run_analytic(y)
+    diagnosis = run_analytic_diagnosis(y)
+    r = diagnosis.document
     assert not r["found"]
     assert "no candidate explains" in r["verdict"]
     assert len(r["ranking"]) == 3 and all(row["closes_excess"] < 0.5 for row in r["ranking"])
     assert any(s["significant"] and 0.5 <= s["x_from"] <= 0.6 for s in r["segments"])
     # the figure shows what the nearest candidates would have done
-    assert [k for k in r["_sims"] if k.startswith("with ")] == [
+    assert [k for k in diagnosis.curves if k.startswith("with ")] == [
         f"with {row['name']} (closes {100 * row['closes_excess']:.0f} % of the excess)"
         for row in r["ranking"][:2] if row["closes"] > 0]
 
 
 def test_a_parameter_on_its_range_bound_is_said():
-    from pipeline.discrepancy import at_bound
+    from pipeline.discrepancy.workflow import at_bound
     assert at_bound("rolling_resistance", {"rr_fric": 0.5}) == [
         "rr_fric at the top of its range (0.5)"]
     assert at_bound("rolling_resistance", {"rr_fric": 0.0}) == []  # "off", not a bound hit
@@ -224,7 +231,7 @@ def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
 def test_idle_cores_go_to_the_runs_of_a_small_batch(monkeypatch):
     from concurrent.futures import ProcessPoolExecutor
 
-    from pipeline import discrepancy
+    from pipeline.discrepancy import workflow as discrepancy
 
     monkeypatch.setattr(discrepancy.os, "cpu_count", lambda: 4)
     pool = ProcessPoolExecutor(2)  # no process starts before a submit
@@ -309,7 +316,7 @@ def test_discrepancy_bad_inputs_get_clear_errors(tmp_path, capsys):
 def test_pile_runs_are_stored_by_the_parameter_files_contents_not_its_path(tmp_path):
     """A copied evaluation store (the shipped field diagnosis's) is found from any
     checkout; a changed parameter file is another model."""
-    from pipeline.discrepancy_models import PileModel
+    from pipeline.discrepancy.models import PileModel
 
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(Path(PARAMS).read_text())
@@ -329,8 +336,8 @@ def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(t
     """The effect only speeds the model up; the test piles were jacked at 0.4 m/min (paper
     Sec. 2.3), a third of the model's 0.02 m/s, so inertia cannot be their missing effect.
     The measured speed does not change the store's keys."""
-    from pipeline.discrepancy_cli import measured_speed
-    from pipeline.discrepancy_models import PileModel
+    from pipeline.discrepancy.run import measured_speed
+    from pipeline.discrepancy.models import PileModel
     from pipeline.field import FIELD_DATA
 
     field = measured_speed("auto", FIELD_DATA / "piles" / "curves.csv")

@@ -6,9 +6,9 @@ import pandas as pd
 import pytest
 
 from pipeline.field import load_profiles
-from pipeline.jacking import JackingConfig, _install_pile, run_jacking
-from pipeline.pile import PileGeometry
-from pipeline.site import MIN_LAYER_THICKNESS_M, build_site, profile_in_container
+from pipeline.pile.jacking import JackingConfig, _install_pile, run_jacking
+from pipeline.pile.geometry import PileGeometry
+from pipeline.pile.site import MIN_LAYER_THICKNESS_M, build_site, profile_in_container
 
 
 @pytest.fixture(scope="module")

@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.jacking import CSV_COLUMNS, JackingConfig, run_jacking
-from pipeline.pile import PileGeometry
-from pipeline.site import PRESETS
+from pipeline.pile.jacking import CSV_COLUMNS, JackingConfig, run_jacking
+from pipeline.pile.geometry import PileGeometry
+from pipeline.pile.site import PRESETS
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def test_resume_reproduces_the_same_rows(tmp_path, cache):
 def test_a_checkpoint_of_another_preset_definition_is_not_resumed(tmp_path, cache):
     """Same config, but the preset was redefined since (as `quick` became zoned): the
     resume is refused, and `jackdem run`'s task starts afresh instead."""
-    from pipeline.jacking import checkpoint_matches
+    from pipeline.pile.jacking import checkpoint_matches
     from pipeline.run import jack_task
 
     cfg = JackingConfig(condition="b", preset="test", depth=0.1, snapshot_depths=(),
@@ -124,8 +124,7 @@ def test_a_checkpoint_of_another_preset_definition_is_not_resumed(tmp_path, cach
     assert not checkpoint_matches(state, cfg, out)
     with pytest.raises(ValueError, match="another definition of preset 'test'"):
         run_jacking(cfg, out, resume=True, cache_dir=cache, progress=False)
-    meta = jack_task({"condition": "b", "preset": "test", "depth": 0.1,
-                      "snapshot_depths": (), "checkpoint_m": 0.04}, str(out), str(cache))
+    meta = jack_task(cfg, str(out), str(cache))  # a JackingConfig crosses the executor
     assert meta["complete"] and meta["resumed_from_row"] is None
 
 
@@ -143,7 +142,7 @@ def test_bad_jacking_input_is_named():
 
 
 def test_layer_radii_give_each_layer_its_own_sizes(tmp_path):
-    from pipeline.site import build_site
+    from pipeline.pile.site import build_site
     spec = PRESETS["test"].with_layer_radii([("filling_sand", 0.02, 0.03)])
     site = build_site("a", spec, seed=1, cache_dir=tmp_path)
     r = site.sim.particles.radius
@@ -173,7 +172,7 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
     """`jackdem run` and the discrepancy workflow's pile runs reuse a finished run; a run
     of another effect set or of an older definition of the preset (as `quick` became
     zoned) is made afresh."""
-    from pipeline import jacking
+    from pipeline.pile import jacking as jacking
 
     cfg = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=())
     done = {"complete": True, "config": jacking._config_dict(cfg.resolved(), tmp_path),
@@ -198,7 +197,7 @@ def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, fu
     this machine, so a copied or cloned run still finds and matches its parameters (the
     shipped test data are read on other machines)."""
     from pipeline.field import LAYER_KEYS
-    from pipeline.jacking import finished_meta
+    from pipeline.pile.jacking import finished_meta
 
     made = tmp_path / "made"
     params = made / "calibration" / "table2.json"

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from pipeline.cli import main
+from pipeline.cli.main import main
 from pipeline.soils import read_parameter_file, soil_sample, table2_parameters
 
 

@@ -68,7 +68,7 @@ def test_a_torn_last_line_loses_nothing_whole_and_the_next_record_survives(tmp_p
 
 def test_the_evaluation_store_keeps_the_run_after_a_torn_line(tmp_path):
     """It used to glue the next record onto the fragment and lose it at the next load."""
-    from pipeline.discrepancy import EvaluationStore
+    from pipeline.discrepancy.store import EvaluationStore
 
     path = tmp_path / "evaluations.jsonl"
     store = EvaluationStore(path, {"model": "m"})

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from dem.measure import window_stress
-from pipeline.site import PRESETS, Zone, build_site, profile_in_container, site_regions
+from pipeline.pile.site import PRESETS, Zone, build_site, profile_in_container, site_regions
 
 # the test container (1 m × 2 m) with a zone: fine 12–20 mm discs within 0.15 m of the
 # axis to 1.3 m deep, a 0.1 m band, 30–45 mm discs outside
@@ -65,7 +65,7 @@ def test_zone_checks_its_fields():
 
 
 def test_pile_may_not_reach_the_coarse_discs():
-    from pipeline.jacking import JackingConfig
+    from pipeline.pile.jacking import JackingConfig
     with pytest.raises(ValueError, match="reaches the coarse discs"):
         JackingConfig(preset="quick", depth=6.5)
 

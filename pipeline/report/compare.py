@@ -22,7 +22,7 @@ import pandas as pd
 
 from dem.jsonsafe import json_ready
 
-from .field import load_curves, load_key_points, load_profiles
+from ..field import load_curves, load_key_points, load_profiles
 
 GRID_STEP_M = 0.2
 PROVENANCE_WEIGHTS = {"reported": 1.0, "described": 0.5, "interpolated": 0.25}

@@ -1,7 +1,6 @@
 """``jackdem synth`` and ``jackdem discrepancy``."""
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 import time
@@ -9,8 +8,9 @@ from pathlib import Path
 
 from dem.provenance import provenance
 
-from .effects import EFFECTS, help_text
-from .cli_common import DefaultsFormatter, add_executor_options, positive_int
+from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
+from ..effects import EFFECTS, help_text
+from .common import DefaultsFormatter, add_executor_options, positive_int
 
 
 def add_parsers(sub) -> None:
@@ -82,7 +82,7 @@ def add_parsers(sub) -> None:
 
 
 def cmd_synth(args) -> int:
-    from .synth import parse_effect_option, synth_lab, synth_pile, write_synth
+    from ..discrepancy.synth import parse_effect_option, synth_lab, synth_pile, write_synth
 
     effects = parse_effect_option(args.effect)
     if not (0 <= args.noise <= 1):
@@ -106,117 +106,20 @@ def cmd_synth(args) -> int:
     return 0
 
 
-def build_model(args, measured):
-    from .discrepancy_models import LabModel, PileModel
-    from .field import layer_key
-    from .soils import layer_parameters, soil_sample
-
-    seeds = tuple(int(s) for s in str(args.seeds).split(",") if s.strip())
-    if not seeds:
-        raise ValueError(f"--seeds {args.seeds!r}: give at least one seed")
-    if args.model == "lab":
-        if not args.layer:
-            raise ValueError("--model lab needs --layer")
-        key = layer_key(args.layer)
-        params, _ = layer_parameters(key, args.params)
-        return LabModel.for_measured(key, soil_sample(key, params, n=args.particles),
-                                     measured, seeds)
-    condition = args.condition or measured.condition
-    if args.condition and measured.condition and args.condition != measured.condition:
-        raise ValueError(f"--condition {args.condition} but {args.measured} holds condition "
-                         f"{measured.condition}")
-    return PileModel(condition, args.preset,
-                     str(Path(args.params).resolve()) if args.params else None,
-                     str(Path(args.out).resolve() / "runs"), seeds,
-                     str(Path(args.cache).resolve()) if args.cache else None,
-                     measured_speed(getattr(args, "push_speed", "auto"), args.measured))
-
-
-def measured_speed(option, measured_path) -> float | None:
-    """``--push-speed``: a number (m/s), 'unknown', or 'auto' (the field piles' recorded
-    speed for the shipped field curves, unknown for any other file)."""
-    from .field import FIELD_DATA, load_setup
-
-    text = str(option).strip().lower()
-    if text == "unknown":
-        return None
-    if text == "auto":
-        if Path(measured_path).resolve() == (FIELD_DATA / "piles" / "curves.csv").resolve():
-            return float(load_setup()["jacking"]["speed_m_per_s"])
-        return None
-    try:
-        speed = float(text)
-    except ValueError:
-        speed = float("nan")
-    if not speed > 0 or speed == float("inf"):
-        raise ValueError(f"--push-speed {option!r}: allowed a positive speed in m/s, "
-                         "'unknown' or 'auto'")
-    return speed
-
-
-def run_diagnosis(args, log=None, executor=None) -> dict:
-    """The diagnosis ``args`` (the ``jackdem discrepancy`` options) describe, on
-    ``executor`` (default: a pool of ``args.workers``); writes ``args.out`` and returns
-    the JSON document."""
-    from calib.executor import default_workers, make_executor
-    from .io import save_figure, write_json, write_text
-
-    from .discrepancy import clean, diagnose
-    from .discrepancy_report import curves_figure, gap_figure, render_page, render_section
-    from .report import file_png
-    from .measured import read_measured
-
-    measured = read_measured(args.measured, args.model,
-                             args.condition if args.model == "pile" else None)
-    model = build_model(args, measured)
-    names = "all" if args.candidates == "all" else [
-        n.strip() for n in args.candidates.split(",") if n.strip()]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    if executor is None:
-        workers = args.workers or default_workers()
-        pool = make_executor(workers, args.scheduler)
-    else:  # the caller's pool, left open for the caller
-        workers = int(getattr(executor, "workers", None)
-                      or getattr(executor, "_max_workers", None) or args.workers or 1)
-        pool = contextlib.nullcontext(executor)
-    with pool as runner_pool:
-        result = diagnose(measured, model, runner_pool, names, rounds=args.rounds,
-                          fit_calls=args.fit_calls, out=out, log=log)
-    save_figure(out / "curves.png", curves_figure(measured, result), dpi=100)
-    save_figure(out / "gaps.png", gap_figure(result), dpi=100)
-    title = (f"{args.model} model, {model.describe().get('layer') or 'condition ' + model.condition}"
-             f", {Path(args.measured).name}")
-    doc = clean(result)
-    doc.update({"title": title, **provenance(), "workers": workers,
-                "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
-                            "evaluations.jsonl"]})
-    section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
-                             title, out.name)
-    write_text(out / "discrepancy.html", render_page(section, title))
-    write_json(out / "discrepancy.json", doc)
-    return doc
-
-
-def field_diagnosis_args(condition: str, preset: str, params_file: str, out, cache_dir,
-                         rounds: int = 1):
-    """The options of a field diagnosis (the six test piles' curves, one condition) as
-    ``jackdem run --diagnose`` makes it: every candidate, model seed 0."""
-    import argparse
-
-    from .field import FIELD_DATA
-    return argparse.Namespace(
-        measured=str(FIELD_DATA / "piles" / "curves.csv"), model="pile", layer=None,
-        condition=condition, params=params_file, candidates="all", preset=preset,
-        particles=800, seeds="0", rounds=rounds, fit_calls=8,
-        cache=str(cache_dir) if cache_dir else None, out=str(out), workers=None,
-        scheduler=None, push_speed="auto")
+def diagnosis_config(args) -> DiagnosisConfig:
+    """The ``jackdem discrepancy`` options as the library's config."""
+    return DiagnosisConfig(
+        measured=args.measured, model=args.model, out=args.out, layer=args.layer,
+        condition=args.condition, params=args.params, candidates=args.candidates,
+        preset=args.preset, particles=args.particles, seeds=parse_seeds(args.seeds),
+        rounds=args.rounds, fit_calls=args.fit_calls, push_speed=args.push_speed,
+        cache=args.cache, workers=args.workers, scheduler=args.scheduler)
 
 
 def cmd_discrepancy(args) -> int:
-    from .discrepancy_report import parameter_text
+    from ..discrepancy.section import parameter_text
 
-    doc = run_diagnosis(args, log=None if args.json else
+    doc = run_diagnosis(diagnosis_config(args), log=None if args.json else
                         (lambda text: print(text, file=sys.stderr)))
     if args.json:
         print(json.dumps(doc, indent=2))

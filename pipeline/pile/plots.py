@@ -25,7 +25,7 @@ def _boundaries(ax, layers):
 
 
 def resistance_figure(frame, layers, cfg):
-    from .field import load_curves
+    from ..field import load_curves
     fig, ax = plt.subplots(figsize=(6.5, 7))
     d = frame["depth_m"]
     ax.plot(frame["total_kN"], d, "k-", lw=2, label="total (DEM)")

@@ -22,16 +22,16 @@ import numpy as np
 from calib.evaluate import DEFAULT_SIGMA3_KPA, versions
 from calib.oedometer import DEFAULT_STAGES_KPA
 
-from .discrepancy_models import LAB_CURVE_SETTINGS, LAB_STRAIN_GRID, lab_task, smooth_on
-from .effects import LAB, PILE, check_effects, help_text
-from .io import write_csv, write_json
+from .models import LAB_CURVE_SETTINGS, LAB_STRAIN_GRID, lab_task, smooth_on
+from ..effects import LAB, PILE, check_effects, help_text
+from ..io import write_csv, write_json
 from .measured import Channel, lab_channel_name, write_lab, write_pile
 
 
 def parse_effect_option(text: str) -> dict:
     """``NAME.PARAM=VALUE[,NAME.PARAM=VALUE]`` (or ``NAME=VALUE`` for a one-parameter
     effect) into ``{name: {param: value}}``."""
-    from .effects import EFFECTS
+    from ..effects import EFFECTS
 
     out: dict = {}
     for item in filter(None, (t.strip() for t in (text or "").split(","))):
@@ -68,8 +68,8 @@ def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int
               params_file=None, model_seed: int = 0, sigma3_kPa=DEFAULT_SIGMA3_KPA,
               stages_kPa=DEFAULT_STAGES_KPA) -> tuple:
     """(frame in the lab format, provenance) of one noisy specimen with ``effects``."""
-    from .field import layer_key
-    from .soils import layer_parameters, soil_sample
+    from ..field import layer_key
+    from ..soils import layer_parameters, soil_sample
 
     key = layer_key(layer)
     effects = check_effects(effects, LAB, "--effect")
@@ -104,7 +104,7 @@ def synth_pile(condition: str, effects: dict, noise: float, seed: int, preset: s
     run with ``effects`` on its own site seed (``model_seed``, +1, ...; three piles stand in
     three places of one site) plus independent noise, every ``grid_m`` of depth (the
     field's grid is 0.2 m; the 1 m test pile needs a finer one to say anything)."""
-    from .discrepancy_models import pile_run
+    from .models import pile_run
 
     effects = check_effects(effects, PILE, "--effect")
     rng = np.random.default_rng(seed)

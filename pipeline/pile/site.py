@@ -24,10 +24,10 @@ from dem import Material, Materials, Simulation, Walls
 from dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
 from dem.generate import Region, SizeDistribution, fill_regions
 
-from .effects import soil_params_with_effects
-from .effects import value as effect_value
-from .field import load_layers, load_profiles
-from .soils import DEFAULT_POROSITY, layer_parameters, soil_sample
+from ..effects import soil_params_with_effects
+from ..effects import value as effect_value
+from ..field import load_layers, load_profiles
+from ..soils import DEFAULT_POROSITY, layer_parameters, soil_sample
 
 GENERATOR_VERSION = "site/1"  # bump when the container recipe changes (invalidates caches)
 
@@ -96,7 +96,7 @@ class Preset:
         """A copy with per-layer radii; checks keys and values."""
         from dataclasses import replace
 
-        from .field import layer_key
+        from ..field import layer_key
         checked = []
         for name, rmin, rmax in layer_radii:
             key = layer_key(name)
@@ -341,5 +341,5 @@ def site_regions(layers: list[dict], spec: Preset) -> list[Region]:
 
 def _surface(sim: Simulation, width: float) -> float:
     """Soil surface height (m) across the middle half of the container."""
-    from .pile import soil_surface
+    from .geometry import soil_surface
     return soil_surface(sim, 0.25 * width, 0.75 * width)

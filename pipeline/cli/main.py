@@ -8,7 +8,7 @@ import argparse
 import json
 import sys
 
-from .cli_common import DefaultsFormatter, add_executor_options, positive_int
+from .common import DefaultsFormatter, add_executor_options, positive_int
 
 
 def _cmd_bench(args) -> int:
@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .lab import add_lab_parser
     add_lab_parser(sub)
     _add_jack_parser(sub)
-    from .calibrate_cli import add_calibration_parsers
+    from .calibrate import add_calibration_parsers
     add_calibration_parsers(sub)
     cmp_ = sub.add_parser(
         "compare", help="metrics of jacking runs against the field piles of their condition",
@@ -69,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="jacking output folder (repeat for several runs)")
     cmp_.add_argument("--json", action="store_true", help="print the metrics as JSON")
     cmp_.set_defaults(func=_cmd_compare)
-    from .run import RUN_PRESETS
+    from ..run import RUN_PRESETS
     notes = "; ".join(f"{k}: {v.note}" for k, v in RUN_PRESETS.items())
     run = sub.add_parser(
         "run", help="the main job: calibrate all layers, jack both conditions, compare, report",
@@ -99,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "the diagnoses shipped in field_data/diagnosis/")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
-    from .discrepancy_cli import add_parsers as add_discrepancy_parsers
+    from .discrepancy import add_parsers as add_discrepancy_parsers
     add_discrepancy_parsers(sub)
     rep = sub.add_parser("report", help="write OUT/report.html and report.md from OUT",
                          description="Build the report from OUT/calibration and OUT/jack/* "
@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_jack_parser(sub) -> None:
-    from .site import PRESETS
+    from ..pile.site import PRESETS
     presets = "; ".join(f"{name}: {p.note}, {p.penetration_m:g} m at {p.speed:g} m/s, density "
                         f"scale {p.density_scale:g}" for name, p in PRESETS.items())
     jack = sub.add_parser(
@@ -175,7 +175,7 @@ def _layer_radii(text: str):
 def _cmd_jack(args) -> int:
     from dem.errors import SimulationError
 
-    from .jacking import JackingConfig, run_jacking
+    from ..pile.jacking import JackingConfig, run_jacking
     try:
         snaps = None
         if args.snapshots:
@@ -209,16 +209,13 @@ def _cmd_jack(args) -> int:
 def _cmd_run(args) -> int:
     from calib.executor import default_workers, make_executor
 
-    from .run import run_all
-    if args.diagnose < 0:
-        raise ValueError(f"--diagnose {args.diagnose}: allowed 0 (no diagnosis) or a "
-                         "number of rounds >= 1")
+    from ..run import RunConfig, run_all
     workers = args.workers or default_workers()
+    config = RunConfig(preset=args.preset, seeds=args.seeds,
+                       out=args.out or f"jackdem-out/run-{args.preset}", cache_dir=args.cache,
+                       diagnose_rounds=args.diagnose, batch=workers)
     with make_executor(workers, args.scheduler) as pool:
-        out = args.out or f"jackdem-out/run-{args.preset}"
-        report = run_all(args.preset, args.seeds, out, pool, cache_dir=args.cache,
-                         progress=not args.json, batch=workers,
-                         diagnose_rounds=args.diagnose)
+        report = run_all(config, pool, progress=not args.json)
     if args.json:
         print(json.dumps(report, indent=2, default=str))
     else:
@@ -229,13 +226,13 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import build_report
+    from ..report.render import build_report
     print(f"report: {build_report(args.out)['html']}")
     return 0
 
 
 def _cmd_compare(args) -> int:
-    from .compare import compare_runs
+    from ..report.compare import compare_runs
     metrics = compare_runs(args.run)
     if args.json:
         print(json.dumps(metrics, indent=2))

@@ -31,11 +31,7 @@ and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 import math
-import os
-import sys
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -44,11 +40,11 @@ from pathlib import Path
 import numpy as np
 
 from calib.fit import Dimension
-from dem.journal import Journal
 from dem.jsonsafe import json_ready
 
-from .effects import EFFECTS, check_effects, merge
+from ..effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
+from .store import EvaluationStore, Runner
 
 ALPHA = 0.01
 #: ΔBIC above 10 is "very strong" evidence (Kass & Raftery 1995)
@@ -65,126 +61,6 @@ AMBIGUITY_BIC = 6.0
 #: the best linear estimate is always checked. Pile runs take minutes each.
 CHECK_EXCESS_CLOSED = 0.5 * MIN_EXCESS_CLOSED
 
-
-# ---- model runs -----------------------------------------------------------------------
-
-def effects_key(effects: dict) -> str:
-    return hashlib.sha256(json.dumps(effects, sort_keys=True).encode()).hexdigest()[:16]
-
-
-class EvaluationStore:
-    """Model outputs by effect set, kept in a JSON-lines file so nothing finished is lost.
-    Keys include the model's description, so a folder reused for another model, layer or
-    condition never hands back the wrong runs."""
-
-    def __init__(self, path: Path | None, model_key: dict | None = None):
-        self.path = path
-        self.model_key = json.dumps(model_key or {}, sort_keys=True, default=str)
-        self.items: dict[str, dict] = {}
-        self.journal = None
-        if path is not None:
-            # one recovery rule with the calibration history: a line torn by a kill is
-            # trimmed before the next run is appended, so that run is not lost
-            self.journal = Journal(path, is_record=lambda rec: isinstance(rec.get("key"), str)
-                                   and isinstance(rec.get("y"), dict))
-            for rec in self.journal.load():
-                self.items[rec["key"]] = rec
-
-    def key(self, effects: dict) -> str:
-        return effects_key({"model": self.model_key, "effects": effects})
-
-    def get(self, effects: dict):
-        rec = self.items.get(self.key(effects))
-        return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
-
-    def put(self, effects: dict, outputs: dict, seconds: float) -> None:
-        """Keep one run's outputs; ``seconds`` is the wall time from its batch's start to
-        its end (a pile run's own compute time is in its run.json)."""
-        rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
-               "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
-        self.items[rec["key"]] = rec
-        if self.journal is not None:
-            self.journal.append(rec)
-
-
-@dataclass
-class Runner:
-    """Runs a model for many effect sets on an executor, through the store."""
-
-    model: object  # LabModel or PileModel (pipeline.discrepancy_models)
-    measured: Measured
-    executor: object
-    store: EvaluationStore
-    log: object = None
-    runs: int = 0
-    seconds: float = 0.0
-    #: effect sets found in the store that this invocation did not run (a rerun's reuse)
-    reused: set = field(default_factory=set)
-    ran: set = field(default_factory=set)
-
-    def threads_per_task(self, tasks: int) -> int:
-        """Numba threads for each of ``tasks`` runs: on a local pool, the cores that the
-        tasks leave idle are shared out (one check run alone gets every core); a Dask
-        worker's cores are its own business, so there it is one."""
-        from concurrent.futures import ProcessPoolExecutor
-
-        from calib.executor import SerialExecutor
-
-        if not isinstance(self.executor, (ProcessPoolExecutor, SerialExecutor)):
-            return 1
-        return max(1, (os.cpu_count() or 1) // max(1, tasks))
-
-    def outputs(self, effect_sets: list[dict]) -> list[dict]:
-        from tqdm import tqdm
-
-        from calib.calibrate import completed
-
-        todo = {}
-        for eff in effect_sets:
-            key = self.store.key(eff)
-            if self.store.get(eff) is None:
-                todo.setdefault(key, eff)
-            elif key not in self.ran:
-                self.reused.add(key)
-        self.ran.update(todo)
-        if todo:
-            t0 = time.perf_counter()
-            futures, raw = {}, {}
-            threads = self.threads_per_task(len(todo) * len(getattr(self.model, "seeds", [0])))
-            for key, eff in todo.items():
-                submitted = self.model.submit(self.executor, eff, threads=threads)
-                raw[key] = [None] * len(submitted)
-                for idx, fut in enumerate(submitted):
-                    futures[fut] = (key, idx)
-            failed = []
-            # a bar where there is a log to show it beside (pile runs take minutes each)
-            with tqdm(total=len(futures), desc="model runs", unit="run", file=sys.stderr,
-                      disable=self.log is None, leave=False) as bar:
-                for fut in completed(list(futures)):
-                    key, idx = futures[fut]
-                    bar.update(1)
-                    try:
-                        raw[key][idx] = fut.result()  # in seed order, whatever ends first
-                    except Exception as exc:  # the others go on and are kept
-                        failed.append((todo[key], exc))
-                        continue
-                    if all(r is not None for r in raw[key]):  # stored once all seeds are in
-                        self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
-                                       time.perf_counter() - t0)
-            if failed:
-                eff, exc = failed[0]
-                raise RuntimeError(
-                    f"{len(failed)} of {len(futures)} model run(s) failed; the "
-                    f"{len(futures) - len(failed)} others are kept in the evaluation store. "
-                    f"First: effects {eff or 'none'}: {type(exc).__name__}: {exc}") from exc
-            self.runs += len(todo)
-            self.seconds += time.perf_counter() - t0
-            if self.log:
-                self.log(f"  {len(todo)} model run(s), {time.perf_counter() - t0:.0f} s")
-        return [self.store.get(eff) for eff in effect_sets]
-
-
-# ---- residuals and segments -----------------------------------------------------------
 
 @dataclass
 class Residual:
@@ -463,10 +339,20 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
 
 # ---- the workflow ---------------------------------------------------------------------
 
+@dataclass
+class Diagnosis:
+    """What :func:`diagnose` found: ``document``, the JSON-ready result (see the module
+    docstring), and ``curves``, the model curves before and after each added effect (for
+    the figures; not written to JSON)."""
+
+    document: dict
+    curves: dict
+
+
 def diagnose(measured: Measured, model, executor, candidates="all", rounds: int = 2,
              fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
-             seed: int = 0, base_effects: dict | None = None, log=None) -> dict:
-    """Run the workflow; returns the JSON-ready result (see the module docstring)."""
+             seed: int = 0, base_effects: dict | None = None, log=None) -> Diagnosis:
+    """Run the workflow (see the module docstring)."""
     if rounds < 1:
         raise ValueError(f"rounds = {rounds}: must be >= 1")
     if candidates in ("all", None):
@@ -585,8 +471,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "runs": runner.runs, "runs_reused": len(runner.reused),
         "seconds": time.perf_counter() - t0,
     }
-    result["_sims"] = sims  # for the plots; dropped before writing JSON
-    return result
+    return Diagnosis(json_ready(result), sims)
 
 
 def _names(named: list[dict]) -> str:
@@ -595,9 +480,3 @@ def _names(named: list[dict]) -> str:
         return e["name"] + (f" (not told apart from {' or '.join(rivals)} by these data)"
                             if rivals else "")
     return ", ".join(one(e) for e in named)
-
-
-def clean(result: dict) -> dict:
-    """JSON-ready copy: NaN → None, numpy scalars → Python, the private ``_sims`` (curves
-    for the figures) left out."""
-    return json_ready({k: v for k, v in result.items() if not k.startswith("_")})

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
-from .field import load_layers, load_profiles, load_setup
+from ..field import load_layers, load_profiles, load_setup
 
 
 @dataclass(frozen=True)

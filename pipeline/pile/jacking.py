@@ -25,11 +25,11 @@ import pandas as pd
 from dem import Simulation
 from dem.provenance import portable_path, provenance, resolve_recorded
 
-from .effects import PILE, check_effects, merge
-from .effects import value as effect_value
-from .io import save_figure, write_csv, write_json
-from .pile import Pile, PileGeometry, add_pile, pile_material
-from .soils import read_effects
+from ..effects import PILE, check_effects, merge
+from ..effects import value as effect_value
+from ..io import save_figure, write_csv, write_json
+from .geometry import Pile, PileGeometry, add_pile, pile_material
+from ..soils import read_effects
 from .site import PRESETS, Preset, build_site, preset
 
 CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
@@ -177,154 +177,261 @@ def _vertical_stress(layers, depth: float) -> float:
     return sigma
 
 
-def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None,
-                progress: bool = True, stop_after_rows: int | None = None) -> dict:
-    """Run (or resume) one pile-jacking simulation, writing outputs into ``out``.
+@dataclass
+class PileState:
+    """The pile as installed, with the clock of the push: what a checkpoint needs to carry
+    on (``progress.json``'s and ``run.json``'s "pile")."""
 
-    ``stop_after_rows`` ends the run early after that many new rows, as an interruption
-    would (used to test resuming). Returns the run metadata (also in run.json).
-    """
-    t_start = time.perf_counter()
-    cfg = config.resolved()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    ckpt_dir = out / "checkpoint"
-    progress_file = ckpt_dir / "progress.json"
-    geometry = PileGeometry()
-    factors = geometry.factors()
+    group: int
+    first_segment: int
+    centre_x: float
+    tip0_y: float
+    surface_y: float
+    length_m: float
+    steps_per_row: int
+    sample_every: int
+    row_offset: int  # rows before the tip reaches the surface
+    step0: int
+    material: int
+    pile_fric: float | str
 
-    site = build_site(cfg.condition, cfg.spec, cfg.seed, cfg.params_file, cache_dir,
-                      threads=cfg.threads, effects=cfg.effects)
-    setup_seconds = time.perf_counter() - t_start
-    layers = site.layers
-    if resume and progress_file.is_file():
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "PileState":
+        return cls(**{f.name: data[f.name] for f in fields(cls)})
+
+    def pile(self, geometry: PileGeometry) -> Pile:
+        return Pile(self.group, self.first_segment, self.centre_x, self.tip0_y, geometry)
+
+
+class Recorder:
+    """The ``Simulation.cycle`` callback of a push: accumulates the pile's forces between
+    rows, makes a row every ``record_m`` of penetration, draws the snapshots and asks the
+    run to checkpoint. Returns True to stop the cycle (done, or stopped early)."""
+
+    def __init__(self, run: "JackingRun"):
+        self.run = run
+        self.interval = _Interval()
+        self.rows_at_start = len(run.rows)
+        self.last_plug = run.rows[-1]["plug_length_m"] if run.rows else 0.0
+        self.stopped_early = False
+        self.checkpoint_rows = max(1, int(round(run.cfg.checkpoint_m / run.cfg.record_m)))
+
+    def __call__(self, sim: Simulation) -> bool:
+        run, acc, state = self.run, self.interval, self.run.state
+        f = run.pile.vertical_forces(sim)
+        acc.forces += (f["outer"], f["inner"], f["tip"], f["group"])
+        acc.samples += 1
+        acc.ufr += sim.unbalanced_force_ratio()
+        moved = sim.step - state.step0
+        if moved % state.steps_per_row:
+            return False
+        k = moved // state.steps_per_row - state.row_offset  # row k: tip depth k·record_m
+        if k < 1:
+            acc.reset()
+            return False
+        self.record(sim, k * run.cfg.record_m)
+        if len(run.rows) % self.checkpoint_rows == 0:
+            run.checkpoint(sim)
+        if (run.stop_after_rows is not None
+                and len(run.rows) - self.rows_at_start >= run.stop_after_rows):
+            self.stopped_early = True
+            return True
+        return len(run.rows) >= run.n_rows
+
+    def record(self, sim: Simulation, depth: float) -> None:
+        """One row at tip depth ``depth`` from the interval's averaged forces."""
+        run = self.run
+        plug = run.pile.plug_length(sim)
+        row = _make_row(self.interval, depth, plug, self.last_plug, run.cfg, run.factors,
+                        run.inertial(depth), sim)
+        run.rows.append(row)
+        self.last_plug = plug
+        self.interval.reset()
+        if run.bar is not None:
+            run.bar.update(1)
+            run.bar.set_postfix_str(f"depth {depth:.2f} m, {row['total_kN']:.0f} kN, plug "
+                                    f"{plug:.2f} m")
+        for target in run.cfg.snapshot_depths:
+            if f"{target:g}" not in run.snapshots_done and depth >= target - 1e-9:
+                _snapshot(sim, run.site, run.pile, run.out / f"snapshot_{target:g}m.png",
+                          depth, run.cfg)
+                run.snapshots_done.add(f"{target:g}")
+
+
+class JackingRun:
+    """One pile-jacking simulation in stages: :meth:`set_up` (the settled site, and the
+    pile installed or a checkpoint resumed), :meth:`push` (the pile driven down with a
+    :class:`Recorder`), :meth:`checkpoint`, :meth:`finish` (figures and run.json).
+
+    ``stop_after_rows`` ends the push early after that many new rows, as an interruption
+    would (used to test resuming)."""
+
+    def __init__(self, config: JackingConfig, out, cache_dir=None, progress: bool = True,
+                 stop_after_rows: int | None = None):
+        self.t_start = time.perf_counter()
+        self.cfg = config.resolved()
+        self.out = Path(out)
+        self.cache_dir = cache_dir
+        self.progress = progress
+        self.stop_after_rows = stop_after_rows
+        self.ckpt_dir = self.out / "checkpoint"
+        self.progress_file = self.ckpt_dir / "progress.json"
+        self.geometry = PileGeometry()
+        self.factors = self.geometry.factors()
+        self.n_rows = int(round(self.cfg.depth / self.cfg.record_m))
+        self.rows: list[dict] = []
+        self.snapshots_done: set[str] = set()
+        self.resumed_from: int | None = None
+        self.earlier_seconds = 0.0  # pushing before the resume
+        self.run_seconds = 0.0
+        self.bar = None
+        self.recorder: Recorder | None = None
+
+    # ---- set up ---------------------------------------------------------------------
+    def set_up(self, resume: bool = False) -> None:
+        cfg = self.cfg
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.site = build_site(cfg.condition, cfg.spec, cfg.seed, cfg.params_file,
+                               self.cache_dir, threads=cfg.threads, effects=cfg.effects)
+        self.setup_seconds = time.perf_counter() - self.t_start
+        if resume and self.progress_file.is_file():
+            self._resume()
+        else:
+            if resume:
+                print(f"jackdem: no checkpoint in {self.ckpt_dir}; starting from the settled "
+                      "site", file=sys.stderr)
+            self.sim, self.state = _install_pile(self.site, cfg, self.geometry)
+        self.pile = self.state.pile(self.geometry)
+        layers = self.site.layers
+        self.rho = float(np.average([self.sim.materials[layer["material"]].density
+                                     for layer in layers]))
+        self.d_mean = _mean_diameter_near_pile(self.sim, cfg.spec, self.state.centre_x)
+
+    def _resume(self) -> None:
+        cfg, progress_file = self.cfg, self.progress_file
         state = json.loads(progress_file.read_text())
         if state.get("format") != PROGRESS_FORMAT:
             raise ValueError(f"{progress_file}: not a jackdem jacking checkpoint")
-        if not checkpoint_matches(state, cfg, out):
+        if not checkpoint_matches(state, cfg, self.out):
             raise ValueError(f"{progress_file}: the checkpoint was made with a different "
                              f"configuration ({state['config']}) or another definition of "
                              f"preset {cfg.preset!r}; run without --resume or with the same "
                              "options")
-        sim = Simulation.load(ckpt_dir / state["checkpoint"])
-        sim.threads = cfg.threads
-        pile_info = state["pile"]
-        rows = state["rows"]
-        snapshots_done = set(state["snapshots_done"])
-        resumed_from = len(rows)
-        earlier_seconds = float(state.get("jacking_seconds", 0.0))
-    else:
-        if resume:
-            print(f"jackdem: no checkpoint in {ckpt_dir}; starting from the settled site",
-                  file=sys.stderr)
-        sim, pile_info = _install_pile(site, cfg, geometry)
-        rows, snapshots_done, resumed_from = [], set(), None
-        earlier_seconds = 0.0
-    pile = Pile(pile_info["group"], pile_info["first_segment"], pile_info["centre_x"],
-                pile_info["tip0_y"], geometry)
-    surface = pile_info["surface_y"]
-    steps_per_row = pile_info["steps_per_row"]
-    sample_every = pile_info["sample_every"]
-    n_rows = int(round(cfg.depth / cfg.record_m))
-    row_offset = pile_info["row_offset"]  # rows before the tip reaches the surface
-    rho = float(np.average([sim.materials[layer["material"]].density for layer in layers]))
-    d_mean = _mean_diameter_near_pile(sim, cfg.spec, pile_info["centre_x"])
-    acc = _Interval()
+        self.sim = Simulation.load(self.ckpt_dir / state["checkpoint"])
+        self.sim.threads = cfg.threads
+        self.state = PileState.from_dict(state["pile"])
+        self.rows = state["rows"]
+        self.snapshots_done = set(state["snapshots_done"])
+        self.resumed_from = len(self.rows)
+        self.earlier_seconds = float(state.get("jacking_seconds", 0.0))
 
-    def inertial(depth: float) -> float:
-        # the interval's largest I is at its shallowest depth (lowest confining stress)
-        sigma_v = max(_vertical_stress(layers, depth - cfg.record_m), 1e3)
-        return (cfg.pile_speed / geometry.outer_diameter) * d_mean * math.sqrt(
-            rho * cfg.density_scale / sigma_v)
+    def inertial(self, depth: float) -> float:
+        """Inertial number of the interval ending at tip depth ``depth``: its largest I
+        is at its shallowest depth (lowest confining stress)."""
+        cfg = self.cfg
+        sigma_v = max(_vertical_stress(self.site.layers, depth - cfg.record_m), 1e3)
+        return (cfg.pile_speed / self.geometry.outer_diameter) * self.d_mean * math.sqrt(
+            self.rho * cfg.density_scale / sigma_v)
 
-    done_before = len(rows)
-    stopped_early = False
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=n_rows, initial=max(0, len(rows)), unit="row",
-                   desc=f"jacking {cfg.condition}/{cfg.preset}", file=sys.stderr,
-                   bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rows [{elapsed}<{remaining}"
-                              "{postfix}]")
-    last_plug = rows[-1]["plug_length_m"] if rows else 0.0
+    # ---- push -----------------------------------------------------------------------
+    def push(self) -> None:
+        cfg, state, sim = self.cfg, self.state, self.sim
+        if self.progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=self.n_rows, initial=max(0, len(self.rows)), unit="row",
+                            desc=f"jacking {cfg.condition}/{cfg.preset}", file=sys.stderr,
+                            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rows [{elapsed}<"
+                                       "{remaining}{postfix}]")
+        self.recorder = Recorder(self)
+        self.t_run = time.perf_counter()
+        if len(self.rows) < self.n_rows:
+            total_steps = ((self.n_rows + state.row_offset) * state.steps_per_row
+                           - (sim.step - state.step0))
+            sim.cycle(total_steps + state.steps_per_row, callback=self.recorder,
+                      every=state.sample_every)
+        self.run_seconds = time.perf_counter() - self.t_run
+        if self.bar is not None:
+            self.bar.close()
 
-    def callback(s: Simulation) -> bool:
-        nonlocal last_plug, stopped_early
-        f = pile.vertical_forces(s)
-        acc.forces += (f["outer"], f["inner"], f["tip"], f["group"])
-        acc.samples += 1
-        acc.ufr += s.unbalanced_force_ratio()
-        moved = s.step - pile_info["step0"]
-        if moved % steps_per_row:
-            return False
-        k = moved // steps_per_row - row_offset  # row index: tip depth k·record_m
-        if k < 1:
-            acc.reset()
-            return False
-        depth = k * cfg.record_m
-        plug = pile.plug_length(s)
-        row = _make_row(acc, depth, plug, last_plug, cfg, factors, inertial(depth), s)
-        rows.append(row)
-        last_plug = plug
-        acc.reset()
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix_str(f"depth {depth:.2f} m, {row['total_kN']:.0f} kN, plug "
-                                f"{plug:.2f} m")
-        for target in cfg.snapshot_depths:
-            if f"{target:g}" not in snapshots_done and depth >= target - 1e-9:
-                _snapshot(s, site, pile, out / f"snapshot_{target:g}m.png", depth, cfg)
-                snapshots_done.add(f"{target:g}")
-        if len(rows) % max(1, int(round(cfg.checkpoint_m / cfg.record_m))) == 0:
-            _checkpoint(s, out, progress_file, cfg, pile_info, rows, snapshots_done,
-                        earlier_seconds + time.perf_counter() - t_run)
-            _write_rows(out, rows)
-        if stop_after_rows is not None and len(rows) - done_before >= stop_after_rows:
-            stopped_early = True
-            return True
-        return len(rows) >= n_rows
+    # ---- checkpoint -----------------------------------------------------------------
+    def checkpoint(self, sim: Simulation, seconds: float | None = None,
+                   write_rows: bool = True) -> None:
+        """The state, then the progress file that points at it (both atomic), then the
+        rows so far (``seconds``: of pushing in all; None: until now)."""
+        if seconds is None:
+            seconds = self.earlier_seconds + time.perf_counter() - self.t_run
+        name = f"state-{len(self.rows):05d}.npz"
+        sim.save(self.ckpt_dir / name)
+        write_json(self.progress_file, {
+            "format": PROGRESS_FORMAT, "config": _config_dict(self.cfg, self.out),
+            "preset": self.cfg.preset_record(), "checkpoint": name,
+            "pile": self.state.to_dict(), "rows": self.rows,
+            "snapshots_done": sorted(self.snapshots_done), "jacking_seconds": seconds})
+        for old in self.ckpt_dir.glob("state-*.npz"):
+            if old.name != name:
+                old.unlink()
+        if write_rows:
+            _write_rows(self.out, self.rows)
 
-    t_run = time.perf_counter()
-    if len(rows) < n_rows:
-        total_steps = (n_rows + row_offset) * steps_per_row - (sim.step - pile_info["step0"])
-        sim.cycle(total_steps + steps_per_row, callback=callback, every=sample_every)
-    run_seconds = time.perf_counter() - t_run
-    if bar is not None:
-        bar.close()
-    frame = _write_rows(out, rows)
-    meta = {
-        "config": _config_dict(cfg, out), "preset": cfg.preset_record(),
-        "complete": len(rows) >= n_rows and not stopped_early, "rows": len(rows),
-        "resumed_from_row": resumed_from, "particles": sim.particles.n,
-        "site": site.info, "layers": [{k: v for k, v in layer.items()} for layer in layers],
-        "surface_y_m": surface, "pile": pile_info,
-        "geometric_factors": {"formulas": geometry.formulas(), "values": factors},
-        "timestep_s": sim.dt, "density_scale": cfg.density_scale, "speed_m_s": cfg.pile_speed,
-        "max_inertial_number": float(frame["inertial_number"].max()) if len(frame) else None,
-        "max_inertial_number_below_1m": (float(frame.loc[frame["depth_m"] >= 1.0,
-                                                         "inertial_number"].max())
-                                         if (frame["depth_m"] >= 1.0).any() else None),
-        "mean_unbalanced_ratio": float(frame["unbalanced_ratio"].mean()) if len(frame)
-        else None,
-        "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv), σv the "
-                                      "geostatic stress at the interval's shallowest tip "
-                                      "depth (>= 1 kPa), D the pile diameter",
-        "timings_s": {"setup": setup_seconds, "jacking": run_seconds,
-                      "jacking_before_resume": earlier_seconds,
-                      "total": time.perf_counter() - t_start},
-        **provenance(),
-        "outputs": ["jacking.csv", "run.json", "resistance.png", "plug.png"]
-        + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths if f"{d:g}" in snapshots_done],
-    }
-    if stopped_early:
-        _checkpoint(sim, out, progress_file, cfg, pile_info, rows, snapshots_done,
-                    earlier_seconds + run_seconds)
-    else:
-        from .jack_plots import plug_figure, resistance_figure
-        save_figure(out / "resistance.png", resistance_figure(frame, layers, cfg), dpi=120)
-        save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
-    write_json(out / "run.json", meta)
-    return meta
+    # ---- finish ---------------------------------------------------------------------
+    def finish(self) -> dict:
+        """jacking.csv, the figures (or a checkpoint when stopped early) and run.json,
+        which is also returned."""
+        cfg, out, sim = self.cfg, self.out, self.sim
+        stopped_early = self.recorder is not None and self.recorder.stopped_early
+        frame = _write_rows(out, self.rows)
+        layers = self.site.layers
+        below_1m = frame["depth_m"] >= 1.0
+        meta = {
+            "config": _config_dict(cfg, out), "preset": cfg.preset_record(),
+            "complete": len(self.rows) >= self.n_rows and not stopped_early,
+            "rows": len(self.rows), "resumed_from_row": self.resumed_from,
+            "particles": sim.particles.n, "site": self.site.info,
+            "layers": [{k: v for k, v in layer.items()} for layer in layers],
+            "surface_y_m": self.state.surface_y, "pile": self.state.to_dict(),
+            "geometric_factors": {"formulas": self.geometry.formulas(),
+                                  "values": self.factors},
+            "timestep_s": sim.dt, "density_scale": cfg.density_scale,
+            "speed_m_s": cfg.pile_speed,
+            "max_inertial_number": float(frame["inertial_number"].max()) if len(frame)
+            else None,
+            "max_inertial_number_below_1m": (float(frame.loc[below_1m, "inertial_number"]
+                                                   .max()) if below_1m.any() else None),
+            "mean_unbalanced_ratio": float(frame["unbalanced_ratio"].mean()) if len(frame)
+            else None,
+            "inertial_number_definition": "I = (v/D)·d_mean·sqrt(ρ·density_scale/σv), σv "
+                                          "the geostatic stress at the interval's "
+                                          "shallowest tip depth (>= 1 kPa), D the pile "
+                                          "diameter",
+            "timings_s": {"setup": self.setup_seconds, "jacking": self.run_seconds,
+                          "jacking_before_resume": self.earlier_seconds,
+                          "total": time.perf_counter() - self.t_start},
+            **provenance(),
+            "outputs": ["jacking.csv", "run.json", "resistance.png", "plug.png"]
+            + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths
+               if f"{d:g}" in self.snapshots_done],
+        }
+        if stopped_early:
+            self.checkpoint(sim, self.earlier_seconds + self.run_seconds, write_rows=False)
+        else:
+            from .plots import plug_figure, resistance_figure
+            save_figure(out / "resistance.png", resistance_figure(frame, layers, cfg), dpi=120)
+            save_figure(out / "plug.png", plug_figure(frame, layers, cfg), dpi=120)
+        write_json(out / "run.json", meta)
+        return meta
+
+
+def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None,
+                progress: bool = True, stop_after_rows: int | None = None) -> dict:
+    """Run (or resume) one pile-jacking simulation, writing outputs into ``out``; returns
+    the run metadata (also in run.json). See :class:`JackingRun`."""
+    run = JackingRun(config, out, cache_dir, progress, stop_after_rows)
+    run.set_up(resume)
+    run.push()
+    return run.finish()
 
 
 def _mean_diameter_near_pile(sim: Simulation, spec: Preset, centre_x: float) -> float:
@@ -409,13 +516,13 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     sim.set_timestep(cfg.record_m / (cfg.pile_speed * steps_per_row))
     sim.set_group_velocity(pile.group, 0.0, -cfg.pile_speed)
     sim.step, sim.time = 0, 0.0  # the jacking clock starts with the pile
-    info = {"group": pile.group, "first_segment": pile.first_segment,
-            "centre_x": pile.centre_x, "tip0_y": pile.tip0_y, "surface_y": site.surface_y,
-            "length_m": length, "steps_per_row": steps_per_row,
-            "sample_every": steps_per_row // 10, "row_offset": row_offset,
-            "step0": sim.step, "material": pile_id,
-            "pile_fric": cfg.pile_fric if cfg.pile_fric is not None else "layer fric"}
-    return sim, info
+    state = PileState(group=pile.group, first_segment=pile.first_segment,
+                      centre_x=pile.centre_x, tip0_y=pile.tip0_y, surface_y=site.surface_y,
+                      length_m=length, steps_per_row=steps_per_row,
+                      sample_every=steps_per_row // 10, row_offset=row_offset, step0=sim.step,
+                      material=pile_id,
+                      pile_fric=cfg.pile_fric if cfg.pile_fric is not None else "layer fric")
+    return sim, state
 
 
 def checkpoint_matches(state: dict, config: JackingConfig, run_dir) -> bool:
@@ -455,22 +562,6 @@ def run_or_reuse(config: JackingConfig, out, cache_dir=None) -> dict:
     return run_jacking(config, out, resume=resume, cache_dir=cache_dir, progress=False)
 
 
-def _checkpoint(sim, out: Path, progress_file: Path, cfg, pile_info, rows, snapshots,
-                jacking_seconds: float):
-    """State first, then the progress file that points at it (both atomic)."""
-    ckpt_dir = progress_file.parent
-    name = f"state-{len(rows):05d}.npz"
-    sim.save(ckpt_dir / name)
-    write_json(progress_file, {"format": PROGRESS_FORMAT, "config": _config_dict(cfg, out),
-                               "preset": cfg.preset_record(),
-                               "checkpoint": name, "pile": pile_info, "rows": rows,
-                               "snapshots_done": sorted(snapshots),
-                               "jacking_seconds": jacking_seconds})
-    for old in ckpt_dir.glob("state-*.npz"):
-        if old.name != name:
-            old.unlink()
-
-
 def _write_rows(out: Path, rows) -> pd.DataFrame:
     frame = pd.DataFrame(rows, columns=CSV_COLUMNS)
     write_csv(out / "jacking.csv", frame)
@@ -478,5 +569,5 @@ def _write_rows(out: Path, rows) -> pd.DataFrame:
 
 
 def _snapshot(sim, site, pile, path, depth, cfg):
-    from .jack_plots import snapshot_figure
+    from .plots import snapshot_figure
     save_figure(path, snapshot_figure(sim, site, pile, depth, cfg), dpi=110)

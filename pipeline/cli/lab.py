@@ -16,10 +16,10 @@ from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
 from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
 from dem.provenance import provenance
 
-from .field import LAYER_KEYS, layer_key
-from .io import save_figure, write_csv, write_json
-from .soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
-from .cli_common import DefaultsFormatter
+from ..field import LAYER_KEYS, layer_key
+from ..io import save_figure, write_csv, write_json
+from ..soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
+from .common import DefaultsFormatter
 
 
 def _floats(text: str, name: str) -> list[float]:
@@ -144,8 +144,8 @@ def cmd_table2(args) -> dict:
     import pandas as pd
     from tqdm import tqdm
 
-    from .field import load_layers
-    from .soils import table2_parameters
+    from ..field import load_layers
+    from ..soils import table2_parameters
     out = Path(args.out or "jackdem-out/lab/table2")
     settings = _loading(args)
     rows, details = [], {}

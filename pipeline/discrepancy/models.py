@@ -13,7 +13,7 @@ import numpy as np
 from calib.biaxial import QUASI_STATIC, LoadingSettings
 from calib.specimen import SoilSample
 
-from .effects import EFFECTS, LAB, PILE, apply_lab, lab_applicable
+from ..effects import EFFECTS, LAB, PILE, apply_lab, lab_applicable
 from .measured import Channel, Measured, lab_channel_name
 
 #: the lab protocol of the workflow: the calibration's quasi-static loading, every test
@@ -127,7 +127,7 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
 
     import pandas as pd
 
-    from .jacking import JackingConfig, run_or_reuse
+    from ..pile.jacking import JackingConfig, run_or_reuse
 
     cfg = JackingConfig(condition=condition, preset=preset, params_file=params_file,
                         seed=seed, effects=effects, snapshot_depths=(), threads=threads)
@@ -160,8 +160,8 @@ class PileModel:
     kind: str = PILE
 
     def __post_init__(self):
-        from .jacking import JackingConfig
-        from .site import profile_in_container
+        from ..pile.jacking import JackingConfig
+        from ..pile.site import profile_in_container
 
         cfg = JackingConfig(condition=self.condition, preset=self.preset,
                             params_file=self.params_file).resolved()
@@ -174,14 +174,14 @@ class PileModel:
             from pathlib import Path
             self.params_sha256 = hashlib.sha256(Path(self.params_file).read_bytes()).hexdigest()
         self.layers = profile_in_container(self.condition, cfg.spec.depth_m)
-        from .soils import layer_parameters, soil_sample
+        from ..soils import layer_parameters, soil_sample
         self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
             layer["key"], self.params_file)[0]).bonded for layer in self.layers}
 
     def submit(self, executor, effects: dict, threads: int = 1) -> list:
         """One task per seed, each on ``threads`` numba threads (the numbers do not
         depend on it)."""
-        from .discrepancy import effects_key
+        from .workflow import effects_key
         return [executor.submit(pile_task, self.condition, self.preset, self.params_file,
                                 seed, effects,
                                 f"{self.work_dir}/{self.condition}-{self.preset}-"

@@ -25,9 +25,9 @@ from calib.evaluate import LabEvaluator
 from calib.fit import Dimension, SearchSpace, Target
 from dem.provenance import portable_path, provenance
 
-from .field import layer_key, load_layers
-from .io import save_figure, write_json
-from .soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
+from ..field import layer_key, load_layers
+from ..io import save_figure, write_json
+from ..soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
                     soil_sample, table2_parameters)
 
 #: default bounds (SI) per searched parameter: wide enough for all five layers (our

@@ -17,9 +17,10 @@ def parameter_text(values: dict) -> str:
     return ", ".join(f"{k} = {v:.3g}" for k, v in values.items())
 
 
-def curves_figure(measured: Measured, result: dict):
-    """Measured (mean ± 2 SE) beside the model before and after each added effect."""
-    sims = result["_sims"]
+def curves_figure(measured: Measured, diagnosis):
+    """Measured (mean ± 2 SE) beside the model before and after each added effect
+    (``diagnosis``: a :class:`~pipeline.discrepancy.workflow.Diagnosis`)."""
+    sims, result = diagnosis.curves, diagnosis.document
     sd, _ = noise_sd(measured)
     n = len(measured.channels)
     cols = min(3, n)

@@ -6,17 +6,14 @@ import sys
 import time
 from pathlib import Path
 
-from calib.calibrate import CalibrationError
-from dem.provenance import provenance
 from calib.executor import default_workers, make_executor
 
-from .calibration import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
-                          VERIFY_PARTICLES, LayerCalibration, calibrate_layer, parse_bounds,
-                          verify_parameters)
-from .field import LAYER_KEYS, layer_key, load_layers
-from .io import write_csv, write_json, write_text
-from .soils import site_targets, table2_parameters
-from .cli_common import DefaultsFormatter
+from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
+                                  VERIFY_PARTICLES, LayerCalibration, calibrate_layer,
+                                  parse_bounds, verify_parameters)
+from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
+from ..field import LAYER_KEYS, layer_key
+from .common import DefaultsFormatter
 
 DEFAULT_OUT = "jackdem-out/calibration"
 
@@ -48,22 +45,6 @@ def _job(args, layer, pool=None) -> LayerCalibration:
         bounds=tuple(sorted(parse_bounds(args.bounds).items())), rolling=args.rolling)
 
 
-def _print_calibrated(doc: dict) -> None:
-    print(f"{doc['layer']}: {doc['stopped']} after {doc['evaluations']} search evaluations "
-          f"+ {doc['verification_evaluations']} verification ({doc['wall_s']:.0f} s); "
-          f"{'ok' if doc['ok'] else 'NOT within tolerance'}")
-    params = ", ".join(f"{k} = {v:.4g}" for k, v in doc["parameters_paper_units"].items())
-    print(f"  parameters (paper units, kPa): {params}")
-    for name, entry in doc["verified"].items():
-        if entry.get("mean") is None:
-            continue
-        line = f"  {name:11s} {entry['mean']:9.3f} ± {entry.get('se') or 0:.3f}"
-        if "target" in entry:
-            line += (f"   target {entry['target']:g} ± {entry['tolerance']:.3g}  "
-                     f"{'ok' if entry.get('ok') else 'MISS'}")
-        print(line)
-
-
 def cmd_calibrate(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
     _job(args, args.layer)  # bad options are reported before any cluster starts
@@ -73,7 +54,7 @@ def cmd_calibrate(args) -> int:
     if args.json:
         print(json.dumps(doc, indent=2, default=str))
     else:
-        _print_calibrated(doc)
+        print(calibrated_summary(doc))
         print(f"  written to {out}/calibrated_{doc['layer']}.json")
     return 0
 
@@ -102,137 +83,6 @@ def cmd_verify(args) -> int:
               f"{tol:>6s}  {ok}   ({p['output']})")
     print(f"  overall: {'ok' if result['ok'] else 'NOT ok'}")
     return 0
-
-
-def table2_rows(docs: dict) -> list[dict]:
-    """One row per layer: calibrated parameters (paper units) beside Table 2, and the
-    achieved c, φ, Es (verified mean ± SE) beside Table 1."""
-    layers = load_layers()
-    rows = []
-    for key, doc in docs.items():
-        ours = doc["parameters_paper_units"]
-        paper = table2_parameters(key)
-        t1 = site_targets(key)
-        v = doc["verified"]
-        bonded = layers.loc[key, "contact_model"] == "linear_contact_bond"
-        phi_name = "phi_deg" if bonded else "phi_c0_deg"
-        row = {"layer": key, "model": layers.loc[key, "contact_model"]}
-        for name in ("fric", "kratio"):
-            row[f"{name}"] = ours[name]
-            row[f"{name}_paper"] = paper[name]
-        for name in ("emod", "cb_tens", "cb_shears"):
-            row[f"{name}_kPa"] = ours.get(f"{name}_kPa", 0.0)
-            row[f"{name}_kPa_paper"] = paper[name] / 1e3
-        row["rr_fric"] = ours.get("rr_fric", 0.0)
-        for prop, name, target in (("c_kPa", "c_kPa", t1["c_kPa"] if bonded else None),
-                                   ("phi_deg", phi_name, t1["phi_deg"]),
-                                   ("es_MPa", "es_MPa", t1["es_MPa"])):
-            entry = v.get(name, {})
-            row[f"{prop}_table1"] = target
-            row[f"{prop}_mean"] = entry.get("mean")
-            row[f"{prop}_se"] = entry.get("se")
-            row[f"{prop}_ok"] = entry.get("ok")
-        row["phi_definition"] = "free fit" if bonded else "fit with c = 0"
-        row["ok"] = doc["ok"]
-        row["evaluations"] = doc["evaluations"]
-        row["wall_s"] = doc["wall_s"]
-        rows.append(row)
-    return rows
-
-
-def _fmt(mean, se, digits=1):
-    if mean is None:
-        return "—"
-    return f"{mean:.{digits}f} ± {se:.{digits}f}" if se is not None else f"{mean:.{digits}f}"
-
-
-def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
-    lines = ["# Calibrated Table 2", "",
-             "Micro-parameters (paper units: emod and bond strengths in kPa) found by "
-             "`jackdem table2`, beside the paper's Table 2 (field_data/paper_table2.csv). "
-             "The inverse problem is not unique: the parameters need not match the paper's, "
-             "the macro errors must be small.", "",
-             "| layer | model | fric (paper) | kratio (paper) | emod kPa (paper) | "
-             "cb_tens = cb_shears kPa (paper) |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        bond = (f"{r['cb_tens_kPa']:.4g} ({r['cb_tens_kPa_paper']:.4g})"
-                if r["model"] == "linear_contact_bond" else "—")
-        lines.append(f"| {r['layer']} | {r['model']} | {r['fric']:.3f} ({r['fric_paper']:g}) "
-                     f"| {r['kratio']:.2f} ({r['kratio_paper']:g}) | {r['emod_kPa']:.4g} "
-                     f"({r['emod_kPa_paper']:.4g}) | {bond} |")
-    lines += ["", "Achieved macro properties (verification: mean ± SE over unseen seeds) "
-              "beside paper Table 1. φ of layers ③ and ⑤ (c '/' in Table 1) is the fit with "
-              "c = 0.", "",
-              "| layer | c kPa: Table 1 | ours | φ °: Table 1 | ours | Es MPa: Table 1 | ours "
-              "| ok | evaluations | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        c_t = "/" if r["c_kPa_table1"] is None else f"{r['c_kPa_table1']:g}"
-        lines.append(
-            f"| {r['layer']} | {c_t} | {_fmt(r['c_kPa_mean'], r['c_kPa_se'])} | "
-            f"{r['phi_deg_table1']:g} | {_fmt(r['phi_deg_mean'], r['phi_deg_se'], 2)} | "
-            f"{r['es_MPa_table1']:g} | {_fmt(r['es_MPa_mean'], r['es_MPa_se'], 2)} | "
-            f"{'yes' if r['ok'] else 'no'} | {r['evaluations']} | {r['wall_s']:.0f} |")
-    if paper_through_engine:
-        lines += ["", "The paper's own Table 2 in this engine (see README, `jackdem lab "
-                  "table2`):", "", "| layer | c kPa | φ ° | Es MPa |", "|---|---|---|---|"]
-        for key, r in paper_through_engine.items():
-            lines.append(f"| {key} | {r['c_kPa']:.1f} | {r['phi_deg']:.1f} | "
-                         f"{r['es_MPa']:.1f} |")
-    return "\n".join(lines) + "\n"
-
-
-#: paper Table 2 through this engine's lab tests (README "Paper Table 2 through these
-#: tests": jackdem lab table2 --seeds 3, 800 discs, 0.02 m/s), quoted in table2.md
-PAPER_TABLE2_IN_ENGINE = {
-    "artificial_fill": {"c_kPa": 72.5, "phi_deg": 19.0, "es_MPa": 14.8},
-    "filling_sand": {"c_kPa": 40.0, "phi_deg": 22.7, "es_MPa": 46.2},
-    "medium_sand": {"c_kPa": -5.6, "phi_deg": 31.9, "es_MPa": 57.4},
-    "silty_clay": {"c_kPa": 294.0, "phi_deg": 34.8, "es_MPa": 21.1},
-    "coarse_sand": {"c_kPa": -3.0, "phi_deg": 31.9, "es_MPa": 82.1},
-}
-
-
-def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> dict:
-    """Calibrate each job's layer in ``out``, reusing finished calibrations and resuming
-    unfinished ones; {layer: calibrated document}."""
-    docs = {}
-    for job in jobs:
-        key = layer_key(job.layer)
-        done = out / f"calibrated_{key}.json"
-        if done.is_file():  # reuse a finished calibration made with the same settings
-            docs[key] = json.loads(done.read_text())
-            wanted = {"budget": job.budget, "search_particles": job.search_particles,
-                      "verify_particles": job.verify_particles}
-            differ = {k: docs[key].get(k) for k, v in wanted.items() if docs[key].get(k) != v}
-            if differ:
-                raise CalibrationError(
-                    f"{done} was made with {', '.join(f'{k}={v}' for k, v in differ.items())}"
-                    f"; this job wants {', '.join(f'{k}={wanted[k]}' for k in differ)}: use "
-                    "another --out, or delete the file to recalibrate")
-            if log:
-                log(f"{key}: reusing {done}")
-            continue
-        resume = (out / f"history_{key}.jsonl").is_file()
-        docs[key] = calibrate_layer(job, out, pool, resume=resume, progress=progress)
-        if log:
-            _print_calibrated(docs[key])
-    return docs
-
-
-def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
-    """table2.csv, table2.md and table2.json (a --params file) from calibrated layers."""
-    import pandas as pd
-    rows = table2_rows(docs)
-    write_csv(out / "table2.csv", pd.DataFrame(rows))
-    write_text(out / "table2.md", table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
-    table = {"units": "SI", "layers": {k: d["layers"][k] for k, d in docs.items()},
-             "calibrations": {k: {n: d[n] for n in ("verified", "ok", "evaluations",
-                                                      "verification_evaluations", "wall_s",
-                                                      "seeds", "stopped", "targets")}
-                              for k, d in docs.items()},
-             "wall_s": round(wall_s, 1), **provenance()}
-    write_json(out / "table2.json", table)
-    return table
 
 
 def cmd_table2(args) -> int:

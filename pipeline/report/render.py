@@ -27,10 +27,10 @@ import pandas as pd  # noqa: E402
 from .baseline import BaselineInputs, static_capacity  # noqa: E402
 from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
 from .compare import PAPER_PLUG_STAGES  # noqa: E402
-from .discrepancy_report import parameter_text  # noqa: E402
-from .field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
-from .io import write_text  # noqa: E402
-from .soils import table2_parameters  # noqa: E402
+from ..discrepancy.section import parameter_text  # noqa: E402
+from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
+from ..io import file_png, write_text  # noqa: E402
+from ..soils import table2_parameters  # noqa: E402
 
 TEMPLATE = Path(__file__).with_name("report.html.j2")
 
@@ -40,12 +40,6 @@ def _png(fig) -> str:
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def file_png(path: Path) -> str | None:
-    if not path.is_file():
-        return None
-    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
 def find_runs(out: Path) -> dict[str, list[Path]]:
@@ -238,8 +232,8 @@ SHIPPED_DIAGNOSES = "diagnosis"
 def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[dict]:
     """Every diagnosis in OUT/discrepancy/*/, then the shipped field diagnoses that the
     run has none of its own for: its document and its HTML section (figures embedded)."""
-    from .discrepancy_report import render_section
-    from .field import FIELD_DATA
+    from ..discrepancy.section import render_section
+    from ..field import FIELD_DATA
 
     own = sorted((out / "discrepancy").glob("*/discrepancy.json"))
     names = {f.parent.name for f in own}

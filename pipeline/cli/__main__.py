@@ -1,0 +1,6 @@
+"""``python -m pipeline.cli``: the jackdem command."""
+import sys
+
+from .main import main
+
+sys.exit(main())

@@ -1,0 +1,171 @@
+"""One diagnosis from its config to its files: ``jackdem discrepancy``, ``jackdem run
+--diagnose`` and the benchmarks all come through :func:`run_diagnosis`.
+
+Config in (:class:`DiagnosisConfig`, validated when made), result out (the JSON document,
+also written to ``OUT/discrepancy.json`` beside curves.png, gaps.png, discrepancy.html and
+the evaluation store ``evaluations.jsonl``).
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dem.provenance import provenance
+
+from ..field import FIELD_DATA, layer_key, load_setup
+from ..io import file_png, save_figure, write_json, write_text
+
+#: the six test piles' curves (paper Fig. 8), the measurement of a field diagnosis
+FIELD_CURVES = FIELD_DATA / "piles" / "curves.csv"
+
+
+@dataclass(frozen=True)
+class DiagnosisConfig:
+    """Everything that defines a diagnosis (the ``jackdem discrepancy`` options).
+
+    measured: measurement CSV (lab or pile format). model: ``lab`` or ``pile``.
+    layer: lab: layer key or number. condition: pile: site condition (None: the file's).
+    params: parameter file (None: paper Table 2). candidates: ``"all"`` or effect names.
+    preset: pile preset of the model runs. particles: lab specimen discs.
+    seeds: model seeds (their mean is the model; their scatter is in the noise).
+    rounds: effects added at most. fit_calls: model runs of a named effect's fit.
+    push_speed: pile: m/s the measured piles were pushed at, ``"unknown"`` or ``"auto"``.
+    cache: settled-container cache (pile). out: output folder.
+    workers / scheduler: the pool when the caller gives none.
+    """
+
+    measured: str
+    model: str
+    out: str
+    layer: str | None = None
+    condition: str | None = None
+    params: str | None = None
+    candidates: str | tuple[str, ...] = "all"
+    preset: str = "quick"
+    particles: int = 800
+    seeds: tuple[int, ...] = (0,)
+    rounds: int = 2
+    fit_calls: int = 8
+    push_speed: str = "auto"
+    cache: str | None = None
+    workers: int | None = None
+    scheduler: str | None = None
+    title: str | None = field(default=None, compare=False)
+
+    def __post_init__(self):
+        if self.model not in ("lab", "pile"):
+            raise ValueError(f"--model {self.model!r}: allowed lab, pile")
+        if self.model == "lab" and not self.layer:
+            raise ValueError("--model lab needs --layer")
+        if not self.seeds:
+            raise ValueError("--seeds: give at least one seed")
+        for name in ("rounds", "fit_calls", "particles"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"--{name.replace('_', '-')} {value!r}: must be a whole "
+                                 "number >= 1")
+        if isinstance(self.candidates, str) and self.candidates != "all":
+            object.__setattr__(self, "candidates", tuple(
+                n.strip() for n in self.candidates.split(",") if n.strip()))
+
+    @classmethod
+    def field(cls, condition: str, preset: str, params: str, out, cache=None,
+              rounds: int = 1) -> "DiagnosisConfig":
+        """A field diagnosis as ``jackdem run --diagnose`` makes it: the six test piles'
+        curves of one condition, every candidate, site seed 0."""
+        return cls(measured=str(FIELD_CURVES), model="pile", condition=condition,
+                   params=params, preset=preset, rounds=rounds, out=str(out),
+                   cache=str(cache) if cache else None)
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``--seeds 0,1,2`` as a tuple of whole numbers."""
+    try:
+        seeds = tuple(int(s) for s in str(text).split(",") if s.strip())
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: expected comma-separated whole numbers") from None
+    if not seeds:
+        raise ValueError(f"--seeds {text!r}: give at least one seed")
+    return seeds
+
+
+def measured_speed(option, measured_path) -> float | None:
+    """``--push-speed``: a number (m/s), 'unknown', or 'auto' (the field piles' recorded
+    speed for the shipped field curves, unknown for any other file)."""
+    text = str(option).strip().lower()
+    if text == "unknown":
+        return None
+    if text == "auto":
+        if Path(measured_path).resolve() == FIELD_CURVES.resolve():
+            return float(load_setup()["jacking"]["speed_m_per_s"])
+        return None
+    try:
+        speed = float(text)
+    except ValueError:
+        speed = float("nan")
+    if not speed > 0 or speed == float("inf"):
+        raise ValueError(f"--push-speed {option!r}: allowed a positive speed in m/s, "
+                         "'unknown' or 'auto'")
+    return speed
+
+
+def build_model(config: DiagnosisConfig, measured):
+    """The lab or pile model the config describes, for ``measured``."""
+    from ..soils import layer_parameters, soil_sample
+    from .models import LabModel, PileModel
+
+    if config.model == "lab":
+        key = layer_key(config.layer)
+        params, _ = layer_parameters(key, config.params)
+        return LabModel.for_measured(key, soil_sample(key, params, n=config.particles),
+                                     measured, config.seeds)
+    condition = config.condition or measured.condition
+    if config.condition and measured.condition and config.condition != measured.condition:
+        raise ValueError(f"--condition {config.condition} but {config.measured} holds "
+                         f"condition {measured.condition}")
+    return PileModel(condition, config.preset,
+                     str(Path(config.params).resolve()) if config.params else None,
+                     str(Path(config.out).resolve() / "runs"), config.seeds,
+                     str(Path(config.cache).resolve()) if config.cache else None,
+                     measured_speed(config.push_speed, config.measured))
+
+
+def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
+    """The diagnosis ``config`` describes, on ``executor`` (default: a pool of
+    ``config.workers``); writes ``config.out`` and returns the JSON document."""
+    from calib.executor import default_workers, make_executor
+
+    from .measured import read_measured
+    from .section import curves_figure, gap_figure, render_page, render_section
+    from .workflow import diagnose
+
+    measured = read_measured(config.measured, config.model,
+                             config.condition if config.model == "pile" else None)
+    model = build_model(config, measured)
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if executor is None:
+        workers = config.workers or default_workers()
+        pool = make_executor(workers, config.scheduler)
+    else:  # the caller's pool, left open for the caller
+        workers = int(getattr(executor, "workers", None)
+                      or getattr(executor, "_max_workers", None) or config.workers or 1)
+        pool = contextlib.nullcontext(executor)
+    with pool as runner_pool:
+        diagnosis = diagnose(measured, model, runner_pool, config.candidates,
+                             rounds=config.rounds, fit_calls=config.fit_calls, out=out,
+                             log=log)
+    save_figure(out / "curves.png", curves_figure(measured, diagnosis), dpi=100)
+    save_figure(out / "gaps.png", gap_figure(diagnosis.document), dpi=100)
+    where = model.describe().get("layer") or "condition " + model.condition
+    title = f"{config.model} model, {where}, {Path(config.measured).name}"
+    doc = dict(diagnosis.document)
+    doc.update({"title": title, **provenance(), "workers": workers,
+                "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
+                            "evaluations.jsonl"]})
+    section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
+                             title, out.name)
+    write_text(out / "discrepancy.html", render_page(section, title))
+    write_json(out / "discrepancy.json", doc)
+    return doc
