@@ -19,10 +19,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from calib.calibrate import Calibration, CalibrationConfig  # noqa: E402
-from calib.executor import SerialExecutor  # noqa: E402
-from calib.fit import Dimension, SearchSpace, Target  # noqa: E402
-from calib.standin import StandInEvaluator  # noqa: E402
+from jackdem.calib.calibrate import Calibration, CalibrationConfig  # noqa: E402
+from jackdem.calib.executor import SerialExecutor  # noqa: E402
+from jackdem.calib.fit import Dimension, SearchSpace, Target  # noqa: E402
+from jackdem.calib.standin import StandInEvaluator  # noqa: E402
 
 SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
                      Dimension("emod", 2e6, 3e8, log=True)))

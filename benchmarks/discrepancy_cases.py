@@ -32,8 +32,8 @@ PILE_CASES = [("a", "shallow_disturbance=0.6"), ("a", "rolling_resistance=0.3"),
 
 def one_case(model: str, effect: str, condition: str | None, work: Path, particles: int,
              workers: int, cache: Path) -> dict:
-    from pipeline.cli.main import main
-    from pipeline.discrepancy.synth import hidden_truth, parse_effect_option
+    from jackdem.pipeline.cli.main import main
+    from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
     name = (effect or "null").replace("=", "-").replace(".", "-") + (
         f"-{condition}" if condition else "")

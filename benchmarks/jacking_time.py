@@ -32,7 +32,7 @@ for preset in args.presets.split(","):
     for condition in args.conditions.split(","):
         out = Path(args.out) / f"{condition}-{preset}"
         cache = Path(args.out) / ("cache" if args.reuse_cache else f"cache-{condition}-{preset}")
-        cmd = [sys.executable, "-m", "pipeline.cli", "jack", "--condition", condition,
+        cmd = [sys.executable, "-m", "jackdem.pipeline.cli", "jack", "--condition", condition,
                "--preset", preset, "--out", str(out), "--cache", str(cache), "--json"]
         t0 = time.perf_counter()
         run = subprocess.run(cmd, capture_output=True, text=True)

@@ -27,7 +27,7 @@ import numpy as np
 
 
 def write_lammps_case(folder: Path, particles: int, steps: int, seed: int = 0) -> dict:
-    from dem.bench import dense_shear_packing
+    from jackdem.dem.bench import dense_shear_packing
 
     sim = dense_shear_packing(particles, seed=seed, threads=1)
     p = sim.particles
@@ -102,7 +102,7 @@ def main():
     args = parser.parse_args()
     if shutil.which("lmp") is None or shutil.which("mpirun") is None:
         raise SystemExit("lmp/mpirun not found: apt-get install lammps")
-    from dem.bench import run_benchmark
+    from jackdem.dem.bench import run_benchmark
 
     folder = Path(tempfile.mkdtemp(prefix="jackdem-lammps-"))
     case = write_lammps_case(folder, args.particles, args.steps)

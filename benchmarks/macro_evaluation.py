@@ -19,10 +19,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from calib.biaxial import QUASI_STATIC, LoadingSettings  # noqa: E402
-from calib.evaluate import evaluate  # noqa: E402
-from calib.executor import local_pool  # noqa: E402
-from pipeline.soils import soil_sample  # noqa: E402
+from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings  # noqa: E402
+from jackdem.calib.evaluate import evaluate  # noqa: E402
+from jackdem.calib.executor import local_pool  # noqa: E402
+from jackdem.pipeline.soils import soil_sample  # noqa: E402
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

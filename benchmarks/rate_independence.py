@@ -19,10 +19,10 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from calib.biaxial import QUASI_STATIC  # noqa: E402
-from calib.executor import local_pool  # noqa: E402
-from calib.rate import rate_study  # noqa: E402
-from pipeline.soils import soil_sample  # noqa: E402
+from jackdem.calib.biaxial import QUASI_STATIC  # noqa: E402
+from jackdem.calib.executor import local_pool  # noqa: E402
+from jackdem.calib.rate import rate_study  # noqa: E402
+from jackdem.pipeline.soils import soil_sample  # noqa: E402
 
 SLOWEST_RATE = 0.005  # m/s, the slowest rate of calib.rate.DEFAULT_RATES
 

@@ -23,10 +23,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from calib.biaxial import QUASI_STATIC  # noqa: E402
-from calib.evaluate import evaluate  # noqa: E402
-from calib.executor import local_pool  # noqa: E402
-from pipeline.soils import layer_parameters, soil_sample  # noqa: E402
+from jackdem.calib.biaxial import QUASI_STATIC  # noqa: E402
+from jackdem.calib.evaluate import evaluate  # noqa: E402
+from jackdem.calib.executor import local_pool  # noqa: E402
+from jackdem.pipeline.soils import layer_parameters, soil_sample  # noqa: E402
 
 ISSUE_POINT = {"fric": 1.146, "kratio": 2.058, "emod": 4.56e7}
 PROPERTIES = ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa")

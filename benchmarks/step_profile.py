@@ -15,9 +15,9 @@ import time
 import numba
 import numpy as np
 
-from dem import Simulation
-from dem import kernels as K
-from dem.bench import dense_shear_packing
+from jackdem.dem import Simulation
+from jackdem.dem import kernels as K
+from jackdem.dem.bench import dense_shear_packing
 
 
 def _time(fn, reps):

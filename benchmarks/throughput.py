@@ -18,7 +18,7 @@ args = parser.parse_args()
 
 for n in map(int, args.sizes.split(",")):
     for t in map(int, args.threads.split(",")):
-        cmd = [sys.executable, "-m", "pipeline.cli", "bench", "--particles", str(n),
+        cmd = [sys.executable, "-m", "jackdem.pipeline.cli", "bench", "--particles", str(n),
                "--steps", str(args.steps), "--threads", str(t), "--json"]
         out = subprocess.run(cmd, capture_output=True, text=True, check=True,
                              env={**__import__("os").environ, "NUMBA_NUM_THREADS": str(t)})

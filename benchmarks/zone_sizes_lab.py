@@ -13,10 +13,10 @@ import argparse
 import json
 import time
 
-from calib.evaluate import evaluate
-from calib.executor import make_executor
-from pipeline.pile.site import PRESETS
-from pipeline.soils import layer_parameters, soil_sample
+from jackdem.calib.evaluate import evaluate
+from jackdem.calib.executor import make_executor
+from jackdem.pipeline.pile.site import PRESETS
+from jackdem.pipeline.soils import layer_parameters, soil_sample
 
 LAYERS = ["artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"]
 

@@ -31,7 +31,7 @@ PARAMS = str(Path(__file__).resolve().parent.parent / "field_data" / "calibratio
 
 
 def parse_variant(text: str):
-    from pipeline.pile.site import QUICK_ZONE, Zone
+    from jackdem.pipeline.pile.site import QUICK_ZONE, Zone
     fields = ("width_m", "depth_m", "transition_m", "coarse_rmin", "coarse_rmax")
     parts = [float(p) for p in text.split(":")]
     if not 1 <= len(parts) <= len(fields):
@@ -46,7 +46,7 @@ def variant_name(zone) -> str:
 
 def register(zone) -> str:
     """Make the variant a preset in this process (a worker registers its own)."""
-    from pipeline.pile.site import PRESETS
+    from jackdem.pipeline.pile.site import PRESETS
     name = variant_name(zone)
     PRESETS[name] = replace(PRESETS["quick"], name=name, zone=zone,
                             note=f"zone sweep variant {asdict(zone)}")
@@ -55,8 +55,8 @@ def register(zone) -> str:
 
 def run_one(zone_fields: dict, condition: str, seed: int, folder: str, cache: str,
             threads: int) -> float:
-    from pipeline.pile.jacking import JackingConfig, run_or_reuse
-    from pipeline.pile.site import Zone
+    from jackdem.pipeline.pile.jacking import JackingConfig, run_or_reuse
+    from jackdem.pipeline.pile.site import Zone
     name = register(Zone(**zone_fields))
     meta = run_or_reuse(JackingConfig(condition=condition, preset=name, seed=seed,
                                       params_file=PARAMS, threads=threads), folder, cache)
@@ -97,7 +97,7 @@ def analyse(root: Path) -> dict:
 
 
 def variant_name_from(zone: dict) -> str:
-    from pipeline.pile.site import Zone
+    from jackdem.pipeline.pile.site import Zone
     return variant_name(Zone(**zone))
 
 

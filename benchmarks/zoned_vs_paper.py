@@ -92,8 +92,8 @@ def boundary_stresses(meta: dict, zone: dict):
     """σyy and σxx (kPa) in 0.3 m tall windows at 1–6 m depth, left and right of the axis:
     in the fine zone (0.10–0.25 m from the axis), the transition band, and the coarse zone
     (0.5–0.8 m), from the run's settled site (its cache file)."""
-    from dem import Simulation
-    from dem.measure import window_stress
+    from jackdem.dem import Simulation
+    from jackdem.dem.measure import window_stress
 
     path = Path(meta["site"]["cache_file"])
     if not path.is_file():

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from dem import Simulation
-from dem.constants import BOND_GAP_FACTOR
-from dem.errors import SimulationError
-from dem.simulation import MAX_SAFETY
+from jackdem.dem import Simulation
+from jackdem.dem.constants import BOND_GAP_FACTOR
+from jackdem.dem.errors import SimulationError
+from jackdem.dem.simulation import MAX_SAFETY
 
 from .specimen import (BOTTOM, LEFT, RIGHT, SOIL, TOP, SoilSample, box_size, make_specimen,
                        porosity, wall_stresses)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dem.journal import Journal
+from jackdem.dem.journal import Journal
 
 from .fit import (SearchSpace, Target, estimate, fit_outputs, initial_design, next_batch)
 

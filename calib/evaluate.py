@@ -11,7 +11,7 @@ import time
 from dataclasses import dataclass, field, replace
 
 
-from dem import Simulation
+from jackdem.dem import Simulation
 
 from .biaxial import BiaxialResult, LoadingSettings, run_biaxial
 from .executor import SerialExecutor
@@ -135,7 +135,7 @@ def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -
 
 def versions() -> dict:
     """The result-bearing library versions (:func:`dem.provenance.versions`)."""
-    from dem.provenance import versions as library_versions
+    from jackdem.dem.provenance import versions as library_versions
     return library_versions()
 
 

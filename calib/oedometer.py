@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from dem import Simulation
-from dem.constants import BOND_GAP_FACTOR
+from jackdem.dem import Simulation
+from jackdem.dem.constants import BOND_GAP_FACTOR
 
 from .biaxial import LoadingSettings, consolidate
 from .macro import oedometer_modulus

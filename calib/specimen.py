@@ -14,10 +14,10 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from dem import Material, Materials, Simulation, Walls
-from dem.constants import STANDARD_GRAVITY
+from jackdem.dem import Material, Materials, Simulation, Walls
+from jackdem.dem.constants import STANDARD_GRAVITY
 # wall-group ids of a specimen box are dem.generate's (box_walls order)
-from dem.generate import BOTTOM, LEFT, RIGHT, TOP, SizeDistribution, radius_expansion
+from jackdem.dem.generate import BOTTOM, LEFT, RIGHT, TOP, SizeDistribution, radius_expansion
 
 SOIL, WALL = 0, 1  # material ids inside a specimen
 GRAVITY_MS2 = STANDARD_GRAVITY

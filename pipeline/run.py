@@ -15,10 +15,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from calib.biaxial import QUASI_STATIC
+from jackdem.calib.biaxial import QUASI_STATIC
 
 from .calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
-                          VERIFY_PARTICLES, LayerCalibration)
+                                 VERIFY_PARTICLES, LayerCalibration)
 from .field import LAYER_KEYS
 from .pile.jacking import JackingConfig, finished_meta, run_or_reuse
 
@@ -95,7 +95,7 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> di
     field-b. Returns the report's summary with the stages' timings."""
     from tqdm import tqdm
 
-    from calib.calibrate import completed
+    from jackdem.calib.calibrate import completed
 
     from .calibration.table2 import calibrate_layers, write_table2
     from .report.render import build_report

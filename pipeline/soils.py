@@ -19,8 +19,8 @@ import json
 import math
 from pathlib import Path
 
-from calib.specimen import SoilSample, density_for_unit_weight
-from dem import Material
+from jackdem.calib.specimen import SoilSample, density_for_unit_weight
+from jackdem.dem import Material
 
 from .field import FIELD_DATA, layer_key, load_layers, load_table2
 

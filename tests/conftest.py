@@ -3,7 +3,7 @@ import os
 import numpy as np
 import pytest
 
-from dem import Material, Materials, Particles, Simulation
+from jackdem.dem import Material, Materials, Particles, Simulation
 
 
 def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gravity=(0, 0)):

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from pipeline.report.baseline import BaselineInputs, bearing_factors, static_capacity
+from jackdem.pipeline.report.baseline import BaselineInputs, bearing_factors, static_capacity
 
 
 def test_bearing_factors_match_tables():

@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.calibrate import Calibration, CalibrationConfig, CalibrationError, History
-from calib.executor import SerialExecutor, make_executor
-from calib.fit import Dimension, SearchSpace, Target
-from calib.standin import StandInEvaluator
-from pipeline.cli.main import main
+from jackdem.calib.calibrate import Calibration, CalibrationConfig, CalibrationError, History
+from jackdem.calib.executor import SerialExecutor, make_executor
+from jackdem.calib.fit import Dimension, SearchSpace, Target
+from jackdem.calib.standin import StandInEvaluator
+from jackdem.pipeline.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
@@ -93,9 +93,9 @@ def test_resume_requires_same_settings_and_refuses_overwrite(tmp_path):
 KILL_SCRIPT = textwrap.dedent("""
     import sys
     sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
-    from calib.calibrate import Calibration
-    from calib.executor import SerialExecutor
-    from calib.standin import StandInEvaluator
+    from jackdem.calib.calibrate import Calibration
+    from jackdem.calib.executor import SerialExecutor
+    from jackdem.calib.standin import StandInEvaluator
     from test_calibration import standin_config
     Calibration(standin_config(budget=16), StandInEvaluator(delay_s={delay}), {path!r},
                 SerialExecutor()).run(resume=True)
@@ -252,9 +252,9 @@ def test_soft_scale_target_is_linear_near_zero_and_logarithmic_far():
 def test_shipped_calibration_is_a_parameter_file_within_tolerance():
     """field_data/calibration/table2.json (jackdem table2 output) reads as a --params file
     for every layer, and each layer's verification met every Table 1 tolerance."""
-    from pipeline.calibration.layers import layer_targets
-    from pipeline.field import LAYER_KEYS
-    from pipeline.soils import layer_parameters, read_parameter_file
+    from jackdem.pipeline.calibration.layers import layer_targets
+    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.soils import layer_parameters, read_parameter_file
 
     path = ROOT / "field_data" / "calibration" / "table2.json"
     table = read_parameter_file(path)

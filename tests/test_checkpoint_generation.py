@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from dem import Material, Materials, Simulation
-from dem.bench import dense_shear_packing
-from dem.generate import SizeDistribution, radius_expansion
+from jackdem.dem import Material, Materials, Simulation
+from jackdem.dem.bench import dense_shear_packing
+from jackdem.dem.generate import SizeDistribution, radius_expansion
 
 
 def state(sim):

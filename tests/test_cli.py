@@ -2,7 +2,7 @@ import json
 import subprocess
 import sys
 
-from pipeline.cli.main import main
+from jackdem.pipeline.cli.main import main
 
 
 def test_bench_json_keys(capsys):
@@ -15,9 +15,9 @@ def test_bench_json_keys(capsys):
 
 
 def test_help_and_bad_arguments():
-    run = subprocess.run([sys.executable, "-m", "pipeline.cli", "bench", "--help"],
+    run = subprocess.run([sys.executable, "-m", "jackdem.pipeline.cli", "bench", "--help"],
                          capture_output=True, text=True)
     assert run.returncode == 0 and "--particles" in run.stdout
-    run = subprocess.run([sys.executable, "-m", "pipeline.cli", "bench", "--steps", "0"],
+    run = subprocess.run([sys.executable, "-m", "jackdem.pipeline.cli", "bench", "--steps", "0"],
                          capture_output=True, text=True)
     assert run.returncode == 2 and "must be >= 1" in run.stderr

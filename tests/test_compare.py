@@ -3,9 +3,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.report.compare import (CompareError, change_points, compare_condition, field_piles,
-                              load_run, match_change_points, mutation, peak_and_drop,
-                              plug_stages)
+from jackdem.pipeline.report.compare import (CompareError, change_points, compare_condition,
+                                             field_piles, load_run, match_change_points, mutation,
+                                             peak_and_drop, plug_stages)
 
 
 def field_mean_run(condition, offset_kN=0.0):
@@ -91,7 +91,7 @@ def test_bad_inputs_are_clear(tmp_path):
 def test_compare_cli_json_keys(tmp_path, capsys):
     import json
 
-    from pipeline.cli.main import main
+    from jackdem.pipeline.cli.main import main
     for condition in "ab":
         run = tmp_path / condition
         run.mkdir()

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from dem import Material, Materials, Particles, Simulation
-from dem.generate import _place_without_overlap, box_walls
+from jackdem.dem import Material, Materials, Particles, Simulation
+from jackdem.dem.generate import _place_without_overlap, box_walls
 
 
 def gas(rng, fric, walls=True, n=300):
@@ -45,7 +45,7 @@ def test_momentum_conserved_in_free_cluster(rng):
 
 
 def test_same_results_for_one_and_two_threads():
-    from dem.bench import dense_shear_packing
+    from jackdem.dem.bench import dense_shear_packing
 
     runs = []
     for threads in (1, 2):
@@ -89,7 +89,7 @@ def test_row_blocks_sum_the_same_forces_as_one_block():
     blocks and with a single block must give the same unbalanced forces (to rounding, as
     only the order of the additions differs), and the forces must balance (Newton's third
     law: with no walls and no gravity the pair forces sum to zero)."""
-    from dem.bench import dense_shear_packing
+    from jackdem.dem.bench import dense_shear_packing
 
     forces = []
     for rows in (10**9, 53):

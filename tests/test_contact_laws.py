@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from dem import FIX_SPIN, FIX_X, FIX_Y, Material
+from jackdem.dem import FIX_SPIN, FIX_X, FIX_Y, Material
 from conftest import pair_sim
 
 R = 0.01
@@ -124,7 +124,7 @@ def test_rolling_moment_is_kr_times_relative_rotation_with_kr_ks_rbar_squared():
 
 
 def test_mixing_rules_and_a_pair_override():
-    from dem import Materials
+    from jackdem.dem import Materials
     soft = Material("soft", emod=1e6, kratio=1.0, fric=0.6, rr_fric=0.2, cb_tens=5e3,
                     cb_shears=4e3)
     hard = Material("hard", emod=3e6, kratio=3.0, fric=0.2, rr_fric=0.5)
@@ -154,7 +154,7 @@ def test_critical_timestep_of_two_touching_discs_by_hand():
 def test_wall_rolling_moment_and_its_energy():
     """A disc pressed into a wall and spun: the wall's rolling moment is kr·θ with
     kr = ks·r² (R̄ = r at a wall), and the strain energy counts its ½M²/kr."""
-    from dem import Materials, Particles, Simulation, Walls
+    from jackdem.dem import Materials, Particles, Simulation, Walls
 
     kratio, overlap = 2.0, 1e-4
     mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, rr_fric=1.0, damp=0.0)

@@ -10,16 +10,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from calib.executor import SerialExecutor
-from pipeline.cli.main import main
-from pipeline.discrepancy.store import EvaluationStore, Runner
-from pipeline.discrepancy.workflow import (CHECK_EXCESS_CLOSED, Candidate, Residual, diagnose,
-                                           worth_checking)
-from pipeline.effects import EFFECTS, check_effects, value
-from pipeline.field import FIELD_DATA
-from pipeline.discrepancy.measured import Channel, Measured, difference_sd, noise_sd
-from pipeline.report.render import SHIPPED_DIAGNOSES
-from pipeline.discrepancy.synth import hidden_truth, parse_effect_option
+from jackdem.calib.executor import SerialExecutor
+from jackdem.pipeline.cli.main import main
+from jackdem.pipeline.discrepancy.store import EvaluationStore, Runner
+from jackdem.pipeline.discrepancy.workflow import (CHECK_EXCESS_CLOSED, Candidate, Residual,
+                                                   diagnose, worth_checking)
+from jackdem.pipeline.effects import EFFECTS, check_effects, value
+from jackdem.pipeline.field import FIELD_DATA
+from jackdem.pipeline.discrepancy.measured import Channel, Measured, difference_sd, noise_sd
+from jackdem.pipeline.report.render import SHIPPED_DIAGNOSES
+from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
 PARAMS = str(Path(__file__).resolve().parents[1] / "field_data" / "calibration" / "table2.json")
 
@@ -179,7 +179,7 @@ def test_analytic_unexplained_disagreement_is_said_apart():
 
 
 def test_a_parameter_on_its_range_bound_is_said():
-    from pipeline.discrepancy.workflow import at_bound
+    from jackdem.pipeline.discrepancy.workflow import at_bound
     assert at_bound("rolling_resistance", {"rr_fric": 0.5}) == [
         "rr_fric at the top of its range (0.5)"]
     assert at_bound("rolling_resistance", {"rr_fric": 0.0}) == []  # "off", not a bound hit
@@ -231,9 +231,9 @@ def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
 def test_idle_cores_go_to_the_runs_of_a_small_batch(monkeypatch):
     from concurrent.futures import ProcessPoolExecutor
 
-    from pipeline.discrepancy import workflow as discrepancy
+    from jackdem.pipeline.discrepancy import store
 
-    monkeypatch.setattr(discrepancy.os, "cpu_count", lambda: 4)
+    monkeypatch.setattr(store.os, "cpu_count", lambda: 4)
     pool = ProcessPoolExecutor(2)  # no process starts before a submit
     runner = Runner(AnalyticModel(), None, pool, EvaluationStore(None))
     assert [runner.threads_per_task(n) for n in (1, 2, 3, 8)] == [4, 2, 1, 1]
@@ -316,7 +316,7 @@ def test_discrepancy_bad_inputs_get_clear_errors(tmp_path, capsys):
 def test_pile_runs_are_stored_by_the_parameter_files_contents_not_its_path(tmp_path):
     """A copied evaluation store (the shipped field diagnosis's) is found from any
     checkout; a changed parameter file is another model."""
-    from pipeline.discrepancy.models import PileModel
+    from jackdem.pipeline.discrepancy.models import PileModel
 
     a, b = tmp_path / "a.json", tmp_path / "b.json"
     a.write_text(Path(PARAMS).read_text())
@@ -336,9 +336,9 @@ def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(t
     """The effect only speeds the model up; the test piles were jacked at 0.4 m/min (paper
     Sec. 2.3), a third of the model's 0.02 m/s, so inertia cannot be their missing effect.
     The measured speed does not change the store's keys."""
-    from pipeline.discrepancy.run import measured_speed
-    from pipeline.discrepancy.models import PileModel
-    from pipeline.field import FIELD_DATA
+    from jackdem.pipeline.discrepancy.run import measured_speed
+    from jackdem.pipeline.discrepancy.models import PileModel
+    from jackdem.pipeline.field import FIELD_DATA
 
     field = measured_speed("auto", FIELD_DATA / "piles" / "curves.csv")
     assert field == pytest.approx(0.4 / 60)

@@ -5,10 +5,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.field import load_profiles
-from pipeline.pile.jacking import JackingConfig, _install_pile, run_jacking
-from pipeline.pile.geometry import PileGeometry
-from pipeline.pile.site import MIN_LAYER_THICKNESS_M, build_site, profile_in_container
+from jackdem.pipeline.field import load_profiles
+from jackdem.pipeline.pile.jacking import JackingConfig, _install_pile, run_jacking
+from jackdem.pipeline.pile.geometry import PileGeometry
+from jackdem.pipeline.pile.site import MIN_LAYER_THICKNESS_M, build_site, profile_in_container
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +47,8 @@ def test_pile_soil_contacts_get_the_interface_effects(cache):
     site = build_site("a", cfg.spec, 0, None, cache, effects=cfg.effects)
     soil = site.sim.materials[0]
     assert soil.rr_fric == pytest.approx(0.1)  # rolling resistance in the soil itself
-    sim, info = _install_pile(site, cfg, PileGeometry())
-    pair = sim.materials.mixed(0, info["material"])
+    sim, state = _install_pile(site, cfg, PileGeometry())
+    pair = sim.materials.mixed(0, state.material)
     assert pair["fric"] == pytest.approx(2.0 * soil.fric)
     # the minimum mixing rule would give 0 with the pile's rr_fric = 0
     assert pair["rr_fric"] == pytest.approx(0.1)

@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import field
-from pipeline.field import FIELD_DATA, FieldDataError
+from jackdem.pipeline import field
+from jackdem.pipeline.field import FIELD_DATA, FieldDataError
 
 REPORTED = {  # paper Section 3
     "TP1": {"peak_entering_medium_sand": 805}, "TP2": {"peak_entering_medium_sand": 935},

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from dem import FIX_SPIN, Material, Materials, Particles, Simulation, Walls
+from jackdem.dem import FIX_SPIN, Material, Materials, Particles, Simulation, Walls
 
 R = 0.01
 G = 9.81

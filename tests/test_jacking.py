@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.pile.jacking import CSV_COLUMNS, JackingConfig, run_jacking
-from pipeline.pile.geometry import PileGeometry
-from pipeline.pile.site import PRESETS
+from jackdem.pipeline.pile.jacking import CSV_COLUMNS, JackingConfig, run_jacking
+from jackdem.pipeline.pile.geometry import PileGeometry
+from jackdem.pipeline.pile.site import PRESETS
 
 
 @pytest.fixture(scope="module")
@@ -109,8 +109,8 @@ def test_resume_reproduces_the_same_rows(tmp_path, cache):
 def test_a_checkpoint_of_another_preset_definition_is_not_resumed(tmp_path, cache):
     """Same config, but the preset was redefined since (as `quick` became zoned): the
     resume is refused, and `jackdem run`'s task starts afresh instead."""
-    from pipeline.pile.jacking import checkpoint_matches
-    from pipeline.run import jack_task
+    from jackdem.pipeline.pile.jacking import checkpoint_matches
+    from jackdem.pipeline.run import jack_task
 
     cfg = JackingConfig(condition="b", preset="test", depth=0.1, snapshot_depths=(),
                         checkpoint_m=0.04)
@@ -142,7 +142,7 @@ def test_bad_jacking_input_is_named():
 
 
 def test_layer_radii_give_each_layer_its_own_sizes(tmp_path):
-    from pipeline.pile.site import build_site
+    from jackdem.pipeline.pile.site import build_site
     spec = PRESETS["test"].with_layer_radii([("filling_sand", 0.02, 0.03)])
     site = build_site("a", spec, seed=1, cache_dir=tmp_path)
     r = site.sim.particles.radius
@@ -172,7 +172,7 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
     """`jackdem run` and the discrepancy workflow's pile runs reuse a finished run; a run
     of another effect set or of an older definition of the preset (as `quick` became
     zoned) is made afresh."""
-    from pipeline.pile import jacking as jacking
+    from jackdem.pipeline.pile import jacking as jacking
 
     cfg = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=())
     done = {"complete": True, "config": jacking._config_dict(cfg.resolved(), tmp_path),
@@ -196,8 +196,8 @@ def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, fu
     """run.json names the parameter file relative to the run folder and holds no path of
     this machine, so a copied or cloned run still finds and matches its parameters (the
     shipped test data are read on other machines)."""
-    from pipeline.field import LAYER_KEYS
-    from pipeline.pile.jacking import finished_meta
+    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.pile.jacking import finished_meta
 
     made = tmp_path / "made"
     params = made / "calibration" / "table2.json"

@@ -9,13 +9,13 @@ import math
 import numpy as np
 import pytest
 
-from calib.biaxial import SIGMA3_SCALED, LoadingSettings, run_biaxial
-from calib.evaluate import evaluate
-from calib.oedometer import run_oedometer
-from calib.rate import (largest_harmless_density_scale, protocol_checks, rate_independent_below,
-                        rate_study)
-from calib.specimen import SoilSample, box_size, density_for_unit_weight, make_specimen
-from dem import Material
+from jackdem.calib.biaxial import SIGMA3_SCALED, LoadingSettings, run_biaxial
+from jackdem.calib.evaluate import evaluate
+from jackdem.calib.oedometer import run_oedometer
+from jackdem.calib.rate import (largest_harmless_density_scale, protocol_checks,
+                                rate_independent_below, rate_study)
+from jackdem.calib.specimen import SoilSample, box_size, density_for_unit_weight, make_specimen
+from jackdem.dem import Material
 
 SMALL = 300  # discs: small enough for CI, large enough for a stable peak
 

@@ -3,8 +3,8 @@ import json
 
 import pytest
 
-from pipeline.cli.main import main
-from pipeline.soils import read_parameter_file, soil_sample, table2_parameters
+from jackdem.pipeline.cli.main import main
+from jackdem.pipeline.soils import read_parameter_file, soil_sample, table2_parameters
 
 
 def test_biaxial_cli_writes_curves_summary_and_figure(tmp_path, capsys):

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from calib.macro import e50, mohr_coulomb, oedometer_modulus, poisson_ratio
+from jackdem.calib.macro import e50, mohr_coulomb, oedometer_modulus, poisson_ratio
 
 
 @pytest.mark.parametrize("c,phi", [(0.0, 30.0), (10.0, 10.0), (30.0, 22.0)])

@@ -1,9 +1,9 @@
 """Average stress in a window against the stress the walls apply (divergence theorem)."""
 import pytest
 
-from dem import Material, Materials
-from dem.generate import SizeDistribution, radius_expansion
-from dem.measure import window_stress
+from jackdem.dem import Material, Materials
+from jackdem.dem.generate import SizeDistribution, radius_expansion
+from jackdem.dem.measure import window_stress
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ import stat
 import numpy as np
 import pytest
 
-from calib.calibrate import History
-from dem.atomic import atomic_open
-from dem.journal import Journal, JournalWarning
-from dem.jsonsafe import json_ready
-from pipeline.io import write_csv, write_json
+from jackdem.calib.calibrate import History
+from jackdem.dem.atomic import atomic_open
+from jackdem.dem.journal import Journal, JournalWarning
+from jackdem.dem.jsonsafe import json_ready
+from jackdem.pipeline.io import write_csv, write_json
 
 
 @pytest.fixture
@@ -68,7 +68,7 @@ def test_a_torn_last_line_loses_nothing_whole_and_the_next_record_survives(tmp_p
 
 def test_the_evaluation_store_keeps_the_run_after_a_torn_line(tmp_path):
     """It used to glue the next record onto the fragment and lose it at the next load."""
-    from pipeline.discrepancy.store import EvaluationStore
+    from jackdem.pipeline.discrepancy.store import EvaluationStore
 
     path = tmp_path / "evaluations.jsonl"
     store = EvaluationStore(path, {"model": "m"})

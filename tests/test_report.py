@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline.cli.main import main
-from pipeline.report.compare import field_piles
+from jackdem.pipeline.cli.main import main
+from jackdem.pipeline.report.compare import field_piles
 
 
 def write_outputs(out, conditions="ab", seeds=(0, 1)):
@@ -76,8 +76,8 @@ def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
 
 
 def shipped_diagnoses():
-    from pipeline.field import FIELD_DATA
-    from pipeline.report.render import SHIPPED_DIAGNOSES
+    from jackdem.pipeline.field import FIELD_DATA
+    from jackdem.pipeline.report.render import SHIPPED_DIAGNOSES
     return sorted((FIELD_DATA / SHIPPED_DIAGNOSES).glob("*/discrepancy.json"))
 
 
@@ -89,7 +89,7 @@ def diagnosis_doc(verdict):
 
 
 def test_shipped_field_diagnoses_are_shown_unless_the_run_has_its_own(tmp_path):
-    from pipeline.report.render import SHIPPED_DIAGNOSES, discrepancy_sections
+    from jackdem.pipeline.report.render import SHIPPED_DIAGNOSES, discrepancy_sections
 
     root = tmp_path / "field_data"
     for name in ("field-a", "field-b"):
@@ -159,8 +159,8 @@ def test_run_rejects_bad_options(argv, capsys):
 def test_run_redoes_a_pile_run_whose_preset_was_redefined(tmp_path):
     """A finished run is reused only if its preset's contents match today's: `quick`
     was redefined as the zoned site, so an old `quick` run must be redone."""
-    from pipeline.pile.jacking import JackingConfig
-    from pipeline.run import _finished
+    from jackdem.pipeline.pile.jacking import JackingConfig
+    from jackdem.pipeline.run import _finished
 
     shutil.copytree(TEST_PRESET_RUN, tmp_path / "run")  # run.json's paths are relative
     run = tmp_path / "run" / "jack" / "a-test-seed0"
@@ -180,8 +180,8 @@ def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, 
                                                                        capsys):
     """`jackdem run --diagnose N` diagnoses both conditions' field curves with the run's own
     calibration and pile preset, into OUT/discrepancy/field-a|b, which the report shows."""
-    from pipeline.discrepancy import run as diagnosis_run
-    from pipeline.discrepancy.measured import read_measured
+    from jackdem.pipeline.discrepancy import run as diagnosis_run
+    from jackdem.pipeline.discrepancy.measured import read_measured
 
     out = tmp_path / "run"
     shutil.copytree(TEST_PRESET_RUN, out)
@@ -200,7 +200,7 @@ def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, 
 
 
 def test_a_named_effect_on_its_range_bound_is_said_so_in_the_section():
-    from pipeline.discrepancy.section import render_section
+    from jackdem.pipeline.discrepancy.section import render_section
 
     doc = diagnosis_doc("rolling_resistance added")
     doc["named_effects"] = [{"name": "rolling_resistance", "parameters": {"rr_fric": 0.5},

@@ -6,8 +6,8 @@ import numba
 import numpy as np
 import pytest
 
-from dem import Material, Materials
-from dem.generate import SizeDistribution, radius_expansion
+from jackdem.dem import Material, Materials
+from jackdem.dem.generate import SizeDistribution, radius_expansion
 
 
 def small_sim(threads=None):

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from dem import Material, Materials, Particles, Simulation, SimulationError, Walls
-from dem.generate import SizeDistribution
+from jackdem.dem import Material, Materials, Particles, Simulation, SimulationError, Walls
+from jackdem.dem.generate import SizeDistribution
 
 
 @pytest.mark.parametrize("field,value", [("kratio", 0.0), ("kratio", -1.0), ("fric", -0.1),

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from dem import Material, Materials
-from dem.generate import TOP, SizeDistribution, gravity_deposition, radius_expansion
+from jackdem.dem import Material, Materials
+from jackdem.dem.generate import TOP, SizeDistribution, gravity_deposition, radius_expansion
 
 
 def test_settled_column_bottom_reaction_equals_weight():
@@ -34,7 +34,7 @@ def test_servo_holds_target_wall_stress():
 
 
 def test_density_scaling_keeps_real_weight_and_segment_forces_add_up():
-    from dem import Simulation, Walls
+    from jackdem.dem import Simulation, Walls
 
     mats = Materials()
     soil = mats.add(Material("soil", density=2650, emod=5e7, kratio=1.5, fric=0.5))
@@ -59,7 +59,7 @@ def test_density_scaling_keeps_real_weight_and_segment_forces_add_up():
 def test_convex_corner_of_one_wall_body_gives_one_contact():
     """A disc on the shared vertex of two segments of one group (a pile-tip corner) feels
     one contact force, the same as against a single straight wall at that distance."""
-    from dem import Particles, Simulation, Walls
+    from jackdem.dem import Particles, Simulation, Walls
 
     def push(segments, groups):
         mats = Materials()

@@ -11,8 +11,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from dem.measure import window_stress
-from pipeline.pile.site import PRESETS, Zone, build_site, profile_in_container, site_regions
+from jackdem.dem.measure import window_stress
+from jackdem.pipeline.pile.site import PRESETS, Zone, build_site, profile_in_container, site_regions
 
 # the test container (1 m × 2 m) with a zone: fine 12–20 mm discs within 0.15 m of the
 # axis to 1.3 m deep, a 0.1 m band, 30–45 mm discs outside
@@ -65,7 +65,7 @@ def test_zone_checks_its_fields():
 
 
 def test_pile_may_not_reach_the_coarse_discs():
-    from pipeline.pile.jacking import JackingConfig
+    from jackdem.pipeline.pile.jacking import JackingConfig
     with pytest.raises(ValueError, match="reaches the coarse discs"):
         JackingConfig(preset="quick", depth=6.5)
 
@@ -117,8 +117,8 @@ def test_lab_properties_do_not_depend_on_disc_size():
     stiffness (kn = A·E/L) the lab tests have no length scale but the disc size, so a
     specimen of discs twice as large (a power of two: every length, mass and timestep
     scales exactly in floating point) gives the same c, φ, Es and E50 to the last bit."""
-    from calib.evaluate import evaluate
-    from pipeline.soils import layer_parameters, soil_sample
+    from jackdem.calib.evaluate import evaluate
+    from jackdem.pipeline.soils import layer_parameters, soil_sample
 
     params, _ = layer_parameters("filling_sand", "field_data/calibration/table2.json")
     results = [evaluate(soil_sample("filling_sand", params, n=150, rmin=0.010 * k,

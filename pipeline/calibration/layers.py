@@ -19,16 +19,16 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from calib.biaxial import QUASI_STATIC, LoadingSettings
-from calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
-from calib.evaluate import LabEvaluator
-from calib.fit import Dimension, SearchSpace, Target
-from dem.provenance import portable_path, provenance
+from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
+from jackdem.calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
+from jackdem.calib.evaluate import LabEvaluator
+from jackdem.calib.fit import Dimension, SearchSpace, Target
+from jackdem.dem.provenance import portable_path, provenance
 
 from ..field import layer_key, load_layers
 from ..io import save_figure, write_json
 from ..soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
-                    soil_sample, table2_parameters)
+                     soil_sample, table2_parameters)
 
 #: default bounds (SI) per searched parameter: wide enough for all five layers (our
 #: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
@@ -203,7 +203,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
                             "not searched from paper Table 2",
         **provenance(),
     }
-    from calib.plots import convergence_figure
+    from jackdem.calib.plots import convergence_figure
     save_figure(out / f"convergence_{key}.png", convergence_figure(result.history, config),
                 dpi=110)
     write_json(out / f"calibrated_{key}.json", doc)
@@ -214,8 +214,8 @@ def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICL
                       executor=None, settings: LoadingSettings = QUASI_STATIC) -> dict:
     """The independent check: the lab evaluation of ``params_file``'s parameters on
     ``seeds``, per target: target, mean, se, error, tolerance, ok."""
-    from calib.executor import SerialExecutor
-    from calib.calibrate import completed
+    from jackdem.calib.executor import SerialExecutor
+    from jackdem.calib.calibrate import completed
 
     key = layer_key(layer)
     params, source = layer_parameters(key, params_file)

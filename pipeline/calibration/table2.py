@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from calib.calibrate import CalibrationError
-from dem.provenance import provenance
+from jackdem.calib.calibrate import CalibrationError
+from jackdem.dem.provenance import provenance
 
 from ..field import layer_key, load_layers
 from ..io import write_csv, write_json, write_text

@@ -1,4 +1,4 @@
-"""``python -m pipeline.cli``: the jackdem command."""
+"""``python -m jackdem.pipeline.cli``: the jackdem command."""
 import sys
 
 from .main import main

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from calib.executor import default_workers, make_executor
+from jackdem.calib.executor import default_workers, make_executor
 
 from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                                   VERIFY_PARTICLES, LayerCalibration, calibrate_layer,

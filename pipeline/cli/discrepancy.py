@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from dem.provenance import provenance
+from jackdem.dem.provenance import provenance
 
 from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
 from ..effects import EFFECTS, help_text

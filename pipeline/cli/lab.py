@@ -9,12 +9,12 @@ import math
 import time
 from pathlib import Path
 
-from calib.biaxial import QUASI_STATIC, LoadingSettings
-from calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate
-from calib.executor import make_executor
-from calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
-from calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
-from dem.provenance import provenance
+from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
+from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate
+from jackdem.calib.executor import make_executor
+from jackdem.calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
+from jackdem.calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
+from jackdem.dem.provenance import provenance
 
 from ..field import LAYER_KEYS, layer_key
 from ..io import save_figure, write_csv, write_json
@@ -63,7 +63,7 @@ def cmd_biaxial(args) -> dict:
                           oedometer=False)
     for b in result.biaxial:
         write_csv(out / f"biaxial_sigma3_{b.sigma3_kPa:g}kPa.csv", b.curve)
-    from calib.plots import biaxial_figure
+    from jackdem.calib.plots import biaxial_figure
     save_figure(out / "biaxial.png", biaxial_figure(
         result, f"{key}: biaxial tests ({meta['parameter_source']})"), dpi=120)
     summary = {k: v for k, v in result.summary().items() if k not in ("es_MPa",
@@ -79,7 +79,7 @@ def cmd_oedometer(args) -> dict:
     t0 = time.perf_counter()
     result = run_oedometer(sample, stages, settings, seed=args.seed, threads=None)
     write_csv(out / "oedometer.csv", result.curve)
-    from calib.plots import oedometer_figure
+    from jackdem.calib.plots import oedometer_figure
     save_figure(out / "oedometer.png", oedometer_figure(
         result.curve, result.es_MPa, f"{key}: oedometer, Es(1-2) = {result.es_MPa:.2f} MPa"),
         dpi=120)
@@ -104,7 +104,7 @@ def cmd_rate_study(args) -> dict:
                            settings=settings, executor=pool, progress=bar)
     table = study.pop("table")
     write_csv(out / "rate_study.csv", table)
-    from calib.plots import rate_study_figure
+    from jackdem.calib.plots import rate_study_figure
     save_figure(out / "rate_study.png", rate_study_figure(table, f"{key}: loading-rate study"),
                 dpi=120)
     summary = {**study, "rows": table.to_dict(orient="records"), "seeds": seeds, **meta}

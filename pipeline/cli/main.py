@@ -14,7 +14,7 @@ from .common import DefaultsFormatter, add_executor_options, positive_int
 def _cmd_bench(args) -> int:
     import numba
 
-    from dem.bench import run_benchmark
+    from jackdem.dem.bench import run_benchmark
 
     if args.threads is not None and args.threads > numba.config.NUMBA_NUM_THREADS:
         print(f"jackdem bench: --threads {args.threads} exceeds the "
@@ -173,30 +173,28 @@ def _layer_radii(text: str):
 
 
 def _cmd_jack(args) -> int:
-    from dem.errors import SimulationError
-
     from ..pile.jacking import JackingConfig, run_jacking
-    try:
-        snaps = None
-        if args.snapshots:
+
+    snaps = None
+    if args.snapshots:
+        try:
             snaps = tuple(float(v) for v in args.snapshots.split(",") if v.strip())
-        radii = _layer_radii(args.layer_radii) if args.layer_radii else ()
-        if args.config:
-            from dataclasses import replace
-            cfg = replace(JackingConfig.from_file(args.config), threads=args.threads)
-        else:
-            cfg = JackingConfig(condition=args.condition, preset=args.preset,
-                                layer_radii=radii,
-                                params_file=args.params, pile_fric=args.pile_fric,
-                                speed=args.speed, density_scale=args.density_scale,
-                                depth=args.depth, seed=args.seed, snapshot_depths=snaps,
-                                threads=args.threads)
-        out = args.out or f"jackdem-out/jack/{cfg.condition}-{cfg.preset}"
-        meta = run_jacking(cfg, out, resume=args.resume, cache_dir=args.cache,
-                           progress=not args.json)
-    except (ValueError, SimulationError) as exc:
-        print(f"jackdem jack: error: {exc}", file=sys.stderr)
-        return 2
+        except ValueError:
+            raise ValueError(f"--snapshots {args.snapshots!r}: expected comma-separated "
+                             "depths in m") from None
+    radii = _layer_radii(args.layer_radii) if args.layer_radii else ()
+    if args.config:
+        from dataclasses import replace
+        cfg = replace(JackingConfig.from_file(args.config), threads=args.threads)
+    else:
+        cfg = JackingConfig(condition=args.condition, preset=args.preset, layer_radii=radii,
+                            params_file=args.params, pile_fric=args.pile_fric,
+                            speed=args.speed, density_scale=args.density_scale,
+                            depth=args.depth, seed=args.seed, snapshot_depths=snaps,
+                            threads=args.threads)
+    out = args.out or f"jackdem-out/jack/{cfg.condition}-{cfg.preset}"
+    meta = run_jacking(cfg, out, resume=args.resume, cache_dir=args.cache,
+                       progress=not args.json)
     if args.json:
         print(json.dumps(meta, indent=2, default=str))
     else:
@@ -207,7 +205,7 @@ def _cmd_jack(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from calib.executor import default_workers, make_executor
+    from jackdem.calib.executor import default_workers, make_executor
 
     from ..run import RunConfig, run_all
     workers = args.workers or default_workers()
@@ -291,13 +289,7 @@ def _print_lab(args, summary: dict) -> None:
 
 
 def _cmd_lab(args) -> int:
-    from dem.errors import SimulationError
-    try:
-        summary = args.func(args)
-    except (ValueError, SimulationError) as exc:  # field/parameter errors are ValueErrors
-        print(f"jackdem lab {args.lab_command}: error: {exc}", file=sys.stderr)
-        return 2
-    _print_lab(args, summary)
+    _print_lab(args, args.func(args))
     return 0
 
 
@@ -307,18 +299,15 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    if args.command == "lab":
-        return _cmd_lab(args)
-    if args.command in ("bench", "jack"):
-        return args.func(args)
-    # one error boundary for the other commands: bad input and failed simulations (field
-    # data, parameter files, bounds, schedulers, run folders) end with a message, not a
+    # the one error boundary: bad input and failed simulations (field data, parameter
+    # files, bounds, schedulers, run folders) end with a message and exit code 2, not a
     # traceback
-    from dem.errors import SimulationError
+    from jackdem.dem.errors import SimulationError
+    command = " ".join(filter(None, (args.command, getattr(args, "lab_command", None))))
     try:
-        return args.func(args)
+        return _cmd_lab(args) if args.command == "lab" else args.func(args)
     except (ValueError, SimulationError, RuntimeError, OSError) as exc:
-        print(f"jackdem {args.command}: error: {exc}", file=sys.stderr)
+        print(f"jackdem {command}: error: {exc}", file=sys.stderr)
         return 2
 
 

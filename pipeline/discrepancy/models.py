@@ -10,8 +10,8 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from calib.biaxial import QUASI_STATIC, LoadingSettings
-from calib.specimen import SoilSample
+from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
+from jackdem.calib.specimen import SoilSample
 
 from ..effects import EFFECTS, LAB, PILE, apply_lab, lab_applicable
 from .measured import Channel, Measured, lab_channel_name
@@ -43,7 +43,7 @@ def smooth_on(x_raw, y_raw, x_grid) -> np.ndarray:
 def lab_task(sample: SoilSample, settings: LoadingSettings, sigma3, stages, seed: int,
              effects: dict) -> dict:
     """One lab evaluation with effects: raw curves {channel: (x, y)} (one thread)."""
-    from calib.evaluate import evaluate
+    from jackdem.calib.evaluate import evaluate
 
     sample, settings = apply_lab(sample, settings, effects)
     r = evaluate(sample, sigma3, settings, seed=seed, threads=1,
@@ -237,7 +237,7 @@ class PileModel:
     def describe(self) -> dict:
         from pathlib import Path
 
-        from dem.provenance import portable_path
+        from jackdem.dem.provenance import portable_path
         # the diagnosis folder is the work folder's parent; its record stays true when
         # the folder is copied (the shipped field diagnoses are)
         params = (portable_path(self.params_file, Path(self.work_dir).parent)

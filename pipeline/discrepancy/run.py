@@ -11,7 +11,7 @@ import contextlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from dem.provenance import provenance
+from jackdem.dem.provenance import provenance
 
 from ..field import FIELD_DATA, layer_key, load_setup
 from ..io import file_png, save_figure, write_json, write_text
@@ -134,7 +134,7 @@ def build_model(config: DiagnosisConfig, measured):
 def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
     """The diagnosis ``config`` describes, on ``executor`` (default: a pool of
     ``config.workers``); writes ``config.out`` and returns the JSON document."""
-    from calib.executor import default_workers, make_executor
+    from jackdem.calib.executor import default_workers, make_executor
 
     from .measured import read_measured
     from .section import curves_figure, gap_figure, render_page, render_section

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dem.journal import Journal
+from jackdem.dem.journal import Journal
 
 from .measured import Measured
 
@@ -78,7 +78,7 @@ class Runner:
         worker's cores are its own business, so there it is one."""
         from concurrent.futures import ProcessPoolExecutor
 
-        from calib.executor import SerialExecutor
+        from jackdem.calib.executor import SerialExecutor
 
         if not isinstance(self.executor, (ProcessPoolExecutor, SerialExecutor)):
             return 1
@@ -87,7 +87,7 @@ class Runner:
     def outputs(self, effect_sets: list[dict]) -> list[dict]:
         from tqdm import tqdm
 
-        from calib.calibrate import completed
+        from jackdem.calib.calibrate import completed
 
         todo = {}
         for eff in effect_sets:

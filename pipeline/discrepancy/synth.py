@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.evaluate import DEFAULT_SIGMA3_KPA, versions
-from calib.oedometer import DEFAULT_STAGES_KPA
+from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, versions
+from jackdem.calib.oedometer import DEFAULT_STAGES_KPA
 
 from .models import LAB_CURVE_SETTINGS, LAB_STRAIN_GRID, lab_task, smooth_on
 from ..effects import LAB, PILE, check_effects, help_text

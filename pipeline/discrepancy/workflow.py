@@ -39,8 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calib.fit import Dimension
-from dem.jsonsafe import json_ready
+from jackdem.calib.fit import Dimension
+from jackdem.dem.jsonsafe import json_ready
 
 from ..effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dem import Material, Simulation
+from jackdem.dem import Material, Simulation
 
 # segment order inside the pile wall group: tips first, so that a disc on a tip corner
 # (touching the shared vertex of tip and face exactly as closely) counts as tip contact

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dem import Simulation
-from dem.provenance import portable_path, provenance, resolve_recorded
+from jackdem.dem import Simulation
+from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
 
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value

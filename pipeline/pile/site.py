@@ -20,9 +20,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 
-from dem import Material, Materials, Simulation, Walls
-from dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
-from dem.generate import Region, SizeDistribution, fill_regions
+from jackdem.dem import Material, Materials, Simulation, Walls
+from jackdem.dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
+from jackdem.dem.generate import Region, SizeDistribution, fill_regions
 
 from ..effects import soil_params_with_effects
 from ..effects import value as effect_value

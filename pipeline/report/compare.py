@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from dem.jsonsafe import json_ready
+from jackdem.dem.jsonsafe import json_ready
 
 from ..field import load_curves, load_key_points, load_profiles
 

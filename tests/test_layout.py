@@ -1,0 +1,89 @@
+"""The package's shape (DESIGN.md): dem imports neither calib nor pipeline, calib does not
+import pipeline; inside pipeline the layers only import downwards (inputs, then the pile
+and calibration, the discrepancy workflow, the report, the main job, the CLI on top) and
+no folder holds more than 10 modules."""
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: pipeline's layers, bottom up; a module may import its own layer and those below
+LAYERS = [
+    {"field", "soils", "effects", "io"},
+    {"pile", "calibration"},
+    {"discrepancy"},
+    {"report"},
+    {"run"},
+    {"cli"},
+]
+
+
+def _module(path: Path) -> list[str]:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return parts[:-1] if parts[-1] == "__init__" else parts
+
+
+def _imports(path: Path) -> list[list[str]]:
+    """Every jackdem module ``path`` imports, as parts under jackdem ([pipeline, pile, ...])."""
+    here = _module(path)
+    package = here if path.name == "__init__.py" else here[:-1]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                target = base + (node.module.split(".") if node.module else [])
+            elif node.module and node.module.startswith("jackdem."):
+                target = node.module.split(".")[1:]
+            else:
+                continue
+            found.append(target)
+        elif isinstance(node, ast.Import):
+            found += [a.name.split(".")[1:] for a in node.names
+                      if a.name.startswith("jackdem.")]
+    return found
+
+
+def _files(folder: str):
+    return sorted((ROOT / folder).rglob("*.py"))
+
+
+def test_dem_and_calib_import_no_package_above_them():
+    for folder, banned in (("dem", {"calib", "pipeline"}), ("calib", {"pipeline"})):
+        for path in _files(folder):
+            bad = [t for t in _imports(path) if t and t[0] in banned]
+            assert not bad, f"{path.relative_to(ROOT)} imports {bad}"
+
+
+def _layer(parts: list[str]) -> int:
+    name = parts[1] if len(parts) > 1 else "__init__"
+    for k, layer in enumerate(LAYERS):
+        if name in layer:
+            return k
+    raise AssertionError(f"pipeline.{name} is in no layer of this test")
+
+
+def test_pipeline_imports_only_run_down_its_layers():
+    for path in _files("pipeline"):
+        here = _module(path)
+        if len(here) == 1:
+            continue  # pipeline/__init__.py
+        for target in _imports(path):
+            if target[:1] != ["pipeline"] or len(target) < 2:
+                continue
+            assert _layer(target) <= _layer(here), (
+                f"{path.relative_to(ROOT)} imports {'.'.join(target)}, a layer above it")
+
+
+def test_no_pipeline_folder_holds_more_than_ten_modules():
+    for folder in [ROOT / "pipeline"] + [p for p in (ROOT / "pipeline").iterdir()
+                                          if p.is_dir() and (p / "__init__.py").exists()]:
+        modules = [p for p in folder.glob("*.py") if p.name not in ("__init__.py",
+                                                                   "__main__.py")]
+        assert len(modules) <= 10, f"{folder.relative_to(ROOT)}: {len(modules)} modules"
+
+
+def test_the_layer_test_sees_real_imports():
+    """A check that found no imports would pass on anything."""
+    run = _imports(ROOT / "pipeline" / "run.py")
+    assert ["pipeline", "pile", "jacking"] in run and ["calib", "biaxial"] in run
