@@ -7,8 +7,8 @@ in a ``--params`` file, or the ``effects`` field of a jacking config. A paramete
 out keeps its off value. The physics lives in the models:
 
 * lab: :func:`apply_lab` edits the soil sample and the loading before a test;
-* pile: :mod:`pipeline.site` (soil materials before settling, layer boundaries) and
-  :mod:`pipeline.jacking` (pile–soil contacts, top-layer disturbance, speed, force mapping)
+* pile: :mod:`.pile.site` (soil materials before settling, layer boundaries) and
+  :mod:`.pile.jacking` (pile–soil contacts, top-layer disturbance, speed, force mapping)
   read the values through :func:`value`.
 
 Adding a candidate means adding an entry here. Only new physics touches a model.

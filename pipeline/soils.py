@@ -107,7 +107,7 @@ def read_parameter_file(path) -> dict[str, dict]:
 
 def read_effects(path, model: str | None = None) -> dict:
     """The ``effects`` object of a parameter file ({} when it has none), checked against
-    the registry of :mod:`pipeline.effects`."""
+    the registry of :mod:`jackdem.pipeline.effects`."""
     from .effects import check_effects
 
     if path is None:

@@ -19,7 +19,7 @@ def parameter_text(values: dict) -> str:
 
 def curves_figure(measured: Measured, diagnosis):
     """Measured (mean ± 2 SE) beside the model before and after each added effect
-    (``diagnosis``: a :class:`~pipeline.discrepancy.workflow.Diagnosis`)."""
+    (``diagnosis``: a :class:`~jackdem.pipeline.discrepancy.workflow.Diagnosis`)."""
     sims, result = diagnosis.curves, diagnosis.document
     sd, _ = noise_sd(measured)
     n = len(measured.channels)

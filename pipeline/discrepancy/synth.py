@@ -1,5 +1,5 @@
 """Synthetic "measurements" with a hidden effect: the model with effects the baseline
-lacks, plus noise, written in the format of real data (:mod:`pipeline.measured`).
+lacks, plus noise, written in the format of real data (:mod:`.measured`).
 
 The hidden truth goes into a sidecar ``<file>.json`` that the workflow never reads. Only
 this module and the tests that check a diagnosis against it do.

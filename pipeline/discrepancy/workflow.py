@@ -2,13 +2,13 @@
 effect explains it, add that effect, and show the gap shrink.
 
 1. **Where.** The residual (measured mean minus simulation) on the measurement's grid,
-   standardised by the measurement noise (:func:`pipeline.measured.noise_sd`) and the
+   standardised by the measurement noise (:func:`.measured.noise_sd`) and the
    model's own point-to-point scatter. It is then cut into segments by change-point
    segmentation (``ruptures`` Pelt, l2 cost, penalty 3·ln n). A segment is significant
    when its χ² exceeds the noise at p < α, Bonferroni-corrected over the segments. Each
    segment is labelled with what the model knows there (test and strain range, or depth,
    layer and boundary crossings).
-2. **Which effect.** Each candidate of :mod:`pipeline.effects` is switched on, one
+2. **Which effect.** Each candidate of :mod:`jackdem.pipeline.effects` is switched on, one
    parameter at a time, at a probe value half the parameter's range from "off" (on both
    sides where "off" lies inside the range). The change in output is the candidate's
    signature, computed with the model, not assumed. A bounded least-squares fit of the

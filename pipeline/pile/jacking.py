@@ -2,7 +2,7 @@
 
 Every ``record_m`` (0.02 m) of penetration one row is recorded: total resistance and its
 parts (outer-face friction, inner-face friction, tip), as 2D forces per metre and mapped to
-kN for the 180 mm pipe (see :mod:`pipeline.pile` for the factors); forces are averaged over
+kN for the 180 mm pipe (see :mod:`.geometry` for the factors); forces are averaged over
 the interval. Also the soil-plug length (paper definition: soil surface inside the pile
 to the tip), the plug length ratio PLR = L/z, the incremental filling ratio
 IFR = ΔL/Δz, the inertial number and the mean unbalanced-force ratio of the interval.
@@ -44,7 +44,7 @@ class JackingConfig:
     """Everything that defines a pile run (written to run.json).
 
     condition: site condition ``a`` or ``b`` (field_data/profiles.json).
-    preset: a name of :data:`pipeline.site.PRESETS` (container, particle scale, zones,
+    preset: a name of :data:`jackdem.pipeline.pile.site.PRESETS` (container, particle scale, zones,
         defaults).
     params_file: JSON parameter file per layer (None: paper Table 2).
     pile_fric: pile–soil friction coefficient (None: each layer's own fric, as PFC does
@@ -55,7 +55,7 @@ class JackingConfig:
     record_m: penetration between recorded rows. checkpoint_m: between checkpoints.
     snapshot_depths: tip depths at which particle pictures are drawn (None: preset's).
     effects: physical effects switched on, ``{name: {parameter: value}}`` (see
-        :mod:`pipeline.effects`); merged over the parameter file's ``effects``.
+        :mod:`jackdem.pipeline.effects`); merged over the parameter file's ``effects``.
     """
 
     condition: str = "a"
