@@ -22,6 +22,12 @@ RESULT_LIBRARIES = ("numpy", "numba", "llvmlite", "scipy", "scikit-learn", "scik
 
 def versions() -> dict:
     """Versions of jackdem, Python and every result-bearing library that is installed."""
+    return dict(_versions())
+
+
+@lru_cache(maxsize=1)
+def _versions() -> dict:
+    # looked up once a process: every lab evaluation records them
     out = {"jackdem": _version("jackdem") or "source", "python": platform.python_version()}
     for name in RESULT_LIBRARIES:
         out[name] = _version(name)

@@ -8,7 +8,7 @@ the evaluation store ``evaluations.jsonl``).
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from jackdem.dem.provenance import provenance
@@ -51,7 +51,6 @@ class DiagnosisConfig:
     cache: str | None = None
     workers: int | None = None
     scheduler: str | None = None
-    title: str | None = field(default=None, compare=False)
 
     def __post_init__(self):
         if self.model not in ("lab", "pile"):
