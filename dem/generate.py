@@ -10,6 +10,10 @@
 Both return a :class:`~dem.simulation.Simulation` whose box walls are groups
 0 = bottom, 1 = right, 2 = top, 3 = left (for deposition the lid is far above the discs).
 """
+# Imported as jackdem.dem (since the namespace move). Numba's on-disk cache (cache=True)
+# pickles references by module name, and keys its entries on this file's size and
+# time, so this line also retires caches made under the old bare name `dem`.
+
 from __future__ import annotations
 
 import math

@@ -19,6 +19,10 @@ step or per chunk of work, never per contact.
 Time integration is PFC's centred difference (leapfrog): velocities live at half steps,
 v(t+dt/2) = v(t−dt/2) + (F + F_damp)/m·dt, x(t+dt) = x(t) + v(t+dt/2)·dt.
 """
+# Imported as jackdem.dem (since the namespace move). Numba's on-disk cache (cache=True)
+# pickles references by module name, and keys its entries on this file's size and
+# time, so this line also retires caches made under the old bare name `dem`.
+
 from __future__ import annotations
 
 import math

@@ -20,6 +20,10 @@ Laws (Itasca PFC 6 documentation, contact models ``linear``, ``linearcbond``, ``
   frictional contact);
 * rolling resistance: M += kr·wrel·dt, |M| ≤ rr_fric·R̄·Fn.
 """
+# Imported as jackdem.dem (since the namespace move). Numba's on-disk cache (cache=True)
+# pickles references by module name, and keys its entries on this file's size and
+# time, so this line also retires caches made under the old bare name `dem`.
+
 from __future__ import annotations
 
 import numpy as np

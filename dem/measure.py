@@ -9,6 +9,10 @@ measurement logic, Itasca PFC 6 ``measure``). Over a whole walled box in equilib
 and without gravity it equals the stress the walls apply (the divergence theorem), which
 is what the tests check.
 """
+# Imported as jackdem.dem (since the namespace move). Numba's on-disk cache (cache=True)
+# pickles references by module name, and keys its entries on this file's size and
+# time, so this line also retires caches made under the old bare name `dem`.
+
 from __future__ import annotations
 
 import numpy as np

@@ -5,6 +5,10 @@ no particle (and no wall) has moved more than skin/2 since the rebuild. Cells ar
 least 2·r_max + skin wide, so every candidate lies in the 3×3 block of cells around a
 particle. Rows are sorted by j, so the old history is found by binary search.
 """
+# Imported as jackdem.dem (since the namespace move). Numba's on-disk cache (cache=True)
+# pickles references by module name, and keys its entries on this file's size and
+# time, so this line also retires caches made under the old bare name `dem`.
+
 from __future__ import annotations
 
 import math
