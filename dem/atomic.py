@@ -55,8 +55,3 @@ def atomic_open(path, mode: str = "w"):
             os.unlink(tmp)
         raise
 
-
-def write_text_atomic(path, text: str) -> Path:
-    with atomic_open(path, "w") as fh:
-        fh.write(text)
-    return Path(path)
