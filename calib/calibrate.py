@@ -14,8 +14,20 @@ Phases: ``initial`` (space-filling design on search-size specimens), ``search``
 (composite-EI batches), ``bias`` (a few verification-size specimens at the incumbent,
 which teach the surrogates the size bias: an additive offset per output between the
 search size and the verification size), ``verify`` (seeds never used in the search, at
-the verification size). A failed verification's evaluations become bias data and the
-search goes on with fresh verification seeds.
+the verification size).
+
+The search aims at the centre: it stops when every output's posterior mean is within a
+quarter of its tolerance and probably (90 %) within half of it (``calib.fit.Estimate.
+on_target``), or when the budget is spent. Each answer is verified once, on its own set of
+unseen seeds. A failed verification is data, not a reason to redraw seeds: its
+evaluations join the surrogates (as size-bias data) and the search goes on to another
+point, which gets the next fresh set of seeds.
+
+A calibration may start from a *prior*: finished evaluations of other calibrations with
+the same contact model, search space and lab protocol (``calib.prior``). The map from
+micro-parameters to c, φ, Es is the engine's, not the layer's, so they join the
+surrogates as if they were this calibration's own; with enough of them the space-filling
+design is skipped, and their verification-size specimens measure the size bias.
 """
 from __future__ import annotations
 
@@ -27,13 +39,27 @@ import numpy as np
 
 from jackdem.dem.journal import Journal
 
-from .fit import (SearchSpace, Target, estimate, fit_outputs, initial_design, next_batch)
+from .fit import (CONTEXT_RANGES, SearchSpace, Target, context_unit, estimate, fit_outputs,
+                  initial_design, next_batch)
+from .prior import Prior
 
-#: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index; verification seeds
-#: are the user's (default 101-104), so the two never meet
+#: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index (above every seed of
+#: the prior, when there is one); verification seeds are the user's (default 101-108) plus
+#: 1000 per earlier verification, skipping sets that meet a seed of the prior, so no
+#: specimen of the verification was ever seen by the surrogates
 SEARCH_SEED_BASE = 10_000
+#: a verification is one set of at least this many unseen specimens
+MIN_VERIFY_SEEDS = 8
+#: at most this many verifications (each at its own point, on its own seeds) per calibration
 MAX_VERIFICATIONS = 3
+#: search batches past the initial design before the posterior may stop the search: a GP
+#: on a handful of noisy points is too sure of itself. With a prior that replaces the
+#: design, one batch of this calibration's own is enough.
 MIN_SEARCH_BATCHES = 2
+MIN_SEARCH_BATCHES_WITH_PRIOR = 1
+#: two points closer than this in the unit cube are the same point (a failed answer is
+#: never verified again on other seeds)
+SAME_POINT = 1e-3
 
 
 class CalibrationError(ValueError):
@@ -53,6 +79,9 @@ class CalibrationConfig:
         incumbent measure the size bias before verification.
     verify_seeds: specimen seeds of the verification (never used in the search).
     seed: the optimiser's seed (design scrambling, candidate sets, GP restarts).
+    context: ((name, value), ...) inputs of the surrogates that are not searched (the
+        particle density when evaluations of several soils are pooled; see
+        calib.fit.CONTEXT_RANGES).
     """
 
     name: str
@@ -64,11 +93,12 @@ class CalibrationConfig:
     search_particles: int = 800
     verify_particles: int = 800
     bias_batch: int = 4
-    verify_seeds: tuple[int, ...] = (101, 102, 103, 104)
+    verify_seeds: tuple[int, ...] = tuple(range(101, 101 + 8))
     seed: int = 0
     replicates: int = 3
     reported: tuple[str, ...] = ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa", "e50_MPa", "nu")
     evaluator: dict = field(default_factory=dict)  # what the evaluator is (recorded only)
+    context: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self):
         if not self.targets:
@@ -82,15 +112,23 @@ class CalibrationConfig:
                                    f"{self.n_initial} evaluations (2·{self.space.ndim} + 2 + "
                                    f"{self.replicates} replicates, rounded up to the batch of "
                                    f"{self.batch}); raise --budget")
-        if len(self.verify_seeds) < 2 or len(set(self.verify_seeds)) != len(self.verify_seeds):
-            raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)} must be at least 2 "
-                                   "distinct seeds")
+        if len(self.verify_seeds) < MIN_VERIFY_SEEDS or \
+                len(set(self.verify_seeds)) != len(self.verify_seeds):
+            raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)} must be at least "
+                                   f"{MIN_VERIFY_SEEDS} distinct seeds (one verification on "
+                                   "many seeds, never a redraw of a few)")
         # a repeated verification adds 1000 to each seed; all must stay below the search's
         top = SEARCH_SEED_BASE - 1000 * (MAX_VERIFICATIONS - 1)
         if any(s < 0 or s >= top for s in self.verify_seeds):
             raise CalibrationError(f"verify_seeds = {list(self.verify_seeds)}: allowed 0.."
                                    f"{top - 1} (seeds from {SEARCH_SEED_BASE} are the "
                                    "search's own; a repeated verification adds 1000)")
+        for name, value in self.context:
+            if name not in CONTEXT_RANGES:
+                raise CalibrationError(f"context {name!r}: allowed {', '.join(CONTEXT_RANGES)}")
+            lo, hi = CONTEXT_RANGES[name]
+            if not lo <= value <= hi:
+                raise CalibrationError(f"context {name} = {value!r}: allowed {lo:g}..{hi:g}")
         for name in ("search_particles", "verify_particles", "bias_batch"):
             if int(getattr(self, name)) < 1:
                 raise CalibrationError(f"{name} = {getattr(self, name)!r} must be >= 1")
@@ -113,7 +151,8 @@ class CalibrationConfig:
                 "verify_particles": self.verify_particles, "bias_batch": self.bias_batch,
                 "verify_seeds": list(self.verify_seeds), "seed": self.seed,
                 "replicates": self.replicates,
-                "reported": list(self.reported), "evaluator": self.evaluator}
+                "reported": list(self.reported), "evaluator": self.evaluator,
+                **({"context": dict(self.context)} if self.context else {})}
 
 
 def run_evaluation(evaluator, index: int, point: dict, seed: int, particles: int) -> dict:
@@ -166,6 +205,9 @@ class CalibrationResult:
     bias: dict
     wall_s: float
     seeds: dict
+    # every verification in order (point, seeds, verified, ok): the last is the answer's
+    verifications: list[dict] = field(default_factory=list)
+    prior: dict = field(default_factory=dict)  # what the prior held (calib.prior.Prior)
     history: list[dict] = field(repr=False, default_factory=list)
 
 
@@ -173,18 +215,20 @@ class Calibration:
     """One soil's calibration loop; ``run()`` starts or resumes it from the history."""
 
     def __init__(self, config: CalibrationConfig, evaluator, history_path, executor,
-                 progress=None):
+                 progress=None, prior: Prior | None = None):
         self.config = config
         self.evaluator = evaluator
         self.history = History(history_path)
         self.executor = executor
         self.progress = progress  # tqdm-like (update, set_postfix) or None
+        self.prior = prior or Prior()
         self.wall_s_before = 0.0
         self.offset_se = None
 
     # ---- set up -------------------------------------------------------------------------
     def _start(self, resume: bool) -> None:
-        header = {"type": "header", "config": self.config.to_dict()}
+        header = {"type": "header", "config": self.config.to_dict(),
+                  "prior": self.prior.summary()}
         if resume and self.history.path.is_file():
             records = self.history.load()  # a torn last line is trimmed at the next append
             if not records or records[0].get("type") != "header":
@@ -196,6 +240,10 @@ class Calibration:
                 raise CalibrationError(f"{self.history.path} was made with other settings "
                                        f"({', '.join(diff)} differ); resume with the same "
                                        "options or use another --out")
+            if records[0].get("prior", Prior().summary()) != header["prior"]:
+                raise CalibrationError(f"{self.history.path} was started from another prior "
+                                       f"({records[0].get('prior')}); resume with the same "
+                                       "--prior-history files or use another --out")
             self.wall_s_before = sum(r.get("wall_s", 0.0) for r in self.history.of_type("session"))
         elif self.history.path.exists() and not resume:
             raise CalibrationError(f"{self.history.path} exists: pass --resume to continue "
@@ -256,27 +304,44 @@ class Calibration:
                     e["phase"] in phases
                     or ("verify_failed" in phases and e["phase"] == "verify"
                         and e["batch"] in failed))]
-        u = np.array([self.config.space.to_unit(e["point"]) for e in rows]).reshape(
-            len(rows), self.config.space.ndim)
+        # the prior's evaluations at this size (all of them: another calibration's
+        # verification is data here, whatever its verdict was for its own targets)
+        rows = self.prior.rows_at(particles) + rows
+        u = self._inputs(rows)
         outputs = {t.output: np.array([np.nan if e["outputs"].get(t.output) is None
                                        else e["outputs"][t.output] for e in rows])
                    for t in self.config.targets}
         return u, outputs, rows
 
+    def _context_names(self) -> list[str]:
+        return [name for name, _ in self.config.context]
+
+    def _inputs(self, rows: list[dict]) -> np.ndarray:
+        """The surrogates' inputs of evaluation rows: the point in the unit cube, then its
+        context (a prior row's own, this calibration's for its own rows)."""
+        names, own = self._context_names(), dict(self.config.context)
+        width = self.config.space.ndim + len(names)
+        return np.array([np.concatenate([self.config.space.to_unit(e["point"]),
+                                         context_unit(e.get("context", own), names)])
+                         for e in rows]).reshape(len(rows), width)
+
     def _large_rows(self) -> list[dict]:
         """Verification-size evaluations that teach the size bias: the bias phase, and the
         evaluations of verifications that failed."""
         failed = self._failed_verifications()
-        return [e for _, e in sorted(self._evaluations().items())
-                if e["particles"] == self.config.verify_particles
-                and (e["phase"] == "bias" or (e["phase"] == "verify" and e["batch"] in failed))]
+        own = [e for _, e in sorted(self._evaluations().items())
+               if e["particles"] == self.config.verify_particles
+               and (e["phase"] == "bias" or (e["phase"] == "verify" and e["batch"] in failed))]
+        return self.prior.rows_at(self.config.verify_particles) + own
 
     def _model(self, fit_seed: int):
         cfg = self.config
         phases = ("initial", "search") if cfg.multi_fidelity else (
             "initial", "search", "verify_failed")
         u, outputs, _ = self._data(cfg.search_particles, phases)
-        model = fit_outputs(cfg.targets, u, outputs, seed=fit_seed)
+        names = self._context_names()
+        model = fit_outputs(cfg.targets, u, outputs, seed=fit_seed, context=context_unit(
+            dict(cfg.context), names) if names else None)
         if cfg.multi_fidelity:
             large = self._large_rows()
             if large:
@@ -291,8 +356,7 @@ class Calibration:
         error (scatter of the residuals, or the small size's scatter scaled by √size when
         there are too few to estimate one, plus the posterior's own uncertainty)."""
         cfg = self.config
-        u = np.array([cfg.space.to_unit(e["point"]) for e in large])
-        mu, sd = model.predict(u)
+        mu, sd = model.predict(self._inputs(large))
         offsets, ses = [], []
         for k, t in enumerate(cfg.targets):
             y = t.transform([np.nan if e["outputs"].get(t.output) is None else
@@ -316,26 +380,26 @@ class Calibration:
         cfg = self.config
         planned = self._planned()
         n_search = self._search_count()
-        if n_search < cfg.n_initial:
+        n_initial = self._n_initial()
+        if n_search < n_initial:
             u0 = initial_design(cfg.space, cfg.n_initial, cfg.seed,
                                 cfg.replicates)[n_search:]
             points = [cfg.space.from_unit(x) for x in u0]
             start = max(planned) + 1 if planned else 0
-            return ("plan", "initial", points, [SEARCH_SEED_BASE + start + i
+            return ("plan", "initial", points, [self._seed_base() + start + i
                                                 for i in range(len(points))],
                     cfg.search_particles)
         # the same GP restarts every batch: hyperparameters then move with the data only
         model, u, outputs = self._model(cfg.seed)
         choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no)
         est = estimate(model, choice["incumbent"])
-        self._record_estimate(est, model, n_search)
+        self._record_estimate(est, model, n_search, len(u))
         left = cfg.budget - n_search
-        start = max(planned) + 1
+        start = max(planned) + 1 if planned else 0
         # a multi-fidelity search keeps the bias batch in reserve until it has one
         reserve = cfg.bias_batch if cfg.multi_fidelity and not self._large_rows() else 0
-        # a few batches past the design before the posterior may stop the search: a GP
-        # on a handful of noisy points is too sure of itself
-        settled = n_search >= cfg.n_initial + MIN_SEARCH_BATCHES * cfg.batch
+        batches = MIN_SEARCH_BATCHES if n_initial else MIN_SEARCH_BATCHES_WITH_PRIOR
+        settled = n_search >= n_initial + batches * cfg.batch
         # the size bias is measured as soon as the search has settled, not after it has
         # converged on the unshifted target (effort spent there is spent on the wrong
         # answer); the search then goes on towards the shifted target
@@ -345,17 +409,37 @@ class Calibration:
         verdicts = self.history.of_type("verdict")
         if verdicts and n_search <= verdicts[-1].get("after", -1):
             settled = False
-        if (est.confident and settled) or left <= reserve or early_bias:
+        # an answer that failed its verification is never verified again (other seeds
+        # would only select the ones that pass): the search goes on past it
+        failed_here = self._failed_at(est.u)
+        if (est.on_target and settled and not failed_here) or left <= reserve or early_bias:
             if cfg.multi_fidelity and left > 0 and self._needs_bias():
                 n = min(cfg.bias_batch, left)
                 point = cfg.space.from_unit(est.u)
                 return ("plan", "bias", [point] * n,
-                        [SEARCH_SEED_BASE + start + i for i in range(n)], cfg.verify_particles)
-            return ("verify", est, "confident" if est.confident and settled else "budget")
+                        [self._seed_base() + start + i for i in range(n)], cfg.verify_particles)
+            if left <= reserve and failed_here:
+                return ("stop", est, "budget spent after a failed verification")
+            return ("verify", est, "on target" if est.on_target and settled
+                    else "budget spent before the posterior was on target")
         n = min(cfg.batch, left)
         points = [cfg.space.from_unit(x) for x in choice["points"][:n]]
-        return ("plan", "search", points, [SEARCH_SEED_BASE + start + i for i in range(n)],
+        return ("plan", "search", points, [self._seed_base() + start + i for i in range(n)],
                 cfg.search_particles)
+
+    def _n_initial(self) -> int:
+        """The space-filling design's size: none when the prior has at least as many
+        search-size evaluations as the design would have."""
+        if len(self.prior.rows_at(self.config.search_particles)) >= self.config.n_initial:
+            return 0
+        return self.config.n_initial
+
+    def _failed_at(self, u) -> bool:
+        for verdict in self.history.of_type("verdict"):
+            if not verdict["ok"] and np.max(np.abs(
+                    self.config.space.to_unit(verdict["point"]) - np.asarray(u))) < SAME_POINT:
+                return True
+        return False
 
     def _needs_bias(self) -> bool:
         """The size bias is measured once, at the incumbent when the search has settled;
@@ -363,21 +447,38 @@ class Calibration:
         verification size)."""
         return not self._large_rows()
 
-    def _record_estimate(self, est, model, n_search: int) -> None:
+    def _record_estimate(self, est, model, n_search: int, n_data: int) -> None:
         if any(r.get("after") == n_search for r in self.history.of_type("estimate")):
             return
         self.history.append({
             "type": "estimate", "after": n_search, "point": self.config.space.from_unit(est.u),
-            "mean": est.mean, "sd": est.sd, "probability": est.probability,
-            "misfit": est.misfit, "offsets": dict(zip([t.output for t in model.targets],
+            **est.to_dict(), "data": n_data, "offsets": dict(zip([t.output for t in model.targets],
                                                       model.offsets.tolist())),
             "offset_se": dict(zip([t.output for t in model.targets],
                                   (self.offset_se if self.offset_se is not None
                                    else np.zeros(len(model.targets))).tolist())),
             "noise_sd": dict(zip([t.output for t in model.targets], model.noise_sd.tolist()))})
 
+    def _seed_base(self) -> int:
+        seeds = [r["seed"] for r in self.prior.rows if r.get("seed") is not None]
+        return max([SEARCH_SEED_BASE, *(s + 1 for s in seeds)])
+
     def verification_seeds(self, attempt: int) -> list[int]:
-        return [s + 1000 * attempt for s in self.config.verify_seeds]
+        """The attempt-th set of verify_seeds + 1000·j that no prior specimen shares."""
+        seen = {r["seed"] for r in self.prior.rows if r.get("seed") is not None}
+        found, j = -1, 0
+        while True:
+            seeds = [s + 1000 * j for s in self.config.verify_seeds]
+            if max(seeds) >= SEARCH_SEED_BASE:
+                raise CalibrationError(
+                    f"verify_seeds = {list(self.config.verify_seeds)}: no set of them + 1000·j "
+                    f"below {SEARCH_SEED_BASE} is unseen by the prior for verification "
+                    f"{attempt + 1}; choose other --verify-seeds")
+            if not seen & set(seeds):
+                found += 1
+                if found == attempt:
+                    return seeds
+            j += 1
 
     def _verify(self, point: dict) -> dict:
         cfg = self.config
@@ -416,7 +517,7 @@ class Calibration:
                 stopped = "verified"
                 break
             if len(last) >= MAX_VERIFICATIONS:
-                stopped = "verification failed"
+                stopped = f"{MAX_VERIFICATIONS} verifications failed"
                 break
             action = self._next_action(len(self.history.of_type("plan")))
             if action[0] == "plan":
@@ -426,9 +527,12 @@ class Calibration:
                 self._show()
                 continue
             _, est, why = action
+            if action[0] == "stop":
+                stopped = why
+                break
             verdict = self._verify(self.config.space.from_unit(est.u))
-            stopped = f"{why}, verified" if verdict["ok"] else f"{why}, verification failed"
-            if not verdict["ok"] and self._search_count() >= self.config.budget:
+            stopped = f"{why}; verified" if verdict["ok"] else f"{why}; verification failed"
+            if verdict["ok"] or self._search_count() >= self.config.budget:
                 break
         wall = time.perf_counter() - t0
         self.history.append({"type": "session", "wall_s": wall})
@@ -463,7 +567,17 @@ class Calibration:
             wall_s=wall,
             seeds={"search": search_seeds, "verification": verify_seeds,
                    "optimiser": self.config.seed},
+            verifications=[self._verification_entry(k + 1, v, planned)
+                           for k, v in enumerate(verdicts)],
+            prior=self.prior.summary(),
             history=self.history.records)
+
+    @staticmethod
+    def _verification_entry(attempt: int, verdict: dict, planned: dict) -> dict:
+        seeds = sorted(p["seed"] for p in planned.values() if p["batch"] == verdict["batch"])
+        return {"attempt": attempt, "after_search_evaluations": verdict.get("after"),
+                "point": verdict["point"], "seeds": seeds, "ok": verdict["ok"],
+                "verified": verdict["verified"]}
 
 
 def summarise(rows: list[dict], targets, reported) -> dict:

@@ -243,9 +243,28 @@ class TrendGP:
         return out
 
 
+#: context variables: inputs of the surrogates that the search does not choose (a soil's
+#: particle density, when the evaluations of several soils are pooled), mapped to the unit
+#: interval over these ranges
+CONTEXT_RANGES = {"density": (1000.0, 3000.0)}
+
+
+def context_unit(context: dict, names) -> np.ndarray:
+    """The context values ``context`` ({name: value}) of ``names`` on the unit scale."""
+    out = []
+    for name in names:
+        lo, hi = CONTEXT_RANGES[name]
+        out.append((float(context[name]) - lo) / (hi - lo))
+    return np.array(out)
+
+
 @dataclass
 class OutputModel:
-    """One fitted GP per target output (on the target's scale)."""
+    """One fitted GP per target output (on the target's scale).
+
+    The GPs may have more inputs than the search space: the search's d coordinates, then
+    fixed context coordinates (``context``, see CONTEXT_RANGES). Points of d coordinates
+    are evaluated at this calibration's context."""
 
     targets: tuple[Target, ...]
     gps: list
@@ -253,11 +272,20 @@ class OutputModel:
     # uncertainty is left to the verification (see calib.calibrate)
     offsets: np.ndarray
     noise_sd: np.ndarray  # learned scatter of one evaluation per target (transformed scale)
+    context: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ndim: int | None = None  # the search's dimensions (None: all inputs are searched)
+
+    def augment(self, u: np.ndarray) -> np.ndarray:
+        """Search points (m × d) with this calibration's context appended."""
+        u = np.atleast_2d(u)
+        if self.context.size and u.shape[1] == self.ndim:
+            u = np.hstack([u, np.tile(self.context, (len(u), 1))])
+        return u
 
     def predict(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Posterior mean and SD of every target output at points ``u`` (m × d), offsets
-        included: arrays of shape (m, k)."""
-        u = np.atleast_2d(u)
+        """Posterior mean and SD of every target output at points ``u`` (m × d, or with
+        the context columns), offsets included: arrays of shape (m, k)."""
+        u = self.augment(u)
         means, sds = [], []
         for gp, off in zip(self.gps, self.offsets):
             mu, sd = gp.predict(u, return_std=True)
@@ -276,11 +304,19 @@ class OutputModel:
         mean, _ = self.predict(u)
         return np.sum(self.scaled_errors(mean) ** 2, axis=1)
 
-    def probability_within(self, u) -> np.ndarray:
-        """P(|f_k − t_k| ≤ tol_k) per target at one point ``u``."""
+    def expected_misfit(self, u: np.ndarray) -> np.ndarray:
+        """E[Σ ((f_k − t_k)/tol_k)²] under the posterior: the misfit of the means plus
+        Σ (sd_k/tol_k)². Among the many points whose means are on the targets (there are
+        more parameters than outputs) it prefers the one the data know best."""
+        mean, sd = self.predict(u)
+        tol = np.array([t.t_tolerance for t in self.targets])
+        return np.sum(self.scaled_errors(mean) ** 2 + (sd / tol) ** 2, axis=1)
+
+    def probability_within(self, u, fraction: float = 1.0) -> np.ndarray:
+        """P(|f_k − t_k| ≤ fraction·tol_k) per target at one point ``u``."""
         mean, sd = self.predict(u)
         t = np.array([t.t_value for t in self.targets])
-        tol = np.array([t.t_tolerance for t in self.targets])
+        tol = fraction * np.array([t.t_tolerance for t in self.targets])
         sd = np.maximum(sd[0], 1e-12)
         return norm.cdf((t + tol - mean[0]) / sd) - norm.cdf((t - tol - mean[0]) / sd)
 
@@ -305,10 +341,13 @@ NOISE_FLOOR_FRACTION = 0.4
 
 
 def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: int = 0,
-                offsets=None) -> OutputModel:
-    """Fit one GP per target on points ``u`` (n × d, unit cube) and raw outputs (each n);
+                offsets=None, context=None) -> OutputModel:
+    """Fit one GP per target on points ``u`` (n × d, unit cube; with ``context``, the c
+    context coordinates of each point appended: n × (d + c)) and raw outputs (each n);
     NaN outputs (failed evaluations) are left out of that output's GP. Replicated points
-    set a floor under each GP's noise term."""
+    set a floor under each GP's noise term. ``context``: this calibration's context
+    coordinates (c), at which points of d coordinates are predicted."""
+    context = np.zeros(0) if context is None else np.asarray(context, float)
     gps, noise = [], []
     for k, target in enumerate(targets):
         y = target.transform(outputs[target.output])
@@ -323,7 +362,7 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
     n = len(gps)
     return OutputModel(tuple(targets), gps,
                        np.zeros(n) if offsets is None else np.asarray(offsets, float),
-                       np.asarray(noise))
+                       np.asarray(noise), context, u.shape[1] - context.size)
 
 
 def initial_design(space: SearchSpace, n: int, seed: int, replicates: int = 0) -> np.ndarray:
@@ -342,25 +381,29 @@ def initial_design(space: SearchSpace, n: int, seed: int, replicates: int = 0) -
     return np.vstack([design, np.repeat(centre[None, :], replicates, axis=0)])
 
 
-def _minimise_misfit(model: OutputModel, starts: np.ndarray) -> tuple[np.ndarray, float]:
+def _minimise(objective, starts: np.ndarray) -> np.ndarray:
     best_u, best_f = None, math.inf
     bounds = [(0.0, 1.0)] * starts.shape[1]
     for start in starts:
-        res = minimize(lambda x: float(model.misfit(x[None, :])[0]), start, method="L-BFGS-B",
+        res = minimize(lambda x: float(objective(x[None, :])[0]), start, method="L-BFGS-B",
                        bounds=bounds, options={"maxiter": 60})
         if res.fun < best_f:
             best_u, best_f = np.clip(res.x, 0, 1), float(res.fun)
-    return best_u, best_f
+    return best_u
 
 
 def incumbent(model: OutputModel, u_seen: np.ndarray, rng: np.random.Generator,
               candidates: int = 2048) -> tuple[np.ndarray, float]:
-    """The point whose *posterior-mean* misfit is smallest (never the luckiest single
-    observation): a candidate scan, then local refinement from the best few."""
-    cand = np.vstack([u_seen, rng.random((candidates, u_seen.shape[1]))])
-    f = model.misfit(cand)
+    """The answer: the point of least *expected* misfit under the posterior (never the
+    luckiest single observation), i.e. posterior means on the targets where the data
+    know the response best; a candidate scan, then local refinement from the best few.
+    Returns (u*, posterior-mean misfit at u*)."""
+    d = model.ndim or u_seen.shape[1]
+    cand = np.vstack([u_seen[:, :d], rng.random((candidates, d))])
+    f = model.expected_misfit(cand)
     starts = cand[np.argsort(f)[:4]]
-    return _minimise_misfit(model, starts)
+    u_star = _minimise(model.expected_misfit, starts)
+    return u_star, float(model.misfit(u_star[None, :])[0])
 
 
 def composite_ei(model: OutputModel, u: np.ndarray, best: float, draws: np.ndarray) -> np.ndarray:
@@ -382,14 +425,16 @@ def _believer(model: OutputModel, u_new: np.ndarray, u: list, ys: list) -> Outpu
     mean, _ = model.predict(u_new[None, :])
     for k, gp in enumerate(model.gps):
         ys[k] = np.append(ys[k], mean[0, k] - model.offsets[k])
-        u[k] = np.vstack([u[k], u_new])
+        u[k] = np.vstack([u[k], model.augment(u_new[None, :])])
         gps.append(gp.conditioned(u[k], ys[k]))
-    return OutputModel(model.targets, gps, model.offsets, model.noise_sd)
+    return OutputModel(model.targets, gps, model.offsets, model.noise_sd, model.context,
+                       model.ndim)
 
 
 def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.ndarray],
                batch: int, seed: int, candidates: int = 2048, draws: int = 128) -> dict:
-    """Choose ``batch`` points by composite EI with kriging believer.
+    """Choose ``batch`` points by composite EI with kriging believer. ``u_seen``: the
+    training inputs (with their context columns, if any).
 
     Returns {"points": (batch × d) unit-cube array, "incumbent": u*, "incumbent_misfit",
     "ei": [EI of each chosen point]}.
@@ -410,8 +455,9 @@ def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.nda
     for _ in range(batch - 1):
         # the improvement is judged against the current model's best posterior-mean misfit
         best = min(f_star, float(current.misfit(u_star[None, :])[0]))
-        local = np.clip(u_star + rng.normal(0.0, 0.05, (candidates // 4, u_seen.shape[1])), 0, 1)
-        cand = np.vstack([rng.random((candidates, u_seen.shape[1])), local])
+        d = u_star.size
+        local = np.clip(u_star + rng.normal(0.0, 0.05, (candidates // 4, d)), 0, 1)
+        cand = np.vstack([rng.random((candidates, d)), local])
         ei = composite_ei(current, cand, best, z)
         pick = cand[int(np.argmax(ei))]
         chosen.append(pick)
@@ -421,33 +467,62 @@ def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.nda
             "ei": eis}
 
 
+#: the stop rule ("aim at the centre"): every output's posterior mean within
+#: CENTRE_FRACTION of its tolerance, and a posterior probability of at least CONFIDENCE
+#: that the output lies within CONFIDENCE_FRACTION of it. Stopping as soon as each output
+#: is merely *probably inside* its tolerance lands near the edge of it (issue 22: φ below
+#: target on four of five layers), where a verification on fresh seeds fails half the time.
+CENTRE_FRACTION = 0.25
+CONFIDENCE_FRACTION = 0.5
+CONFIDENCE = 0.9
+
+
 @dataclass
 class Estimate:
-    """What the posterior says at one point: per target mean, SD, P(within tolerance)."""
+    """What the posterior says at one point, per target: mean and SD in the output's
+    units (``mean``, ``sd``; the SD by the delta method from the modelled scale), the SD
+    on the modelled scale (``sd_model``), the mean's error in tolerances (``error_tol``),
+    and the probabilities of lying within the tolerance and within half of it."""
 
     u: np.ndarray
-    mean: dict = field(default_factory=dict)  # raw units
-    sd: dict = field(default_factory=dict)  # transformed scale
+    mean: dict = field(default_factory=dict)
+    sd: dict = field(default_factory=dict)
+    sd_model: dict = field(default_factory=dict)
+    error_tol: dict = field(default_factory=dict)
     probability: dict = field(default_factory=dict)
+    probability_half: dict = field(default_factory=dict)
     misfit: float = math.inf
 
     @property
-    def confident(self) -> bool:
-        return bool(self.probability) and min(self.probability.values()) >= CONFIDENCE
+    def on_target(self) -> bool:
+        """The stop rule (see CENTRE_FRACTION)."""
+        return bool(self.error_tol) and all(
+            abs(e) <= CENTRE_FRACTION for e in self.error_tol.values()) and all(
+            p >= CONFIDENCE for p in self.probability_half.values())
 
-
-#: posterior probability each output must have of lying within its tolerance before the
-#: search stops and the answer goes to verification
-CONFIDENCE = 0.9
+    def to_dict(self) -> dict:
+        return {"mean": self.mean, "sd": self.sd, "sd_model": self.sd_model,
+                "error_tol": self.error_tol, "probability": self.probability,
+                "probability_half": self.probability_half, "misfit": self.misfit,
+                "on_target": self.on_target}
 
 
 def estimate(model: OutputModel, u: np.ndarray) -> Estimate:
     mean, sd = model.predict(u[None, :])
     prob = model.probability_within(u[None, :])
+    half = model.probability_within(u[None, :], CONFIDENCE_FRACTION)
+    errors = model.scaled_errors(mean)[0]
     out = Estimate(u=np.asarray(u), misfit=float(model.misfit(u[None, :])[0]))
     for k, t in enumerate(model.targets):
-        m = float(mean[0, k])
-        out.mean[t.output] = float(t.inverse(m))
-        out.sd[t.output] = float(sd[0, k])
+        m, s = float(mean[0, k]), float(sd[0, k])
+        value = float(t.inverse(m))
+        # d(inverse)/dx: exp(x) for log, s·cosh(x/s·...) for asinh, 1 for linear
+        step = 1e-6 * max(1.0, abs(m))
+        slope = float(t.inverse(m + step) - t.inverse(m - step)) / (2 * step)
+        out.mean[t.output] = value
+        out.sd[t.output] = abs(slope) * s
+        out.sd_model[t.output] = s
+        out.error_tol[t.output] = float(errors[k])
         out.probability[t.output] = float(prob[k])
+        out.probability_half[t.output] = float(half[k])
     return out

@@ -113,7 +113,9 @@ def convergence_figure(history: list[dict], config):
         if estimates:
             x = np.array([r["after"] for r in estimates])
             m = np.array([r["mean"][t.output] for r in estimates])
-            s = np.array([r["sd"][t.output] for r in estimates])
+            # SD on the modelled scale ("sd" in histories written before it was recorded
+            # in the output's units as well)
+            s = np.array([r.get("sd_model", r["sd"])[t.output] for r in estimates])
             # the band is symmetric on the modelled scale (log, asinh or linear)
             tm = t.transform(m)
             lo, hi = err(t.inverse(tm - 1.96 * s)), err(t.inverse(tm + 1.96 * s))
@@ -122,6 +124,9 @@ def convergence_figure(history: list[dict], config):
         tol = 100 * t.tolerance / t.value if t.log else t.tolerance
         ax.axhline(tol, color="k", ls="--", lw=0.8)
         ax.axhline(-tol, color="k", ls="--", lw=0.8, label="tolerance")
+        for sign in (1, -1):  # where the verified mean should land (issue 22)
+            ax.axhline(sign * tol / 2, color="k", ls=":", lw=0.8,
+                       label="half the tolerance" if sign > 0 else None)
         ax.axhline(0, color="k", lw=0.5)
         for k, v in enumerate(verdicts):
             entry = v["verified"].get(t.output, {})

@@ -25,10 +25,12 @@ from jackdem.calib.evaluate import LabEvaluator
 from jackdem.calib.fit import Dimension, SearchSpace, Target
 from jackdem.dem.provenance import portable_path, provenance
 
-from ..field import layer_key, load_layers
+from jackdem.calib.prior import load_prior
+
+from ..field import LAYER_KEYS, layer_key
 from ..io import save_figure, write_json
-from ..soils import (PARAMETER_RANGES, layer_parameters, read_json_object, site_targets,
-                     soil_sample, table2_parameters)
+from ..soils import PARAMETER_RANGES, layer_parameters, read_json_object, soil_sample
+from .targets import site_layer
 
 #: default bounds (SI) per searched parameter: wide enough for all five layers (our
 #: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
@@ -46,30 +48,33 @@ BONDED_PARAMETERS = ("fric", "cb_tens", "kratio", "emod")
 #: --particles 3200 verifies larger at about 4x the verification cost.
 SEARCH_PARTICLES = 800
 VERIFY_PARTICLES = 1600
-DEFAULT_BUDGET = 48
-DEFAULT_VERIFY_SEEDS = (101, 102, 103, 104)
+#: search evaluations per layer at most (issue 22: at most 30 on average over Table 2;
+#: layers after the first of their contact model start from its evaluations)
+DEFAULT_BUDGET = 40
+#: one verification of at least 8 unseen seeds (calib.calibrate.MIN_VERIFY_SEEDS)
+DEFAULT_VERIFY_SEEDS = tuple(range(101, 109))
 PHI_TOL_DEG = 1.0
 ES_REL_TOL = 0.10
 
 
-def is_bonded(layer) -> bool:
-    return load_layers().loc[layer_key(layer), "contact_model"] == "linear_contact_bond"
+def is_bonded(layer, targets_file=None) -> bool:
+    return site_layer(layer, targets_file).bonded
 
 
-def layer_targets(layer) -> tuple[Target, ...]:
-    """Table 1 targets with the issue's tolerances (see the module docstring)."""
-    key = layer_key(layer)
-    t1 = site_targets(key)
-    src = "paper Table 1 (field_data/soil_layers.csv)"
-    es = Target("es_MPa", t1["es_MPa"], ES_REL_TOL * t1["es_MPa"], log=True, source=src)
-    if is_bonded(key):
-        c = t1["c_kPa"]
+def layer_targets(layer, targets_file=None) -> tuple[Target, ...]:
+    """Table 1 targets (or those of ``targets_file``) with the issue's tolerances (see the
+    module docstring)."""
+    site = site_layer(layer, targets_file)
+    src = site.source
+    es = Target("es_MPa", site.es_MPa, ES_REL_TOL * site.es_MPa, log=True, source=src)
+    if site.bonded:
+        c = site.c_kPa
         # c spans 0 to hundreds of kPa over the bond strengths searched: modelled on an
         # asinh scale that is linear within ± its tolerance (see calib.fit.Target)
         tol = max(2.0, 0.1 * c)
         return (Target("c_kPa", c, tol, source=src, soft_scale=tol),
-                Target("phi_deg", t1["phi_deg"], PHI_TOL_DEG, source=src), es)
-    return (Target("phi_c0_deg", t1["phi_deg"], PHI_TOL_DEG,
+                Target("phi_deg", site.phi_deg, PHI_TOL_DEG, source=src), es)
+    return (Target("phi_c0_deg", site.phi_deg, PHI_TOL_DEG,
                    source=src + "; c '/' read as the fit with c = 0"), es)
 
 
@@ -100,16 +105,18 @@ def parse_bounds(text: str | None) -> dict:
     return out
 
 
-def search_space(layer, bounds: dict | None = None, rolling: bool = False) -> SearchSpace:
+def search_space(layer, bounds: dict | None = None, rolling: bool = False,
+                 targets_file=None) -> SearchSpace:
     """The searched parameters of ``layer``'s contact model, with ``bounds`` overriding the
     defaults; bonded layers tie cb_shears to cb_tens (as the paper's Table 2 does)."""
     bounds = bounds or {}
-    names = list(BONDED_PARAMETERS if is_bonded(layer) else LINEAR_PARAMETERS)
+    bonded = is_bonded(layer, targets_file)
+    names = list(BONDED_PARAMETERS if bonded else LINEAR_PARAMETERS)
     if rolling:
         names.append("rr_fric")
     extra = set(bounds) - set(names)
     if extra:
-        raise ValueError(f"bounds.{sorted(extra)[0]}: not searched for {layer_key(layer)} "
+        raise ValueError(f"bounds.{sorted(extra)[0]}: not searched for {layer} "
                          f"(searched: {', '.join(names)}; rr_fric needs --rolling)")
     dims = []
     for name in names:
@@ -120,13 +127,20 @@ def search_space(layer, bounds: dict | None = None, rolling: bool = False) -> Se
             raise ValueError(f"bounds.{name} = [{lo:g}, {hi:g}] is out of range: allowed "
                              f"{allowed[0]:g}..{allowed[1]:g} (SI: emod, cb_tens in Pa)")
         dims.append(Dimension(name, lo, hi, log=log and lo > 0))
-    ties = (("cb_shears", "cb_tens"),) if is_bonded(layer) else ()
+    ties = (("cb_shears", "cb_tens"),) if bonded else ()
     return SearchSpace(tuple(dims), ties)
 
 
 @dataclass(frozen=True)
 class LayerCalibration:
-    """Everything a layer's calibration needs besides the executor."""
+    """Everything a layer's calibration needs besides the executor.
+
+    prior_histories: histories of other calibrations whose evaluations join this one's
+        surrogates (only those with the same contact model, search space and protocol
+        are used; see calib.prior).
+    targets_file: a new site's Table 1 (the columns of field_data/soil_layers.csv);
+        None: paper Table 1, and ``layer`` is a paper layer key or number.
+    """
 
     layer: str
     budget: int = DEFAULT_BUDGET
@@ -138,20 +152,33 @@ class LayerCalibration:
     bounds: tuple = ()  # ((name, (lo, hi)), ...)
     rolling: bool = False
     settings: LoadingSettings = QUASI_STATIC
+    prior_histories: tuple[str, ...] = ()
+    targets_file: str | None = None
+
+    @property
+    def key(self) -> str:
+        return self.site.key
+
+    @property
+    def site(self):
+        return site_layer(self.layer, self.targets_file)
 
     def evaluator(self) -> LabEvaluator:
-        key = layer_key(self.layer)
-        return LabEvaluator(soil_sample(key, table2_parameters(key), n=self.search_particles),
+        site = self.site
+        return LabEvaluator(site.sample(site.base_parameters(), n=self.search_particles),
                             self.settings)
 
     def config(self) -> CalibrationConfig:
-        key = layer_key(self.layer)
+        site = self.site
         return CalibrationConfig(
-            name=key, space=search_space(key, dict(self.bounds), self.rolling),
-            targets=layer_targets(key), budget=self.budget, batch=self.batch,
-            search_particles=self.search_particles, verify_particles=self.verify_particles,
-            verify_seeds=tuple(self.verify_seeds), seed=self.seed,
-            evaluator=self.evaluator().describe())
+            name=site.key,
+            space=search_space(site.key, dict(self.bounds), self.rolling, self.targets_file),
+            targets=layer_targets(site.key, self.targets_file), budget=self.budget,
+            batch=self.batch, search_particles=self.search_particles,
+            verify_particles=self.verify_particles, verify_seeds=tuple(self.verify_seeds),
+            seed=self.seed, evaluator=self.evaluator().describe(),
+            # pooled layers differ in particle density, which moves Es (calib.prior)
+            context=(("density", site.density),))
 
 
 def paper_units(params: dict) -> dict:
@@ -166,31 +193,45 @@ def paper_units(params: dict) -> dict:
 
 
 def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
-                    progress: bool = True) -> dict:
+                    progress: bool = True, log=None) -> dict:
     """Run (or resume) one layer's calibration; write calibrated_<layer>.json, the history
     and convergence_<layer>.png in ``out``; return the calibrated file's content."""
     from tqdm import tqdm
 
-    key = layer_key(job.layer)
+    key = job.key
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config = job.config()
+    history = out / f"history_{key}.jsonl"
+    prior = load_prior([p for p in job.prior_histories if Path(p).resolve() != history.resolve()],
+                       config, label=lambda p: portable_path(p, out))
+    if log and prior.rows:
+        log(f"{key}: starting from {len(prior.rows)} evaluations of "
+            + ", ".join(f"{s['name']} ({s['used']})" for s in prior.sources if s["used"]))
     bar = tqdm(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
                file=sys.stderr)
     try:
-        result = Calibration(config, job.evaluator(), out / f"history_{key}.jsonl", executor,
-                             progress=bar).run(resume=resume)
+        result = Calibration(config, job.evaluator(), history, executor, progress=bar,
+                             prior=prior).run(resume=resume)
     finally:
         bar.close()
-    params = {**table2_parameters(key), **result.point}
+    params = {**job.site.base_parameters(), **result.point}
     params = {k: float(v) for k, v in params.items()}
     doc = {
         "units": "SI", "layers": {key: params},
         "layer": key, "parameters_paper_units": paper_units(params),
         "targets": {t.output: t.to_dict() for t in config.targets},
         "verified": result.verified, "ok": result.ok,
-        "posterior": {k: result.estimate.get(k) for k in ("mean", "sd", "probability",
-                                                           "misfit", "after")},
+        # every verification, each at its own point on its own unseen seeds (specimen
+        # values, mean, SE): a failed one is search data, never redrawn
+        "verifications": result.verifications,
+        "first_verification_ok": bool(result.verifications and result.verifications[0]["ok"]),
+        # the surrogates at the answer, in the outputs' units (sd) and in tolerances
+        "posterior": {k: result.estimate.get(k) for k in (
+            "mean", "sd", "error_tol", "probability", "probability_half", "on_target",
+            "misfit", "after", "data")},
+        "prior": {**result.prior, "reused_evaluations": result.prior.get("evaluations", 0)},
+        "site_targets": job.site.source,
         "size_bias": result.bias, "stopped": result.stopped,
         "evaluations": int(result.evaluations),
         "verification_evaluations": int(result.verification_evaluations),
@@ -200,7 +241,9 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
         "budget": job.budget, "batch": job.batch,
         "history": f"history_{key}.jsonl", "convergence_plot": f"convergence_{key}.png",
         "parameter_source": "jackdem calibrate (Bayesian optimisation, calib.fit); values "
-                            "not searched from paper Table 2",
+                            "not searched from paper Table 2" if key in LAYER_KEYS else
+                            "jackdem calibrate (Bayesian optimisation, calib.fit); values not "
+                            "searched: zero (calibration.targets.NEW_LAYER_PARAMETERS)",
         **provenance(),
     }
     from jackdem.calib.plots import convergence_figure

@@ -4,14 +4,15 @@ and table2.json (a ``--params`` file)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 from jackdem.calib.calibrate import CalibrationError
 from jackdem.dem.provenance import provenance
 
-from ..field import layer_key, load_layers
+from ..field import LAYER_KEYS
 from ..io import write_csv, write_json, write_text
-from ..soils import site_targets, table2_parameters
+from ..soils import table2_parameters
 from .layers import calibrate_layer
 
 
@@ -37,34 +38,37 @@ def calibrated_summary(doc: dict) -> str:
 def table2_rows(docs: dict) -> list[dict]:
     """One row per layer: calibrated parameters (paper units) beside Table 2, and the
     achieved c, φ, Es (verified mean ± SE) beside Table 1."""
-    layers = load_layers()
     rows = []
     for key, doc in docs.items():
         ours = doc["parameters_paper_units"]
-        paper = table2_parameters(key)
-        t1 = site_targets(key)
+        # a new site's layer (--targets) has no paper Table 2 row
+        paper = table2_parameters(key) if key in LAYER_KEYS else None
+        targets = doc["targets"]
         v = doc["verified"]
-        bonded = layers.loc[key, "contact_model"] == "linear_contact_bond"
+        bonded = "c_kPa" in targets
         phi_name = "phi_deg" if bonded else "phi_c0_deg"
-        row = {"layer": key, "model": layers.loc[key, "contact_model"]}
+        row = {"layer": key, "model": "linear_contact_bond" if bonded else "linear"}
         for name in ("fric", "kratio"):
             row[f"{name}"] = ours[name]
-            row[f"{name}_paper"] = paper[name]
+            row[f"{name}_paper"] = paper[name] if paper else None
         for name in ("emod", "cb_tens", "cb_shears"):
             row[f"{name}_kPa"] = ours.get(f"{name}_kPa", 0.0)
-            row[f"{name}_kPa_paper"] = paper[name] / 1e3
+            row[f"{name}_kPa_paper"] = paper[name] / 1e3 if paper else None
         row["rr_fric"] = ours.get("rr_fric", 0.0)
-        for prop, name, target in (("c_kPa", "c_kPa", t1["c_kPa"] if bonded else None),
-                                   ("phi_deg", phi_name, t1["phi_deg"]),
-                                   ("es_MPa", "es_MPa", t1["es_MPa"])):
+        for prop, name in (("c_kPa", "c_kPa"), ("phi_deg", phi_name), ("es_MPa", "es_MPa")):
+            target = targets[name]["value"] if name in targets else None
             entry = v.get(name, {})
             row[f"{prop}_table1"] = target
             row[f"{prop}_mean"] = entry.get("mean")
             row[f"{prop}_se"] = entry.get("se")
             row[f"{prop}_ok"] = entry.get("ok")
+            row[f"{prop}_n"] = entry.get("n")
         row["phi_definition"] = "free fit" if bonded else "fit with c = 0"
         row["ok"] = doc["ok"]
+        row["first_verification_ok"] = doc.get("first_verification_ok", doc["ok"])
+        row["verifications"] = len(doc.get("verifications", [])) or None
         row["evaluations"] = doc["evaluations"]
+        row["prior_evaluations"] = doc.get("prior", {}).get("reused_evaluations", 0)
         row["wall_s"] = doc["wall_s"]
         rows.append(row)
     return rows
@@ -76,6 +80,25 @@ def _fmt(mean, se, digits=1):
     return f"{mean:.{digits}f} ± {se:.{digits}f}" if se is not None else f"{mean:.{digits}f}"
 
 
+def within_half(row: dict) -> bool:
+    """Every target's verified mean within half its tolerance (issue 22's aim)."""
+    checks = []
+    for prop in ("c_kPa", "phi_deg", "es_MPa"):
+        target, mean = row[f"{prop}_table1"], row[f"{prop}_mean"]
+        if target is None:
+            continue
+        if mean is None:
+            return False
+        if prop == "es_MPa":
+            tol = 0.10 * target
+        elif prop == "c_kPa":
+            tol = max(2.0, 0.1 * target)
+        else:
+            tol = 1.0
+        checks.append(abs(mean - target) <= tol / 2)
+    return bool(checks) and all(checks)
+
+
 def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
     lines = ["# Calibrated Table 2", "",
              "Micro-parameters (paper units: emod and bond strengths in kPa) found by "
@@ -84,24 +107,33 @@ def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
              "the macro errors must be small.", "",
              "| layer | model | fric (paper) | kratio (paper) | emod kPa (paper) | "
              "cb_tens = cb_shears kPa (paper) |", "|---|---|---|---|---|---|"]
+    def paper(value, fmt):
+        return "—" if value is None else format(value, fmt)
     for r in rows:
-        bond = (f"{r['cb_tens_kPa']:.4g} ({r['cb_tens_kPa_paper']:.4g})"
+        bond = (f"{r['cb_tens_kPa']:.4g} ({paper(r['cb_tens_kPa_paper'], '.4g')})"
                 if r["model"] == "linear_contact_bond" else "—")
-        lines.append(f"| {r['layer']} | {r['model']} | {r['fric']:.3f} ({r['fric_paper']:g}) "
-                     f"| {r['kratio']:.2f} ({r['kratio_paper']:g}) | {r['emod_kPa']:.4g} "
-                     f"({r['emod_kPa_paper']:.4g}) | {bond} |")
-    lines += ["", "Achieved macro properties (verification: mean ± SE over unseen seeds) "
-              "beside paper Table 1. φ of layers ③ and ⑤ (c '/' in Table 1) is the fit with "
-              "c = 0.", "",
-              "| layer | c kPa: Table 1 | ours | φ °: Table 1 | ours | Es MPa: Table 1 | ours "
-              "| ok | evaluations | wall s |", "|---|---|---|---|---|---|---|---|---|---|"]
+        lines.append(f"| {r['layer']} | {r['model']} | {r['fric']:.3f} "
+                     f"({paper(r['fric_paper'], 'g')}) | {r['kratio']:.2f} "
+                     f"({paper(r['kratio_paper'], 'g')}) | {r['emod_kPa']:.4g} "
+                     f"({paper(r['emod_kPa_paper'], '.4g')}) | {bond} |")
+    lines += ["", "Achieved macro properties (the verification: mean ± SE over n unseen "
+              "specimens at the verification size, one verification per answer) beside the "
+              "targets (paper Table 1). φ of a layer without c ('/' in Table 1) is the fit "
+              "with c = 0. 'within half': every target within half its tolerance. Search "
+              "evaluations are this layer's own; 'from prior': evaluations of other layers "
+              "with the same contact model that its surrogates started from.", "",
+              "| layer | c kPa: target | ours | φ °: target | ours | Es MPa: target | ours "
+              "| n | ok | within half | verifications | search evaluations | from prior | "
+              "wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         c_t = "/" if r["c_kPa_table1"] is None else f"{r['c_kPa_table1']:g}"
         lines.append(
             f"| {r['layer']} | {c_t} | {_fmt(r['c_kPa_mean'], r['c_kPa_se'])} | "
             f"{r['phi_deg_table1']:g} | {_fmt(r['phi_deg_mean'], r['phi_deg_se'], 2)} | "
             f"{r['es_MPa_table1']:g} | {_fmt(r['es_MPa_mean'], r['es_MPa_se'], 2)} | "
-            f"{'yes' if r['ok'] else 'no'} | {r['evaluations']} | {r['wall_s']:.0f} |")
+            f"{r['phi_deg_n'] or '—'} | {'yes' if r['ok'] else 'no'} | "
+            f"{'yes' if within_half(r) else 'no'} | {r['verifications'] or '—'} | "
+            f"{r['evaluations']} | {r['prior_evaluations']} | {r['wall_s']:.0f} |")
     if paper_through_engine:
         lines += ["", "The paper's own Table 2 in this engine (see README, `jackdem lab "
                   "table2`):", "", "| layer | c kPa | φ ° | Es MPa |", "|---|---|---|---|"]
@@ -126,8 +158,12 @@ def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> 
     """Calibrate each job's layer in ``out``, reusing finished calibrations and resuming
     unfinished ones; {layer: calibrated document}."""
     docs = {}
+    pooled: list[str] = []  # histories of this run so far: the next layers' prior
     for job in jobs:
-        key = layer_key(job.layer)
+        key = job.key
+        job = replace(job, prior_histories=tuple(job.prior_histories) + tuple(
+            p for p in pooled if Path(p).is_file()))
+        pooled.append(str(out / f"history_{key}.jsonl"))
         done = out / f"calibrated_{key}.json"
         if done.is_file():  # reuse a finished calibration made with the same settings
             docs[key] = json.loads(done.read_text())
@@ -143,7 +179,7 @@ def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> 
                 log(f"{key}: reusing {done}")
             continue
         resume = (out / f"history_{key}.jsonl").is_file()
-        docs[key] = calibrate_layer(job, out, pool, resume=resume, progress=progress)
+        docs[key] = calibrate_layer(job, out, pool, resume=resume, progress=progress, log=log)
         if log:
             log(calibrated_summary(docs[key]))
     return docs
@@ -156,9 +192,10 @@ def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
     write_csv(out / "table2.csv", pd.DataFrame(rows))
     write_text(out / "table2.md", table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
     table = {"units": "SI", "layers": {k: d["layers"][k] for k, d in docs.items()},
-             "calibrations": {k: {n: d[n] for n in ("verified", "ok", "evaluations",
-                                                      "verification_evaluations", "wall_s",
-                                                      "seeds", "stopped", "targets")}
+             "calibrations": {k: {n: d.get(n) for n in (
+                 "verified", "ok", "first_verification_ok", "verifications", "posterior",
+                 "evaluations", "verification_evaluations", "prior", "wall_s", "seeds",
+                 "stopped", "targets")}
                               for k, d in docs.items()},
              "wall_s": round(wall_s, 1), **provenance()}
     write_json(out / "table2.json", table)

@@ -11,21 +11,35 @@ from jackdem.calib.executor import default_workers, make_executor
 from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                                   VERIFY_PARTICLES, LayerCalibration, calibrate_layer,
                                   parse_bounds, verify_parameters)
+from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
+
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
-from ..field import LAYER_KEYS, layer_key
+from ..calibration.targets import read_targets
+from ..field import FIELD_DATA, LAYER_KEYS, layer_key
 from .common import DefaultsFormatter
 
 DEFAULT_OUT = "jackdem-out/calibration"
 
 
-def _seeds(text: str) -> tuple[int, ...]:
+def _seeds(text: str, least: int = 2, option: str = "--seeds") -> tuple[int, ...]:
+    """Comma-separated seeds or a range A-B (inclusive)."""
     try:
-        seeds = tuple(int(v) for v in text.split(",") if v.strip())
+        if "-" in text and "," not in text:
+            lo, hi = (int(v) for v in text.split("-"))
+            seeds = tuple(range(lo, hi + 1))
+        else:
+            seeds = tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise ValueError(f"--seeds = {text!r}: expected comma-separated whole numbers") from None
-    if len(seeds) < 2:
-        raise ValueError(f"--seeds = {text!r}: give at least 2 seeds")
+        raise ValueError(f"{option} = {text!r}: expected comma-separated whole numbers or a "
+                         "range such as 101-108") from None
+    if len(seeds) < least:
+        raise ValueError(f"{option} = {text!r}: give at least {least} seeds")
     return seeds
+
+
+def shipped_histories() -> list[Path]:
+    """The evaluations behind the shipped Table 2 (field_data/calibration)."""
+    return sorted((FIELD_DATA / "calibration").glob("history_*.jsonl"))
 
 
 def _workers(args) -> int:
@@ -35,22 +49,41 @@ def _workers(args) -> int:
     return workers
 
 
+def _prior(args) -> tuple[str, ...]:
+    """--prior-history files; with --targets and none given, the shipped histories."""
+    if args.no_prior:
+        return ()
+    if args.prior_history:
+        for path in args.prior_history:
+            if not Path(path).is_file():
+                raise ValueError(f"--prior-history {path}: file not found")
+        return tuple(args.prior_history)
+    if args.targets:
+        return tuple(str(p) for p in shipped_histories())
+    return ()
+
+
 def _job(args, layer, pool=None) -> LayerCalibration:
     # a Dask cluster's batch is its worker count; the local pool's is --workers
     batch = getattr(pool, "workers", None) or _workers(args)
-    return LayerCalibration(
-        layer=layer_key(layer), budget=args.budget, batch=batch,
+    job = LayerCalibration(
+        layer=layer if args.targets else layer_key(layer), budget=args.budget, batch=batch,
         search_particles=args.search_particles, verify_particles=args.particles,
-        verify_seeds=_seeds(args.verify_seeds), seed=args.seed,
-        bounds=tuple(sorted(parse_bounds(args.bounds).items())), rolling=args.rolling)
+        verify_seeds=_seeds(args.verify_seeds, MIN_VERIFY_SEEDS, "--verify-seeds"),
+        seed=args.seed,
+        bounds=tuple(sorted(parse_bounds(args.bounds).items())), rolling=args.rolling,
+        prior_histories=_prior(args), targets_file=args.targets)
+    job.config()  # bad options and targets are reported before any cluster starts
+    return job
 
 
 def cmd_calibrate(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
     _job(args, args.layer)  # bad options are reported before any cluster starts
+    log = None if args.json else (lambda text: print(text, file=sys.stderr))
     with make_executor(_workers(args), args.scheduler) as pool:
         doc = calibrate_layer(_job(args, args.layer, pool), out, pool, resume=args.resume,
-                              progress=not args.json)
+                              progress=not args.json, log=log)
     if args.json:
         print(json.dumps(doc, indent=2, default=str))
     else:
@@ -88,7 +121,12 @@ def cmd_verify(args) -> int:
 def cmd_table2(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
     t0 = time.perf_counter()
-    layers = [layer_key(v) for v in args.layers.split(",")] if args.layers else list(LAYER_KEYS)
+    if args.targets:
+        site = read_targets(args.targets)
+        layers = [v.strip() for v in args.layers.split(",")] if args.layers else list(site)
+    else:
+        layers = ([layer_key(v) for v in args.layers.split(",")] if args.layers
+                  else list(LAYER_KEYS))
     for key in layers:
         _job(args, key)  # bad options are reported before any cluster starts
     log = None if args.json else (lambda text: print(text, file=sys.stderr))
@@ -122,8 +160,22 @@ def _search_options(p) -> None:
                    help="most lab evaluations in the search (per layer)")
     p.add_argument("--search-particles", type=int, default=SEARCH_PARTICLES,
                    help="discs per search specimen")
-    p.add_argument("--verify-seeds", default=",".join(map(str, DEFAULT_VERIFY_SEEDS)),
-                   help="specimen seeds of the final verification (never used in search)")
+    p.add_argument("--verify-seeds",
+                   default=f"{DEFAULT_VERIFY_SEEDS[0]}-{DEFAULT_VERIFY_SEEDS[-1]}",
+                   help=f"specimen seeds of the verification (at least {MIN_VERIFY_SEEDS}, "
+                        "never used in the search; a later verification, at another point, "
+                        "adds 1000 to each)")
+    p.add_argument("--prior-history", nargs="+", default=None, metavar="FILE",
+                   help="start from the evaluations in these calibration histories "
+                        "(history_LAYER.jsonl); only those with the same contact model, "
+                        "search space and lab protocol are used, and the run says how many")
+    p.add_argument("--targets", default=None, metavar="FILE.csv",
+                   help="a new site's Table 1 (the columns of field_data/soil_layers.csv); "
+                        "its layers are calibrated from the shipped evaluations "
+                        "(field_data/calibration/history_*.jsonl) unless --prior-history "
+                        "or --no-prior is given")
+    p.add_argument("--no-prior", action="store_true",
+                   help="calibrate from nothing, even with --targets")
     p.add_argument("--bounds", default=None, metavar="NAME=LO:HI,...|FILE.json",
                    help="search bounds in SI overriding the defaults (fric 0.05:3, kratio "
                         "1:5, emod 2e6:3e8 Pa, cb_tens 1e3:2e6 Pa, rr_fric 0:0.5)")
@@ -147,7 +199,8 @@ def add_calibration_parsers(sub) -> None:
                     "history_LAYER.jsonl as it finishes; --resume continues a killed run. "
                     "Writes calibrated_LAYER.json (a --params file) and convergence_LAYER.png.",
         **fmt)
-    cal.add_argument("--layer", required=True, help=f"soil layer: {keys} or 1-5")
+    cal.add_argument("--layer", required=True,
+                     help=f"soil layer: {keys} or 1-5 (with --targets: a key of that file)")
     cal.add_argument("--resume", action="store_true",
                      help="continue the calibration in --out from its history")
     _search_options(cal)
