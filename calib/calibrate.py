@@ -39,7 +39,7 @@ import numpy as np
 
 from jackdem.dem.journal import Journal
 
-from .fit import (CONTEXT_RANGES, SearchSpace, Target, context_unit, estimate, fit_outputs,
+from .fit import (CENTRE_FRACTION, CONTEXT_RANGES, SearchSpace, Target, context_unit, estimate, fit_outputs,
                   initial_design, next_batch)
 from .prior import Prior
 
@@ -391,7 +391,8 @@ class Calibration:
                     cfg.search_particles)
         # the same GP restarts every batch: hyperparameters then move with the data only
         model, u, outputs = self._model(cfg.seed)
-        choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no)
+        choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no,
+                            replicates=self._replicates())
         est = estimate(model, choice["incumbent"])
         self._record_estimate(est, model, n_search, len(u))
         left = cfg.budget - n_search
@@ -426,6 +427,16 @@ class Calibration:
         points = [cfg.space.from_unit(x) for x in choice["points"][:n]]
         return ("plan", "search", points, [self._seed_base() + start + i for i in range(n)],
                 cfg.search_particles)
+
+    def _replicates(self) -> int:
+        """Members of the next batch at the incumbent: one, or half the batch once the
+        last posterior had every mean within CENTRE_FRACTION of its target and only its
+        certainty there was short of the stop rule (replicates narrow it fastest)."""
+        last = self.history.of_type("estimate")
+        errors = last[-1].get("error_tol") if last else None
+        if errors and all(abs(e) <= CENTRE_FRACTION for e in errors.values()):
+            return max(1, self.config.batch // 2)
+        return 1
 
     def _n_initial(self) -> int:
         """The space-filling design's size: none when the prior has at least as many

@@ -432,7 +432,8 @@ def _believer(model: OutputModel, u_new: np.ndarray, u: list, ys: list) -> Outpu
 
 
 def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.ndarray],
-               batch: int, seed: int, candidates: int = 2048, draws: int = 128) -> dict:
+               batch: int, seed: int, candidates: int = 2048, draws: int = 128,
+               replicates: int = 1) -> dict:
     """Choose ``batch`` points by composite EI with kriging believer. ``u_seen``: the
     training inputs (with their context columns, if any).
 
@@ -449,10 +450,15 @@ def next_batch(model: OutputModel, u_seen: np.ndarray, outputs: dict[str, np.nda
         ok = np.isfinite(y)
         u_k.append(u_seen[ok])
         y_k.append(y[ok])
-    # the first member replicates the incumbent: specimens there average the scatter
-    # exactly where the answer is, which is what the stop rule and verification judge
-    chosen, eis, current = [u_star], [0.0], _believer(model, u_star, u_k, y_k)
-    for _ in range(batch - 1):
+    # the first ``replicates`` members replicate the incumbent: specimens there average
+    # the scatter exactly where the answer is, which is what the stop rule and the
+    # verification judge
+    chosen, eis, current = [], [], model
+    for _ in range(max(1, min(replicates, batch))):
+        chosen.append(u_star)
+        eis.append(0.0)
+        current = _believer(current, u_star, u_k, y_k)
+    for _ in range(batch - len(chosen)):
         # the improvement is judged against the current model's best posterior-mean misfit
         best = min(f_star, float(current.misfit(u_star[None, :])[0]))
         d = u_star.size

@@ -4,9 +4,12 @@ Shaped like a disc assembly's response: φ saturates with the contact friction a
 little with kratio, Es is proportional to emod and falls with kratio, c grows with the
 bond strength; each output carries specimen scatter that shrinks as 1/√N with the
 specimen size N, and specimens larger than ``reference_particles`` are biased (weaker
-and softer, like the wall layer of a small walled specimen). The noise is drawn from
-the specimen seed alone, so the same seed is the same "specimen" at any point, as with
-generated packings. Its exact, noise-free response at the verification size is
+and softer, like the wall layer of a small walled specimen). Half of the noise variance
+is drawn from the specimen seed alone (the same seed is the same packing at any point,
+as with generated specimens), the other half from the seed and the point together (a
+disc assembly's response to other contact parameters is chaotic). With the seed alone,
+one set of verification seeds would carry the same fixed luck into every calibration.
+Its exact, noise-free response at the verification size is
 :meth:`truth`, so a test can judge a calibration's answer without noise.
 """
 from __future__ import annotations
@@ -40,13 +43,17 @@ class StandInEvaluator:
     def __call__(self, point: dict, seed: int, particles: int) -> dict:
         if self.delay_s:
             time.sleep(self.delay_s)
-        rng = np.random.default_rng(seed)
+        packing = np.random.default_rng(seed).standard_normal(3)
+        key = [int(seed)] + [int(round(1e6 * float(np.log1p(abs(v))))) for _, v in
+                             sorted(point.items())]
+        chaos = np.random.default_rng(key).standard_normal(3)
+        z = (packing + chaos) / math.sqrt(2.0)
         scale = math.sqrt(self.reference_particles / particles)
         t = self.truth(point, particles)
-        dphi = rng.normal(0.0, self.phi_sd_deg * scale)
+        dphi = z[0] * self.phi_sd_deg * scale
         return {"phi_c0_deg": t["phi_c0_deg"] + dphi, "phi_deg": t["phi_deg"] + dphi,
-                "es_MPa": t["es_MPa"] * math.exp(rng.normal(0.0, self.es_rel_sd * scale)),
-                "c_kPa": t["c_kPa"] + rng.normal(0.0, self.c_sd_kPa * scale)}
+                "es_MPa": t["es_MPa"] * math.exp(z[1] * self.es_rel_sd * scale),
+                "c_kPa": t["c_kPa"] + z[2] * self.c_sd_kPa * scale}
 
     def describe(self) -> dict:
         return {"stand_in": self.__dict__.copy()}

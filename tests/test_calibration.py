@@ -163,11 +163,15 @@ def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     single-evaluation misfit of the space-filling design, and the history is complete."""
     out = tmp_path / "cal"
     code = main(["calibrate", "--layer", "coarse_sand", "--budget", "16", "--workers", "4",
-                 "--search-particles", "150", "--particles", "150", "--verify-seeds", "1,2",
+                 "--search-particles", "150", "--particles", "150", "--verify-seeds", "1-8",
                  "--out", str(out), "--json"])
     assert code == 0
     doc = json.loads((out / "calibrated_coarse_sand.json").read_text())
-    assert doc["evaluations"] == 16 and doc["verification_evaluations"] >= 2
+    assert doc["evaluations"] == 16 and doc["verification_evaluations"] >= 8
+    # every verification specimen is reported, with the posterior at the answer
+    first = doc["verifications"][0]
+    assert len(first["seeds"]) == 8 and len(first["verified"]["phi_c0_deg"]["values"]) == 8
+    assert set(doc["posterior"]["sd"]) == {"phi_c0_deg", "es_MPa"}
     assert set(doc["layers"]["coarse_sand"]) >= {"fric", "kratio", "emod"}
     assert (out / "convergence_coarse_sand.png").stat().st_size > 10_000
     records = History(out / "history_coarse_sand.jsonl").load()
@@ -267,4 +271,162 @@ def test_shipped_calibration_is_a_parameter_file_within_tolerance():
         for target in layer_targets(key):
             entry = verified[target.output]
             assert abs(entry["mean"] - target.value) <= target.tolerance, (key, entry)
-            assert entry["se"] < target.tolerance and entry["n"] >= 4
+            assert entry["se"] < target.tolerance and entry["n"] >= 8
+
+
+# ---- issue 22: aim at the centre, verify once, pool what the layers share ---------------
+
+#: another layer of the same contact model (medium sand's Table 1 values)
+TARGETS_B = (Target("phi_c0_deg", 28.0, 1.0), Target("es_MPa", 20.3, 2.03, log=True))
+
+
+def truth_in_tolerances(evaluator, point, particles, targets):
+    t = evaluator.truth(point, particles)
+    return {tg.output: (float(tg.transform(t[tg.output])) - tg.t_value) / tg.t_tolerance
+            for tg in targets}
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_stop_rule_lands_within_a_quarter_of_the_tolerance(tmp_path, seed):
+    """A known answer through noise (single size, so no size bias): the search stops
+    because the posterior means are within a quarter of each tolerance and probably
+    within half of it, and the noise-free truth there is within half the tolerance."""
+    ev = StandInEvaluator()
+    cfg = standin_config(seed=seed, evaluator=ev.describe())
+    result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
+    assert result.stopped.startswith("on target"), result.stopped
+    assert all(abs(e) <= 0.25 for e in result.estimate["error_tol"].values())
+    assert all(p >= 0.9 for p in result.estimate["probability_half"].values())
+    truth = truth_in_tolerances(ev, result.point, 800, TARGETS)
+    assert all(abs(e) <= 0.5 for e in truth.values()), truth
+
+
+def test_pooling_reduces_evaluations_on_the_standin(tmp_path):
+    """Layer B from layer A's evaluations (same map, other targets) needs fewer of its own
+    than B from nothing, skips the design, and still lands on its truth."""
+    from jackdem.calib.prior import load_prior
+
+    ev = StandInEvaluator()
+    a = standin_config(seed=0, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    b = standin_config(name="B", targets=TARGETS_B, seed=0, evaluator=ev.describe())
+    alone = Calibration(b, ev, tmp_path / "b0.jsonl", SerialExecutor()).run()
+    prior = load_prior([tmp_path / "a.jsonl"], b)
+    assert prior.summary()["sources"][0]["used"] == len(prior.rows) > b.n_initial
+    pooled = Calibration(b, ev, tmp_path / "b.jsonl", SerialExecutor(), prior=prior).run()
+    assert pooled.evaluations < alone.evaluations, (pooled.evaluations, alone.evaluations)
+    phases = {r["phase"] for r in pooled.history if r.get("type") == "plan"}
+    assert "initial" not in phases
+    truth = truth_in_tolerances(ev, pooled.point, 800, TARGETS_B)
+    assert all(abs(e) <= 1.0 for e in truth.values()), truth
+    # no specimen of B's verification was seen by the surrogates (A's seeds included)
+    seen = {r["seed"] for r in prior.rows} | set(pooled.seeds["search"])
+    assert not seen & set(pooled.seeds["verification"])
+    # a resume must start from the same prior
+    with pytest.raises(CalibrationError, match="prior"):
+        Calibration(b, ev, tmp_path / "b.jsonl", SerialExecutor()).run(resume=True)
+
+
+class UnluckyFirstVerification(StandInEvaluator):
+    """The stand-in, with the first verification's specimens (seeds 101-108) 4° too strong:
+    an unlucky set that must not be redrawn."""
+
+    def __call__(self, point, seed, particles):
+        out = super().__call__(point, seed, particles)
+        if 101 <= seed <= 108:
+            out = {**out, "phi_c0_deg": out["phi_c0_deg"] + 4.0}
+        return out
+
+
+def test_failed_verification_continues_the_search(tmp_path):
+    ev = UnluckyFirstVerification()
+    cfg = standin_config(seed=0, budget=48)
+    result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
+    first, *later = result.verifications
+    assert not first["ok"] and first["seeds"] == list(range(101, 109))
+    assert later, "the search stopped at the failed verification"
+    plans = [r for r in result.history if r.get("type") == "plan"]
+    verify_batches = [p["batch"] for p in plans if p["phase"] == "verify"]
+    # search batches run between the verifications, and each verification has its own
+    # point and its own seeds: a failed answer is never verified again on new seeds
+    assert any(p["phase"] == "search" for p in plans
+               if verify_batches[0] < p["batch"] < verify_batches[1])
+    points = [tuple(np.round(SPACE.to_unit(v["point"]), 3)) for v in result.verifications]
+    assert len(set(points)) == len(points)
+    seeds = [frozenset(v["seeds"]) for v in result.verifications]
+    assert all(not (x & y) for i, x in enumerate(seeds) for y in seeds[i + 1:])
+    # the failed verification's specimens are data: the surrogates after it hold them
+    after = [r for r in result.history if r.get("type") == "estimate"
+             and r["after"] > first["after_search_evaluations"]]
+    assert after and after[0]["data"] >= first["after_search_evaluations"] + 8
+    assert result.ok
+
+
+def test_prior_skips_what_does_not_share_the_map(tmp_path):
+    """A history of another search space, and evaluations outside this space or of an
+    unused specimen size, are left out with their reason."""
+    from jackdem.calib.prior import load_prior
+
+    ev = StandInEvaluator()
+    a = standin_config(seed=0, budget=12, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    narrow = standin_config(space=SearchSpace((Dimension("fric", 0.05, 0.5, log=True),
+                                               Dimension("kratio", 1.0, 5.0),
+                                               Dimension("emod", 1e6, 1e9, log=True))),
+                            evaluator=ev.describe(), verify_particles=1600)
+    prior = load_prior([tmp_path / "a.jsonl"], narrow)
+    skipped = prior.sources[0]["skipped"]
+    assert skipped.get("outside this search space", 0) > 0
+    assert prior.sources[0]["used"] + sum(skipped.values()) == len(
+        [r for r in History(tmp_path / "a.jsonl").load() if r["type"] == "evaluation"])
+    other = standin_config(space=SearchSpace(SPACE.dimensions[:2]), evaluator=ev.describe())
+    prior = load_prior([tmp_path / "a.jsonl"], other)
+    assert not prior.rows and "searches" in next(iter(prior.sources[0]["skipped"]))
+
+
+NEW_SITE = textwrap.dedent("""\
+    id,key,name,thickness_min_m,thickness_max_m,bearing_capacity_kPa,unit_weight_kN_m3,c_kPa,phi_deg,es_MPa,contact_model
+    1,dune_sand,Dune sand,1,3,180,18.5,,29,22.0,linear
+    2,stiff_clay,Stiff clay,1,2,200,19.0,25,20,8.0,linear_contact_bond
+""")
+
+
+def test_new_site_targets_use_the_shipped_evaluations_as_prior(tmp_path):
+    """--targets: a new site's layer (any key) is calibrated against its own row, and the
+    shipped histories of its contact model are its prior (the others are skipped)."""
+    from jackdem.calib.prior import load_prior
+    from jackdem.pipeline.calibration.layers import LayerCalibration
+    from jackdem.pipeline.cli.calibrate import shipped_histories
+
+    path = tmp_path / "site.csv"
+    path.write_text(NEW_SITE)
+    job = LayerCalibration(layer="dune_sand", targets_file=str(path))
+    config = job.config()
+    assert [(t.output, t.value) for t in config.targets] == [("phi_c0_deg", 29.0),
+                                                             ("es_MPa", 22.0)]
+    prior = load_prior(shipped_histories(), config)
+    used = {s["name"]: s["used"] for s in prior.sources}
+    assert used["medium_sand"] > 20 and used["coarse_sand"] > 20
+    assert used["artificial_fill"] == used["filling_sand"] == used["silty_clay"] == 0
+    # the design is skipped and the densities travel as context
+    assert len(prior.rows_at(800)) >= config.n_initial
+    assert {r["context"]["density"] for r in prior.rows} >= {
+        pytest.approx(2361.95, abs=0.1), pytest.approx(2424.11, abs=0.1)}
+
+
+@pytest.mark.parametrize("text, words", [
+    (NEW_SITE.replace("linear_contact_bond", "mohr"), ["row 3", "contact_model", "mohr"]),
+    (NEW_SITE.replace(",29,", ",abc,"), ["row 2", "phi_deg", "abc"]),
+    (NEW_SITE.replace(",25,20,", ",,20,"), ["row 3", "c_kPa", "linear_contact_bond"]),
+    (NEW_SITE.replace("dune_sand", "Dune Sand"), ["row 2", "key"]),
+    (NEW_SITE.split("\n")[0].replace(",es_MPa", "") + "\n", ["missing column", "es_MPa"]),
+])
+def test_bad_targets_file_gets_a_clear_error(tmp_path, capsys, text, words):
+    path = tmp_path / "site.csv"
+    path.write_text(text)
+    assert main(["calibrate", "--layer", "dune_sand", "--targets", str(path),
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    for word in words:
+        assert word in err, err
+    assert "Traceback" not in err
