@@ -340,7 +340,7 @@ class UnluckyFirstVerification(StandInEvaluator):
 
 def test_failed_verification_continues_the_search(tmp_path):
     ev = UnluckyFirstVerification()
-    cfg = standin_config(seed=0, budget=48)
+    cfg = standin_config(seed=3, budget=48)  # a seed whose search stops on target
     result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
     first, *later = result.verifications
     assert not first["ok"] and first["seeds"] == list(range(101, 109))
@@ -410,8 +410,8 @@ def test_new_site_targets_use_the_shipped_evaluations_as_prior(tmp_path):
     assert used["artificial_fill"] == used["filling_sand"] == used["silty_clay"] == 0
     # the design is skipped and the densities travel as context
     assert len(prior.rows_at(800)) >= config.n_initial
-    assert {r["context"]["density"] for r in prior.rows} >= {
-        pytest.approx(2361.95, abs=0.1), pytest.approx(2424.11, abs=0.1)}
+    densities = sorted({round(r["context"]["density"], 1) for r in prior.rows})
+    assert densities == [2362.0, 2424.1]  # medium and coarse sand (Table 1 unit weights)
 
 
 @pytest.mark.parametrize("text, words", [

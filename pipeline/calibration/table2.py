@@ -19,11 +19,20 @@ from .layers import calibrate_layer
 def calibrated_summary(doc: dict) -> str:
     """A calibrated layer in a few lines: how it stopped, its parameters in paper units,
     each verified output against its target."""
+    reused = (doc.get("prior") or {}).get("reused_evaluations", 0)
     lines = [f"{doc['layer']}: {doc['stopped']} after {doc['evaluations']} search evaluations "
-             f"+ {doc['verification_evaluations']} verification ({doc['wall_s']:.0f} s); "
+             + (f"(starting from {reused} of other layers) " if reused else "")
+             + f"+ {doc['verification_evaluations']} verification ({doc['wall_s']:.0f} s); "
              f"{'ok' if doc['ok'] else 'NOT within tolerance'}"]
     params = ", ".join(f"{k} = {v:.4g}" for k, v in doc["parameters_paper_units"].items())
     lines.append(f"  parameters (paper units, kPa): {params}")
+    posterior = doc.get("posterior") or {}
+    if posterior.get("mean") and posterior.get("sd"):
+        lines.append("  posterior at the answer: " + ", ".join(
+            f"{k} {m:.3g} ± {posterior['sd'][k]:.2g}" for k, m in posterior["mean"].items()))
+    if len(doc.get("verifications") or []) > 1:
+        lines.append(f"  {len(doc['verifications'])} verifications, each at its own point on "
+                     "its own seeds; the last is the answer's")
     for name, entry in doc["verified"].items():
         if entry.get("mean") is None:
             continue

@@ -194,10 +194,15 @@ def add_calibration_parsers(sub) -> None:
                     "Table 1 for one layer: a space-filling design, then batches chosen by "
                     "the expected improvement of the misfit through one Gaussian process per "
                     "output (the specimen scatter is their noise term); a few verification-"
-                    "size specimens teach the surrogates the size bias; the answer is "
-                    "verified on unseen seeds. Every evaluation is appended to "
-                    "history_LAYER.jsonl as it finishes; --resume continues a killed run. "
-                    "Writes calibrated_LAYER.json (a --params file) and convergence_LAYER.png.",
+                    "size specimens teach the surrogates the size bias. It stops when every "
+                    "posterior mean is within a quarter of its tolerance and probably "
+                    "within half of it (or at --budget), and verifies the answer once on 8 "
+                    "unseen seeds; a failed verification becomes search data and the search "
+                    "goes on to another point. --prior-history starts from other "
+                    "calibrations' evaluations (same contact model). Every evaluation is "
+                    "appended to history_LAYER.jsonl as it finishes; --resume continues a "
+                    "killed run. Writes calibrated_LAYER.json (a --params file) and "
+                    "convergence_LAYER.png.",
         **fmt)
     cal.add_argument("--layer", required=True,
                      help=f"soil layer: {keys} or 1-5 (with --targets: a key of that file)")
@@ -224,8 +229,11 @@ def add_calibration_parsers(sub) -> None:
     t2 = sub.add_parser(
         "table2", help="calibrate all five layers → our Table 2 beside the paper's",
         description="Calibrate every layer (reusing finished calibrations in --out and "
-                    "resuming unfinished ones), then write table2.csv, table2.md and "
-                    "table2.json (a --params file for jackdem jack).", **fmt)
+                    "resuming unfinished ones), one after another: each layer's surrogates "
+                    "start from the evaluations of the layers before it with the same "
+                    "contact model. Then write table2.csv, table2.md and table2.json (a "
+                    "--params file for jackdem jack). --targets FILE calibrates a new "
+                    "site's Table 1 from the shipped evaluations.", **fmt)
     t2.add_argument("--layers", default=None, help="only these layers (comma-separated)")
     _search_options(t2)
     _common(t2)

@@ -173,9 +173,18 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         for name, entry in v.items():
             if "target" not in entry:
                 continue
+            error = None if entry["mean"] is None else entry["mean"] - entry["target"]
+            posterior = doc.get("posterior") or {}
             rows.append({"layer": key, "property": name, "target": entry["target"],
                          "tolerance": entry["tolerance"], "mean": entry["mean"],
-                         "se": entry["se"], "ok": entry.get("ok")})
+                         "se": entry["se"], "ok": entry.get("ok"), "n": entry.get("n"),
+                         "within_half": error is not None
+                         and abs(error) <= entry["tolerance"] / 2,
+                         "values": entry.get("values") or [],
+                         "posterior_mean": (posterior.get("mean") or {}).get(name),
+                         "posterior_sd": (posterior.get("sd") or {}).get(name),
+                         "stopped": doc.get("stopped"),
+                         "verifications": len(doc.get("verifications") or []) or None})
         doc["paper_table2"] = paper
     conditions = []
     for condition, dirs in sorted(runs.items()):
@@ -261,11 +270,13 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
 def markdown_summary(ctx: dict) -> str:
     fmt = ctx["fmt"]
     lines = [f"# {ctx['title']}", "", "## Calibration (Table 1 targets vs verified mean ± SE)",
-             "", "| layer | property | target | ours | ok |", "|---|---|---|---|---|"]
+             "", "| layer | property | target | ours | n | ok | within half |",
+             "|---|---|---|---|---|---|---|"]
     for r in ctx["rows"]:
         lines.append(f"| {r['layer']} | {r['property']} | {r['target']:g} ± "
                      f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
-                     f"{'yes' if r['ok'] else 'no'} |")
+                     f"{r['n'] or '—'} | {'yes' if r['ok'] else 'no'} | "
+                     f"{'yes' if r['within_half'] else 'no'} |")
     for d in ctx.get("discrepancy_docs", []):
         lines += ["", f"## Discrepancy: {d.get('title')}"
                   + (" (shipped, made with the shipped calibration)" if d.get("shipped")
