@@ -3,7 +3,7 @@
 calib.standin.StandInEvaluator is shaped like a disc assembly's response with the
 specimen scatter of 800-disc specimens (φ SD 1.6°, Es 5 %) and a size bias at the
 verification size (−1.5°, −8 %). Each run is a full calibration (design, composite-EI
-batches of 4, bias batch, verification on 4 unseen seeds); it is judged on the stand-in's
+batches of 4, bias batch, one verification on 8 unseen seeds); it is judged on the stand-in's
 noise-free truth at the answer. Prints one JSON line per run and a summary.
 
     python benchmarks/calibration_standin.py [--runs 10] [--verify-particles 3200]
@@ -31,7 +31,7 @@ TARGETS = (Target("phi_c0_deg", 30.0, 1.0), Target("es_MPa", 25.7, 2.57, log=Tru
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10)
-    parser.add_argument("--budget", type=int, default=48)
+    parser.add_argument("--budget", type=int, default=40)
     parser.add_argument("--verify-particles", type=int, default=3200)
     args = parser.parse_args()
     ev = StandInEvaluator()
@@ -46,7 +46,8 @@ if __name__ == "__main__":
                             SerialExecutor()).run()
             truth = ev.truth(r.point, args.verify_particles)
             row = {"seed": seed, "evaluations": r.evaluations, "stopped": r.stopped,
-                   "verified_ok": r.ok,
+                   "verified_ok": r.ok, "verifications": len(r.verifications),
+                   "first_verification_ok": bool(r.verifications and r.verifications[0]["ok"]),
                    "true_phi_error_deg": round(truth["phi_c0_deg"] - 30.0, 3),
                    "true_es_error_pct": round(100 * (truth["es_MPa"] / 25.7 - 1), 2),
                    "seconds": round(time.perf_counter() - t0, 1)}
@@ -58,5 +59,7 @@ if __name__ == "__main__":
             for r in rows]
     ev_n = np.array([r["evaluations"] for r in rows])
     print(f"\n{sum(ok)}/{len(rows)} runs within tolerance at the answer (truth), {sum(half)} "
-          f"within half; {sum(r['verified_ok'] for r in rows)} passed verification; "
+          f"within half; {sum(r['verified_ok'] for r in rows)} passed verification "
+          f"({sum(r['first_verification_ok'] for r in rows)} at the first); "
+          f"{sum(r['stopped'].startswith('on target') for r in rows)} stopped on target; "
           f"evaluations median {np.median(ev_n):.0f}, range {ev_n.min()}-{ev_n.max()}")

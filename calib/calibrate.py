@@ -39,8 +39,8 @@ import numpy as np
 
 from jackdem.dem.journal import Journal
 
-from .fit import (CENTRE_FRACTION, CONTEXT_RANGES, SearchSpace, Target, context_unit, estimate, fit_outputs,
-                  initial_design, next_batch)
+from .fit import (CENTRE_FRACTION, CONTEXT_RANGES, SearchSpace, Target, context_unit,
+                  estimate, fit_outputs, initial_design, next_batch)
 from .prior import Prior
 
 #: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index (above every seed of
@@ -250,6 +250,9 @@ class Calibration:
                                    "it, or choose another --out")
         else:
             self.history.append(header)
+        # every verification this calibration may need has unseen seeds (found now, not
+        # after the search)
+        self.verification_seeds(MAX_VERIFICATIONS - 1)
 
     # ---- bookkeeping ------------------------------------------------------------------
     def _evaluations(self) -> dict[int, dict]:

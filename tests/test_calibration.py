@@ -201,12 +201,20 @@ def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     (["calibrate", "--layer", "coarse_sand", "--budget", "4"], ["budget", "initial design"]),
     (["calibrate", "--layer", "medium_sand", "--scheduler", "127.0.0.1:9"],
      ["--scheduler", "127.0.0.1:9"]),
+    (["calibrate", "--layer", "coarse_sand", "--verify-seeds", "1,2"],
+     ["--verify-seeds", "at least 8"]),
+    (["calibrate", "--layer", "coarse_sand", "--prior-history", "nope.jsonl"],
+     ["--prior-history", "nope.jsonl", "not found"]),
+    (["calibrate", "--layer", "coarse_sand", "--prior-history", "empty.jsonl"],
+     ["empty.jsonl", "not a calibration history"]),
+    (["calibrate", "--layer", "dune_sand"], ["dune_sand", "unknown"]),
     (["verify", "--layer", "medium_sand", "--params", "missing.json"], ["missing.json"]),
     (["verify", "--layer", "medium_sand", "--params", "x.json", "--seeds", "3"], ["--seeds"]),
 ])
 def test_bad_input_gets_a_clear_error(tmp_path, capsys, argv, words, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr("calib.executor.DASK_CONNECT_TIMEOUT_S", 2)
+    (tmp_path / "empty.jsonl").write_text("")
+    monkeypatch.setattr("jackdem.calib.executor.DASK_CONNECT_TIMEOUT_S", 2)
     assert main(argv + ["--out", str(tmp_path / "o")] if argv[0] == "calibrate" else argv) == 2
     err = capsys.readouterr().err
     for word in words:
