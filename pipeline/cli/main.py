@@ -250,7 +250,25 @@ def _cmd_compare(args) -> int:
             if k["error_kN"] is not None:
                 print(f"  {k['pile']} {k['event']} at {k['depth_m']} m: field {k['field_kN']:.0f}"
                       f" kN, simulated {k['sim_kN']:.0f} kN ({k['error_kN']:+.0f})")
+        for run, card in m.get("mechanism", {}).items():
+            print(f"  mechanism (paper Sec. 4.3), {run}: {card['met']} of {card['judged']} "
+                  "checks met")
+            for c in card["checks"]:
+                mark = {True: "met", False: "NOT met", None: "—"}[c["met"]]
+                print(f"    {mark:7s} {c['statement']}: {_measured(c)} (expected "
+                      f"{c['expected']}; {c['by']})")
     return 0
+
+
+def _measured(check: dict) -> str:
+    value = check["measured"]
+    if value is None:
+        return "—"
+    if isinstance(value, dict):
+        return ", ".join(f"{k} {v:.1f}" for k, v in value.items())
+    if check["unit"] == "fraction":
+        return f"{value:.0%}"
+    return f"{value:.2f} {check['unit']}".strip()
 
 
 def _print_lab(args, summary: dict) -> None:

@@ -260,8 +260,11 @@ PAPER_PLUG_STAGES = {"a": [(0, 1), (1, 2), (2, 4), (4, 6)], "b": [(0, 2), (2, 4)
 def compare_runs(run_dirs) -> dict:
     """Metrics of each condition found among ``run_dirs`` (jacking output folders; several
     folders of one condition are site seeds), plus the plug stages of each run."""
+    from .mechanism import scorecard
+
     by_condition: dict[str, list] = {}
     stages: dict[str, dict] = {}
+    mechanism: dict[str, dict] = {}
     for run_dir in run_dirs:
         frame, info = load_run(run_dir)
         condition = info.get("config", {}).get("condition") or info.get("condition")
@@ -271,8 +274,10 @@ def compare_runs(run_dirs) -> dict:
         if "plug_length_m" in frame:
             stages.setdefault(condition, {})[str(run_dir)] = plug_stages(
                 frame, len(PAPER_PLUG_STAGES[condition]))
+        mechanism.setdefault(condition, {})[str(run_dir)] = scorecard(frame, condition)
     out = {c: compare_condition(frames, c) for c, frames in sorted(by_condition.items())}
     for c in out:
+        out[c]["mechanism"] = mechanism.get(c, {})
         out[c]["plug_stages"] = stages.get(c, {})
         out[c]["paper_plug_stages_m"] = PAPER_PLUG_STAGES[c]
     return out

@@ -27,6 +27,7 @@ import pandas as pd  # noqa: E402
 from .baseline import BaselineInputs, static_capacity  # noqa: E402
 from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
 from .compare import PAPER_PLUG_STAGES  # noqa: E402
+from .mechanism import scorecard  # noqa: E402
 from ..discrepancy.section import parameter_text  # noqa: E402
 from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
 from ..io import file_png, write_text  # noqa: E402
@@ -201,6 +202,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "baseline_metrics": baseline_metrics, "verdict": verdict(condition, metrics),
             "baseline_verdict": verdict(condition, baseline_metrics),
             "stages": [plug_stages(f, len(PAPER_PLUG_STAGES[condition])) for f in frames],
+            "mechanism": [scorecard(f, condition) for f in frames],
             "paper_stages": PAPER_PLUG_STAGES[condition],
             "images": {"resistance": _png(resistance_plot(condition, frames, base)),
                        "plug": _png(plug_plot(condition, frames)),
@@ -294,4 +296,17 @@ def markdown_summary(ctx: dict) -> str:
                   f"| NRMSE | {fmt(m['nrmse'], 2)} | {fmt(b['nrmse'], 2)} |",
                   f"| band fraction | {fmt(m['band_fraction'], 2)} | "
                   f"{fmt(b['band_fraction'], 2)} |"]
+        for k, card in enumerate(c.get("mechanism", []), 1):
+            lines += ["", f"Mechanism (paper Sec. 4.3), run {k}: {card['met']} of "
+                      f"{card['judged']} checks met", "", "| check | measured | met | expected |",
+                      "|---|---|---|---|"]
+            for chk in card["checks"]:
+                value = chk["measured"]
+                shown = ("—" if value is None else ", ".join(
+                    f"{n} {v:.1f}" for n, v in value.items()) if isinstance(value, dict)
+                    else f"{100 * value:.0f} %" if chk["unit"] == "fraction"
+                    else f"{value:.2f} {chk['unit']}")
+                met = {True: "yes", False: "no", None: "—"}[chk["met"]]
+                lines.append(f"| {chk['statement']} | {shown} | {met} ({chk['by']}) | "
+                             f"{chk['expected']} |")
     return "\n".join(lines) + "\n"
