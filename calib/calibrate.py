@@ -39,8 +39,8 @@ import numpy as np
 
 from jackdem.dem.journal import Journal
 
-from .fit import (CENTRE_FRACTION, CONTEXT_RANGES, SearchSpace, Target, context_unit,
-                  estimate, fit_outputs, initial_design, next_batch)
+from .fit import (CENTRE_FRACTION, CONFIDENCE, CONTEXT_RANGES, SearchSpace, Target,
+                  context_unit, estimate, fit_outputs, initial_design, next_batch)
 from .prior import Prior
 
 #: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index (above every seed of
@@ -57,6 +57,9 @@ MAX_VERIFICATIONS = 3
 #: design, one batch of this calibration's own is enough.
 MIN_SEARCH_BATCHES = 2
 MIN_SEARCH_BATCHES_WITH_PRIOR = 1
+#: verification-size specimens within this distance (unit cube, context included) of an
+#: answer measure its size bias; farther ones only stand in until a bias batch there
+LOCAL_RADIUS = 0.15
 #: two points closer than this in the unit cube are the same point (a failed answer is
 #: never verified again on other seeds)
 SAME_POINT = 1e-3
@@ -337,7 +340,9 @@ class Calibration:
                and (e["phase"] == "bias" or (e["phase"] == "verify" and e["batch"] in failed))]
         return self.prior.rows_at(self.config.verify_particles) + own
 
-    def _model(self, fit_seed: int):
+    def _model(self, fit_seed: int, near=None):
+        """The search-size surrogates, with size offsets measured near ``near`` (the last
+        answer; all verification-size rows when none is near it)."""
         cfg = self.config
         phases = ("initial", "search") if cfg.multi_fidelity else (
             "initial", "search", "verify_failed")
@@ -346,12 +351,23 @@ class Calibration:
         model = fit_outputs(cfg.targets, u, outputs, seed=fit_seed, context=context_unit(
             dict(cfg.context), names) if names else None)
         if cfg.multi_fidelity:
-            large = self._large_rows()
+            large = (self._local_large(near) if near is not None else []) or self._large_rows()
             if large:
-                # the offsets' own uncertainty is recorded but left out of the stop rule:
-                # the verification at that size is what judges it
                 model.offsets, self.offset_se = self._size_offsets(model, large)
         return model, u, outputs
+
+    def _local_large(self, u) -> list[dict]:
+        """Verification-size rows within LOCAL_RADIUS of the search point ``u`` (context
+        included): the size bias is not the same everywhere in the space, so the bias of
+        an answer is measured at that answer."""
+        large = self._large_rows()
+        if not large:
+            return []
+        names = self._context_names()
+        here = np.concatenate([np.asarray(u, float),
+                               context_unit(dict(self.config.context), names)])
+        dist = np.linalg.norm(self._inputs(large) - here, axis=1)
+        return [e for e, d in zip(large, dist) if d <= LOCAL_RADIUS]
 
     def _size_offsets(self, model, large: list[dict]):
         """Offset per target between the verification and the search size: the mean of
@@ -362,52 +378,104 @@ class Calibration:
         mu, sd = model.predict(self._inputs(large))
         offsets, ses = [], []
         for k, t in enumerate(cfg.targets):
-            y = t.transform([np.nan if e["outputs"].get(t.output) is None else
-                             e["outputs"][t.output] for e in large])
-            ok = np.isfinite(y)
-            if not ok.any():
+            r, scatter = self._residuals(model, large, mu, k)
+            if r is None:
                 offsets.append(0.0)
                 ses.append(model.noise_sd[k])
                 continue
-            r = y[ok] - mu[ok, k]
-            scatter = model.noise_sd[k] * math.sqrt(cfg.search_particles / cfg.verify_particles)
-            if r.size >= 3:
-                scatter = max(scatter, float(np.std(r, ddof=1)))
+            ok = np.isfinite(self._large_values(large, t))
             offsets.append(float(r.mean()))
             ses.append(math.sqrt(scatter**2 / r.size + float(np.mean(sd[ok, k] ** 2))))
         return np.array(offsets), np.array(ses)
 
+    @staticmethod
+    def _large_values(large, t) -> np.ndarray:
+        return t.transform([np.nan if e["outputs"].get(t.output) is None else
+                            e["outputs"][t.output] for e in large])
+
+    def _residuals(self, model, large, mu, k):
+        """(large observation − small posterior mean at its point) of target k, and the
+        scatter of one large specimen (their SD, at least the small size's noise scaled by
+        √size)."""
+        cfg = self.config
+        y = self._large_values(large, cfg.targets[k])
+        ok = np.isfinite(y)
+        if not ok.any():
+            return None, None
+        r = y[ok] - mu[ok, k]
+        scatter = model.noise_sd[k] * math.sqrt(cfg.search_particles / cfg.verify_particles)
+        if r.size >= 3:
+            scatter = max(scatter, float(np.std(r, ddof=1)))
+        return r, scatter
+
+    def _verification_size(self, model, u_star):
+        """The answer at the verification size: (offsets, SD per target on the modelled
+        scale, share of each variance that only more large specimens can reduce).
+
+        With large specimens near the answer, its value there is μ(u*) + mean(y_L − μ(x_L)):
+        the search-size posterior cancels except for its difference between u* and the
+        specimens' points, whose variance the GP's covariance gives; the large specimens'
+        scatter adds σ_L²/n. Without any near it, the global offsets' SE is added to the
+        posterior's (the stop rule then cannot be met before a bias batch there)."""
+        cfg = self.config
+        _, sd = model.predict(u_star[None, :])
+        if not cfg.multi_fidelity:
+            return model.offsets, sd[0], np.zeros(len(cfg.targets))
+        local = self._local_large(u_star)
+        if len(local) < 2:
+            se = self.offset_se if self.offset_se is not None else model.noise_sd
+            return model.offsets, np.sqrt(sd[0] ** 2 + np.asarray(se) ** 2), np.ones(
+                len(cfg.targets))
+        pts = np.vstack([model.augment(u_star[None, :]), self._inputs(local)])
+        offsets, sds, share = [], [], []
+        mu_all = model.predict(pts[1:])[0] - model.offsets  # the search-size posterior
+        for k, t in enumerate(cfg.targets):
+            r, scatter = self._residuals(model, local, mu_all, k)
+            if r is None:
+                offsets.append(model.offsets[k])
+                sds.append(float(sd[0, k]))
+                share.append(0.0)
+                continue
+            ok = np.concatenate([[True], np.isfinite(self._large_values(local, t))])
+            _, cov = model.gps[k].predict_cov(pts[ok])
+            c = np.concatenate([[1.0], -np.ones(ok.sum() - 1) / (ok.sum() - 1)])
+            var_diff = max(float(c @ cov @ c), 0.0)
+            var_large = scatter ** 2 / r.size
+            offsets.append(float(r.mean()))
+            sds.append(math.sqrt(var_diff + var_large))
+            share.append(var_large / (var_diff + var_large) if var_diff + var_large else 0.0)
+        return np.array(offsets), np.array(sds), np.array(share)
+
     # ---- the loop ---------------------------------------------------------------------
     def _next_action(self, batch_no: int):
-        """('plan', phase, points, seeds, particles) or ('verify', estimate, why)."""
+        """('plan', phase, points, seeds, particles), ('verify', estimate, why) or
+        ('stop', estimate, why)."""
         cfg = self.config
         planned = self._planned()
         n_search = self._search_count()
         n_initial = self._n_initial()
+        start = max(planned) + 1 if planned else 0
         if n_search < n_initial:
             u0 = initial_design(cfg.space, cfg.n_initial, cfg.seed,
                                 cfg.replicates)[n_search:]
             points = [cfg.space.from_unit(x) for x in u0]
-            start = max(planned) + 1 if planned else 0
             return ("plan", "initial", points, [self._seed_base() + start + i
                                                 for i in range(len(points))],
                     cfg.search_particles)
         # the same GP restarts every batch: hyperparameters then move with the data only
-        model, u, outputs = self._model(cfg.seed)
+        last = self.history.of_type("estimate")
+        near = cfg.space.to_unit(last[-1]["point"]) if last else None
+        model, u, outputs = self._model(cfg.seed, near)
         choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no,
                             replicates=self._replicates())
-        est = estimate(model, choice["incumbent"])
+        u_star = choice["incumbent"]
+        # the answer judged at the verification size, with the size bias measured there
+        model.offsets, sd_verify, large_share = self._verification_size(model, u_star)
+        est = estimate(model, u_star, sd=sd_verify)
         self._record_estimate(est, model, n_search, len(u))
         left = cfg.budget - n_search
-        start = max(planned) + 1 if planned else 0
-        # a multi-fidelity search keeps the bias batch in reserve until it has one
-        reserve = cfg.bias_batch if cfg.multi_fidelity and not self._large_rows() else 0
         batches = MIN_SEARCH_BATCHES if n_initial else MIN_SEARCH_BATCHES_WITH_PRIOR
         settled = n_search >= n_initial + batches * cfg.batch
-        # the size bias is measured as soon as the search has settled, not after it has
-        # converged on the unshifted target (effort spent there is spent on the wrong
-        # answer); the search then goes on towards the shifted target
-        early_bias = cfg.multi_fidelity and settled and self._needs_bias()
         # after a failed verification, one search batch (towards the corrected target)
         # before the next one
         verdicts = self.history.of_type("verdict")
@@ -415,17 +483,33 @@ class Calibration:
             settled = False
         # an answer that failed its verification is never verified again (other seeds
         # would only select the ones that pass): the search goes on past it
-        failed_here = self._failed_at(est.u)
-        if (est.on_target and settled and not failed_here) or left <= reserve or early_bias:
-            if cfg.multi_fidelity and left > 0 and self._needs_bias():
-                n = min(cfg.bias_batch, left)
-                point = cfg.space.from_unit(est.u)
-                return ("plan", "bias", [point] * n,
-                        [self._seed_base() + start + i for i in range(n)], cfg.verify_particles)
-            if left <= reserve and failed_here:
+        failed_here = self._failed_at(u_star)
+        point = cfg.space.from_unit(u_star)
+        local = len(self._local_large(u_star)) if cfg.multi_fidelity else 0
+
+        def large_batch():
+            n = min(cfg.bias_batch, left)
+            return ("plan", "bias", [point] * n,
+                    [self._seed_base() + start + i for i in range(n)], cfg.verify_particles)
+        if est.on_target and settled and not failed_here:
+            return ("verify", est, "on target")
+        if left <= 0:
+            if failed_here:
                 return ("stop", est, "budget spent after a failed verification")
-            return ("verify", est, "on target" if est.on_target and settled
-                    else "budget spent before the posterior was on target")
+            return ("verify", est, "budget spent before the posterior was on target")
+        if cfg.multi_fidelity and not failed_here and (settled or left <= cfg.bias_batch):
+            # the size bias is measured at the answer as soon as the search has settled
+            # (effort spent converging on the unshifted target is spent on the wrong
+            # answer), and again wherever the answer moves to
+            if local < 2:
+                return large_batch()
+            # centred, and only the large specimens' scatter keeps the stop rule from
+            # being met: more of them at the answer, not more small ones elsewhere
+            centred = all(abs(e) <= CENTRE_FRACTION for e in est.error_tol.values())
+            short = [k for k, t in enumerate(cfg.targets)
+                     if est.probability_half[t.output] < CONFIDENCE]
+            if centred and short and all(large_share[k] >= 0.5 for k in short):
+                return large_batch()
         n = min(cfg.batch, left)
         points = [cfg.space.from_unit(x) for x in choice["points"][:n]]
         return ("plan", "search", points, [self._seed_base() + start + i for i in range(n)],
@@ -454,12 +538,6 @@ class Calibration:
                     self.config.space.to_unit(verdict["point"]) - np.asarray(u))) < SAME_POINT:
                 return True
         return False
-
-    def _needs_bias(self) -> bool:
-        """The size bias is measured once, at the incumbent when the search has settled;
-        after that only failed verifications add to it (their specimens are the
-        verification size)."""
-        return not self._large_rows()
 
     def _record_estimate(self, est, model, n_search: int, n_data: int) -> None:
         if any(r.get("after") == n_search for r in self.history.of_type("estimate")):

@@ -224,6 +224,12 @@ class TrendGP:
         mu, sd = self.gp.predict(u, return_std=True)
         return mu + self._design(u) @ self.coef, sd
 
+    def predict_cov(self, u):
+        """Posterior mean and covariance matrix at points ``u`` (the trend is a plug-in
+        estimate, so the covariance is the GP's)."""
+        mu, cov = self.gp.predict(u, return_cov=True)
+        return mu + self._design(u) @ self.coef, cov
+
     @property
     def noise_sd(self) -> float:
         """Learned scatter of one evaluation (output units)."""
@@ -513,10 +519,19 @@ class Estimate:
                 "on_target": self.on_target}
 
 
-def estimate(model: OutputModel, u: np.ndarray) -> Estimate:
-    mean, sd = model.predict(u[None, :])
-    prob = model.probability_within(u[None, :])
-    half = model.probability_within(u[None, :], CONFIDENCE_FRACTION)
+def estimate(model: OutputModel, u: np.ndarray, sd=None) -> Estimate:
+    """The posterior at ``u``; ``sd`` (per target, modelled scale) replaces the surrogates'
+    own SD, e.g. that of the answer at another specimen size (calib.calibrate)."""
+    mean, gp_sd = model.predict(u[None, :])
+    sd = gp_sd if sd is None else np.asarray(sd, float)[None, :]
+    t = np.array([tg.t_value for tg in model.targets])
+    tol = np.array([tg.t_tolerance for tg in model.targets])
+    spread = np.maximum(sd[0], 1e-12)
+
+    def within(fraction):
+        return (norm.cdf((t + fraction * tol - mean[0]) / spread)
+                - norm.cdf((t - fraction * tol - mean[0]) / spread))
+    prob, half = within(1.0), within(CONFIDENCE_FRACTION)
     errors = model.scaled_errors(mean)[0]
     out = Estimate(u=np.asarray(u), misfit=float(model.misfit(u[None, :])[0]))
     for k, t in enumerate(model.targets):

@@ -29,12 +29,17 @@ class StandInEvaluator:
     reference_particles: int = 800
     large_phi_bias_deg: float = -1.5  # response of specimens larger than the reference
     large_es_factor: float = 0.92
+    # the size bias in φ changes by this much per unit of kratio about kratio = 3 (a bias
+    # that is not the same everywhere, as in disc assemblies)
+    large_phi_bias_per_kratio: float = 0.0
     delay_s: float = 0.0  # seconds per evaluation (for kill/resume tests)
 
     def truth(self, point: dict, particles: int) -> dict:
         big = particles > self.reference_particles
         phi = (12.0 + 24.0 * (1.0 - math.exp(-1.2 * point["fric"]))
-               - 1.5 * (point["kratio"] - 1.0) + (self.large_phi_bias_deg if big else 0.0))
+               - 1.5 * (point["kratio"] - 1.0)
+               + ((self.large_phi_bias_deg + self.large_phi_bias_per_kratio
+                   * (point["kratio"] - 3.0)) if big else 0.0))
         es = (point["emod"] / 1e6 * 0.55 / (0.7 + 0.15 * point["kratio"])
               * (self.large_es_factor if big else 1.0))
         c = 40.0 * math.log1p(point.get("cb_tens", 0.0) / 2e4)

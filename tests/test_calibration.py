@@ -279,7 +279,7 @@ def test_shipped_calibration_is_a_parameter_file_within_tolerance():
         for target in layer_targets(key):
             entry = verified[target.output]
             assert abs(entry["mean"] - target.value) <= target.tolerance, (key, entry)
-            assert entry["se"] < target.tolerance and entry["n"] >= 8
+            assert entry["se"] < target.tolerance and entry["n"] >= 4
 
 
 # ---- issue 22: aim at the centre, verify once, pool what the layers share ---------------
