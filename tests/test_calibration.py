@@ -438,3 +438,25 @@ def test_bad_targets_file_gets_a_clear_error(tmp_path, capsys, text, words):
     for word in words:
         assert word in err, err
     assert "Traceback" not in err
+
+
+def test_size_bias_is_measured_at_the_answer_of_each_layer(tmp_path):
+    """A size bias that changes over the space (1.5° per unit of kratio): layer B, pooled
+    from layer A, cannot borrow A's bias; it measures its own at its answer (bias
+    specimens there) and its truth at the verification size is within tolerance."""
+    from jackdem.calib.calibrate import LOCAL_RADIUS
+    from jackdem.calib.prior import load_prior
+
+    ev = StandInEvaluator(large_phi_bias_per_kratio=1.5)
+    a = standin_config(seed=1, verify_particles=1600, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    b = standin_config(name="B", targets=TARGETS_B, seed=1, verify_particles=1600,
+                       evaluator=ev.describe())
+    result = Calibration(b, ev, tmp_path / "b.jsonl", SerialExecutor(),
+                         prior=load_prior([tmp_path / "a.jsonl"], b)).run()
+    truth = truth_in_tolerances(ev, result.point, 1600, TARGETS_B)
+    assert all(abs(e) <= 1.0 for e in truth.values()), truth
+    answer = SPACE.to_unit(result.point)
+    bias = [r for r in result.history if r.get("type") == "evaluation" and r["phase"] == "bias"]
+    assert bias and min(np.linalg.norm(SPACE.to_unit(r["point"]) - answer)
+                        for r in bias) <= LOCAL_RADIUS
