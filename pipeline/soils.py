@@ -101,8 +101,33 @@ def read_parameter_file(path) -> dict[str, dict]:
             out[key] = check_parameters(params, f"{path}: layers.{name}")
         return out
     params = {k: v for k, v in data.items()
-              if k not in ("units", "effects") and not k.startswith("_")}
+              if k not in ("units", "effects", "pile_fric") and not k.startswith("_")}
     return {"*": check_parameters(params, str(path))}
+
+
+def read_pile_friction(path) -> dict[str, float]:
+    """The ``pile_fric`` table of a parameter file ({layer key: pile–soil friction
+    coefficient}; {} when it has none): what ``jackdem interface`` calibrates."""
+    if path is None:
+        return {}
+    path = Path(path)
+    data = read_json_object(path, f"{path}", "parameter file")
+    table = data.get("pile_fric", {})
+    if not isinstance(table, dict):
+        raise ParameterFileError(f"{path}: 'pile_fric' must map layer keys to friction "
+                                 "coefficients")
+    out = {}
+    for name, value in table.items():
+        try:
+            key = layer_key(name)
+        except ValueError as exc:
+            raise ParameterFileError(f"{path}: pile_fric: {exc}") from None
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value) or not 0.0 <= value <= 10.0:
+            raise ParameterFileError(f"{path}: pile_fric.{name} = {value!r} is out of range: "
+                                     "allowed 0..10")
+        out[key] = float(value)
+    return out
 
 
 def read_effects(path, model: str | None = None) -> dict:

@@ -14,7 +14,7 @@ from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_P
 from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
-from ..calibration.targets import read_targets
+from ..calibration.targets import read_targets, site_layer
 from ..field import FIELD_DATA, LAYER_KEYS, layer_key
 from .common import DefaultsFormatter
 
@@ -142,6 +142,38 @@ def cmd_table2(args) -> int:
     return 0
 
 
+def cmd_interface(args) -> int:
+    from ..calibration.interface import calibrate_interface, interface_file
+    from ..io import write_json
+
+    out = Path(args.out or "jackdem-out/interface")
+    layers = ([layer_key(v) for v in args.layers.split(",")] if args.layers
+              else list(LAYER_KEYS))
+    if not 0.1 <= args.ratio <= 1.0:
+        raise ValueError(f"--ratio = {args.ratio!r}: allowed 0.1..1 (δ/φ)")
+    seeds = _seeds(args.seeds)
+    log = None if args.json else (lambda text: print(text, file=sys.stderr))
+    docs = {}
+    with make_executor(min(_workers(args), len(seeds)), args.scheduler) as pool:
+        for key in layers:
+            docs[key] = calibrate_interface(key, args.params, pool, ratio=args.ratio,
+                                            seeds=seeds, particles=args.particles, log=log)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = interface_file(args.params, docs, out)
+    write_json(out / "interface.json", doc)
+    if args.json:
+        print(json.dumps(doc, indent=2, default=str))
+        return 0
+    print(f"{'layer':16s} {'φ':>5s} {'δ target':>9s} {'δ steady':>9s} {'δ peak':>7s} "
+          f"{'pile_fric':>9s} {'particle fric':>13s}")
+    for key, d in docs.items():
+        print(f"{key:16s} {site_layer(key).phi_deg:5.1f} {d['target_delta_deg']:9.2f} "
+              f"{d['delta_deg']:9.2f} {d['delta_peak_deg']:7.2f} {d['pile_fric']:9.3f} "
+              f"{d['particle_fric']:13.3f}{'' if d['within_tolerance'] else '  (not reached)'}")
+    print(f"written to {out}/interface.json (a --params file: soils + pile_fric)")
+    return 0
+
+
 def _common(p) -> None:
     p.add_argument("--particles", type=int, default=VERIFY_PARTICLES,
                    help="discs per verification specimen (the size at which the properties "
@@ -238,3 +270,26 @@ def add_calibration_parsers(sub) -> None:
     _search_options(t2)
     _common(t2)
     t2.set_defaults(func=cmd_table2)
+
+    itf = sub.add_parser(
+        "interface", help="calibrate the pile–soil interface friction of each layer",
+        description="Numerical interface shear tests (a specimen slid along a wall of the "
+                    "pile's material at σn = 50/100/200 kPa) find, per layer, the pile wall "
+                    "friction coefficient whose steady interface angle δ is --ratio × the "
+                    "layer's Table 1 φ (default 2/3, steel-pile design practice). Writes "
+                    "interface.json: the soils of --params plus a pile_fric table, a "
+                    "--params file for jackdem jack.", **fmt)
+    itf.add_argument("--params", required=True, metavar="FILE",
+                     help="the soils' parameter file, e.g. field_data/calibration/table2.json")
+    itf.add_argument("--layers", default=None, help="only these layers (comma-separated)")
+    itf.add_argument("--ratio", type=float, default=2 / 3, help="target δ / φ")
+    itf.add_argument("--seeds", default="1,2", help="specimen seeds averaged per test")
+    itf.add_argument("--out", default=None, help="output folder (default: jackdem-out/"
+                                                 "interface)")
+    itf.add_argument("--particles", type=int, default=800, help="discs per specimen")
+    itf.add_argument("--workers", type=int, default=None,
+                     help="parallel tests (default: all cores; at most one per seed)")
+    itf.add_argument("--scheduler", default=None, metavar="ADDR|local",
+                     help="run on a Dask distributed scheduler (see calibrate)")
+    itf.add_argument("--json", action="store_true", help="print the result as JSON")
+    itf.set_defaults(func=cmd_interface)

@@ -29,7 +29,7 @@ from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
 from ..io import save_figure, write_csv, write_json
 from .geometry import Pile, PileGeometry, add_pile, pile_material
-from ..soils import read_effects
+from ..soils import read_effects, read_pile_friction
 from .site import PRESETS, Preset, build_site, preset
 
 CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
@@ -47,8 +47,10 @@ class JackingConfig:
     preset: a name of :data:`jackdem.pipeline.pile.site.PRESETS` (container, particle scale, zones,
         defaults).
     params_file: JSON parameter file per layer (None: paper Table 2).
-    pile_fric: pile–soil friction coefficient (None: each layer's own fric, as PFC does
-        for wall contacts unless told otherwise).
+    pile_fric: pile–soil friction coefficient of every layer (None: the parameter file's
+        ``pile_fric`` table where it has one, a calibrated interface from ``jackdem
+        interface``, else each layer's own fric, as PFC does for wall contacts unless told
+        otherwise).
     speed: pile speed (m/s; None: the preset's, 0.02 m/s as in the paper but for ``test``).
     density_scale: inertial mass factor (None: the preset's).
     depth: final tip depth below the surface (m; None: the preset's).
@@ -482,10 +484,13 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     pile_id = sim.materials.add(pile_material(soil))
     effects = cfg.effects
     rr_pile = effect_value(effects, "rolling_resistance", "rr_fric")
+    # a calibrated interface (the parameter file's pile_fric table, jackdem interface)
+    # gives each layer its own pile-face friction; an explicit pile_fric overrides it
+    interface = read_pile_friction(cfg.params_file)
     for layer in site.layers:
         k = layer["material"]
         mat = sim.materials[k]
-        fric = mat.fric if cfg.pile_fric is None else cfg.pile_fric
+        fric = interface.get(layer["key"], mat.fric) if cfg.pile_fric is None else cfg.pile_fric
         fric *= effect_value(effects, "interface_friction", layer["key"])
         # rolling resistance at pile-soil contacts only when the effect asks for it (the
         # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
@@ -521,7 +526,9 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
                       length_m=length, steps_per_row=steps_per_row,
                       sample_every=steps_per_row // 10, row_offset=row_offset, step0=sim.step,
                       material=pile_id,
-                      pile_fric=cfg.pile_fric if cfg.pile_fric is not None else "layer fric")
+                      pile_fric=cfg.pile_fric if cfg.pile_fric is not None else (
+                          "calibrated interface (parameter file's pile_fric)" if interface
+                          else "layer fric"))
     return sim, state
 
 
