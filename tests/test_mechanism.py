@@ -104,3 +104,21 @@ def test_a_short_run_judges_only_what_it_reached():
     assert c["drop_after_interface"]["met"] is None
     with pytest.raises(ValueError, match="condition"):
         scorecard(frame, "c")
+
+
+def test_raw_2d_force_is_shown_beside_the_pipe_mapping_with_its_caveat():
+    """compare's raw_2d: per depth the raw 2D force (kN/m), the pipe mapping and the
+    field ÷ model ratios, with the sentence that calls a raw-2D agreement a convention."""
+    from jackdem.pipeline.report.compare import RAW_2D_NOTE, raw_2d_comparison
+
+    depths = np.array([1.0, 2.0])
+    frame = pd.DataFrame({"depth_m": Z, "total_kN": 10 * Z, "total_2d_kN_per_m": 40 * Z})
+    out = raw_2d_comparison([frame], depths, np.array([40.0, 80.0]))
+    assert out["available"] and out["note"] == RAW_2D_NOTE and "convention" in RAW_2D_NOTE
+    first = out["by_depth"][0]
+    assert first["raw_2d_kN_per_m"] == pytest.approx(40.0)
+    assert first["pipe_kN"] == pytest.approx(10.0)
+    assert first["field_over_raw"] == pytest.approx(1.0)
+    assert first["field_over_pipe"] == pytest.approx(4.0)
+    assert not raw_2d_comparison([frame.drop(columns="total_2d_kN_per_m")], depths,
+                                 np.array([1.0, 2.0]))["available"]

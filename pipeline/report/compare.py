@@ -179,6 +179,7 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     out["band_definition"] = "fraction of grid depths where the simulation lies between the " \
                              "lowest and highest of the three piles"
     out["key_points"] = key_point_errors(condition, depths, sim)
+    out["raw_2d"] = raw_2d_comparison(runs, depths, field_mean)
     cp_field = change_points(depths, field_mean)
     cp_sim = change_points(depths, sim)
     out["change_points"] = {"field_m": cp_field, "sim_m": cp_sim,
@@ -212,6 +213,37 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
         out["seed_spread_kN"] = {"max": float(np.nanmax(spread)),
                                  "mean": float(np.nanmean(spread))}
     return json_ready(out)
+
+
+#: said wherever the raw 2D force is shown beside the field (issue 24)
+RAW_2D_NOTE = ("The pipe mapping (kN: the 2D face forces per metre times the pipe's "
+               "perimeters and annulus, pipeline.pile.geometry) is the physical comparison. "
+               "The raw 2D force is the plane-strain model's force per metre of thickness "
+               "(PFC2D's unit-thickness convention), which a 2D study may plot in kN; where "
+               "it happens to lie near the field, that agreement is a convention, not a "
+               "result.")
+
+
+def raw_2d_comparison(runs: list[pd.DataFrame], depths, field_mean) -> dict:
+    """The raw 2D force (kN per metre of thickness) beside the field at each grid depth,
+    and the field ÷ model ratio of both the raw force and the pipe mapping."""
+    if not all("total_2d_kN_per_m" in r for r in runs):
+        return {"note": RAW_2D_NOTE, "available": False}
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        raw = np.nanmean([on_grid(r, "total_2d_kN_per_m", depths) for r in runs], axis=0)
+        piped = np.nanmean([on_grid(r, "total_kN", depths) for r in runs], axis=0)
+        ratio_raw = field_mean / raw
+        ratio_pipe = field_mean / piped
+    rows = [{"depth_m": float(z), "raw_2d_kN_per_m": _num(a), "pipe_kN": _num(b),
+             "field_kN": _num(f), "field_over_raw": _num(x), "field_over_pipe": _num(y)}
+            for z, a, b, f, x, y in zip(depths, raw, piped, field_mean, ratio_raw, ratio_pipe)
+            if np.isfinite(a)]
+    return {"available": True, "note": RAW_2D_NOTE, "by_depth": rows}
+
+
+def _num(v) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 def key_point_errors(condition: str, depths, sim) -> list[dict]:

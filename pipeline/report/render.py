@@ -59,7 +59,15 @@ def resistance_plot(condition, frames, baseline: pd.DataFrame):
     depths = np.round(np.arange(0, max(f["depth_m"].max() for f in frames) + 1e-9, 0.02), 6)
     sims = np.array([np.interp(depths, f["depth_m"], f["total_kN"], right=np.nan)
                      for f in frames])
-    ax.plot(np.nanmean(sims, axis=0), depths, "k-", lw=2, label=f"DEM (mean of {len(frames)})")
+    ax.plot(np.nanmean(sims, axis=0), depths, "k-", lw=2,
+            label=f"DEM, pipe mapping (kN; mean of {len(frames)})")
+    if all("total_2d_kN_per_m" in f for f in frames):
+        raw = np.array([np.interp(depths, f["depth_m"], f["total_2d_kN_per_m"], right=np.nan)
+                        for f in frames])
+        # the plane-strain model's own force, per metre of thickness (PFC2D's unit-
+        # thickness convention): the same axis only because the units print alike
+        ax.plot(np.nanmean(raw, axis=0), depths, color="0.45", ls="-.", lw=1.2,
+                label="DEM, raw 2D force (kN per m of thickness; not a pile force)")
     if len(frames) > 1:
         ax.fill_betweenx(depths, np.nanmin(sims, axis=0), np.nanmax(sims, axis=0), color="k",
                          alpha=0.15, label="DEM seed band")
