@@ -81,3 +81,30 @@ def test_parameter_file_effects_are_merged_and_checked(tmp_path):
         JackingConfig(condition="b", preset="test", params_file=str(bad)).resolved()
     with pytest.raises(ValueError, match="JackingConfig.effects: unknown effect 'magic'"):
         JackingConfig(effects={"magic": {}})
+
+
+def test_a_calibrated_interface_sets_each_layers_pile_friction(tmp_path, cache):
+    """A parameter file's pile_fric table (jackdem interface) gives each layer its own
+    pile-face friction; an explicit pile_fric overrides the table."""
+    params = tmp_path / "interface.json"
+    params.write_text(json.dumps({"units": "SI", "layers": {},
+                                  "pile_fric": {"filling_sand": 0.42, "medium_sand": 0.61}}))
+    cfg = JackingConfig(condition="a", preset="test", params_file=str(params)).resolved()
+    site = build_site("a", cfg.spec, 0, None, cache, effects=cfg.effects)
+    sim, state = _install_pile(site, cfg, PileGeometry())
+    by_key = {layer["key"]: layer["material"] for layer in site.layers}
+    assert sim.materials.mixed(by_key["filling_sand"], state.material)["fric"] == \
+        pytest.approx(0.42)
+    assert set(by_key) == {"filling_sand"}  # the 1 m test container holds one layer
+    assert "calibrated interface" in state.pile_fric
+    cfg = JackingConfig(condition="a", preset="test", params_file=str(params),
+                        pile_fric=0.3).resolved()
+    sim, state = _install_pile(build_site("a", cfg.spec, 0, None, cache,
+                                          effects=cfg.effects), cfg, PileGeometry())
+    assert sim.materials.mixed(by_key["filling_sand"], state.material)["fric"] == \
+        pytest.approx(0.3)
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"units": "SI", "layers": {}, "pile_fric": {"bedrock": 0.4}}))
+    with pytest.raises(ValueError, match="pile_fric.*bedrock"):
+        from jackdem.pipeline.soils import read_pile_friction
+        read_pile_friction(bad)
