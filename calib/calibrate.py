@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -226,7 +226,6 @@ class Calibration:
         self.progress = progress  # tqdm-like (update, set_postfix) or None
         self.prior = prior or Prior()
         self.wall_s_before = 0.0
-        self.offset_se = None
 
     # ---- set up -------------------------------------------------------------------------
     def _start(self, resume: bool) -> None:
@@ -324,12 +323,16 @@ class Calibration:
 
     def _inputs(self, rows: list[dict]) -> np.ndarray:
         """The surrogates' inputs of evaluation rows: the point in the unit cube, then its
-        context (a prior row's own, this calibration's for its own rows)."""
-        names, own = self._context_names(), dict(self.config.context)
-        width = self.config.space.ndim + len(names)
-        return np.array([np.concatenate([self.config.space.to_unit(e["point"]),
-                                         context_unit(e.get("context", own), names)])
-                         for e in rows]).reshape(len(rows), width)
+        context (a prior row's own, this calibration's for its own rows), then with two
+        specimen sizes its size (0: search, 1: verification)."""
+        cfg = self.config
+        names, own = self._context_names(), dict(cfg.context)
+        sized = cfg.multi_fidelity
+        width = cfg.space.ndim + len(names) + int(sized)
+        return np.array([np.concatenate([
+            cfg.space.to_unit(e["point"]), context_unit(e.get("context", own), names),
+            [float(e["particles"] == cfg.verify_particles)] if sized else []])
+            for e in rows]).reshape(len(rows), width)
 
     def _large_rows(self) -> list[dict]:
         """Verification-size evaluations that teach the size bias: the bias phase, and the
@@ -340,111 +343,58 @@ class Calibration:
                and (e["phase"] == "bias" or (e["phase"] == "verify" and e["batch"] in failed))]
         return self.prior.rows_at(self.config.verify_particles) + own
 
-    def _model(self, fit_seed: int, near=None):
-        """The search-size surrogates, with size offsets measured near ``near`` (the last
-        answer; all verification-size rows when none is near it)."""
+    def _model(self, fit_seed: int):
+        """The surrogates. With two specimen sizes, one GP per output over both: the
+        specimen size is one more input (0: search size, 1: verification size), so every
+        verification-size specimen informs the map where it was made, the size bias may
+        differ over the space, and its uncertainty is part of the posterior at the
+        verification size, where the answer is judged (and predicted by default)."""
         cfg = self.config
         phases = ("initial", "search") if cfg.multi_fidelity else (
             "initial", "search", "verify_failed")
-        u, outputs, _ = self._data(cfg.search_particles, phases)
-        names = self._context_names()
-        model = fit_outputs(cfg.targets, u, outputs, seed=fit_seed, context=context_unit(
-            dict(cfg.context), names) if names else None)
+        _, _, rows = self._data(cfg.search_particles, phases)
         if cfg.multi_fidelity:
-            large = (self._local_large(near) if near is not None else []) or self._large_rows()
-            if large:
-                model.offsets, self.offset_se = self._size_offsets(model, large)
+            rows = rows + self._large_rows()
+        u = self._inputs(rows)
+        outputs = {t.output: np.array([np.nan if e["outputs"].get(t.output) is None
+                                       else e["outputs"][t.output] for e in rows])
+                   for t in cfg.targets}
+        model = fit_outputs(cfg.targets, u, outputs, seed=fit_seed,
+                            context=self._context_vector(size=1.0) if u.shape[1] > cfg.space.ndim
+                            else None)
         return model, u, outputs
+
+    def _context_vector(self, size: float = 1.0) -> np.ndarray:
+        """This calibration's context coordinates, then (with two sizes) the size."""
+        names = self._context_names()
+        ctx = context_unit(dict(self.config.context), names)
+        return np.concatenate([ctx, [size]]) if self.config.multi_fidelity else ctx
 
     def _local_large(self, u) -> list[dict]:
         """Verification-size rows within LOCAL_RADIUS of the search point ``u`` (context
-        included): the size bias is not the same everywhere in the space, so the bias of
-        an answer is measured at that answer."""
+        included): where the size bias of an answer has been measured."""
         large = self._large_rows()
         if not large:
             return []
-        names = self._context_names()
-        here = np.concatenate([np.asarray(u, float),
-                               context_unit(dict(self.config.context), names)])
-        dist = np.linalg.norm(self._inputs(large) - here, axis=1)
+        cfg = self.config
+        width = cfg.space.ndim + len(self._context_names())
+        here = np.concatenate([np.asarray(u, float), self._context_vector()])[:width]
+        dist = np.linalg.norm(self._inputs(large)[:, :width] - here, axis=1)
         return [e for e, d in zip(large, dist) if d <= LOCAL_RADIUS]
 
-    def _size_offsets(self, model, large: list[dict]):
-        """Offset per target between the verification and the search size: the mean of
-        (large observation − small-size posterior mean at its point), with its standard
-        error (scatter of the residuals, or the small size's scatter scaled by √size when
-        there are too few to estimate one, plus the posterior's own uncertainty)."""
+    def _size_effect(self, model, u_star):
+        """At the answer: the verification-size minus search-size posterior means (the
+        size bias there), and the share of the verification-size variance that the
+        search size does not have (what only large specimens can reduce)."""
         cfg = self.config
-        mu, sd = model.predict(self._inputs(large))
-        offsets, ses = [], []
-        for k, t in enumerate(cfg.targets):
-            r, scatter = self._residuals(model, large, mu, k)
-            if r is None:
-                offsets.append(0.0)
-                ses.append(model.noise_sd[k])
-                continue
-            ok = np.isfinite(self._large_values(large, t))
-            offsets.append(float(r.mean()))
-            ses.append(math.sqrt(scatter**2 / r.size + float(np.mean(sd[ok, k] ** 2))))
-        return np.array(offsets), np.array(ses)
-
-    @staticmethod
-    def _large_values(large, t) -> np.ndarray:
-        return t.transform([np.nan if e["outputs"].get(t.output) is None else
-                            e["outputs"][t.output] for e in large])
-
-    def _residuals(self, model, large, mu, k):
-        """(large observation − small posterior mean at its point) of target k, and the
-        scatter of one large specimen (their SD, at least the small size's noise scaled by
-        √size)."""
-        cfg = self.config
-        y = self._large_values(large, cfg.targets[k])
-        ok = np.isfinite(y)
-        if not ok.any():
-            return None, None
-        r = y[ok] - mu[ok, k]
-        scatter = model.noise_sd[k] * math.sqrt(cfg.search_particles / cfg.verify_particles)
-        if r.size >= 3:
-            scatter = max(scatter, float(np.std(r, ddof=1)))
-        return r, scatter
-
-    def _verification_size(self, model, u_star):
-        """The answer at the verification size: (offsets, SD per target on the modelled
-        scale, share of each variance that only more large specimens can reduce).
-
-        With large specimens near the answer, its value there is μ(u*) + mean(y_L − μ(x_L)):
-        the search-size posterior cancels except for its difference between u* and the
-        specimens' points, whose variance the GP's covariance gives; the large specimens'
-        scatter adds σ_L²/n. Without any near it, the global offsets' SE is added to the
-        posterior's (the stop rule then cannot be met before a bias batch there)."""
-        cfg = self.config
-        _, sd = model.predict(u_star[None, :])
         if not cfg.multi_fidelity:
-            return model.offsets, sd[0], np.zeros(len(cfg.targets))
-        local = self._local_large(u_star)
-        if len(local) < 2:
-            se = self.offset_se if self.offset_se is not None else model.noise_sd
-            return model.offsets, np.sqrt(sd[0] ** 2 + np.asarray(se) ** 2), np.ones(
-                len(cfg.targets))
-        pts = np.vstack([model.augment(u_star[None, :]), self._inputs(local)])
-        offsets, sds, share = [], [], []
-        mu_all = model.predict(pts[1:])[0] - model.offsets  # the search-size posterior
-        for k, t in enumerate(cfg.targets):
-            r, scatter = self._residuals(model, local, mu_all, k)
-            if r is None:
-                offsets.append(model.offsets[k])
-                sds.append(float(sd[0, k]))
-                share.append(0.0)
-                continue
-            ok = np.concatenate([[True], np.isfinite(self._large_values(local, t))])
-            _, cov = model.gps[k].predict_cov(pts[ok])
-            c = np.concatenate([[1.0], -np.ones(ok.sum() - 1) / (ok.sum() - 1)])
-            var_diff = max(float(c @ cov @ c), 0.0)
-            var_large = scatter ** 2 / r.size
-            offsets.append(float(r.mean()))
-            sds.append(math.sqrt(var_diff + var_large))
-            share.append(var_large / (var_diff + var_large) if var_diff + var_large else 0.0)
-        return np.array(offsets), np.array(sds), np.array(share)
+            k = len(cfg.targets)
+            return np.zeros(k), np.zeros(k)
+        small = replace(model, context=self._context_vector(size=0.0))
+        m1, s1 = model.predict(u_star[None, :])
+        m0, s0 = small.predict(u_star[None, :])
+        share = np.clip(1.0 - (s0[0] ** 2) / np.maximum(s1[0] ** 2, 1e-300), 0.0, 1.0)
+        return m1[0] - m0[0], share
 
     # ---- the loop ---------------------------------------------------------------------
     def _next_action(self, batch_no: int):
@@ -463,16 +413,13 @@ class Calibration:
                                                 for i in range(len(points))],
                     cfg.search_particles)
         # the same GP restarts every batch: hyperparameters then move with the data only
-        last = self.history.of_type("estimate")
-        near = cfg.space.to_unit(last[-1]["point"]) if last else None
-        model, u, outputs = self._model(cfg.seed, near)
+        model, u, outputs = self._model(cfg.seed)
         choice = next_batch(model, u, outputs, cfg.batch, seed=cfg.seed * 1000 + batch_no,
                             replicates=self._replicates())
         u_star = choice["incumbent"]
-        # the answer judged at the verification size, with the size bias measured there
-        model.offsets, sd_verify, large_share = self._verification_size(model, u_star)
-        est = estimate(model, u_star, sd=sd_verify)
-        self._record_estimate(est, model, n_search, len(u))
+        est = estimate(model, u_star)  # at the verification size, where it is judged
+        size_bias, large_share = self._size_effect(model, u_star)
+        self._record_estimate(est, model, n_search, len(u), size_bias)
         left = cfg.budget - n_search
         batches = MIN_SEARCH_BATCHES if n_initial else MIN_SEARCH_BATCHES_WITH_PRIOR
         settled = n_search >= n_initial + batches * cfg.batch
@@ -503,8 +450,8 @@ class Calibration:
             # answer), and again wherever the answer moves to
             if local < 2:
                 return large_batch()
-            # centred, and only the large specimens' scatter keeps the stop rule from
-            # being met: more of them at the answer, not more small ones elsewhere
+            # centred, and what keeps the stop rule from being met is mostly what only
+            # large specimens reduce: more of them at the answer, not small ones elsewhere
             centred = all(abs(e) <= CENTRE_FRACTION for e in est.error_tol.values())
             short = [k for k, t in enumerate(cfg.targets)
                      if est.probability_half[t.output] < CONFIDENCE]
@@ -539,17 +486,16 @@ class Calibration:
                 return True
         return False
 
-    def _record_estimate(self, est, model, n_search: int, n_data: int) -> None:
+    def _record_estimate(self, est, model, n_search: int, n_data: int, size_bias) -> None:
         if any(r.get("after") == n_search for r in self.history.of_type("estimate")):
             return
+        names = [t.output for t in model.targets]
         self.history.append({
             "type": "estimate", "after": n_search, "point": self.config.space.from_unit(est.u),
-            **est.to_dict(), "data": n_data, "offsets": dict(zip([t.output for t in model.targets],
-                                                      model.offsets.tolist())),
-            "offset_se": dict(zip([t.output for t in model.targets],
-                                  (self.offset_se if self.offset_se is not None
-                                   else np.zeros(len(model.targets))).tolist())),
-            "noise_sd": dict(zip([t.output for t in model.targets], model.noise_sd.tolist()))})
+            **est.to_dict(), "data": n_data,
+            # the size bias at the answer (verification minus search size, modelled scale)
+            "offsets": dict(zip(names, np.asarray(size_bias, float).tolist())),
+            "noise_sd": dict(zip(names, model.noise_sd.tolist()))})
 
     def _seed_base(self) -> int:
         seeds = [r["seed"] for r in self.prior.rows if r.get("seed") is not None]
@@ -654,7 +600,9 @@ class Calibration:
             evaluations=self._search_count(),
             verification_evaluations=sum(1 for e in evals.values() if e["phase"] == "verify"),
             stopped=stopped,
-            bias={"offsets": estimates[-1]["offsets"], "offset_se": estimates[-1]["offset_se"]}
+            bias={"offsets": estimates[-1]["offsets"],
+                  "definition": "verification-size minus search-size posterior mean at the "
+                                "answer (modelled scale: log for Es, asinh for c)"}
             if estimates else {},
             wall_s=wall,
             seeds={"search": search_seeds, "verification": verify_seeds,
