@@ -109,6 +109,15 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (PILE,),
            (EffectParameter("strength_loss", "-", 0.0, 0.0, 0.9,
                             doc="fraction of the top layer's fric and bond strength lost"),)),
+    Effect("axisymmetric_plug",
+           "a tube's plug, not a slot's: a plug between two walls arches by a Janssen "
+           "exponent 2·K·tanδ·L/W, a tube's by 4·K·tanδ·L/D, so the inner faces get the "
+           "friction times the factor (2: the tube's exponent at W = D) and the inner "
+           "force is mapped as the tube's for the same stresses (π·Di/(2·factor) per "
+           "metre instead of π·Di/2; at 2, plug base stress × π·Di²/4)",
+           (PILE,),
+           (EffectParameter("inner_friction_factor", "-", 1.0, 1.0, 3.0,
+                            doc="inner-face friction / the layer's pile-soil friction"),)),
     Effect("shaft_factor_3d",
            "the 2D-to-3D mapping of shaft friction (a plane-strain wall is not a pipe's "
            "curved face): outer and inner friction scaled",

@@ -108,3 +108,25 @@ def test_a_calibrated_interface_sets_each_layers_pile_friction(tmp_path, cache):
     with pytest.raises(ValueError, match="pile_fric.*bedrock"):
         from jackdem.pipeline.soils import read_pile_friction
         read_pile_friction(bad)
+
+
+def test_axisymmetric_plug_doubles_the_inner_face_friction_and_maps_it_as_a_tube(
+        tmp_path, cache):
+    """axisymmetric_plug: the inner faces are their own material with the friction times
+    the factor (the outer faces keep theirs), and the inner force is mapped with
+    π·Di/(2·factor) per metre, the tube's for the same stresses."""
+    from jackdem.pipeline.pile.geometry import INNER, OUTER
+
+    effects = {"axisymmetric_plug": {"inner_friction_factor": 2.0}}
+    cfg = JackingConfig(condition="a", preset="test", effects=effects).resolved()
+    site = build_site("a", cfg.spec, 0, None, cache, effects=cfg.effects)
+    soil = site.sim.materials[0]
+    sim, state = _install_pile(site, cfg, PileGeometry())
+    first = state.first_segment
+    inner_mat = int(sim.walls.material[first + INNER[0]])
+    assert inner_mat != state.material == int(sim.walls.material[first + OUTER[0]])
+    assert sim.materials.mixed(0, inner_mat)["fric"] == pytest.approx(2.0 * soil.fric)
+    assert sim.materials.mixed(0, state.material)["fric"] == pytest.approx(soil.fric)
+    _, rows = short_run(tmp_path, cache, **effects)
+    di = PileGeometry().inner_diameter
+    assert np.allclose(rows["inner_kN"], rows["inner_2d_kN_per_m"] * np.pi * di / 2 / 2.0)

@@ -28,7 +28,7 @@ from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
 from ..io import save_figure, write_csv, write_json
-from .geometry import Pile, PileGeometry, add_pile, pile_material
+from .geometry import INNER, Pile, PileGeometry, add_pile, pile_material
 from ..soils import read_effects, read_pile_friction
 from .site import PRESETS, Preset, build_site, preset
 
@@ -452,7 +452,10 @@ def _make_row(acc: _Interval, depth: float, plug: float, last_plug: float,
     shaft = effect_value(cfg.effects, "shaft_factor_3d", "factor")  # 1 unless the effect is on
     row = {"depth_m": round(depth, 6),
            "outer_kN": shaft * outer * factors["outer_m"] / 1e3,
-           "inner_kN": shaft * inner * factors["inner_m"] / 1e3,
+           # a tube's plug: the inner faces carry the factor times the face stress of the
+           # slot's, so the perimeter mapping takes 1/factor of it (see effects)
+           "inner_kN": shaft * inner * factors["inner_m"] / effect_value(
+               cfg.effects, "axisymmetric_plug", "inner_friction_factor") / 1e3,
            "tip_kN": tip * factors["tip_m"] / 1e3,
            # the pile's whole-body force, accumulated separately from the segments
            "total_2d_kN_per_m": whole / 1e3,
@@ -487,6 +490,11 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     # a calibrated interface (the parameter file's pile_fric table, jackdem interface)
     # gives each layer its own pile-face friction; an explicit pile_fric overrides it
     interface = read_pile_friction(cfg.params_file)
+    # a tube's plug (axisymmetric_plug): the inner faces are of their own material, with
+    # the friction times the factor
+    tube = effect_value(effects, "axisymmetric_plug", "inner_friction_factor")
+    inner_id = sim.materials.add(replace(pile_material(soil), name="pile inner face")) \
+        if tube != 1.0 else None
     for layer in site.layers:
         k = layer["material"]
         mat = sim.materials[k]
@@ -496,6 +504,9 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
         # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
         sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio, fric=fric,
                                rr_fric=rr_pile)
+        if inner_id is not None:
+            sim.materials.set_pair(k, inner_id, emod=mat.emod, kratio=mat.kratio,
+                                   fric=fric * tube, rr_fric=rr_pile)
     loss = effect_value(effects, "shallow_disturbance", "strength_loss")
     if loss > 0:
         # the top layer shaken loose: its soil-soil friction and bond strengths drop
@@ -512,6 +523,8 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     tip0 = site.surface_y + row_offset * cfg.record_m
     length = cfg.depth + gap + 1.0  # still sticks out of the soil at the final depth
     pile = add_pile(sim, 0.5 * site.width_m, tip0, length, pile_id, geometry)
+    if inner_id is not None:
+        sim.walls.material[pile.segments(INNER)] = inner_id
     sim.materials_changed()
     sim.density_scale = float(cfg.density_scale)
     sim.rebuild()
