@@ -12,9 +12,8 @@ the state. Records:
 
 Phases: ``initial`` (space-filling design on search-size specimens), ``search``
 (composite-EI batches), ``bias`` (a few verification-size specimens at the incumbent,
-which teach the surrogates the size bias: an additive offset per output between the
-search size and the verification size), ``verify`` (seeds never used in the search, at
-the verification size).
+which teach the surrogates the size bias there: the specimen size is one of their
+inputs), ``verify`` (seeds never used in the search, at the verification size).
 
 The search aims at the centre: it stops when every output's posterior mean is within a
 quarter of its tolerance and probably (90 %) within half of it (``calib.fit.Estimate.

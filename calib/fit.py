@@ -224,12 +224,6 @@ class TrendGP:
         mu, sd = self.gp.predict(u, return_std=True)
         return mu + self._design(u) @ self.coef, sd
 
-    def predict_cov(self, u):
-        """Posterior mean and covariance matrix at points ``u`` (the trend is a plug-in
-        estimate, so the covariance is the GP's)."""
-        mu, cov = self.gp.predict(u, return_cov=True)
-        return mu + self._design(u) @ self.coef, cov
-
     @property
     def noise_sd(self) -> float:
         """Learned scatter of one evaluation (output units)."""
@@ -274,9 +268,6 @@ class OutputModel:
 
     targets: tuple[Target, ...]
     gps: list
-    # additive corrections per target (transformed scale), e.g. the size bias; their own
-    # uncertainty is left to the verification (see calib.calibrate)
-    offsets: np.ndarray
     noise_sd: np.ndarray  # learned scatter of one evaluation per target (transformed scale)
     context: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ndim: int | None = None  # the search's dimensions (None: all inputs are searched)
@@ -290,12 +281,12 @@ class OutputModel:
 
     def predict(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and SD of every target output at points ``u`` (m × d, or with
-        the context columns), offsets included: arrays of shape (m, k)."""
+        the context columns): arrays of shape (m, k)."""
         u = self.augment(u)
         means, sds = [], []
-        for gp, off in zip(self.gps, self.offsets):
+        for gp in self.gps:
             mu, sd = gp.predict(u, return_std=True)
-            means.append(mu + off)
+            means.append(mu)
             sds.append(sd)
         return np.column_stack(means), np.column_stack(sds)
 
@@ -347,7 +338,7 @@ NOISE_FLOOR_FRACTION = 0.4
 
 
 def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: int = 0,
-                offsets=None, context=None) -> OutputModel:
+                context=None) -> OutputModel:
     """Fit one GP per target on points ``u`` (n × d, unit cube; with ``context``, the c
     context coordinates of each point appended: n × (d + c)) and raw outputs (each n);
     NaN outputs (failed evaluations) are left out of that output's GP. Replicated points
@@ -365,10 +356,8 @@ def fit_outputs(targets, u: np.ndarray, outputs: dict[str, np.ndarray], seed: in
         gp = TrendGP(_gp(u.shape[1], seed + k)).fit(u[ok], y[ok], noise_floor=floor)
         gps.append(gp)
         noise.append(gp.noise_sd)
-    n = len(gps)
-    return OutputModel(tuple(targets), gps,
-                       np.zeros(n) if offsets is None else np.asarray(offsets, float),
-                       np.asarray(noise), context, u.shape[1] - context.size)
+    return OutputModel(tuple(targets), gps, np.asarray(noise), context,
+                       u.shape[1] - context.size)
 
 
 def initial_design(space: SearchSpace, n: int, seed: int, replicates: int = 0) -> np.ndarray:
@@ -430,10 +419,10 @@ def _believer(model: OutputModel, u_new: np.ndarray, u: list, ys: list) -> Outpu
     gps = []
     mean, _ = model.predict(u_new[None, :])
     for k, gp in enumerate(model.gps):
-        ys[k] = np.append(ys[k], mean[0, k] - model.offsets[k])
+        ys[k] = np.append(ys[k], mean[0, k])
         u[k] = np.vstack([u[k], model.augment(u_new[None, :])])
         gps.append(gp.conditioned(u[k], ys[k]))
-    return OutputModel(model.targets, gps, model.offsets, model.noise_sd, model.context,
+    return OutputModel(model.targets, gps, model.noise_sd, model.context,
                        model.ndim)
 
 
@@ -519,19 +508,11 @@ class Estimate:
                 "on_target": self.on_target}
 
 
-def estimate(model: OutputModel, u: np.ndarray, sd=None) -> Estimate:
-    """The posterior at ``u``; ``sd`` (per target, modelled scale) replaces the surrogates'
-    own SD, e.g. that of the answer at another specimen size (calib.calibrate)."""
-    mean, gp_sd = model.predict(u[None, :])
-    sd = gp_sd if sd is None else np.asarray(sd, float)[None, :]
-    t = np.array([tg.t_value for tg in model.targets])
-    tol = np.array([tg.t_tolerance for tg in model.targets])
-    spread = np.maximum(sd[0], 1e-12)
-
-    def within(fraction):
-        return (norm.cdf((t + fraction * tol - mean[0]) / spread)
-                - norm.cdf((t - fraction * tol - mean[0]) / spread))
-    prob, half = within(1.0), within(CONFIDENCE_FRACTION)
+def estimate(model: OutputModel, u: np.ndarray) -> Estimate:
+    """The posterior at ``u`` (with a size input: at the verification size)."""
+    mean, sd = model.predict(u[None, :])
+    prob = model.probability_within(u[None, :])
+    half = model.probability_within(u[None, :], CONFIDENCE_FRACTION)
     errors = model.scaled_errors(mean)[0]
     out = Estimate(u=np.asarray(u), misfit=float(model.misfit(u[None, :])[0]))
     for k, t in enumerate(model.targets):

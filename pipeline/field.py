@@ -44,7 +44,8 @@ def layer_key(name_or_id) -> str:
                      "or 1-5")
 
 
-def _read_csv(path: Path, columns) -> pd.DataFrame:
+def read_table(path: Path, columns) -> pd.DataFrame:
+    """A CSV with at least ``columns``; a clear error for a missing, unreadable or short file."""
     if not path.is_file():
         raise FieldDataError(f"{path}: file not found")
     try:
@@ -74,7 +75,7 @@ def _numeric(df: pd.DataFrame, path: Path, column: str, allow_empty=False, low=N
 def load_layers(root: Path = FIELD_DATA) -> pd.DataFrame:
     """Paper Table 1 with the contact model of Section 4.1.2, indexed by layer key."""
     path = Path(root) / "soil_layers.csv"
-    df = _read_csv(path, LAYER_COLUMNS)
+    df = read_table(path, LAYER_COLUMNS)
     for col in ("id", "thickness_min_m", "thickness_max_m", "bearing_capacity_kPa",
                 "unit_weight_kN_m3", "phi_deg", "es_MPa"):
         _numeric(df, path, col, low=0)
@@ -95,7 +96,7 @@ def load_layers(root: Path = FIELD_DATA) -> pd.DataFrame:
 def load_table2(root: Path = FIELD_DATA) -> pd.DataFrame:
     """Paper Table 2 converted to kPa (cb: ×10², emod: ×10⁴), indexed by layer key."""
     path = Path(root) / "paper_table2.csv"
-    df = _read_csv(path, TABLE2_COLUMNS)
+    df = read_table(path, TABLE2_COLUMNS)
     for col in ("id", "fric", "kratio", "emod_kPa"):
         _numeric(df, path, col, low=0)
     for col in ("cb_tens_kPa", "cb_shears_kPa"):
@@ -162,7 +163,7 @@ def validate_profile(layers: list[dict], where: str = "profile") -> None:
 def load_key_points(root: Path = FIELD_DATA) -> pd.DataFrame:
     """One row per reported fact about the six test piles (with the quoted sentence)."""
     path = Path(root) / "piles" / "key_points.csv"
-    df = _read_csv(path, KEY_POINT_COLUMNS)
+    df = read_table(path, KEY_POINT_COLUMNS)
     _numeric(df, path, "depth_m", allow_empty=True, low=0)
     _numeric(df, path, "value", allow_empty=True, low=0)
     units = df["unit"].fillna("")
@@ -181,7 +182,7 @@ def load_key_points(root: Path = FIELD_DATA) -> pd.DataFrame:
 def load_curves(root: Path = FIELD_DATA) -> pd.DataFrame:
     """Resistance-versus-depth curve per pile (0–6 m, 0.2 m) with provenance per point."""
     path = Path(root) / "piles" / "curves.csv"
-    df = _read_csv(path, CURVE_COLUMNS)
+    df = read_table(path, CURVE_COLUMNS)
     _numeric(df, path, "depth_m", low=0)
     _numeric(df, path, "total_kN", low=0)
     bad = ~df["provenance"].isin(PROVENANCE)

@@ -47,6 +47,18 @@ def table2_parameters(layer, root: Path = FIELD_DATA) -> dict:
             "rr_fric": 0.0}
 
 
+def _number_in(value, lo: float, hi: float) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float)) \
+        and math.isfinite(value) and lo <= value <= hi
+
+
+def _file_layer_key(name, where: str) -> str:
+    try:
+        return layer_key(name)
+    except ValueError as exc:
+        raise ParameterFileError(f"{where}: {exc}") from None
+
+
 def check_parameters(params: dict, where: str) -> dict:
     out = {}
     for name, value in params.items():
@@ -54,8 +66,7 @@ def check_parameters(params: dict, where: str) -> dict:
             raise ParameterFileError(f"{where}: unknown parameter {name!r}; allowed "
                                      f"{', '.join(MICRO_PARAMETERS)}")
         lo, hi = PARAMETER_RANGES[name]
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value) or not (lo <= value <= hi):
+        if not _number_in(value, lo, hi):
             raise ParameterFileError(f"{where}: {name} = {value!r} is out of range: allowed "
                                      f"{lo:g}..{hi:g} (SI units: emod, cb_* in Pa)")
         out[name] = float(value)
@@ -91,10 +102,7 @@ def read_parameter_file(path) -> dict[str, dict]:
             raise ParameterFileError(f"{path}: 'layers' must map layer keys to parameters")
         out = {}
         for name, params in layers.items():
-            try:
-                key = layer_key(name)
-            except ValueError as exc:
-                raise ParameterFileError(f"{path}: {exc}") from None
+            key = _file_layer_key(name, f"{path}")
             if not isinstance(params, dict):
                 raise ParameterFileError(f"{path}: layers.{name} must be an object")
             params = {k: v for k, v in params.items() if not k.startswith("_")}
@@ -118,12 +126,8 @@ def read_pile_friction(path) -> dict[str, float]:
                                  "coefficients")
     out = {}
     for name, value in table.items():
-        try:
-            key = layer_key(name)
-        except ValueError as exc:
-            raise ParameterFileError(f"{path}: pile_fric: {exc}") from None
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value) or not 0.0 <= value <= 10.0:
+        key = _file_layer_key(name, f"{path}: pile_fric")
+        if not _number_in(value, 0.0, 10.0):
             raise ParameterFileError(f"{path}: pile_fric.{name} = {value!r} is out of range: "
                                      "allowed 0..10")
         out[key] = float(value)

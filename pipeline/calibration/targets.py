@@ -20,7 +20,7 @@ from jackdem.calib.specimen import SoilSample, density_for_unit_weight
 from jackdem.dem import Material
 
 from ..field import (CONTACT_MODELS, FIELD_DATA, LAYER_COLUMNS, LAYER_KEYS, FieldDataError,
-                     layer_key, load_layers)
+                     layer_key, load_layers, read_table)
 from ..soils import DEFAULT_POROSITY, table2_parameters
 
 #: the searched parameters of a new site's layer start from these (the point overrides
@@ -75,16 +75,7 @@ def read_targets(path) -> dict[str, SiteLayer]:
     """A new site's Table 1 (the columns of field_data/soil_layers.csv), checked: known
     contact models, positive φ, Es and unit weight, c empty or ≥ 0, distinct keys."""
     path = Path(path)
-    if not path.is_file():
-        raise FieldDataError(f"--targets {path}: file not found")
-    try:
-        df = pd.read_csv(path)
-    except Exception as exc:  # pandas raises several parser error types
-        raise FieldDataError(f"--targets {path}: not readable as CSV ({exc})") from None
-    missing = [c for c in LAYER_COLUMNS if c not in df.columns]
-    if missing:
-        raise FieldDataError(f"--targets {path}: missing column(s) {missing}; expected the "
-                             f"columns of field_data/soil_layers.csv: {list(LAYER_COLUMNS)}")
+    df = read_table(path, LAYER_COLUMNS)
     out = {}
     for i, row in df.iterrows():
         where = f"--targets {path}: row {i + 2}"
