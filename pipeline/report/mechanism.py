@@ -207,7 +207,7 @@ def friction_checks(frame: pd.DataFrame, segments: list[dict]) -> list[dict]:
     share = float(np.cov(d_in, d_tot)[0, 1] / var_tot) if var_tot > 0 else math.nan
     out = [_check("inner_dominates_trend", "inner friction drives the trend of the total "
                   "friction: cov(dF_in/dz, dF/dz) / var(dF/dz)", QUOTES["inner"], share,
-                  "> 0.5", share > 0.5, f"{share - 0.5:+.2f}", "fraction")]
+                  "> 50 %", share > 0.5, f"{100 * (share - 0.5):+.0f} points", "fraction")]
     mid = 0.5 * (z[1:] + z[:-1])
     rates = {"stall": [], "growth": []}
     for s in segments:
