@@ -26,6 +26,9 @@ from .specimen import (BOTTOM, LEFT, RIGHT, SOIL, TOP, SoilSample, box_size, mak
 SERVO_INTEGRAL_GAIN = 0.05  # fraction of the σ3 error added to the side-wall target per call
 _INTO = {BOTTOM: (0.0, 1.0), RIGHT: (-1.0, 0.0), TOP: (0.0, -1.0), LEFT: (1.0, 0.0)}
 
+#: axial strain between ParaView snapshots of a biaxial test
+SNAPSHOT_STRAIN = 0.01
+
 
 @dataclass(frozen=True)
 class LoadingSettings:
@@ -176,12 +179,14 @@ def inertial_number(strain_rate: float, diameter: float, density: float,
 
 def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings | None = None,
                 seed: int = 0, specimen: Simulation | None = None, threads: int | None = 1,
-                progress=None) -> BiaxialResult:
+                progress=None, snapshots=None) -> BiaxialResult:
     """Run one biaxial test at confining stress ``sigma3_kPa``.
 
     ``specimen`` is a generated, unconsolidated specimen (from
     :func:`calib.specimen.make_specimen`); it is generated from ``sample`` and ``seed``
-    when not given. The specimen object is modified in place.
+    when not given. The specimen object is modified in place. ``snapshots``: a
+    :class:`dem.vtk.SnapshotSeries` that records the consolidated specimen, every
+    :data:`SNAPSHOT_STRAIN` of axial strain and the last state (ParaView output).
     """
     settings = settings or LoadingSettings()
     if not (math.isfinite(sigma3_kPa) and 1.0 <= sigma3_kPa <= 10_000.0):
@@ -251,7 +256,19 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
 
     state["next"] = steps_start
     max_steps = int(1.5 * settings.max_strain * height0 / speed / sim.dt) + every
-    sim.cycle(max_steps, callback=record, every=servo_every, progress=progress)
+    callback = record
+    if snapshots is not None:
+        snapshots.record(sim, 0.0)
+        state["next_snapshot"] = SNAPSHOT_STRAIN
+
+        def callback(s: Simulation) -> bool:
+            done = record(s)
+            ea = (height0 - box_size(s)[1]) / height0
+            if done or ea >= state["next_snapshot"]:
+                snapshots.record(s, ea)
+                state["next_snapshot"] = (math.floor(ea / SNAPSHOT_STRAIN) + 1) * SNAPSHOT_STRAIN
+            return done
+    sim.cycle(max_steps, callback=callback, every=servo_every, progress=progress)
     curve = pd.DataFrame(rows, columns=["axial_strain", "volumetric_strain", "sigma1_kPa",
                                         "sigma3_kPa", "q_kPa"])
     if len(curve) < 3:

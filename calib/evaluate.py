@@ -8,10 +8,12 @@ from __future__ import annotations
 import copy
 import math
 import time
+from pathlib import Path
 from dataclasses import dataclass, field, replace
 
 
 from jackdem.dem import Simulation
+from jackdem.dem.vtk import SnapshotSeries
 
 from .biaxial import BiaxialResult, LoadingSettings, run_biaxial
 from .executor import SerialExecutor
@@ -62,13 +64,15 @@ class MacroResult:
         }
 
 
-def biaxial_task(sample, sigma3, settings, specimen):
+def biaxial_task(sample, sigma3, settings, specimen, snapshots=None):
     """One biaxial test on one thread (a picklable task for any executor)."""
-    return run_biaxial(sample, sigma3, settings, specimen=specimen, threads=1)
+    return run_biaxial(sample, sigma3, settings, specimen=specimen, threads=1,
+                       snapshots=snapshots)
 
 
-def oedometer_task(sample, stages, settings, specimen):
-    return run_oedometer(sample, stages, settings, specimen=specimen, threads=1)
+def oedometer_task(sample, stages, settings, specimen, snapshots=None):
+    return run_oedometer(sample, stages, settings, specimen=specimen, threads=1,
+                         snapshots=snapshots)
 
 
 def copy_specimen(sim: Simulation) -> Simulation:
@@ -80,10 +84,12 @@ def copy_specimen(sim: Simulation) -> Simulation:
 def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
              settings: LoadingSettings | None = None, seed: int = 0, executor=None,
              oedometer: bool = True, oedometer_stages_kPa=DEFAULT_STAGES_KPA,
-             threads: int | None = None) -> MacroResult:
+             threads: int | None = None, vtk_folder=None) -> MacroResult:
     """Run the biaxial tests (and the oedometer) for one sample and fit the macro
     properties. ``executor`` defaults to in-process serial execution; pass a pool from
-    :mod:`calib.executor` to run the tests in parallel."""
+    :mod:`calib.executor` to run the tests in parallel. ``vtk_folder``: write ParaView
+    snapshots of every test there (``biaxial_<σ3>kPa/``, ``oedometer/``, each with its
+    ``series.pvd``)."""
     settings = settings or LoadingSettings()
     sigma3 = sorted(float(s) for s in sigma3_kPa)
     if len(set(sigma3)) < 2:
@@ -96,10 +102,17 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
     # longest tests (slowest platens; at equal speed, the highest σ3) first, so the
     # pool's last task is a short one
     order = sorted(sigma3, key=lambda s: (settings.platen_speed(s), -s))
-    futures = [executor.submit(biaxial_task, sample, s, settings, copy_specimen(specimen))
+    def series(name, time_name):
+        return None if vtk_folder is None else SnapshotSeries(
+            Path(vtk_folder) / name, time_name)
+
+    futures = [executor.submit(biaxial_task, sample, s, settings, copy_specimen(specimen),
+                               series(f"biaxial_{s:g}kPa", "axial strain"))
                for s in order]
     oedo_future = (executor.submit(oedometer_task, sample, oedometer_stages_kPa, settings,
-                                   copy_specimen(specimen)) if oedometer else None)
+                                   copy_specimen(specimen),
+                                   series("oedometer", "vertical stress (kPa)"))
+                   if oedometer else None)
     tests = [f.result() for f in futures]
     oedo = oedo_future.result() if oedo_future else None
     result = fit_macro(tests, oedo)

@@ -38,9 +38,10 @@ class OedometerResult:
 def run_oedometer(sample: SoilSample, stages_kPa=DEFAULT_STAGES_KPA,
                   settings: LoadingSettings | None = None, seed: int = 0,
                   specimen: Simulation | None = None, threads: int | None = 1,
-                  progress=None) -> OedometerResult:
+                  progress=None, snapshots=None) -> OedometerResult:
     """Load a specimen one-dimensionally through ``stages_kPa`` (ascending, must include
-    100 and 200 kPa for Es(1-2))."""
+    100 and 200 kPa for Es(1-2)). ``snapshots``: a :class:`dem.vtk.SnapshotSeries` that
+    records the specimen at the end of every stage, indexed by the stage's stress (kPa)."""
     settings = settings or LoadingSettings()
     stages = [float(s) for s in stages_kPa]
     if len(stages) < 2 or any(b <= a for a, b in zip(stages, stages[1:])) or stages[0] <= 0:
@@ -62,6 +63,8 @@ def run_oedometer(sample: SoilSample, stages_kPa=DEFAULT_STAGES_KPA,
             bonds = sim.install_bonds(gap=BOND_GAP_FACTOR * sample.rmin, materials=[SOIL])
         _, height = box_size(sim)
         rows.append((stress, (height0 - height) / height0, porosity(sim)))
+        if snapshots is not None:
+            snapshots.record(sim, stress)
     curve = pd.DataFrame(rows, columns=["stress_kPa", "strain", "porosity"])
     es = oedometer_modulus(curve["stress_kPa"].to_numpy(), curve["strain"].to_numpy())
     return OedometerResult(curve=curve, es_MPa=float(es), bonds=bonds,

@@ -1,20 +1,26 @@
 """Figures for lab tests: stress–strain, volumetric strain, Mohr circles, oedometer curve,
-rate study. Each function returns a matplotlib Figure (Agg backend, no display needed)."""
+rate study. Each function returns a matplotlib Figure made without pyplot, so that
+plotting never switches (or opens a window of) the caller's backend, e.g. a notebook's;
+``Figure.savefig`` renders it with Agg."""
 from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .evaluate import MacroResult
 
-from .evaluate import MacroResult  # noqa: E402
+
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
+    """``pyplot.subplots`` without pyplot: the figure belongs to no backend and needs no
+    closing (it is freed with its last reference)."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **kwargs)
 
 
 def biaxial_figure(result: MacroResult, title: str = ""):
-    fig, (ax_q, ax_v, ax_m) = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig, (ax_q, ax_v, ax_m) = subplots(1, 3, figsize=(15, 4.5))
     for b in result.biaxial:
         c = b.curve
         ax_q.plot(100 * c["axial_strain"], c["q_kPa"], label=f"σ3 = {b.sigma3_kPa:g} kPa")
@@ -43,7 +49,7 @@ def biaxial_figure(result: MacroResult, title: str = ""):
 
 
 def oedometer_figure(curve, es_MPa: float, title: str = ""):
-    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    fig, ax = subplots(figsize=(5.5, 4.5))
     ax.plot(curve["stress_kPa"], 100 * curve["strain"], "o-")
     ax.set(xlabel="vertical stress (kPa)", ylabel="vertical strain (%)",
            title=title or f"oedometer: Es(1-2) = {es_MPa:.2f} MPa")
@@ -55,7 +61,7 @@ def oedometer_figure(curve, es_MPa: float, title: str = ""):
 def rate_study_figure(table, title: str = ""):
     rate = table[table["series"] == "rate"]
     dens = table[table["series"] == "density_scale"]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, axes = subplots(1, 2, figsize=(11, 4.5))
     panels = ((axes[0], "c_kPa", "c_std_kPa", "c (kPa)"),
               (axes[1], "phi_deg", "phi_std_deg", "φ (°)"))
     for ax, key, spread, label in panels:
@@ -84,7 +90,7 @@ def convergence_figure(history: list[dict], config):
     its 95 % band (after each batch), single search evaluations (faded), the tolerance,
     and the verification mean ± SE."""
     targets = config.targets
-    fig, axes = plt.subplots(1, len(targets), figsize=(5.2 * len(targets), 4), squeeze=False)
+    fig, axes = subplots(1, len(targets), figsize=(5.2 * len(targets), 4), squeeze=False)
     estimates = [r for r in history if r.get("type") == "estimate"]
     evals = sorted((r for r in history if r.get("type") == "evaluation"),
                    key=lambda r: r["index"])

@@ -7,6 +7,7 @@ machine that made them means nothing and, read back as an input, breaks.
 """
 from __future__ import annotations
 
+import json
 import os
 import platform
 import subprocess
@@ -17,7 +18,7 @@ from pathlib import Path
 
 #: libraries whose versions can change a result (or the way it is computed)
 RESULT_LIBRARIES = ("numpy", "numba", "llvmlite", "scipy", "scikit-learn", "scikit-optimize",
-                    "pandas", "ruptures")
+                    "pandas", "ruptures", "dask", "distributed", "meshio")
 
 
 def versions() -> dict:
@@ -43,11 +44,13 @@ def _version(name: str) -> str | None:
 
 @lru_cache(maxsize=1)
 def git_commit() -> str | None:
-    """The commit of the source tree jackdem runs from (with ``+dirty`` when it has
-    uncommitted changes), or None outside a git checkout."""
+    """The commit jackdem runs from: that of the source tree (with ``+dirty`` when it has
+    uncommitted changes) for a checkout or an editable install, else the one pip recorded
+    when it installed from a git URL (``pip install git+...``); None when neither is known
+    (a wheel or a plain folder install records no commit)."""
     root = Path(__file__).resolve().parent.parent
     if not (root / ".git").exists():
-        return None
+        return _installed_commit()
     try:
         commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
                                 capture_output=True, text=True, timeout=10, check=True)
@@ -57,6 +60,28 @@ def git_commit() -> str | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return commit.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def _installed_commit() -> str | None:
+    # PEP 610: pip writes direct_url.json, with vcs_info for a VCS install
+    try:
+        from importlib.metadata import distribution
+        text = distribution("jackdem").read_text("direct_url.json")
+    except (PackageNotFoundError, OSError):
+        return None
+    try:
+        return json.loads(text or "{}").get("vcs_info", {}).get("commit_id")
+    except (ValueError, AttributeError):
+        return None
+
+
+def version_line() -> str:
+    """What ``jackdem --version`` prints: the version and the commit."""
+    commit = git_commit()
+    where = (f"commit {commit}" if commit else
+             "commit not recorded (installed from a folder or a wheel; an editable install "
+             "or pip install git+URL records it)")
+    return f"jackdem {_version('jackdem') or 'source'} ({where})"
 
 
 def portable_command(argv: list[str] | None = None) -> str:

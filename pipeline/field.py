@@ -2,17 +2,49 @@
 (Table 2), the test set-up, the soil profiles of conditions a and b, and the six test piles.
 
 Every loader checks columns, units and order and raises :class:`FieldDataError` naming
-the file, the row and what is wrong. Paths default to the repository's ``field_data/``.
+the file, the row and what is wrong. Paths default to the shipped ``field_data/``, found as
+the package data ``jackdem.field_data`` (so a wheel works in any folder; in a source
+checkout it is the repository's ``field_data/``), or to the folder named by the
+environment variable ``JACKDEM_FIELD_DATA``.
 """
 from __future__ import annotations
 
+import importlib.util
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-FIELD_DATA = Path(__file__).resolve().parent.parent / "field_data"
+#: environment variable naming another field-data folder (same layout as the shipped one)
+FIELD_DATA_ENV = "JACKDEM_FIELD_DATA"
+
+
+class FieldDataError(ValueError):
+    """A field-data file is missing, malformed or inconsistent."""
+
+
+def field_data_root() -> Path:
+    """The field-data folder: ``$JACKDEM_FIELD_DATA`` if set, else the installed package
+    data ``jackdem.field_data``, else (a source tree that is not installed) the folder
+    beside the packages."""
+    override = os.environ.get(FIELD_DATA_ENV)
+    if override:
+        root = Path(override).expanduser()
+        if not (root / "soil_layers.csv").is_file():
+            raise FieldDataError(f"{FIELD_DATA_ENV} = {override!r}: not a field-data folder "
+                                 "(it has no soil_layers.csv); unset it to use the shipped "
+                                 "field data")
+        return root.resolve()
+    spec = importlib.util.find_spec("jackdem.field_data")
+    for location in (spec.submodule_search_locations or []) if spec else []:
+        if (Path(location) / "soil_layers.csv").is_file():
+            return Path(location).resolve()
+    return Path(__file__).resolve().parent.parent / "field_data"
+
+
+FIELD_DATA = field_data_root()
 
 LAYER_KEYS = ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand")
 CONTACT_MODELS = ("linear", "linear_contact_bond")
@@ -24,10 +56,6 @@ LAYER_COLUMNS = ("id", "key", "name", "thickness_min_m", "thickness_max_m",
 TABLE2_COLUMNS = ("id", "key", "fric", "cb_tens_kPa", "cb_shears_kPa", "kratio", "emod_kPa")
 KEY_POINT_COLUMNS = ("pile", "condition", "event", "depth_m", "value", "unit", "quote")
 CURVE_COLUMNS = ("pile", "condition", "depth_m", "total_kN", "provenance")
-
-
-class FieldDataError(ValueError):
-    """A field-data file is missing, malformed or inconsistent."""
 
 
 def layer_key(name_or_id) -> str:

@@ -28,15 +28,16 @@ def write_csv(path, frame, **kwargs) -> Path:
 
 
 def save_figure(path, fig, **kwargs) -> Path:
-    """Save a matplotlib figure atomically (format from the suffix) and close it, so a
-    worker making figures run after run does not keep them all."""
-    import matplotlib.pyplot as plt
-
+    """Save a matplotlib figure atomically (format from the suffix). jackdem's figures
+    belong to no pyplot backend (``calib.plots.subplots``); one made with pyplot is closed,
+    so a worker making figures run after run does not keep them all."""
     path = Path(path)
     fmt = path.suffix.lstrip(".") or "png"
     with atomic_open(path, "wb") as fh:
         fig.savefig(fh, format=fmt, **kwargs)
-    plt.close(fig)
+    if getattr(fig.canvas, "manager", None) is not None:
+        import matplotlib.pyplot as plt
+        plt.close(fig)
     return path
 
 

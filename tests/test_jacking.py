@@ -26,7 +26,7 @@ def cache(tmp_path_factory):
 def full_run(tmp_path_factory, cache):
     out = tmp_path_factory.mktemp("jack_a")
     cfg = JackingConfig(condition="a", preset="test", depth=0.8, snapshot_depths=(0.4,))
-    meta = run_jacking(cfg, out, cache_dir=cache, progress=False)
+    meta = run_jacking(cfg, out, cache_dir=cache, progress=False, vtk=True)
     return out, meta, pd.read_csv(out / "jacking.csv")
 
 
@@ -43,6 +43,24 @@ def test_outputs_and_metadata(full_run):
     assert set(saved["geometric_factors"]["formulas"]) >= {"outer_kN", "inner_kN", "tip_kN"}
     assert "numba" in saved["versions"] and saved["timings_s"]["jacking"] > 0
     assert saved["site"]["bonds"] > 0  # filling sand is a linear contact bond layer
+
+
+def test_vtk_snapshots_hold_every_disc_and_the_pile(full_run):
+    import xml.etree.ElementTree as ET
+
+    import meshio
+
+    out, meta, _ = full_run
+    assert "vtk/series.pvd" in meta["outputs"]
+    sets = list(ET.parse(out / "vtk" / "series.pvd").getroot().iter("DataSet"))
+    assert [(d.get("timestep"), d.get("file")) for d in sets] == [
+        ("0.4", "tip_00.40m_discs.vtu"), ("0.4", "tip_00.40m_walls.vtu")]
+    discs = meshio.read(out / "vtk" / "tip_00.40m_discs.vtu")
+    assert len(discs.points) == meta["particles"]
+    layers = discs.point_data["layer"]
+    assert set(np.unique(layers)) <= set(range(len(meta["layers"])))
+    walls = meshio.read(out / "vtk" / "tip_00.40m_walls.vtu")
+    assert len(walls.cells[0].data) >= 6 + 3  # the pile's six faces and the container
 
 
 def test_resistance_rises_with_depth(full_run):

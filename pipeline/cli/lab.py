@@ -60,7 +60,7 @@ def cmd_biaxial(args) -> dict:
     sigma3 = _floats(args.sigma3, "sigma3")
     with make_executor(args.workers) as pool:
         result = evaluate(sample, sigma3, settings, seed=args.seed, executor=pool,
-                          oedometer=False)
+                          oedometer=False, vtk_folder=out / "vtk" if args.vtk else None)
     for b in result.biaxial:
         write_csv(out / f"biaxial_sigma3_{b.sigma3_kPa:g}kPa.csv", b.curve)
     from jackdem.calib.plots import biaxial_figure
@@ -77,7 +77,11 @@ def cmd_oedometer(args) -> dict:
     key, sample, settings, out, meta = _setup(args)
     stages = _floats(args.stages, "stages")
     t0 = time.perf_counter()
-    result = run_oedometer(sample, stages, settings, seed=args.seed, threads=None)
+    from jackdem.dem.vtk import SnapshotSeries
+    snapshots = (SnapshotSeries(out / "vtk" / "oedometer", "vertical stress (kPa)")
+                 if args.vtk else None)
+    result = run_oedometer(sample, stages, settings, seed=args.seed, threads=None,
+                           snapshots=snapshots)
     write_csv(out / "oedometer.csv", result.curve)
     from jackdem.calib.plots import oedometer_figure
     save_figure(out / "oedometer.png", oedometer_figure(
@@ -215,6 +219,11 @@ def add_lab_parser(sub) -> None:
         if name in ("biaxial", "rate-study"):
             p.add_argument("--sigma3", default=",".join(f"{s:g}" for s in DEFAULT_SIGMA3_KPA),
                            help="confining stresses (kPa), comma-separated")
+        if name in ("biaxial", "oedometer"):
+            p.add_argument("--vtk", action="store_true",
+                           help="also write ParaView snapshots of the specimen(s): OUT/vtk/"
+                                "<test>/*.vtu with a series.pvd each (biaxial: every 1 %% "
+                                "of axial strain; oedometer: every stage)")
         if name == "oedometer":
             p.add_argument("--stages", default=",".join(f"{s:g}" for s in DEFAULT_STAGES_KPA),
                            help="vertical stress stages (kPa); must include 100 and 200")

@@ -31,11 +31,25 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+class _VersionAction(argparse.Action):
+    """``--version``, looked up only when asked (the commit takes a git call)."""
+
+    def __init__(self, option_strings, dest, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from jackdem.dem.provenance import version_line
+        print(version_line())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jackdem",
         description="Calibration-first 2D DEM workflow for jacked open-ended piles "
                     "(Wang et al., Buildings 2022, 12(11), 2022).")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="print the version and the commit, then exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     bench = sub.add_parser(
         "bench", help="measure DEM throughput (particle-steps per second)",
@@ -155,6 +169,10 @@ def _add_jack_parser(sub) -> None:
     jack.add_argument("--cache", default=None,
                       help="settled-container cache folder (default: $JACKDEM_CACHE or "
                            "jackdem-out/cache)")
+    jack.add_argument("--vtk", action="store_true",
+                      help="at every snapshot depth also write the discs and walls for "
+                           "ParaView: OUT/vtk/*.vtu and the time series OUT/vtk/series.pvd "
+                           "(indexed by tip depth)")
     jack.add_argument("--json", action="store_true", help="print run.json to stdout")
     jack.set_defaults(func=_cmd_jack)
 
@@ -194,7 +212,7 @@ def _cmd_jack(args) -> int:
                             threads=args.threads)
     out = args.out or f"jackdem-out/jack/{cfg.condition}-{cfg.preset}"
     meta = run_jacking(cfg, out, resume=args.resume, cache_dir=args.cache,
-                       progress=not args.json)
+                       progress=not args.json, vtk=args.vtk)
     if args.json:
         print(json.dumps(meta, indent=2, default=str))
     else:

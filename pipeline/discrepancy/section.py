@@ -3,13 +3,11 @@ from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from jackdem.calib.plots import subplots
 
-from .measured import Measured, noise_sd  # noqa: E402
+from .measured import Measured, noise_sd
 
 
 def parameter_text(values: dict) -> str:
@@ -26,7 +24,7 @@ def curves_figure(measured: Measured, diagnosis):
     cols = min(3, n)
     rows = math.ceil(n / cols)
     size = (6.4, 4.6) if measured.model == "pile" else (4.2, 3.2)  # pile: one wide panel
-    fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows),
+    fig, axes = subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows),
                              squeeze=False)
     styles = ["k--"] + ["r-", "b-", "g-"] if result.get("found") else ["k--", "r:", "g:"]
     for ax, c in zip(axes.flat, measured.channels):
@@ -64,7 +62,7 @@ def gap_figure(result: dict):
     labels = [textwrap.fill(s["label"] + (" *" if s["significant"] else ""), 45)
               for s in segs]
     lines = sum(label.count("\n") + 1 for label in labels)
-    fig, ax = plt.subplots(figsize=(9.0, 0.3 * lines + 0.25 * len(segs) + 1.6))
+    fig, ax = subplots(figsize=(9.0, 0.3 * lines + 0.25 * len(segs) + 1.6))
     y = np.arange(len(segs))
     before = [s["rms_z"] for s in segs]
     after = [s.get("rms_z_after") or 0.0 for s in segs]

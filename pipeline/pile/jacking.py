@@ -260,6 +260,8 @@ class Recorder:
             if f"{target:g}" not in run.snapshots_done and depth >= target - 1e-9:
                 _snapshot(sim, run.site, run.pile, run.out / f"snapshot_{target:g}m.png",
                           depth, run.cfg)
+                if run.vtk:
+                    run.write_vtk(sim, target)
                 run.snapshots_done.add(f"{target:g}")
 
 
@@ -269,16 +271,18 @@ class JackingRun:
     :class:`Recorder`), :meth:`checkpoint`, :meth:`finish` (figures and run.json).
 
     ``stop_after_rows`` ends the push early after that many new rows, as an interruption
-    would (used to test resuming)."""
+    would (used to test resuming). ``vtk``: at every snapshot depth also write the discs
+    and walls for ParaView (``vtk/``, indexed by tip depth in ``vtk/series.pvd``)."""
 
     def __init__(self, config: JackingConfig, out, cache_dir=None, progress: bool = True,
-                 stop_after_rows: int | None = None):
+                 stop_after_rows: int | None = None, vtk: bool = False):
         self.t_start = time.perf_counter()
         self.cfg = config.resolved()
         self.out = Path(out)
         self.cache_dir = cache_dir
         self.progress = progress
         self.stop_after_rows = stop_after_rows
+        self.vtk = vtk
         self.ckpt_dir = self.out / "checkpoint"
         self.progress_file = self.ckpt_dir / "progress.json"
         self.geometry = PileGeometry()
@@ -358,6 +362,18 @@ class JackingRun:
         if self.bar is not None:
             self.bar.close()
 
+    def write_vtk(self, sim: Simulation, depth: float) -> None:
+        """The snapshot at tip depth ``depth`` as VTU files, added to ``vtk/series.pvd``.
+        Point data ``layer``: the index of the disc's layer in run.json's ``layers``."""
+        from jackdem.dem.vtk import SnapshotSeries
+
+        material_layer = np.full(int(sim.particles.material.max()) + 1, -1, np.int32)
+        for index, layer in enumerate(self.site.layers):
+            material_layer[layer["material"]] = index
+        SnapshotSeries(self.out / "vtk", "tip depth (m)", lambda s: {
+            "layer": material_layer[s.particles.material]}).record(
+                sim, depth, stem=f"tip_{depth:05.2f}m")
+
     # ---- checkpoint -----------------------------------------------------------------
     def checkpoint(self, sim: Simulation, seconds: float | None = None,
                    write_rows: bool = True) -> None:
@@ -414,7 +430,8 @@ class JackingRun:
             **provenance(),
             "outputs": ["jacking.csv", "run.json", "resistance.png", "plug.png"]
             + [f"snapshot_{d:g}m.png" for d in cfg.snapshot_depths
-               if f"{d:g}" in self.snapshots_done],
+               if f"{d:g}" in self.snapshots_done]
+            + (["vtk/series.pvd"] if (out / "vtk" / "series.pvd").exists() else []),
         }
         if stopped_early:
             self.checkpoint(sim, self.earlier_seconds + self.run_seconds, write_rows=False)
@@ -427,10 +444,11 @@ class JackingRun:
 
 
 def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None,
-                progress: bool = True, stop_after_rows: int | None = None) -> dict:
+                progress: bool = True, stop_after_rows: int | None = None,
+                vtk: bool = False) -> dict:
     """Run (or resume) one pile-jacking simulation, writing outputs into ``out``; returns
     the run metadata (also in run.json). See :class:`JackingRun`."""
-    run = JackingRun(config, out, cache_dir, progress, stop_after_rows)
+    run = JackingRun(config, out, cache_dir, progress, stop_after_rows, vtk)
     run.set_up(resume)
     run.push()
     return run.finish()

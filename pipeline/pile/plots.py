@@ -2,12 +2,10 @@
 snapshots coloured by layer (like paper Figures 6–8)."""
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import EllipseCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import EllipseCollection  # noqa: E402
+from jackdem.calib.plots import subplots
 
 LAYER_COLOURS = {"artificial_fill": "#8e6e53", "filling_sand": "#f4d03f",
                  "medium_sand": "#e67e22", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
@@ -26,7 +24,7 @@ def _boundaries(ax, layers):
 
 def resistance_figure(frame, layers, cfg):
     from ..field import load_curves
-    fig, ax = plt.subplots(figsize=(6.5, 7))
+    fig, ax = subplots(figsize=(6.5, 7))
     d = frame["depth_m"]
     ax.plot(frame["total_kN"], d, "k-", lw=2, label="total (DEM)")
     ax.plot(frame["outer_kN"], d, label="outer friction")
@@ -51,7 +49,7 @@ def resistance_figure(frame, layers, cfg):
 
 
 def plug_figure(frame, layers, cfg):
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9, 6.5), sharey=True)
+    fig, (ax, ax2) = subplots(1, 2, figsize=(9, 6.5), sharey=True)
     d = frame["depth_m"]
     ax.plot(frame["plug_length_m"], d, "b-", label="plug length")
     ax.plot(d, d, "k:", lw=0.8, label="fully coring (L = z)")
@@ -74,7 +72,7 @@ def snapshot_figure(sim, site, pile, depth, cfg):
     p = sim.particles
     keys = [layer["key"] for layer in site.layers]
     colours = np.array([LAYER_COLOURS.get(k, "#999999") for k in keys] + ["#999999"] * 4)
-    fig, (ax_full, ax_zoom) = plt.subplots(1, 2, figsize=(11, 7),
+    fig, (ax_full, ax_zoom) = subplots(1, 2, figsize=(11, 7),
                                            gridspec_kw={"width_ratios": [1, 1.3]})
     for ax in (ax_full, ax_zoom):
         coll = EllipseCollection(2 * p.radius, 2 * p.radius, np.zeros(p.n), units="xy",

@@ -17,21 +17,19 @@ import json
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+from jackdem.calib.plots import subplots
+import pandas as pd
 
-from .baseline import BaselineInputs, static_capacity  # noqa: E402
-from .compare import CompareError, compare_condition, load_run, plug_stages  # noqa: E402
-from .compare import PAPER_PLUG_STAGES  # noqa: E402
-from .mechanism import scorecard  # noqa: E402
-from ..discrepancy.section import parameter_text  # noqa: E402
-from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers  # noqa: E402
-from ..io import file_png, write_text  # noqa: E402
-from ..soils import table2_parameters  # noqa: E402
+from .baseline import BaselineInputs, static_capacity
+from .compare import CompareError, compare_condition, load_run, plug_stages
+from .compare import PAPER_PLUG_STAGES
+from .mechanism import scorecard
+from ..discrepancy.section import parameter_text
+from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers
+from ..io import file_png, write_text
+from ..soils import table2_parameters
 
 TEMPLATE = Path(__file__).with_name("report.html.j2")
 
@@ -39,7 +37,6 @@ TEMPLATE = Path(__file__).with_name("report.html.j2")
 def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
-    plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
@@ -55,7 +52,7 @@ def find_runs(out: Path) -> dict[str, list[Path]]:
 
 
 def resistance_plot(condition, frames, baseline: pd.DataFrame):
-    fig, ax = plt.subplots(figsize=(6.4, 6.8))
+    fig, ax = subplots(figsize=(6.4, 6.8))
     depths = np.round(np.arange(0, max(f["depth_m"].max() for f in frames) + 1e-9, 0.02), 6)
     sims = np.array([np.interp(depths, f["depth_m"], f["total_kN"], right=np.nan)
                      for f in frames])
@@ -89,7 +86,7 @@ def resistance_plot(condition, frames, baseline: pd.DataFrame):
 
 
 def plug_plot(condition, frames):
-    fig, axes = plt.subplots(1, 3, figsize=(11, 5.5), sharey=True)
+    fig, axes = subplots(1, 3, figsize=(11, 5.5), sharey=True)
     for k, f in enumerate(frames):
         label = f"seed run {k + 1}"
         axes[0].plot(f["plug_length_m"], f["depth_m"], label=label)
@@ -110,7 +107,7 @@ def plug_plot(condition, frames):
 
 
 def friction_plot(condition, frames):
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    fig, ax = subplots(figsize=(6.4, 6.0))
     for name, style in (("total_kN", "k-"), ("outer_kN", "b-"), ("inner_kN", "r-"),
                         ("tip_kN", "g-")):
         mean = pd.concat([f.set_index("depth_m")[name] for f in frames], axis=1).mean(axis=1)
