@@ -118,7 +118,31 @@ def cmd_verify(args) -> int:
     return 0
 
 
+def _write_pfc(args, params_file) -> None:
+    from jackdem.dem.provenance import portable_path
+
+    from ..calibration.pfc import pfc_snippet
+    from ..io import write_text
+    try:  # the shipped files by their place in jackdem, others relative to the snippet
+        source = "jackdem's field_data/" + Path(params_file).resolve().relative_to(
+            FIELD_DATA.resolve()).as_posix()
+    except ValueError:
+        source = portable_path(params_file, Path(args.pfc).parent)
+    text = pfc_snippet(params_file, source=source)
+    write_text(Path(args.pfc), text)
+    print(f"PFC2D snippet written to {args.pfc}", file=sys.stderr)
+
+
 def cmd_table2(args) -> int:
+    if args.params:
+        if not args.pfc:
+            raise ValueError("--params FILE exports an existing parameter file and needs "
+                             "--pfc FILE (without --params, table2 calibrates)")
+        shipped = FIELD_DATA / "calibration" / "table2.json"
+        _write_pfc(args, shipped if args.params == "shipped" else Path(args.params))
+        return 0
+    if args.pfc:  # fail on an unwritable path now, not after the calibration
+        Path(args.pfc).parent.mkdir(parents=True, exist_ok=True)
     out = Path(args.out or DEFAULT_OUT)
     t0 = time.perf_counter()
     if args.targets:
@@ -139,6 +163,8 @@ def cmd_table2(args) -> int:
     else:
         print((out / "table2.md").read_text())
         print(f"written to {out}/table2.csv, table2.md, table2.json")
+    if args.pfc:
+        _write_pfc(args, out / "table2.json")
     return 0
 
 
@@ -267,6 +293,12 @@ def add_calibration_parsers(sub) -> None:
                     "--params file for jackdem jack). --targets FILE calibrates a new "
                     "site's Table 1 from the shipped evaluations.", **fmt)
     t2.add_argument("--layers", default=None, help="only these layers (comma-separated)")
+    t2.add_argument("--pfc", metavar="FILE", default=None,
+                    help="also write a PFC2D 6.0/7.0 Python snippet that assigns each layer's "
+                         "contact model and properties by PFC's keywords (SI units)")
+    t2.add_argument("--params", metavar="FILE", default=None,
+                    help="with --pfc: export this parameter file instead of calibrating; "
+                         "'shipped': the calibrated Table 2 shipped with jackdem")
     _search_options(t2)
     _common(t2)
     t2.set_defaults(func=cmd_table2)
