@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from concurrent.futures import Future, ProcessPoolExecutor
 
 
@@ -44,7 +47,52 @@ def default_workers() -> int:
     return max(MIN_POOL_WORKERS, os.cpu_count() or 1)
 
 
-def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
+#: seconds between a pool worker's checks that its parent is still alive
+PARENT_CHECK_S = 1.0
+
+
+def _worker_start(parent_pid: int) -> None:
+    """A pool worker's first act: leave Ctrl-C to the parent (a terminal sends SIGINT to
+    the whole process group; the parent decides what is kept and stops the pool), and end
+    itself when the parent is gone (killed, crashed, OOM-killed), instead of living on as
+    an orphan."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="jackdem-parent-watch", daemon=True).start()
+
+
+class LocalPool(ProcessPoolExecutor):
+    """The local process pool. Leaving its ``with`` block through an exception (an
+    interruption, a failed task) cancels the queued tasks and terminates the running ones
+    at once, instead of waiting for them: what they would have computed is not kept, and
+    waiting would keep a Ctrl-C'd command running for minutes."""
+
+    @property
+    def workers(self) -> int:
+        return self._max_workers
+
+    def terminate(self) -> None:
+        processes = list((self._processes or {}).values())
+        self.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        for process in processes:
+            process.join(timeout=5)
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is not None:
+            self.terminate()
+            return False
+        return super().__exit__(exc_type, exc, tb)
+
+
+def local_pool(workers: int | None = None) -> LocalPool:
     """A process pool of ``workers`` (default: :func:`default_workers`), each task on one
     numba thread.
 
@@ -54,8 +102,8 @@ def local_pool(workers: int | None = None) -> ProcessPoolExecutor:
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers = {workers} must be >= 1")
-    return ProcessPoolExecutor(max_workers=workers,
-                               mp_context=multiprocessing.get_context("spawn"))
+    return LocalPool(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                     initializer=_worker_start, initargs=(os.getpid(),))
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None):

@@ -88,18 +88,21 @@ def _finished(run_dir: Path, config: JackingConfig) -> bool:
     return finished_meta(run_dir, config) is not None
 
 
-def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> dict:
+def run_all(config: RunConfig, executor, progress: bool = True, log=None) -> dict:
     """Calibrate, jack, compare, report (see ``jackdem run --help``). With
     ``config.diagnose_rounds`` > 0 the discrepancy workflow also runs on the field curves
     of both conditions with this run's calibration, into OUT/discrepancy/field-a and
     field-b. Returns the report's summary with the stages' timings."""
-    from tqdm import tqdm
+    from jackdem.dem.log import progress_bar
 
     from jackdem.calib.calibrate import completed
 
     from .calibration.table2 import calibrate_layers, write_table2
     from .report.render import build_report
 
+    from jackdem.dem.log import LOG
+
+    log = log or LOG.info
     spec = config.spec
     out = Path(config.out)
     cal_dir = out / "calibration"
@@ -112,7 +115,7 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> di
                              verify_seeds=spec.verify_seeds, settings=QUASI_STATIC)
             for key in LAYER_KEYS]
     docs = calibrate_layers(jobs, cal_dir, executor, progress=progress,
-                            log=lambda text: log(text, file=sys.stderr))
+                            log=log)
     write_table2(cal_dir, docs, time.perf_counter() - t0)
     t_cal = time.perf_counter() - t0
     params = str((cal_dir / "table2.json").resolve())
@@ -123,14 +126,14 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> di
                                  params_file=params, seed=seed, threads=1)
             run_dir = out / "jack" / f"{condition}-{spec.pile_preset}-seed{seed}"
             if _finished(run_dir, jack):
-                log(f"{run_dir}: finished, reused", file=sys.stderr)
+                log(f"{run_dir}: finished, reused")
                 continue
             tasks.append((run_dir, jack))
     t1 = time.perf_counter()
     cache_dir = str(config.cache_dir) if config.cache_dir else None
     futures = [executor.submit(jack_task, jack, str(run_dir), cache_dir)
                for run_dir, jack in tasks]
-    with tqdm(total=len(futures), desc="pile runs", unit="run", disable=not progress,
+    with progress_bar(total=len(futures), desc="pile runs", unit="run", disable=not progress,
               file=sys.stderr) as bar:
         for future in completed(futures):
             future.result()
@@ -141,11 +144,11 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=print) -> di
         from .discrepancy.run import DiagnosisConfig, run_diagnosis
         for condition in ("a", "b"):
             log(f"field diagnosis, condition {condition} (resumable: every finished pile "
-                "run is kept)", file=sys.stderr)
+                "run is kept)")
             run_diagnosis(DiagnosisConfig.field(condition, spec.pile_preset, params,
                                                 out / "discrepancy" / f"field-{condition}",
                                                 cache_dir, config.diagnose_rounds),
-                          log=lambda text: log(text, file=sys.stderr), executor=executor)
+                          log=log, executor=executor)
     t_diag = time.perf_counter() - t2
     report = build_report(out)
     report["timings_s"] = {"calibration": t_cal, "pile_runs": t_jack,

@@ -196,7 +196,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
                     progress: bool = True, log=None) -> dict:
     """Run (or resume) one layer's calibration; write calibrated_<layer>.json, the history
     and convergence_<layer>.png in ``out``; return the calibrated file's content."""
-    from tqdm import tqdm
+    from jackdem.dem.log import progress_bar
 
     key = job.key
     out = Path(out)
@@ -208,7 +208,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
     if log and prior.rows:
         log(f"{key}: starting from {len(prior.rows)} evaluations of "
             + ", ".join(f"{s['name']} ({s['used']})" for s in prior.sources if s["used"]))
-    bar = tqdm(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
+    bar = progress_bar(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
                file=sys.stderr)
     try:
         result = Calibration(config, job.evaluator(), history, executor, progress=bar,

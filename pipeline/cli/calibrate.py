@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
+from jackdem.dem.log import LOG
 from jackdem.calib.executor import default_workers, make_executor
 
 from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
@@ -80,7 +80,7 @@ def _job(args, layer, pool=None) -> LayerCalibration:
 def cmd_calibrate(args) -> int:
     out = Path(args.out or DEFAULT_OUT)
     _job(args, args.layer)  # bad options are reported before any cluster starts
-    log = None if args.json else (lambda text: print(text, file=sys.stderr))
+    log = None if args.json else LOG.info
     with make_executor(_workers(args), args.scheduler) as pool:
         doc = calibrate_layer(_job(args, args.layer, pool), out, pool, resume=args.resume,
                               progress=not args.json, log=log)
@@ -130,7 +130,7 @@ def _write_pfc(args, params_file) -> None:
         source = portable_path(params_file, Path(args.pfc).parent)
     text = pfc_snippet(params_file, source=source)
     write_text(Path(args.pfc), text)
-    print(f"PFC2D snippet written to {args.pfc}", file=sys.stderr)
+    LOG.info(f"PFC2D snippet written to {args.pfc}")
 
 
 def cmd_table2(args) -> int:
@@ -153,7 +153,7 @@ def cmd_table2(args) -> int:
                   else list(LAYER_KEYS))
     for key in layers:
         _job(args, key)  # bad options are reported before any cluster starts
-    log = None if args.json else (lambda text: print(text, file=sys.stderr))
+    log = None if args.json else LOG.info
     with make_executor(_workers(args), args.scheduler) as pool:
         docs = calibrate_layers([_job(args, key, pool) for key in layers], out, pool,
                                 progress=not args.json, log=log)
@@ -178,7 +178,7 @@ def cmd_interface(args) -> int:
     if not 0.1 <= args.ratio <= 1.0:
         raise ValueError(f"--ratio = {args.ratio!r}: allowed 0.1..1 (δ/φ)")
     seeds = _seeds(args.seeds)
-    log = None if args.json else (lambda text: print(text, file=sys.stderr))
+    log = None if args.json else LOG.info
     docs = {}
     with make_executor(min(_workers(args), len(seeds)), args.scheduler) as pool:
         for key in layers:

@@ -11,8 +11,8 @@ class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if "default" in text or action.default is None:
-            return text
+        if "default" in text or action.default is None or isinstance(action.default, bool):
+            return text  # a flag's "(default: False)" says nothing
         return super()._get_help_string(action)
 
 

@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
+from jackdem.dem.log import LOG
 from jackdem.dem.provenance import provenance
 
 from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
@@ -120,7 +120,7 @@ def cmd_discrepancy(args) -> int:
     from ..discrepancy.section import parameter_text
 
     doc = run_diagnosis(diagnosis_config(args), log=None if args.json else
-                        (lambda text: print(text, file=sys.stderr)))
+                        LOG.info)
     if args.json:
         print(json.dumps(doc, indent=2))
         return 0

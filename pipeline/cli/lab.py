@@ -96,12 +96,12 @@ def cmd_oedometer(args) -> dict:
 
 def cmd_rate_study(args) -> dict:
     key, sample, settings, out, meta = _setup(args)
-    from tqdm import tqdm
+    from jackdem.dem.log import progress_bar
     rates = _floats(args.rates, "rates")
     scales = _floats(args.density_scales, "density-scales")
     seeds = list(range(args.seed, args.seed + args.seeds))
     with make_executor(args.workers) as pool, \
-            tqdm(total=len(rates) + len(scales) + 1, desc=f"rate study {key}", unit="case",
+            progress_bar(total=len(rates) + len(scales) + 1, desc=f"rate study {key}", unit="case",
                  disable=args.json) as bar:
         study = rate_study(sample, rates, scales, reference_rate=settings.rate,
                            sigma3_kPa=_floats(args.sigma3, "sigma3"), seeds=seeds,
@@ -146,7 +146,7 @@ def _add_common(p, name: str) -> None:
 def cmd_table2(args) -> dict:
     """Every layer's Table 2 parameters through our lab tests, beside Table 1."""
     import pandas as pd
-    from tqdm import tqdm
+    from jackdem.dem.log import progress_bar
 
     from ..field import load_layers
     from ..soils import table2_parameters
@@ -155,7 +155,7 @@ def cmd_table2(args) -> dict:
     rows, details = [], {}
     t0 = time.perf_counter()
     with make_executor(args.workers) as pool:
-        for key in tqdm(LAYER_KEYS, desc="Table 2 layers", disable=args.json):
+        for key in progress_bar(LAYER_KEYS, desc="Table 2 layers", disable=args.json):
             sample = soil_sample(key, table2_parameters(key), n=args.particles,
                                  porosity=args.porosity)
             fits = [evaluate(sample, settings=settings, seed=seed, executor=pool)

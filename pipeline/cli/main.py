@@ -43,6 +43,24 @@ class _VersionAction(argparse.Action):
         parser.exit()
 
 
+def _add_verbosity(parser, default) -> None:
+    """``-q/--quiet`` and ``-v/--verbose``, accepted before or after the sub-command (the
+    sub-commands' copies default to SUPPRESS so they never undo the main one's)."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true", default=default,
+                       help="only warnings and errors: no progress bars or messages")
+    group.add_argument("-v", "--verbose", action="store_true", default=default,
+                       help="also debug messages, each with the module it comes from")
+
+
+def _add_verbosity_everywhere(sub) -> None:
+    for parser in sub.choices.values():
+        _add_verbosity(parser, argparse.SUPPRESS)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                _add_verbosity_everywhere(action)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jackdem",
@@ -50,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "(Wang et al., Buildings 2022, 12(11), 2022).")
     parser.add_argument("--version", action=_VersionAction,
                         help="print the version and the commit, then exit")
+    _add_verbosity(parser, False)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     bench = sub.add_parser(
         "bench", help="measure DEM throughput (particle-steps per second)",
@@ -122,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="jackdem-out/run-quick",
                      help="folder with calibration/, jack/ (a 'jackdem run' output)")
     rep.set_defaults(func=_cmd_report)
+    _add_verbosity_everywhere(sub)
     return parser
 
 
@@ -339,12 +359,21 @@ def main(argv=None) -> int:
     # files, bounds, schedulers, run folders) end with a message and exit code 2, not a
     # traceback
     from jackdem.dem.errors import SimulationError
+    from jackdem.dem.log import NORMAL, QUIET, VERBOSE, configure
+
+    from .interrupt import exit_status, kept_and_next, sigterm_as_interrupt
+    configure(QUIET if args.quiet else VERBOSE if args.verbose else NORMAL)
     command = " ".join(filter(None, (args.command, getattr(args, "lab_command", None))))
     try:
-        return _cmd_lab(args) if args.command == "lab" else args.func(args)
+        with sigterm_as_interrupt():
+            return _cmd_lab(args) if args.command == "lab" else args.func(args)
     except (ValueError, SimulationError, RuntimeError, OSError) as exc:
         print(f"jackdem {command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (Terminated)
+        how = "terminated" if exit_status(exc) == 143 else "interrupted"
+        print(f"\njackdem {command}: {how}; {kept_and_next(args)}", file=sys.stderr)
+        return exit_status(exc)
 
 
 if __name__ == "__main__":

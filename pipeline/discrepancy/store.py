@@ -85,7 +85,7 @@ class Runner:
         return max(1, (os.cpu_count() or 1) // max(1, tasks))
 
     def outputs(self, effect_sets: list[dict]) -> list[dict]:
-        from tqdm import tqdm
+        from jackdem.dem.log import progress_bar
 
         from jackdem.calib.calibrate import completed
 
@@ -108,7 +108,7 @@ class Runner:
                     futures[fut] = (key, idx)
             failed = []
             # a bar where there is a log to show it beside (pile runs take minutes each)
-            with tqdm(total=len(futures), desc="model runs", unit="run", file=sys.stderr,
+            with progress_bar(total=len(futures), desc="model runs", unit="run", file=sys.stderr,
                       disable=self.log is None, leave=False) as bar:
                 for fut in completed(list(futures)):
                     key, idx = futures[fut]

@@ -23,6 +23,7 @@ import numpy as np
 import pandas as pd
 
 from jackdem.dem import Simulation
+from jackdem.dem.log import LOG
 from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
 
 from ..effects import PILE, check_effects, merge
@@ -307,8 +308,8 @@ class JackingRun:
             self._resume()
         else:
             if resume:
-                print(f"jackdem: no checkpoint in {self.ckpt_dir}; starting from the settled "
-                      "site", file=sys.stderr)
+                LOG.warning(f"jackdem: no checkpoint in {self.ckpt_dir}; starting from the "
+                            "settled site")
             self.sim, self.state = _install_pile(self.site, cfg, self.geometry)
         self.pile = self.state.pile(self.geometry)
         layers = self.site.layers
@@ -346,21 +347,23 @@ class JackingRun:
     def push(self) -> None:
         cfg, state, sim = self.cfg, self.state, self.sim
         if self.progress:
-            from tqdm import tqdm
-            self.bar = tqdm(total=self.n_rows, initial=max(0, len(self.rows)), unit="row",
+            from jackdem.dem.log import progress_bar
+            self.bar = progress_bar(total=self.n_rows, initial=max(0, len(self.rows)), unit="row",
                             desc=f"jacking {cfg.condition}/{cfg.preset}", file=sys.stderr,
                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rows [{elapsed}<"
                                        "{remaining}{postfix}]")
         self.recorder = Recorder(self)
         self.t_run = time.perf_counter()
-        if len(self.rows) < self.n_rows:
-            total_steps = ((self.n_rows + state.row_offset) * state.steps_per_row
-                           - (sim.step - state.step0))
-            sim.cycle(total_steps + state.steps_per_row, callback=self.recorder,
-                      every=state.sample_every)
+        try:
+            if len(self.rows) < self.n_rows:
+                total_steps = ((self.n_rows + state.row_offset) * state.steps_per_row
+                               - (sim.step - state.step0))
+                sim.cycle(total_steps + state.steps_per_row, callback=self.recorder,
+                          every=state.sample_every)
+        finally:  # also when interrupted: the bar's last line before the message
+            if self.bar is not None:
+                self.bar.close()
         self.run_seconds = time.perf_counter() - self.t_run
-        if self.bar is not None:
-            self.bar.close()
 
     def write_vtk(self, sim: Simulation, depth: float) -> None:
         """The snapshot at tip depth ``depth`` as VTU files, added to ``vtk/series.pvd``.

@@ -1,0 +1,109 @@
+"""Interrupting long commands, as a user (Ctrl-C) or a batch system (SIGTERM) would: one
+line saying what was kept and how to go on, exit status 130 / 143, no pool worker left
+running, and the work kept (on a real subprocess, signalled from outside)."""
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+JACKDEM = [sys.executable, "-m", "jackdem.pipeline.cli"]
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait_for(condition, timeout: float, what: str, proc) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"the command ended (rc {proc.returncode}) before {what}:\n"
+                        + proc.stderr.read())
+        time.sleep(0.2)
+    proc.kill()
+    pytest.fail(f"no {what} within {timeout} s")
+
+
+def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_path):
+    out = tmp_path / "cal"
+    history = out / "history_medium_sand.jsonl"
+    proc = subprocess.Popen(JACKDEM + ["calibrate", "--layer", "medium_sand", "--particles",
+                                       "150", "--search-particles", "150", "--budget", "40",
+                                       "--workers", "2", "--out", str(out)],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+    def evaluations() -> int:
+        if not history.exists():
+            return 0
+        return sum(1 for line in history.read_text().splitlines()
+                   if '"type": "evaluation"' in line)
+
+    _wait_for(lambda: evaluations() >= 2, 240, "two finished evaluations", proc)
+    workers = _children(proc.pid)
+    assert workers  # the pool is running
+    before = evaluations()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("jackdem calibrate: interrupted;") and "--resume" in last
+    assert "Traceback" not in err
+    end = time.monotonic() + 10
+    while any(_alive(w) for w in workers) and time.monotonic() < end:
+        time.sleep(0.2)
+    assert not any(_alive(w) for w in workers), "pool workers outlived the command"
+    assert evaluations() >= before  # nothing finished was lost
+    for line in history.read_text().splitlines():
+        json.loads(line)  # every line whole
+
+
+def test_sigterm_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_path):
+    out = tmp_path / "jack"
+    args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.6", "--out",
+            str(out), "--cache", str(tmp_path / "cache")]
+    proc = subprocess.Popen(JACKDEM + args, cwd=tmp_path, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    progress = out / "checkpoint" / "progress.json"
+    _wait_for(progress.exists, 240, "a checkpoint", proc)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the push finished before the signal arrived")
+    assert proc.returncode == 143
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("jackdem jack: terminated;") and last.endswith("--resume")
+    assert not (out / "run.json").exists()  # not written as if complete
+    kept = len(json.loads(progress.read_text())["rows"])
+    assert kept >= 10
+    done = subprocess.run(JACKDEM + args + ["--resume", "--json"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    meta = json.loads(done.stdout)
+    assert meta["complete"] and meta["rows"] == 30 and meta["resumed_from_row"] == kept
