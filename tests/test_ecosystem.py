@@ -62,3 +62,21 @@ def test_field_data_are_package_data_with_an_override(tmp_path, monkeypatch):
     monkeypatch.setenv(field.FIELD_DATA_ENV, str(tmp_path / "nothing"))
     with pytest.raises(field.FieldDataError, match="JACKDEM_FIELD_DATA.*soil_layers.csv"):
         field.field_data_root()
+
+
+def test_quiet_and_verbose_set_the_jackdem_logger(tmp_path, capsys):
+    import logging
+
+    from jackdem.dem.log import LOG, configure
+
+    target = tmp_path / "t.py"
+    try:
+        assert main(["table2", "--params", "shipped", "--pfc", str(target)]) == 0
+        assert "PFC2D snippet written" in capsys.readouterr().err
+        assert main(["table2", "--params", "shipped", "--pfc", str(target), "-q"]) == 0
+        assert capsys.readouterr().err == ""
+        assert main(["-v", "table2", "--params", "shipped", "--pfc", str(target)]) == 0
+        assert "INFO jackdem" in capsys.readouterr().err  # with the module's name
+        assert LOG.level == logging.DEBUG
+    finally:
+        configure()  # leave the logger as the command line's default
