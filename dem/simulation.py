@@ -13,6 +13,7 @@ import numpy as np
 
 from . import checkpoint
 from . import kernels as K
+from .compile_note import announce_compilation
 from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY
 from .errors import SimulationError
 from .materials import Materials
@@ -372,6 +373,7 @@ class Simulation:
             raise ValueError(f"cycle nsteps = {nsteps!r} must be a whole number >= 0")
         if every < 1:
             raise ValueError(f"cycle every = {every!r} must be >= 1")
+        announce_compilation()
         # None means all cores, not whatever the previous simulation left set
         numba.set_num_threads(int(self.threads) if self.threads is not None
                               else numba.config.NUMBA_NUM_THREADS)

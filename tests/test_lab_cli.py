@@ -29,11 +29,10 @@ def test_biaxial_cli_writes_curves_summary_and_figure(tmp_path, capsys):
 def test_oedometer_cli_reports_es(tmp_path, capsys):
     out = tmp_path / "oedo"
     rc = main(["lab", "oedometer", "--layer", "coarse_sand", "--particles", "200",
-               "--out", str(out), "--json", "--rate", "0.03", "--rate-reference", "100"])
+               "--out", str(out), "--json", "--density-scale", "2"])
     assert rc == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["loading"]["rate"] == 0.03
-    assert summary["loading"]["rate_reference_kPa"] == 100.0
+    assert summary["loading"]["density_scale"] == 2.0
     assert summary["es_MPa"] > 0
     assert summary["curve"]["stress_kPa"] == [50.0, 100.0, 200.0, 400.0]
     assert (out / "oedometer.png").exists() and (out / "oedometer.csv").exists()

@@ -200,13 +200,13 @@ def cmd_interface(args) -> int:
     return 0
 
 
-def _common(p) -> None:
+def _common(p, search: bool = True) -> None:
     p.add_argument("--particles", type=int, default=VERIFY_PARTICLES,
                    help="discs per verification specimen (the size at which the properties "
                         "are judged; see README 'Specimen size')")
     p.add_argument("--workers", type=int, default=None,
-                   help="parallel evaluations (default: all cores, at least 4); the batch "
-                        "size of the search")
+                   help="parallel evaluations (default: all cores, at least 4)"
+                        + ("; also the batch size of the search" if search else ""))
     p.add_argument("--scheduler", default=None, metavar="ADDR|local",
                    help="run on a Dask distributed scheduler at ADDR (host:port), or 'local' "
                         "for a LocalCluster; default: the local process pool")
@@ -281,7 +281,7 @@ def add_calibration_parsers(sub) -> None:
                      help="parameter file, e.g. calibrated_LAYER.json or table2.json")
     ver.add_argument("--seeds", default=",".join(map(str, DEFAULT_VERIFY_SEEDS)),
                      help="specimen seeds")
-    _common(ver)
+    _common(ver, search=False)
     ver.set_defaults(func=cmd_verify)
 
     t2 = sub.add_parser(

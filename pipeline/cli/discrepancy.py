@@ -24,13 +24,17 @@ def add_parsers(sub) -> None:
                     "independent noise). The truth goes into FILE's sidecar .json, which "
                     f"the diagnosis never reads. Effects: {effects}.",
         formatter_class=DefaultsFormatter)
-    syn.add_argument("--model", choices=("lab", "pile"), required=True)
+    syn.add_argument("--model", choices=("lab", "pile"), required=True,
+                     help="lab: biaxial and oedometer curves of one layer; pile: resistance "
+                          "curves of one condition")
     syn.add_argument("--effect", default="",
                      help="NAME=VALUE or NAME.PARAM=VALUE, comma-separated (empty: none, a "
                           "null case)")
     syn.add_argument("--layer", help="lab: layer key or number (1-5)")
     syn.add_argument("--condition", choices=("a", "b"), help="pile: site condition")
-    syn.add_argument("--preset", default="test", help="pile preset")
+    syn.add_argument("--preset", default="test",
+                     help="pile preset of the synthetic piles (recorded beside the CSV; "
+                          "'jackdem discrepancy' then uses it by default)")
     syn.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
     syn.add_argument("--params", default=None,
                      help="parameter file (default: paper Table 2)")
@@ -55,14 +59,19 @@ def add_parsers(sub) -> None:
                     f"them). Candidates: {', '.join(EFFECTS)}.",
         formatter_class=DefaultsFormatter)
     dis.add_argument("--measured", required=True, help="measurement CSV (lab or pile format)")
-    dis.add_argument("--model", choices=("lab", "pile"), required=True)
+    dis.add_argument("--model", choices=("lab", "pile"), required=True,
+                     help="the model the data are compared with: lab (one layer's biaxial "
+                          "and oedometer tests) or pile (jacking runs of one condition)")
     dis.add_argument("--layer", help="lab: layer key or number (1-5)")
     dis.add_argument("--condition", choices=("a", "b"),
                      help="pile: condition (default: the file's)")
     dis.add_argument("--params", default=None,
                      help="calibrated parameter file (default: paper Table 2)")
     dis.add_argument("--candidates", default="all", help="all, or NAME,NAME,...")
-    dis.add_argument("--preset", default="quick", help="pile preset of the model runs")
+    dis.add_argument("--preset", default=None,
+                     help="pile preset of the model runs (default: the preset synthetic data "
+                          "were made with, as their .json records, else quick: the field "
+                          "piles are 6 m deep)")
     dis.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
     dis.add_argument("--seeds", default="0", help="model seeds, comma-separated (mean used)")
     dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
@@ -106,8 +115,21 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def _measured_preset(measured) -> str:
+    """The pile preset synthetic data were made with (their .json beside the CSV), else
+    ``quick``."""
+    record = Path(measured).with_suffix(".json")
+    try:
+        preset = json.loads(record.read_text()).get("preset")
+    except (OSError, ValueError, AttributeError):
+        preset = None
+    return preset if isinstance(preset, str) else "quick"
+
+
 def diagnosis_config(args) -> DiagnosisConfig:
     """The ``jackdem discrepancy`` options as the library's config."""
+    if args.preset is None:
+        args.preset = _measured_preset(args.measured)
     return DiagnosisConfig(
         measured=args.measured, model=args.model, out=args.out, layer=args.layer,
         condition=args.condition, params=args.params, candidates=args.candidates,

@@ -35,11 +35,42 @@ def _floats(text: str, name: str) -> list[float]:
 def _loading(args) -> LoadingSettings:
     """The paper's constant 0.02 m/s, or with --quasi-static 0.01 m/s (the fastest rate
     the rate study found rate-independent); --rate and --rate-reference override either."""
-    base = QUASI_STATIC if args.quasi_static else LoadingSettings()
-    rate = base.rate if args.rate is None else args.rate
-    reference = base.rate_reference_kPa if args.rate_reference is None else args.rate_reference
-    return LoadingSettings(rate=rate, rate_reference_kPa=reference,
-                           density_scale=args.density_scale, max_strain=args.max_strain)
+    # the oedometer has no platen rate or strain limit: its parser lacks those options
+    base = QUASI_STATIC if getattr(args, "quasi_static", False) else LoadingSettings()
+    rate = getattr(args, "rate", None)
+    reference = getattr(args, "rate_reference", None)
+    return LoadingSettings(rate=base.rate if rate is None else rate,
+                           rate_reference_kPa=(base.rate_reference_kPa if reference is None
+                                               else reference),
+                           density_scale=args.density_scale,
+                           max_strain=getattr(args, "max_strain", base.max_strain))
+
+
+def _warn_if_not_the_calibration_protocol(args, settings) -> None:
+    """A calibrated parameter file records the size and rate its properties were judged
+    at; tests at another size or rate give other values (size bias, rate effect), which
+    reads as a failed calibration unless said."""
+    import json
+
+    from jackdem.dem.log import LOG
+    try:
+        record = json.loads(Path(args.params).read_text())
+    except (TypeError, OSError, ValueError):
+        return
+    particles = record.get("verify_particles") if isinstance(record, dict) else None
+    rate = (record.get("loading") or {}).get("rate") if isinstance(record, dict) else None
+    if particles is None or rate is None:
+        return
+    differs = []
+    if args.particles != particles:
+        differs.append(f"{args.particles} discs (calibrated at {particles})")
+    if args.test != "oedometer" and not math.isclose(settings.rate, rate):
+        differs.append(f"{settings.rate:g} m/s (calibrated at {rate:g})")
+    if differs:
+        LOG.warning(f"note: {args.params} was calibrated and verified at {particles} discs "
+                    f"and {rate:g} m/s; these tests use {' and '.join(differs)}, so expect "
+                    f"other values. For the calibration's protocol add --particles "
+                    f"{particles}" + (" --quasi-static" if args.test != "oedometer" else ""))
 
 
 def _setup(args):
@@ -47,6 +78,7 @@ def _setup(args):
     params, source = layer_parameters(key, None if args.table2 else args.params)
     sample = soil_sample(key, params, n=args.particles, porosity=args.porosity)
     settings = _loading(args)
+    _warn_if_not_the_calibration_protocol(args, settings)
     out = Path(args.out or f"jackdem-out/lab/{key}")
     meta = {"layer": key, "parameters": params, "parameter_source": source,
             "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
@@ -117,26 +149,33 @@ def cmd_rate_study(args) -> dict:
 
 
 def _add_common(p, name: str) -> None:
-    p.add_argument("--particles", type=int, default=800, help="discs per specimen")
+    p.add_argument("--particles", type=int, default=800,
+                   help="discs per specimen (the calibration searches at 800 and judges at "
+                        "1600)")
     p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
                    help="2D porosity the specimen is generated at")
-    p.add_argument("--rate", type=float, default=None,
-                   help="platen loading rate (m/s); default 0.02 as in the paper (Sec. "
-                        "4.1.3), or 0.01 with --quasi-static")
-    p.add_argument("--rate-reference", type=float, default=None, metavar="KPA",
-                   help="scale the rate by √(σ3/KPA) so every test starts at the inertial "
-                        "number the KPA test has at --rate (default: constant rate)")
-    p.add_argument("--quasi-static", action="store_true",
-                   help="load at 0.01 m/s, the fastest rate the rate study found "
-                        "rate-independent (within the seeds' noise); see README")
+    if name != "oedometer":  # platens moving at a rate, to a strain: biaxial tests only
+        p.add_argument("--rate", type=float, default=None,
+                       help="platen loading rate (m/s); default 0.02 as in the paper (Sec. "
+                            "4.1.3), or 0.01 with --quasi-static (the calibration's rate)")
+        p.add_argument("--rate-reference", type=float, default=None, metavar="KPA",
+                       help="scale the rate by √(σ3/KPA) so every test starts at the "
+                            "inertial number the KPA test has at --rate (default: constant "
+                            "rate)")
+        p.add_argument("--quasi-static", action="store_true",
+                       help="load at 0.01 m/s, the fastest rate the rate study found "
+                            "rate-independent (within the seeds' noise); the calibration "
+                            "judges at this rate")
     p.add_argument("--density-scale", type=float, default=1.0,
                    help="inertial mass factor (1: off); see the rate study")
-    p.add_argument("--max-strain", type=float, default=0.08,
-                   help="stop a biaxial test at this axial strain")
+    if name != "oedometer":
+        p.add_argument("--max-strain", type=float, default=0.08,
+                       help="stop a biaxial test at this axial strain")
     p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
-    p.add_argument("--workers", type=int, default=None,
-                   help="parallel processes (default: all cores, at least 4 so an "
-                        "evaluation's four tests share the cores; 1 = in-process)")
+    if name != "oedometer":  # one test: nothing to share out
+        p.add_argument("--workers", type=int, default=None,
+                       help="parallel processes (default: all cores, at least 4 so an "
+                            "evaluation's four tests share the cores; 1 = in-process)")
     p.add_argument("--out", default=None, help="output folder (default: jackdem-out/lab/"
                                                + ("table2" if name == "table2" else "LAYER")
                                                + ")")

@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser(
         "bench", help="measure DEM throughput (particle-steps per second)",
         description="Time the DEM core on a dense polydisperse packing (diameters within "
-                    "±5 %% of the mean) deformed in pure shear, so neighbour lists are "
+                    "±5 % of the mean) deformed in pure shear, so neighbour lists are "
                     "rebuilt; linear law with friction, shear history and rotation on. "
                     "JIT compilation is excluded from the timing.",
         formatter_class=DefaultsFormatter)
@@ -111,7 +111,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "calibrated parameters on --seeds site seeds, compare with the six test "
                     "piles and the design-method baseline, write the report and print its "
                     f"path. Run it again after an interruption: nothing finished is redone. "
-                    f"Presets — {notes}.",
+                    f"Presets (whole jobs; each jacks with the 'jackdem jack' preset of the "
+                    f"same name) — {notes}.",
         formatter_class=DefaultsFormatter)
     run.add_argument("--preset", choices=list(RUN_PRESETS), default="quick",
                      help="calibration budget, specimen and pile sizes")
@@ -138,8 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Build the report from OUT/calibration and OUT/jack/* "
                                      "(the layout 'jackdem run' writes).",
                          formatter_class=DefaultsFormatter)
-    rep.add_argument("--out", default="jackdem-out/run-quick",
-                     help="folder with calibration/, jack/ (a 'jackdem run' output)")
+    rep.add_argument("--out", default=None,
+                     help="folder with calibration/, jack/ (a 'jackdem run' output); default: "
+                          "the newest jackdem-out/run-* folder")
     rep.set_defaults(func=_cmd_report)
     _add_verbosity_everywhere(sub)
     return parser
@@ -261,9 +263,25 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _newest_run_folder() -> str:
+    """The most recently changed ``jackdem-out/run-*`` folder that holds a calibration."""
+    from pathlib import Path
+    runs = [p for p in Path("jackdem-out").glob("run-*") if (p / "calibration").is_dir()]
+    if not runs:
+        raise ValueError("--out not given and no jackdem-out/run-* folder with a calibration "
+                         "here; give --out FOLDER (a 'jackdem run' output)")
+    return str(max(runs, key=lambda p: p.stat().st_mtime))
+
+
 def _cmd_report(args) -> int:
+    from jackdem.dem.log import LOG
+
     from ..report.render import build_report
-    print(f"report: {build_report(args.out)['html']}")
+    out = args.out
+    if out is None:
+        out = _newest_run_folder()
+        LOG.info(f"report of {out} (the newest run folder; --out chooses another)")
+    print(f"report: {build_report(out)['html']}")
     return 0
 
 
