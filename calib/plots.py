@@ -12,6 +12,21 @@ from matplotlib.figure import Figure
 from .evaluate import MacroResult
 
 
+#: the macro properties in words, with their symbols and units (figures and the report)
+PROPERTY_LABELS = {
+    "c_kPa": "cohesion c (kPa)",
+    "phi_deg": "friction angle φ (°)",
+    "phi_c0_deg": "friction angle φ, fit with c = 0 (°)",
+    "es_MPa": "oedometric modulus Es(1-2) (MPa)",
+    "e50_MPa": "secant modulus E50 (MPa)",
+    "nu": "Poisson's ratio ν (–)",
+}
+
+
+def property_label(name: str) -> str:
+    return PROPERTY_LABELS.get(name, name)
+
+
 def subplots(nrows: int = 1, ncols: int = 1, *, figsize=None, **kwargs):
     """``pyplot.subplots`` without pyplot: the figure belongs to no backend and needs no
     closing (it is freed with its last reference)."""
@@ -144,11 +159,35 @@ def convergence_figure(history: list[dict], config):
             ax.errorbar([n_search + 1 + k], [e_mid], yerr=[e_se], fmt="D",
                         color="tab:green" if entry.get("ok") else "tab:red", capsize=3,
                         label="verification mean ± SE" if k == 0 else None)
-        span = max(3 * tol, float(np.nanmax(np.abs(err(ys)))) if ys.size else 3 * tol)
-        ax.set_ylim(-min(span, 6 * tol), min(span, 6 * tol))
-        ax.set(xlabel="evaluation", ylabel=f"error in {t.output} ({unit})",
-               title=f"{t.output}: target {t.value:g}")
-    axes[0][0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"calibration of {config.name}")
-    fig.tight_layout()
+        # every point and marker stays in view: far ones on a symmetric-log scale, so that
+        # the tolerance band keeps its linear size in the middle
+        shown = [abs(float(v)) for v in err(ys)] if ys.size else []
+        shown += [abs(float(err(v["verified"][t.output]["mean"]))) + (
+            100 * (v["verified"][t.output].get("se") or 0) / t.value if t.log
+            else v["verified"][t.output].get("se") or 0)
+            for v in verdicts if v["verified"].get(t.output, {}).get("mean") is not None]
+        span = max([3 * tol] + [v for v in shown if np.isfinite(v)])
+        if span > 6 * tol:
+            from matplotlib.ticker import FuncFormatter, NullLocator
+            ax.set_yscale("symlog", linthresh=2 * tol)
+            decades = [10.0 ** k for k in range(math.ceil(math.log10(2 * tol)),
+                                                  math.ceil(math.log10(1.15 * span)) + 1)]
+            ticks = [0.0, tol, -tol] + [d for d in decades if d > 2 * tol] + [
+                -d for d in decades if d > 2 * tol]
+            ax.set_yticks(sorted(ticks))
+            ax.yaxis.set_minor_locator(NullLocator())
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.set_ylim(-1.15 * span, 1.15 * span)
+        name = property_label(t.output)
+        ax.set(xlabel="evaluation", ylabel=f"error ({unit})",
+               title=f"{name}: target {t.value:g}")
+        ax.title.set_fontsize(9)
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(4, len(labels)),
+               frameon=False)
+    fig.suptitle(f"calibration of {config.name} (the scale turns logarithmic beyond twice "
+                 "the tolerance where points lie far out)" if any(
+                     ax.get_yscale() == "symlog" for ax in axes[0]) else
+                 f"calibration of {config.name}", fontsize=10)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     return fig

@@ -119,8 +119,20 @@ def test_report_from_a_real_test_preset_run(tmp_path, capsys):
     assert len(images) == 5 + 6 + 2 * len(shipped_diagnoses())
     md = (out / "report.md").read_text()
     for key in ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand"):
-        assert key in md
+        assert key.replace("_", " ") in md
     assert "| no |" in md  # 150-disc specimens do not verify: shown, not hidden
+    # what made it, and for the test size a banner that says what to expect
+    assert "Made 20" in md and "jackdem 0.1.0" in md and "A tour at test size" in md
+    assert "A tour at test size" in html and "How to read this report" in html
+    assert "friction angle φ" in html and "phi_deg</td>" not in html
+    assert html.count("What to do next") >= 3  # calibration, each condition
+    assert "(weights above)" not in html and "reported 1" in html
+    # report.md in the HTML's order
+    order = ["## Calibration", "## Our Table 2", "## Condition a", "## Condition b",
+             "## Design-method baseline", "## Discrepancy"]
+    places = [md.index(h) for h in order]
+    assert places == sorted(places)
+    assert "| 1 | filling sand |" in md  # the baseline's numbers, every metre
     # a 1 m run cannot be judged on the 2 m peak, and the verdict says so
     assert "peak and drop not compared" in md
     capsys.readouterr()

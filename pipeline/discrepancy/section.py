@@ -12,7 +12,25 @@ from .measured import Measured, noise_sd
 
 def parameter_text(values: dict) -> str:
     """Effect parameters as one reads them: ``rr_fric = 0.5, factor = 3``."""
-    return ", ".join(f"{k} = {v:.3g}" for k, v in values.items())
+    # an optimiser's 1e-16 is zero: printing it as such reads as a finding
+    return ", ".join(f"{k} = {0.0 if abs(v) < 1e-9 else v:.3g}" for k, v in values.items())
+
+
+_QUANTITIES = {"total_kN": "total resistance", "q_kPa": "deviator stress q",
+               "volumetric_strain": "volumetric strain", "strain": "vertical strain",
+               "outer_kN": "outer friction", "inner_kN": "inner friction", "tip_kN": "tip force"}
+
+
+def _channel_title(channel) -> str:
+    """A measured channel in words: 'biaxial, σ3 = 100 kPa: deviator stress q'."""
+    quantity = _QUANTITIES.get(channel.quantity, channel.quantity)
+    test = getattr(channel, "test", None)
+    level = getattr(channel, "sigma3_kPa", None)
+    if test == "biaxial" and level is not None:
+        return f"biaxial, σ3 = {level:g} kPa: {quantity}"
+    if test == "oedometer":
+        return f"oedometer: {quantity}"
+    return quantity
 
 
 def curves_figure(measured: Measured, diagnosis):
@@ -45,7 +63,7 @@ def curves_figure(measured: Measured, diagnosis):
             for (name, sim), style in zip(sims.items(), styles):
                 ax.plot(x * scale, sim[c.name], style, label=f"model {name}")
             ax.set(xlabel="axial strain (%)" if scale == 100 else c.x_name, ylabel=c.quantity)
-        ax.set_title(c.name, fontsize=9)
+        ax.set_title(_channel_title(c), fontsize=9)
     for ax in list(axes.flat)[n:]:
         ax.axis("off")
     # pile curves rise to the right, so their lower left is empty
@@ -89,10 +107,14 @@ SECTION = """
 ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
-{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from the evaluation store){% endif %}.
+{{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from earlier diagnoses){% endif %}.
 {% if not r.found and r.ranking and r.ranking[0].delta_bic > 0 %}{% for row in r.ranking[:2] %}
 {{ 'Nearest' if loop.first else 'Next' }}: {{ row.name }} closes {{ '%.0f' % (100 * row.closes_excess) }} % of the χ² beyond the noise{% if row.at_bound %}, with {{ row.at_bound | join(' and ') }}{% endif %}.{% endfor %}
 An effect is named only when it closes at least half.{% endif %}</p>
+<p class="small">Each candidate is fitted by the model runs its row counts: "best parameters"
+is the best of those runs; the "linear estimate" is where a straight-line fit of the
+curves' sensitivity would put it. They differ where the response is not linear; the run
+decides, and an estimate "not checked" was not worth a run.</p>
 <table><tr><th>candidate</th><th>k</th><th>best parameters</th><th>χ² before</th>
 <th>χ² best</th><th>closes</th><th>ΔBIC</th><th>runs</th><th>bounds; linear estimate</th></tr>
 {% for row in r.ranking %}<tr><td>{{ row.name }}</td><td>{{ row.k }}</td>
@@ -106,6 +128,7 @@ An effect is named only when it closes at least half.{% endif %}</p>
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
+<p><b>What to do next.</b> {{ next_step }}</p>
 <img src="{{ curves }}" alt="curves {{ slug }}"><img src="{{ gaps }}" alt="gaps {{ slug }}">
 </section>
 """
@@ -118,7 +141,29 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
-                                           title=title, slug=slug, note=note)
+                                           title=title, slug=slug, note=note,
+                                           next_step=next_step(result))
+
+
+def next_step(result: dict) -> str:
+    """What a user would do after this verdict."""
+    bound = [b for e in result.get("named_effects", []) for b in e.get("at_bound") or []]
+    if bound:
+        return ("The named effect sits at the edge of its range (" + "; ".join(bound)
+                + "): widen the range once, up to its physical limit, and rerun; if it keeps "
+                "running to the edge, the effect is standing in for something else.")
+    if result.get("found") and result.get("gap_after", {}).get("p_value", 1) < 0.05:
+        return ("An effect closes part of the gap, not all: run another round "
+                "(--rounds), and check the calibration of the layers where the residual "
+                "segments lie.")
+    if result.get("found"):
+        return ("The named effect explains the gap within the noise: switch it on for the "
+                "runs you report (its parameter is above), and say so.")
+    if result.get("gap_before", {}).get("p_value", 1) >= 0.05:
+        return "Nothing to do: model and measurement agree within the noise."
+    return ("No candidate explains the gap. Revisit the calibration of the layers the "
+            "disagreeing segments lie in, check the record itself (see the plausibility of "
+            "the field values), or add a candidate effect to the registry.")
 
 
 PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>{{ title }}</title>

@@ -151,7 +151,8 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     field_mean = wide.mean(axis=1).to_numpy()
     out = {"condition": condition, "runs": len(runs), "grid_step_m": GRID_STEP_M,
            "weights": PROVENANCE_WEIGHTS,
-           "weighting": "RMSE weighs each field point by its provenance (weights above)",
+           "weighting": "RMSE weighs each field point by its provenance: " + ", ".join(
+               f"{k} {w:g}" for k, w in PROVENANCE_WEIGHTS.items()),
            "depth_range_m": [float(np.nanmin(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
                              else None,
                              float(np.nanmax(depths[np.isfinite(sim)])) if np.isfinite(sim).any()

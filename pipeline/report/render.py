@@ -18,9 +18,9 @@ import math
 from pathlib import Path
 
 import numpy as np
-
-from jackdem.calib.plots import subplots
 import pandas as pd
+
+from jackdem.calib.plots import property_label, subplots
 
 from .baseline import BaselineInputs, static_capacity
 from .compare import CompareError, compare_condition, load_run, plug_stages
@@ -38,6 +38,30 @@ def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+#: plug stages shorter than this are not listed (a segmentation breakpoint's artefact)
+MIN_STAGE_SHOWN_M = 0.1
+
+
+def baseline_table(condition: str, base: dict, metrics: dict) -> list[dict]:
+    """The design-method baseline's numbers every metre: its parts and total beside the
+    field mean and the DEM (pipe mapping)."""
+    by_depth = {round(r["depth_m"], 6): r for r in (metrics.get("raw_2d") or {}).get(
+        "by_depth", [])}
+    rows = []
+    for k, z in enumerate(base["depth_m"]):
+        if abs(z - round(z)) > 1e-6 or z < 1 - 1e-9:
+            continue
+        r = by_depth.get(round(float(z), 6), {})
+        rows.append({"depth_m": float(z), "layer": base["tip_layer"][k],
+                     "sigma_v_kPa": float(base["sigma_v_kPa"][k]),
+                     "outer_kN": float(base["outer_kN"][k]),
+                     "annulus_kN": float(base["annulus_kN"][k]),
+                     "plug_kN": float(base["plug_kN"][k]), "plugged": bool(base["plugged"][k]),
+                     "total_kN": float(base["total_kN"][k]), "field_kN": r.get("field_kN"),
+                     "dem_kN": r.get("pipe_kN")})
+    return rows
 
 
 def find_runs(out: Path) -> dict[str, list[Path]]:
@@ -85,10 +109,11 @@ def resistance_plot(condition, frames, baseline: pd.DataFrame):
     return fig
 
 
-def plug_plot(condition, frames):
+def plug_plot(condition, frames, seeds=None):
     fig, axes = subplots(1, 3, figsize=(11, 5.5), sharey=True)
+    seeds = seeds or list(range(len(frames)))
     for k, f in enumerate(frames):
-        label = f"seed run {k + 1}"
+        label = f"site seed {seeds[k]}"
         axes[0].plot(f["plug_length_m"], f["depth_m"], label=label)
         axes[1].plot(f["plr"], f["depth_m"], label=label)
         axes[2].plot(f["ifr"].rolling(5, center=True, min_periods=1).mean(), f["depth_m"],
@@ -100,10 +125,18 @@ def plug_plot(condition, frames):
     axes[0].set(ylabel="tip depth (m)")
     axes[0].set_ylim(max(float(f["depth_m"].max()) for f in frames), 0)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"condition {condition}: soil plug (dotted: the paper's stage depths, "
-                 "Sec. 4.3.1)")
+    deepest = max(float(f["depth_m"].max()) for f in frames)
+    tops = [top for top, _ in PAPER_PLUG_STAGES[condition][1:]]
+    off = [f"{t:g}" for t in tops if t > deepest]
+    fig.suptitle(f"condition {condition}: soil plug (dotted: the paper's stage boundaries, "
+                 "Sec. 4.3.1" + (f"; at {', '.join(off)} m, deeper than these runs"
+                                 if off else "") + ")", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+FORCE_LABELS = {"total_kN": "total resistance", "outer_kN": "outer shaft friction",
+                "inner_kN": "inner friction (soil plug)", "tip_kN": "tip (annulus) force"}
 
 
 def friction_plot(condition, frames):
@@ -111,13 +144,51 @@ def friction_plot(condition, frames):
     for name, style in (("total_kN", "k-"), ("outer_kN", "b-"), ("inner_kN", "r-"),
                         ("tip_kN", "g-")):
         mean = pd.concat([f.set_index("depth_m")[name] for f in frames], axis=1).mean(axis=1)
-        ax.plot(mean.to_numpy(), mean.index, style, label=name.replace("_kN", ""))
+        ax.plot(mean.to_numpy(), mean.index, style, label=FORCE_LABELS[name])
     ax.set_ylim(max(float(f["depth_m"].max()) for f in frames), 0)
     ax.set(xlabel="force (kN)", ylabel="tip depth (m)",
            title=f"condition {condition}: inner / outer friction and tip (cf. paper Figs. 9-12)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def report_header(out: Path, table_file: Path, calibrations: dict, conditions: list) -> dict:
+    """What made this report: date, version, commit, the calibration's command and sizes,
+    the pile presets; ``tour`` for test-size specimens (whose calibrations cannot verify)."""
+    import time
+
+    from jackdem.dem.provenance import git_commit, versions
+    from jackdem.pipeline.calibration.layers import SEARCH_PARTICLES
+
+    table = json.loads(table_file.read_text())
+    sizes = sorted({d.get("verify_particles") for d in calibrations.values()
+                    if d.get("verify_particles")})
+    budgets = sorted({d.get("budget") for d in calibrations.values() if d.get("budget")})
+    commit = git_commit()
+    return {"date": time.strftime("%Y-%m-%d %H:%M"), "version": versions()["jackdem"],
+            "commit": f"commit {commit[:12]}" if commit else "commit not recorded",
+            "folder": out.name, "command": table.get("command"),
+            "calibration": (f"budget {', '.join(map(str, budgets))} evaluations per layer, "
+                            f"checked at {', '.join(map(str, sizes))} discs"
+                            if sizes else "sizes not recorded"),
+            "verify_particles": sizes,
+            "pile_presets": sorted({m["preset"] for c in conditions for m in c["meta"]}),
+            "tour": bool(sizes) and max(sizes) < SEARCH_PARTICLES}
+
+
+def condition_next_step(m: dict) -> str:
+    """What a user would do after a condition's verdict."""
+    nrmse = m.get("nrmse")
+    if nrmse is None:
+        return "Run deeper: the runs stop before the field data start."
+    if nrmse < 0.15:
+        return ("Little: the model follows the piles. Check that the mechanism rows below "
+                "agree too before citing it.")
+    return ("Read the discrepancy diagnosis below (which effect would close the gap, and "
+            "whether it sits at the edge of its range), check the calibration rows of the "
+            "layers the pile passes, and weigh the record itself: the raw 2D force table "
+            "shows how much of the gap the pipe mapping makes.")
 
 
 def verdict(condition: str, m: dict) -> str:
@@ -181,7 +252,8 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                 continue
             error = None if entry["mean"] is None else entry["mean"] - entry["target"]
             posterior = doc.get("posterior") or {}
-            rows.append({"layer": key, "property": name, "target": entry["target"],
+            rows.append({"layer": key, "property": name, "label": property_label(name),
+                         "target": entry["target"],
                          "tolerance": entry["tolerance"], "mean": entry["mean"],
                          "se": entry["se"], "ok": entry.get("ok"), "n": entry.get("n"),
                          "within_half": error is not None
@@ -205,12 +277,18 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         conditions.append({
             "name": condition, "runs": [str(d) for d in dirs], "metrics": metrics,
             "baseline_metrics": baseline_metrics, "verdict": verdict(condition, metrics),
+            "next_step": condition_next_step(metrics),
             "baseline_verdict": verdict(condition, baseline_metrics),
-            "stages": [plug_stages(f, len(PAPER_PLUG_STAGES[condition])) for f in frames],
+            # a segment shorter than a grid step is a breakpoint's artefact, not a stage
+            "stages": [[s for s in plug_stages(f, len(PAPER_PLUG_STAGES[condition]))
+                        if s["to_m"] - s["from_m"] >= MIN_STAGE_SHOWN_M] for f in frames],
+            "baseline_table": baseline_table(condition, base, metrics),
             "mechanism": [scorecard(f, condition) for f in frames],
             "paper_stages": PAPER_PLUG_STAGES[condition],
             "images": {"resistance": _png(resistance_plot(condition, frames, base)),
-                       "plug": _png(plug_plot(condition, frames)),
+                       "plug": _png(plug_plot(condition, frames,
+                                              [load_run(d)[1]["config"].get("seed")
+                                               for d in dirs])),
                        "friction": _png(friction_plot(condition, frames))},
             "meta": [{"run": str(d), "preset": i["config"].get("preset"),
                       "seed": i["config"].get("seed"), "particles": i.get("particles"),
@@ -221,6 +299,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         })
     diagnoses = discrepancy_sections(out)
     context = {
+        "header": report_header(out, table_file, calibrations, conditions),
         "discrepancies": [d["html"] for d in diagnoses], "out_name": out.name,
         "discrepancy_docs": [d["doc"] for d in diagnoses],
         "title": title, "rows": rows, "calibrations": calibrations,
@@ -275,34 +354,46 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
 
 
 def markdown_summary(ctx: dict) -> str:
+    """report.md: the HTML report's sections in the same order, as text and tables."""
     fmt = ctx["fmt"]
-    lines = [f"# {ctx['title']}", "", "## Calibration (Table 1 targets vs verified mean ± SE)",
-             "", "| layer | property | target | ours | n | ok | within half |",
-             "|---|---|---|---|---|---|---|"]
+    h = ctx["header"]
+    lines = [f"# {ctx['title']}", "",
+             f"Made {h['date']} by jackdem {h['version']} ({h['commit']}) from "
+             f"`{h['folder']}`. Calibration: `{h['command'] or 'not recorded'}`, "
+             f"{h['calibration']}. Pile runs: preset {', '.join(h['pile_presets'])}."]
+    if h["tour"]:
+        lines += ["", "**A tour at test size**: calibrations at "
+                  f"{', '.join(map(str, h['verify_particles']))} discs are not expected to "
+                  "verify; `jackdem run` (quick) makes the report whose numbers mean something."]
+    lines += ["", "## Calibration: Table 1 targets vs calibrated macro properties", "",
+              "| layer | property | target | verified mean ± SE | n | ok | within half |",
+              "|---|---|---|---|---|---|---|"]
     for r in ctx["rows"]:
-        lines.append(f"| {r['layer']} | {r['property']} | {r['target']:g} ± "
+        lines.append(f"| {r['layer'].replace('_', ' ')} | {r['label']} | {r['target']:g} ± "
                      f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
                      f"{r['n'] or '—'} | {'yes' if r['ok'] else 'no'} | "
                      f"{'yes' if r['within_half'] else 'no'} |")
-    for d in ctx.get("discrepancy_docs", []):
-        lines += ["", f"## Discrepancy: {d.get('title')}"
-                  + (" (shipped, made with the shipped calibration)" if d.get("shipped")
-                     else ""), "", f"{d['verdict']}; gap "
-                  f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
-                  "standardised residual)."]
-        for e in d["named_effects"]:
-            params = parameter_text(e["parameters"])
-            lines.append(f"- named: {e['name']} ({params})")
+    lines += ["", "## Our Table 2 beside the paper's", "",
+              "| layer | fric (paper) | kratio (paper) | emod kPa (paper) | cb_tens kPa (paper) |",
+              "|---|---|---|---|---|"]
+    for key, doc in ctx["calibrations"].items():
+        p, q = doc["parameters_paper_units"], doc["paper_table2"]
+        lines.append(f"| {key.replace('_', ' ')} | {fmt(p['fric'], 3)} ({q['fric']:g}) | "
+                     f"{fmt(p['kratio'], 2)} ({q['kratio']:g}) | {fmt(p['emod_kPa'], 0)} "
+                     f"({q['emod'] / 1000:.0f}) | {fmt(p['cb_tens_kPa'], 1)} "
+                     f"({q['cb_tens'] / 1000:.0f}) |")
     for c in ctx["conditions"]:
         m, b = c["metrics"], c["baseline_metrics"]
         lines += ["", f"## Condition {c['name']}", "", c["verdict"], "",
+                  f"What to do next: {c['next_step']}", "",
                   "| | DEM | baseline |", "|---|---|---|",
                   f"| RMSE (kN) | {fmt(m['rmse_kN'], 0)} | {fmt(b['rmse_kN'], 0)} |",
                   f"| NRMSE | {fmt(m['nrmse'], 2)} | {fmt(b['nrmse'], 2)} |",
                   f"| band fraction | {fmt(m['band_fraction'], 2)} | "
                   f"{fmt(b['band_fraction'], 2)} |"]
         for k, card in enumerate(c.get("mechanism", []), 1):
-            lines += ["", f"Mechanism (paper Sec. 4.3), run {k}: {card['met']} of "
+            seed = c["meta"][k - 1]["seed"]
+            lines += ["", f"Mechanism (paper Sec. 4.3), site seed {seed}: {card['met']} of "
                       f"{card['judged']} checks met", "", "| check | measured | met | expected |",
                       "|---|---|---|---|"]
             for chk in card["checks"]:
@@ -314,4 +405,25 @@ def markdown_summary(ctx: dict) -> str:
                 met = {True: "yes", False: "no", None: "—"}[chk["met"]]
                 lines.append(f"| {chk['statement']} | {shown} | {met} ({chk['by']}) | "
                              f"{chk['expected']} |")
+    lines += ["", "## Design-method baseline", ""]
+    for c in ctx["conditions"]:
+        lines += [f"Condition {c['name']} (kN):", "",
+                  "| depth (m) | tip layer | baseline total | field mean | DEM |",
+                  "|---|---|---|---|---|"]
+        for r in c["baseline_table"]:
+            lines.append(f"| {r['depth_m']:.0f} | {r['layer'].replace('_', ' ')} | "
+                         f"{fmt(r['total_kN'], 0)} | {fmt(r['field_kN'], 0)} | "
+                         f"{fmt(r['dem_kN'], 0)} |")
+        lines.append("")
+    for d in ctx.get("discrepancy_docs", []):
+        lines += ["", f"## Discrepancy: {d.get('title')}"
+                  + (" (shipped, made with the shipped calibration)" if d.get("shipped")
+                     else ""), "", f"{d['verdict']}; gap "
+                  f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
+                  "standardised residual)."]
+        for e in d["named_effects"]:
+            params = parameter_text(e["parameters"])
+            lines.append(f"- named: {e['name']} ({params})")
+        from ..discrepancy.section import next_step
+        lines += ["", f"What to do next: {next_step(d)}"]
     return "\n".join(lines) + "\n"
