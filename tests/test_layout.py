@@ -87,3 +87,16 @@ def test_the_layer_test_sees_real_imports():
     """A check that found no imports would pass on anything."""
     run = _imports(ROOT / "pipeline" / "run.py")
     assert ["pipeline", "pile", "jacking"] in run and ["calib", "biaxial"] in run
+
+
+def test_readme_gives_the_two_commands_and_ci_runs_its_test_command():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    readme = (root / "README.md").read_text().splitlines()
+    commands = [line.strip() for line in readme[:30] if line.startswith("    python3 -m pip")]
+    assert len(commands) == 2  # run the main job; run the tests
+    assert commands[0].endswith("&& jackdem run")
+    ci = (root / ".ci" / "run").read_text().splitlines()
+    assert ci[-1].strip() == commands[1]  # exactly the README's test command
+    assert len(readme) <= 250  # a user's README; the studies live in benchmarks/README.md

@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from jackdem.calib.plots import property_label, subplots
+from jackdem.dem.provenance import portable_path
 
 from .baseline import BaselineInputs, static_capacity
 from .compare import CompareError, compare_condition, load_run, plug_stages
@@ -290,7 +291,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                                               [load_run(d)[1]["config"].get("seed")
                                                for d in dirs])),
                        "friction": _png(friction_plot(condition, frames))},
-            "meta": [{"run": str(d), "preset": i["config"].get("preset"),
+            "meta": [{"run": portable_path(d, out), "preset": i["config"].get("preset"),
                       "seed": i["config"].get("seed"), "particles": i.get("particles"),
                       "max_inertial_number": i.get("max_inertial_number"),
                       "quasi_static": (i.get("max_inertial_number_below_1m") or 1.0) < 1e-3,
