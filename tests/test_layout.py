@@ -94,7 +94,8 @@ def test_readme_gives_the_two_commands_and_ci_runs_its_test_command():
 
     root = Path(__file__).resolve().parent.parent
     readme = (root / "README.md").read_text().splitlines()
-    commands = [line.strip() for line in readme[:30] if line.startswith("    python3 -m pip")]
+    first = readme[:readme.index("## Install")]  # the lines before any section
+    commands = [line.strip() for line in first if line.startswith("    python3 -m pip")]
     assert len(commands) == 2  # run the main job; run the tests
     assert commands[0].endswith("&& jackdem run")
     ci = (root / ".ci" / "run").read_text().splitlines()
