@@ -191,3 +191,21 @@ def convergence_figure(history: list[dict], config):
                  f"calibration of {config.name}", fontsize=10)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     return fig
+
+
+def convergence_from_history(records: list[dict]):
+    """:func:`convergence_figure` from a history alone (its header holds the targets and
+    the specimen sizes), so a report can draw any calibration with today's figure."""
+    from types import SimpleNamespace
+
+    from .fit import Target
+
+    header = records[0] if records and records[0].get("type") == "header" else None
+    if header is None:
+        raise ValueError("not a calibration history (no header)")
+    cfg = header["config"]
+    config = SimpleNamespace(
+        name=cfg["name"], targets=tuple(Target(**t) for t in cfg["targets"]),
+        search_particles=cfg["search_particles"], verify_particles=cfg["verify_particles"],
+        multi_fidelity=cfg["search_particles"] != cfg["verify_particles"])
+    return convergence_figure(records, config)

@@ -129,7 +129,11 @@ decides, and an estimate "not checked" was not worth a run.</p>
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
 <p><b>What to do next.</b> {{ next_step }}</p>
-<img src="{{ curves }}" alt="curves {{ slug }}"><img src="{{ gaps }}" alt="gaps {{ slug }}">
+<figure><img src="{{ curves }}" alt="curves {{ slug }}"><figcaption class="small">The measured
+curves (mean ± 2 SE of the replicates) beside the model before and after each added or
+nearest effect.</figcaption></figure>
+<figure><img src="{{ gaps }}" alt="gaps {{ slug }}"><figcaption class="small">The gap per
+segment before and after (1 = the noise level; * significant before).</figcaption></figure>
 </section>
 """
 

@@ -154,6 +154,21 @@ def friction_plot(condition, frames):
     return fig
 
 
+def convergence_png(cal_dir: Path, key: str) -> str | None:
+    """A layer's convergence figure drawn from its history (today's figure for any
+    calibration), else the PNG the calibration saved."""
+    from jackdem.calib.plots import convergence_from_history
+    from jackdem.dem.journal import Journal
+
+    history = cal_dir / f"history_{key}.jsonl"
+    if history.is_file():
+        try:
+            return _png(convergence_from_history(Journal(history).load()))
+        except (ValueError, KeyError, TypeError):
+            pass  # an older or foreign history: the saved figure says what it can
+    return file_png(cal_dir / f"convergence_{key}.png")
+
+
 def report_header(out: Path, table_file: Path, calibrations: dict, conditions: list) -> dict:
     """What made this report: date, version, commit, the calibration's command and sizes,
     the pile presets; ``tour`` for test-size specimens (whose calibrations cannot verify)."""
@@ -304,7 +319,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         "discrepancies": [d["html"] for d in diagnoses], "out_name": out.name,
         "discrepancy_docs": [d["doc"] for d in diagnoses],
         "title": title, "rows": rows, "calibrations": calibrations,
-        "convergence": {k: file_png(cal_dir / f"convergence_{k}.png") for k in calibrations},
+        "convergence": {k: convergence_png(cal_dir, k) for k in calibrations},
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
         "layers": layers.reset_index().to_dict(orient="records"),
         "fmt": lambda v, d=1: "—" if v is None or (isinstance(v, float) and math.isnan(v))
