@@ -84,7 +84,10 @@ def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_
         json.loads(line)  # every line whole
 
 
-def test_sigterm_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_path):
+@pytest.mark.parametrize("signum, status, word", [(signal.SIGINT, 130, "interrupted"),
+                                                  (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_path, signum,
+                                                                         status, word):
     out = tmp_path / "jack"
     args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.6", "--out",
             str(out), "--cache", str(tmp_path / "cache")]
@@ -92,13 +95,14 @@ def test_sigterm_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_path
                             stderr=subprocess.PIPE, text=True)
     progress = out / "checkpoint" / "progress.json"
     _wait_for(progress.exists, 240, "a checkpoint", proc)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)
     if proc.returncode == 0:
         pytest.skip("the push finished before the signal arrived")
-    assert proc.returncode == 143
+    assert proc.returncode == status
     last = err.strip().splitlines()[-1]
-    assert last.startswith("jackdem jack: terminated;") and last.endswith("--resume")
+    assert last.startswith(f"jackdem jack: {word};") and last.endswith("--resume")
+    assert "Traceback" not in err
     assert not (out / "run.json").exists()  # not written as if complete
     kept = len(json.loads(progress.read_text())["rows"])
     assert kept >= 10
