@@ -211,6 +211,8 @@ class CalibrationResult:
     verifications: list[dict] = field(default_factory=list)
     prior: dict = field(default_factory=dict)  # what the prior held (calib.prior.Prior)
     history: list[dict] = field(repr=False, default_factory=list)
+    #: True when a resume found the calibration already finished (nothing was run)
+    finished_before: bool = False
 
 
 class Calibration:
@@ -538,6 +540,16 @@ class Calibration:
     def run(self, resume: bool = False) -> CalibrationResult:
         t0 = time.perf_counter()
         self._start(resume)
+        sessions = self.history.of_type("session")
+        if resume and sessions:
+            # a session record is written only when a run ends: this one is finished, and
+            # resuming it must not verify (and so change) its answer again
+            last = self.history.of_type("verdict")
+            stopped = sessions[-1].get("stopped") or (
+                "verified" if last and last[-1]["ok"] else "finished earlier")
+            result = self._result(stopped, self.wall_s_before)
+            result.finished_before = True
+            return result
         if self.progress is not None:  # a resumed run starts its bar at what is done
             self.progress.update(sum(1 for e in self._evaluations().values()
                                      if e["phase"] != "verify"))
@@ -572,7 +584,7 @@ class Calibration:
             if verdict["ok"] or self._search_count() >= self.config.budget:
                 break
         wall = time.perf_counter() - t0
-        self.history.append({"type": "session", "wall_s": wall})
+        self.history.append({"type": "session", "wall_s": wall, "stopped": stopped})
         return self._result(stopped, self.wall_s_before + wall)
 
     def _show(self) -> None:

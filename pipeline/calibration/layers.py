@@ -14,6 +14,7 @@ every layer. Tolerances on the verified mean: |Δφ| ≤ 1°, |Δc| ≤ max(2 kP
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from dataclasses import dataclass
@@ -210,11 +211,22 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
             + ", ".join(f"{s['name']} ({s['used']})" for s in prior.sources if s["used"]))
     bar = progress_bar(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
                file=sys.stderr)
-    try:
-        result = Calibration(config, job.evaluator(), history, executor, progress=bar,
-                             prior=prior).run(resume=resume)
-    finally:
-        bar.close()
+    from jackdem.dem.lock import folder_lock
+    from jackdem.dem.provenance import portable_command
+
+    calibrated = out / f"calibrated_{key}.json"
+    # one calibration of a layer per folder at a time (two would append to one history)
+    with folder_lock(out, portable_command(), name=f".jackdem-calibrate-{key}.lock"):
+        try:
+            result = Calibration(config, job.evaluator(), history, executor, progress=bar,
+                                 prior=prior).run(resume=resume)
+        finally:
+            bar.close()
+    if result.finished_before and calibrated.is_file():
+        if log:
+            log(f"{key}: this calibration had finished ({result.stopped}); nothing was run "
+                f"and {calibrated.name} is unchanged (another --out starts a new one)")
+        return json.loads(calibrated.read_text())
     params = {**job.site.base_parameters(), **result.point}
     params = {k: float(v) for k, v in params.items()}
     doc = {

@@ -310,6 +310,11 @@ class JackingRun:
             if resume:
                 LOG.warning(f"jackdem: no checkpoint in {self.ckpt_dir}; starting from the "
                             "settled site")
+            # a fresh run replaces an earlier one here: its run.json goes first, so that an
+            # interruption never leaves it describing rows this run has overwritten
+            if (self.out / "run.json").exists():
+                LOG.warning(f"{self.out}: replacing the earlier run in this folder")
+                (self.out / "run.json").unlink()
             self.sim, self.state = _install_pile(self.site, cfg, self.geometry)
         self.pile = self.state.pile(self.geometry)
         layers = self.site.layers
@@ -451,10 +456,14 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
                 vtk: bool = False) -> dict:
     """Run (or resume) one pile-jacking simulation, writing outputs into ``out``; returns
     the run metadata (also in run.json). See :class:`JackingRun`."""
-    run = JackingRun(config, out, cache_dir, progress, stop_after_rows, vtk)
-    run.set_up(resume)
-    run.push()
-    return run.finish()
+    from jackdem.dem.lock import folder_lock
+    from jackdem.dem.provenance import portable_command
+
+    with folder_lock(out, portable_command()):
+        run = JackingRun(config, out, cache_dir, progress, stop_after_rows, vtk)
+        run.set_up(resume)
+        run.push()
+        return run.finish()
 
 
 def _mean_diameter_near_pile(sim: Simulation, spec: Preset, centre_x: float) -> float:

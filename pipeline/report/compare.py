@@ -47,6 +47,19 @@ def load_run(run_dir) -> tuple[pd.DataFrame, dict]:
         if column not in frame:
             raise CompareError(f"{csv}: column {column!r} missing")
     info = json.loads(meta.read_text()) if meta.is_file() else {}
+    # run.json is written last, for a finished push: without it, or with other rows, the
+    # CSV is a checkpoint's partial record, not a result
+    if not info:
+        raise CompareError(f"{run_dir}: no run.json, so the run did not finish (its "
+                           f"jacking.csv holds {len(frame)} rows of a checkpoint); continue "
+                           "it with 'jackdem jack --resume' and the same options")
+    if info.get("rows") is not None and info["rows"] != len(frame):
+        raise CompareError(f"{csv} has {len(frame)} rows but run.json says {info['rows']}: "
+                           "the folder holds two runs' files (one was interrupted); rerun "
+                           "it or continue with --resume")
+    if info.get("complete") is False:
+        raise CompareError(f"{run_dir}: run.json says the run stopped early at "
+                           f"{len(frame)} rows; continue it with 'jackdem jack --resume'")
     return frame, info
 
 

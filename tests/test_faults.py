@@ -1,0 +1,82 @@
+"""A user's mistakes and a machine's accidents: a finished calibration resumed, two runs
+in one folder, a run folder whose files do not belong together, stale locks."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from jackdem.calib.calibrate import Calibration
+from jackdem.calib.executor import SerialExecutor
+from jackdem.calib.standin import StandInEvaluator
+from jackdem.dem.lock import LOCK_NAME, FolderBusy, folder_lock
+from jackdem.pipeline.cli.main import main
+from jackdem.pipeline.report.compare import CompareError, load_run
+from test_calibration import standin_config
+
+
+def test_a_finished_calibration_resumed_runs_nothing_and_keeps_its_answer(tmp_path):
+    path = tmp_path / "h.jsonl"
+    first = Calibration(standin_config(budget=12), StandInEvaluator(), path,
+                        SerialExecutor()).run()
+    lines = path.read_text().splitlines()
+    again = Calibration(standin_config(budget=12), StandInEvaluator(), path,
+                        SerialExecutor()).run(resume=True)
+    assert again.finished_before and again.point == first.point
+    assert again.stopped == first.stopped
+    assert path.read_text().splitlines() == lines  # not one record added
+
+
+def test_a_folder_holds_one_run_and_a_dead_holder_is_taken_over(tmp_path):
+    with folder_lock(tmp_path, "jackdem jack A"):
+        with pytest.raises(FolderBusy, match=r"in use by another jackdem run \(pid "
+                                             rf"{os.getpid()}, 'jackdem jack A'"):
+            with folder_lock(tmp_path, "jackdem jack B"):
+                pass
+    assert not (tmp_path / LOCK_NAME).exists()  # released
+    # a holder that died (SIGKILL leaves its lock behind): taken over
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)
+    (tmp_path / LOCK_NAME).write_text(json.dumps({
+        "pid": int(dead.stdout), "host": os.uname().nodename, "command": "jackdem jack old",
+        "since": "2026-01-01T00:00:00"}))
+    with folder_lock(tmp_path, "jackdem jack new") as lock:
+        assert json.loads(lock.read_text())["command"] == "jackdem jack new"
+
+
+def test_a_second_jack_into_a_busy_folder_stops_at_once(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.4", "--out",
+            str(out), "--cache", str(tmp_path / "cache")]
+    first = subprocess.Popen([sys.executable, "-m", "jackdem.pipeline.cli", *args],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 120
+    while not (out / LOCK_NAME).exists() and time.monotonic() < end:
+        time.sleep(0.1)
+    try:
+        if first.poll() is not None:
+            pytest.skip("the first run ended before the second started")
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert "is in use by another jackdem run" in err and str(first.pid) in err
+    finally:
+        first.wait(timeout=300)
+    assert first.returncode == 0
+
+
+def test_readers_refuse_a_run_folder_whose_files_do_not_belong_together(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "jacking.csv").write_text("depth_m,total_kN\n0.02,1\n0.04,2\n")
+    with pytest.raises(CompareError, match="no run.json, so the run did not finish"):
+        load_run(run)
+    (run / "run.json").write_text(json.dumps({"rows": 22, "complete": True}))
+    with pytest.raises(CompareError, match="has 2 rows but run.json says 22"):
+        load_run(run)
+    (run / "run.json").write_text(json.dumps({"rows": 2, "complete": False}))
+    with pytest.raises(CompareError, match="stopped early"):
+        load_run(run)
