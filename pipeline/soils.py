@@ -30,6 +30,9 @@ PARAMETER_RANGES = {"fric": (0.0, 10.0), "kratio": (0.1, 20.0), "emod": (1e5, 1e
                     "cb_tens": (0.0, 1e8), "cb_shears": (0.0, 1e8), "rr_fric": (0.0, 2.0),
                     "damp": (0.0, 0.99)}
 DEFAULT_POROSITY = 0.18
+#: the weakest contact bond a parameter file may give (Pa): Table 2's weakest is 152 kPa,
+#: and a value below 1 kPa is almost always one written in kPa
+MIN_BOND_STRENGTH_PA = 1e3
 
 
 class ParameterFileError(ValueError):
@@ -69,6 +72,11 @@ def check_parameters(params: dict, where: str) -> dict:
         if not _number_in(value, lo, hi):
             raise ParameterFileError(f"{where}: {name} = {value!r} is out of range: allowed "
                                      f"{lo:g}..{hi:g} (SI units: emod, cb_* in Pa)")
+        if name in ("cb_tens", "cb_shears") and 0 < value < MIN_BOND_STRENGTH_PA:
+            raise ParameterFileError(
+                f"{where}: {name} = {value!r} Pa is implausibly small for a bond strength in "
+                f"SI units (below {MIN_BOND_STRENGTH_PA:g} Pa = 1 kPa): was it written in kPa? "
+                f"{value:g} kPa is {value * 1e3:g} Pa; 0 switches bonds off")
         out[name] = float(value)
     return out
 

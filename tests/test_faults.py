@@ -80,3 +80,35 @@ def test_readers_refuse_a_run_folder_whose_files_do_not_belong_together(tmp_path
     (run / "run.json").write_text(json.dumps({"rows": 2, "complete": False}))
     with pytest.raises(CompareError, match="stopped early"):
         load_run(run)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["calibrate", "--layer", "2", "--particles", "10000000"],
+     "--particles: 10000000 discs is out of range: allowed 50..20000"),
+    (["calibrate", "--layer", "2", "--search-particles", "10"], "10 discs is out of range"),
+    (["lab", "biaxial", "--layer", "2", "--porosity", "1"], "--porosity: 1.0 is out of range"),
+    (["lab", "rate-study", "--layer", "2", "--seeds", "0"], "--seeds: must be >= 1"),
+    (["lab", "table2", "--seeds", "0"], "--seeds: must be >= 1"),
+    (["jack", "--preset", "test", "--snapshots", "-1"], "-1.0 is not a tip depth"),
+    (["jack", "--preset", "test", "--snapshots", "nan"], "nan is not a tip depth"),
+    (["jack", "--preset", "test", "--snapshots", "1.5"], "allowed 0 < depth <= 1 m"),
+    (["discrepancy", "--measured", "x.csv", "--model", "lab", "--layer", "2",
+      "--candidates", "rolling_resistanse"], "unknown effect rolling_resistanse"),
+])
+def test_bad_options_are_refused_before_any_work(argv, message, tmp_path, capsys):
+    try:
+        status = main(argv + ["--out", str(tmp_path / "out")])
+    except SystemExit as stop:  # argparse's own refusal
+        status = stop.code
+    assert status == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_bond_strengths_written_in_kpa_are_refused_with_a_hint(tmp_path):
+    from jackdem.pipeline.soils import ParameterFileError, read_parameter_file
+
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps({"units": "SI", "layers": {"filling_sand": {"cb_tens": 218}}}))
+    with pytest.raises(ParameterFileError, match="218 kPa is 218000 Pa"):
+        read_parameter_file(path)

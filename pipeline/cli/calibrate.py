@@ -16,7 +16,7 @@ from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
 from ..calibration.targets import read_targets, site_layer
 from ..field import FIELD_DATA, LAYER_KEYS, layer_key
-from .common import DefaultsFormatter
+from .common import DefaultsFormatter, positive_int, specimen_discs
 
 DEFAULT_OUT = "jackdem-out/calibration"
 
@@ -201,10 +201,10 @@ def cmd_interface(args) -> int:
 
 
 def _common(p, search: bool = True) -> None:
-    p.add_argument("--particles", type=int, default=VERIFY_PARTICLES,
+    p.add_argument("--particles", type=specimen_discs, default=VERIFY_PARTICLES,
                    help="discs per verification specimen (the size at which the properties "
                         "are judged; see README 'Specimen size')")
-    p.add_argument("--workers", type=int, default=None,
+    p.add_argument("--workers", type=positive_int, default=None,
                    help="parallel evaluations (default: all cores, at least 4)"
                         + ("; also the batch size of the search" if search else ""))
     p.add_argument("--scheduler", default=None, metavar="ADDR|local",
@@ -216,7 +216,7 @@ def _common(p, search: bool = True) -> None:
 def _search_options(p) -> None:
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
                    help="most lab evaluations in the search (per layer)")
-    p.add_argument("--search-particles", type=int, default=SEARCH_PARTICLES,
+    p.add_argument("--search-particles", type=specimen_discs, default=SEARCH_PARTICLES,
                    help="discs per search specimen")
     p.add_argument("--verify-seeds",
                    default=f"{DEFAULT_VERIFY_SEEDS[0]}-{DEFAULT_VERIFY_SEEDS[-1]}",
@@ -318,8 +318,8 @@ def add_calibration_parsers(sub) -> None:
     itf.add_argument("--seeds", default="1,2", help="specimen seeds averaged per test")
     itf.add_argument("--out", default=None, help="output folder (default: jackdem-out/"
                                                  "interface)")
-    itf.add_argument("--particles", type=int, default=800, help="discs per specimen")
-    itf.add_argument("--workers", type=int, default=None,
+    itf.add_argument("--particles", type=specimen_discs, default=800, help="discs per specimen")
+    itf.add_argument("--workers", type=positive_int, default=None,
                      help="parallel tests (default: all cores; at most one per seed)")
     itf.add_argument("--scheduler", default=None, metavar="ADDR|local",
                      help="run on a Dask distributed scheduler (see calibrate)")

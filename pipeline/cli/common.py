@@ -26,6 +26,36 @@ def positive_int(text: str) -> int:
     return value
 
 
+#: lab specimen sizes the command line accepts: 50 discs is the smallest that gives a
+#: Mohr-Coulomb fit at all, and above 20,000 one evaluation takes hours on 2 cores
+SPECIMEN_DISCS = (50, 20_000)
+
+
+def specimen_discs(text: str) -> int:
+    lo, hi = SPECIMEN_DISCS
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number of discs, got {text!r}") \
+            from None
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(f"{value} discs is out of range: allowed {lo}..{hi} "
+                                         "(1600 is the size calibrations are judged at)")
+    return value
+
+
+def porosity_value(text: str) -> float:
+    """A 2D porosity the generator can pack (SoilSample's range)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.08 <= value <= 0.5:
+        raise argparse.ArgumentTypeError(f"{value!r} is out of range: allowed 0.08..0.5 (a "
+                                         "2D void fraction; 0.18 is the default)")
+    return value
+
+
 def add_executor_options(parser, what: str) -> None:
     """``--workers`` and ``--scheduler``: the local process pool or a Dask cluster."""
     parser.add_argument("--workers", type=positive_int, default=None,

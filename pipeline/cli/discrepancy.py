@@ -10,7 +10,7 @@ from jackdem.dem.provenance import provenance
 
 from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
 from ..effects import EFFECTS, help_text
-from .common import DefaultsFormatter, add_executor_options, positive_int
+from .common import DefaultsFormatter, add_executor_options, positive_int, specimen_discs
 
 
 def add_parsers(sub) -> None:
@@ -35,7 +35,7 @@ def add_parsers(sub) -> None:
     syn.add_argument("--preset", default="test",
                      help="pile preset of the synthetic piles (recorded beside the CSV; "
                           "'jackdem discrepancy' then uses it by default)")
-    syn.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
+    syn.add_argument("--particles", type=specimen_discs, default=800, help="lab specimen discs")
     syn.add_argument("--params", default=None,
                      help="parameter file (default: paper Table 2)")
     syn.add_argument("--noise", type=float, required=True,
@@ -72,7 +72,7 @@ def add_parsers(sub) -> None:
                      help="pile preset of the model runs (default: the preset synthetic data "
                           "were made with, as their .json records, else quick: the field "
                           "piles are 6 m deep)")
-    dis.add_argument("--particles", type=positive_int, default=800, help="lab specimen discs")
+    dis.add_argument("--particles", type=specimen_discs, default=800, help="lab specimen discs")
     dis.add_argument("--seeds", default="0", help="model seeds, comma-separated (mean used)")
     dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
     dis.add_argument("--fit-calls", type=positive_int, default=8,

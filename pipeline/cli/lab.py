@@ -19,7 +19,7 @@ from jackdem.dem.provenance import provenance
 from ..field import LAYER_KEYS, layer_key
 from ..io import save_figure, write_csv, write_json
 from ..soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
-from .common import DefaultsFormatter
+from .common import DefaultsFormatter, porosity_value, positive_int, specimen_discs
 
 
 def _floats(text: str, name: str) -> list[float]:
@@ -149,10 +149,10 @@ def cmd_rate_study(args) -> dict:
 
 
 def _add_common(p, name: str) -> None:
-    p.add_argument("--particles", type=int, default=800,
+    p.add_argument("--particles", type=specimen_discs, default=800,
                    help="discs per specimen (the calibration searches at 800 and judges at "
                         "1600)")
-    p.add_argument("--porosity", type=float, default=DEFAULT_POROSITY,
+    p.add_argument("--porosity", type=porosity_value, default=DEFAULT_POROSITY,
                    help="2D porosity the specimen is generated at")
     if name != "oedometer":  # platens moving at a rate, to a strain: biaxial tests only
         p.add_argument("--rate", type=float, default=None,
@@ -173,7 +173,7 @@ def _add_common(p, name: str) -> None:
                        help="stop a biaxial test at this axial strain")
     p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
     if name != "oedometer":  # one test: nothing to share out
-        p.add_argument("--workers", type=int, default=None,
+        p.add_argument("--workers", type=positive_int, default=None,
                        help="parallel processes (default: all cores, at least 4 so an "
                             "evaluation's four tests share the cores; 1 = in-process)")
     p.add_argument("--out", default=None, help="output folder (default: jackdem-out/lab/"
@@ -242,7 +242,7 @@ def add_lab_parser(sub) -> None:
         p = kinds.add_parser(name, help=text, description=text, **common)
         if name == "table2":
             _add_common(p, name)
-            p.add_argument("--seeds", type=int, default=2,
+            p.add_argument("--seeds", type=positive_int, default=2,
                            help="specimens per layer (seeds SEED, SEED+1, ...)")
             p.set_defaults(func=func, lab_command=name)
             continue
@@ -272,6 +272,6 @@ def add_lab_parser(sub) -> None:
             p.add_argument("--density-scales",
                            default=",".join(f"{f:g}" for f in DEFAULT_DENSITY_SCALES),
                            help="density-scaling factors tried at --rate")
-            p.add_argument("--seeds", type=int, default=3,
+            p.add_argument("--seeds", type=positive_int, default=3,
                            help="specimens per case (seeds SEED, SEED+1, ...)")
         p.set_defaults(func=func, lab_command=name)

@@ -67,6 +67,13 @@ class DiagnosisConfig:
         if isinstance(self.candidates, str) and self.candidates != "all":
             object.__setattr__(self, "candidates", tuple(
                 n.strip() for n in self.candidates.split(",") if n.strip()))
+        if self.candidates != "all":
+            from ..effects import EFFECTS
+            unknown = [n for n in self.candidates if n not in EFFECTS]
+            if unknown or not self.candidates:
+                raise ValueError(f"--candidates {','.join(self.candidates)!r}: unknown effect "
+                                 f"{', '.join(unknown) or '(none given)'}; allowed 'all' or "
+                                 f"names from {', '.join(EFFECTS)}")
 
     @classmethod
     def field(cls, condition: str, preset: str, params: str, out, cache=None,

@@ -93,6 +93,12 @@ class JackingConfig:
             if isinstance(value, bool) or not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"JackingConfig.{name} = {value!r} is out of range: allowed "
                                  f"{lo:g}..{hi:g}")
+        for depth in self.snapshot_depths or ():
+            final = self.depth if self.depth is not None else self.spec.penetration_m
+            if isinstance(depth, bool) or not (isinstance(depth, (int, float))
+                                               and math.isfinite(depth) and 0 < depth <= final):
+                raise ValueError(f"JackingConfig.snapshot_depths: {depth!r} is not a tip depth "
+                                 f"of this run: allowed 0 < depth <= {final:g} m (--snapshots)")
         zone = self.spec.zone
         if zone is not None and self.depth is not None and self.depth > zone.depth_m - 0.3:
             raise ValueError(f"JackingConfig.depth = {self.depth!r} reaches the coarse discs "
@@ -147,13 +153,16 @@ class JackingConfig:
         """Preset defaults filled in and the parameter file's effects merged under this
         config's (so run.json says everything that was switched on)."""
         s = self.spec
+        depth = self.depth if self.depth is not None else s.penetration_m
         return replace(self, speed=self.speed if self.speed is not None else s.speed,
                        effects=merge(read_effects(self.params_file, PILE), self.effects),
                        density_scale=(self.density_scale if self.density_scale is not None
                                       else s.density_scale),
-                       depth=self.depth if self.depth is not None else s.penetration_m,
+                       depth=depth,
+                       # the preset's pictures that a shorter push reaches
                        snapshot_depths=tuple(self.snapshot_depths if self.snapshot_depths
-                                             is not None else s.snapshot_depths))
+                                             is not None else (d for d in s.snapshot_depths
+                                                               if d <= depth + 1e-9)))
 
 
 @dataclass
