@@ -9,6 +9,7 @@ only the file: one JSON metadata entry plus the named arrays.
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -27,10 +28,26 @@ def write(path, meta: dict, arrays: dict) -> Path:
     return path
 
 
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be read: damaged, cut short, or not one."""
+
+
 def read(path) -> tuple[dict, dict]:
-    """(metadata, arrays) of a checkpoint file, with a clear error for anything else."""
-    with np.load(Path(path), allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a jackdem DEM checkpoint (format {meta.get('format')!r})")
-        return meta, {k: data[k] for k in data.files if k != "meta"}
+    """(metadata, arrays) of a checkpoint file, with a clear error for anything else:
+    the file is named, and pickled data are never loaded (``allow_pickle`` stays off)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {k: data[k] for k in data.files if k != "meta"}
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: checkpoint file not found") from None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as exc:
+        # numpy's own advice for some of these is to allow pickles: never for a file
+        # that may come from anywhere
+        raise CheckpointError(f"{path}: cannot be read as a jackdem checkpoint (damaged, cut "
+                              f"short, or another kind of file: {type(exc).__name__})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise CheckpointError(f"{path}: not a jackdem DEM checkpoint (format {found!r})")
+    return meta, arrays

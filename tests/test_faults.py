@@ -112,3 +112,29 @@ def test_bond_strengths_written_in_kpa_are_refused_with_a_hint(tmp_path):
     path.write_text(json.dumps({"units": "SI", "layers": {"filling_sand": {"cb_tens": 218}}}))
     with pytest.raises(ParameterFileError, match="218 kPa is 218000 Pa"):
         read_parameter_file(path)
+
+
+def test_damaged_state_files_are_named_and_a_damaged_cache_is_rebuilt(tmp_path, capsys):
+    from jackdem.dem.checkpoint import CheckpointError, read
+
+    bad = tmp_path / "state.npz"
+    bad.write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(CheckpointError, match="state.npz: cannot be read") as err:
+        read(bad)
+    assert "allow_pickle" not in str(err.value)
+    cache = tmp_path / "cache"
+    out = tmp_path / "jack"
+    args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.1", "--cache",
+            str(cache), "--json"]
+    assert main(args + ["--out", str(out)]) == 0
+    (settled,) = cache.glob("settled-*.npz")
+    settled.write_bytes(settled.read_bytes()[:1000])  # cut short
+    capsys.readouterr()
+    assert main(args + ["--out", str(tmp_path / "again")]) == 0
+    assert "the settled site is generated again" in capsys.readouterr().err
+    progress = out / "checkpoint" / "progress.json"
+    progress.parent.mkdir(exist_ok=True)
+    progress.write_text("{not json")
+    assert main(args + ["--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "progress.json: damaged, not JSON" in err and "without --resume" in err

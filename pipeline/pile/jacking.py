@@ -333,15 +333,25 @@ class JackingRun:
 
     def _resume(self) -> None:
         cfg, progress_file = self.cfg, self.progress_file
-        state = json.loads(progress_file.read_text())
-        if state.get("format") != PROGRESS_FORMAT:
+        try:
+            state = json.loads(progress_file.read_text())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{progress_file}: damaged, not JSON ({exc.__class__.__name__}); "
+                             "the run cannot be resumed from it: run without --resume to "
+                             "start over") from None
+        if not isinstance(state, dict) or state.get("format") != PROGRESS_FORMAT:
             raise ValueError(f"{progress_file}: not a jackdem jacking checkpoint")
         if not checkpoint_matches(state, cfg, self.out):
             raise ValueError(f"{progress_file}: the checkpoint was made with a different "
                              f"configuration ({state['config']}) or another definition of "
                              f"preset {cfg.preset!r}; run without --resume or with the same "
                              "options")
-        self.sim = Simulation.load(self.ckpt_dir / state["checkpoint"])
+        from jackdem.dem.checkpoint import CheckpointError
+        try:
+            self.sim = Simulation.load(self.ckpt_dir / str(state.get("checkpoint")))
+        except CheckpointError as exc:
+            raise ValueError(f"{exc}; the run cannot be resumed from it: run without "
+                             "--resume to start over") from None
         self.sim.threads = cfg.threads
         self.state = PileState.from_dict(state["pile"])
         self.rows = state["rows"]

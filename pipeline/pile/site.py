@@ -23,6 +23,7 @@ from pathlib import Path
 from jackdem.dem import Material, Materials, Simulation, Walls
 from jackdem.dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
 from jackdem.dem.generate import Region, SizeDistribution, fill_regions
+from jackdem.dem.log import LOG
 
 from ..effects import soil_params_with_effects
 from ..effects import value as effect_value
@@ -245,11 +246,17 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
     path = cache_dir / f"settled-{condition}-{spec.name}-s{seed}-{key}.npz"
     info = {"cache_file": path.name, "cache_key": key, "layers": meta,
             "generator": GENERATOR_VERSION}
+    sim = None
     if path.is_file():
-        sim = Simulation.load(path)
-        sim.threads = threads
-        info["from_cache"] = True
-    else:
+        from jackdem.dem.checkpoint import CheckpointError
+        try:
+            sim = Simulation.load(path)
+            sim.threads = threads
+            info["from_cache"] = True
+        except CheckpointError as exc:  # a cache is disposable: make it again
+            LOG.warning(f"{exc}; the settled site is generated again")
+            path.unlink(missing_ok=True)
+    if sim is None:
         sim = _generate(layers, spec, seed, materials, wall_id, threads, progress,
                         settle_ratio, max_settle_steps, info)
         sim.save(path)
