@@ -86,7 +86,10 @@ def read_json_object(path: Path, label: str, what: str) -> dict:
     if not path.is_file():
         raise ParameterFileError(f"{label}: {what} not found")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ParameterFileError(f"{label}: not UTF-8 text (byte {exc.start}); save it as "
+                                 "UTF-8 JSON") from None
     except json.JSONDecodeError as exc:
         raise ParameterFileError(f"{label}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):

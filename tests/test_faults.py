@@ -138,3 +138,22 @@ def test_damaged_state_files_are_named_and_a_damaged_cache_is_rebuilt(tmp_path, 
     assert main(args + ["--out", str(out), "--resume"]) == 2
     err = capsys.readouterr().err
     assert "progress.json: damaged, not JSON" in err and "without --resume" in err
+
+
+@pytest.mark.parametrize("cell, message", [
+    ("inf", "row 3, total_kN = inf: expected a finite number"),
+    ("lots", "row 3, total_kN = 'lots': expected a finite number"),
+    ("-5", "row 3, total_kN = -5.0: must not be negative"),
+])
+def test_measured_data_with_bad_cells_are_refused_with_the_row(tmp_path, cell, message):
+    from jackdem.pipeline.discrepancy.measured import read_measured
+
+    path = tmp_path / "m.csv"
+    rows = ["pile,condition,depth_m,total_kN,provenance"] + [
+        f"P1,a,{0.2 * k:.1f},{'X' if k == 2 else 10 * k},reported" for k in range(1, 8)]
+    path.write_text("\n".join(rows).replace("X", cell) + "\n")
+    with pytest.raises(ValueError, match=message):
+        read_measured(path, "pile")
+    path.write_text("\n".join(rows[:3]).replace("X", "20") + "\n")
+    with pytest.raises(ValueError, match="has 2 points; a comparison needs at least 4"):
+        read_measured(path, "pile")

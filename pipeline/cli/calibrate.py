@@ -114,6 +114,10 @@ def cmd_verify(args) -> int:
         ok = "—" if p["ok"] is None else ("yes" if p["ok"] else "NO")
         print(f"  {name:9s} {tgt:>8s} {p['mean']:9.2f} {p['se'] or 0:7.2f} {err:>8s} "
               f"{tol:>6s}  {ok}   ({p['output']})")
+    for error in result.get("failed") or []:
+        print(f"  a specimen failed: {error}")
+    if result.get("failed") and len(result["failed"]) == len(result["seeds"]):
+        print("  every specimen failed: nothing to judge (see the errors above)")
     print(f"  overall: {'ok' if result['ok'] else 'NOT ok'}")
     return 0
 

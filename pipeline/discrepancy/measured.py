@@ -88,7 +88,36 @@ def read_measured(path, model: str, condition: str | None = None) -> Measured:
                          f"{model} file has {', '.join(need)}")
     if frame.empty:
         raise ValueError(f"{path}: no rows")
-    return _lab(frame, path) if model == "lab" else _pile(frame, path, condition)
+    _check_values(frame, path, ["x", "y"] if model == "lab" else ["depth_m", "total_kN"],
+                  nonnegative=["x"] if model == "lab" else ["depth_m", "total_kN"])
+    measured = _lab(frame, path) if model == "lab" else _pile(frame, path, condition)
+    for channel in measured.channels:
+        if len(channel.x) < MIN_POINTS:
+            raise ValueError(f"{path}: channel {channel.name} has {len(channel.x)} points; a "
+                             f"comparison needs at least {MIN_POINTS}")
+    return measured
+
+
+#: points a measured channel needs for its segments to say anything
+MIN_POINTS = 4
+
+
+def _check_values(frame: pd.DataFrame, path: Path, columns, nonnegative) -> None:
+    """Every value a number and finite, the ones that cannot be negative not negative; the
+    first bad row is named (CSV row numbers count the header as row 1)."""
+    for column in columns:
+        values = pd.to_numeric(frame[column], errors="coerce")
+        bad = values.isna() | ~np.isfinite(values.to_numpy(float, na_value=np.nan))
+        if bad.any():
+            row = int(np.argmax(bad.to_numpy())) + 2
+            cell = frame[column].iloc[row - 2]
+            cell = cell if isinstance(cell, str) else float(cell)
+            raise ValueError(f"{path}: row {row}, {column} = {cell!r}: expected a finite "
+                             "number")
+        if column in nonnegative and (values < 0).any():
+            row = int(np.argmax((values < 0).to_numpy())) + 2
+            raise ValueError(f"{path}: row {row}, {column} = {float(values.iloc[row - 2])!r}: "
+                             "must not be negative")
 
 
 def _lab(frame: pd.DataFrame, path: Path) -> Measured:
