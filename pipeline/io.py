@@ -46,3 +46,23 @@ def file_png(path: Path) -> str | None:
     if not path.is_file():
         return None
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def writable_folder(folder) -> Path:
+    """``folder``, made if missing and checked writable now, before any long work: an
+    output folder that is a file or read-only is reported at the start, not after an
+    hour of computing (the OSError names the path)."""
+    import os
+    import tempfile
+
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(f"--out {folder}: is a file, not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".jackdem-write-test-")
+    except PermissionError:
+        raise PermissionError(f"--out {folder}: not writable (permission denied)") from None
+    os.close(fd)
+    os.unlink(probe)
+    return folder

@@ -157,3 +157,18 @@ def test_measured_data_with_bad_cells_are_refused_with_the_row(tmp_path, cell, m
     path.write_text("\n".join(rows[:3]).replace("X", "20") + "\n")
     with pytest.raises(ValueError, match="has 2 points; a comparison needs at least 4"):
         read_measured(path, "pile")
+
+
+@pytest.mark.parametrize("argv", [
+    ["lab", "oedometer", "--layer", "3", "--particles", "60"],
+    ["jack", "--preset", "test", "--depth", "0.1"],
+    ["calibrate", "--layer", "3", "--particles", "150", "--search-particles", "150"],
+])
+def test_an_output_folder_that_is_a_file_is_refused_at_the_start(argv, tmp_path, capsys):
+    blocker = tmp_path / "out"
+    blocker.write_text("a file where the output folder should be")
+    started = time.monotonic()
+    assert main(argv + ["--out", str(blocker)]) == 2
+    err = capsys.readouterr().err
+    assert str(blocker) in err and "Traceback" not in err
+    assert time.monotonic() - started < 20  # before any specimen or site is made

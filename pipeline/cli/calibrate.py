@@ -16,6 +16,7 @@ from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
 from ..calibration.targets import read_targets, site_layer
 from ..field import FIELD_DATA, LAYER_KEYS, layer_key
+from ..io import writable_folder
 from .common import DefaultsFormatter, positive_int, specimen_discs
 
 DEFAULT_OUT = "jackdem-out/calibration"
@@ -78,7 +79,7 @@ def _job(args, layer, pool=None) -> LayerCalibration:
 
 
 def cmd_calibrate(args) -> int:
-    out = Path(args.out or DEFAULT_OUT)
+    out = writable_folder(args.out or DEFAULT_OUT)
     _job(args, args.layer)  # bad options are reported before any cluster starts
     log = None if args.json else LOG.info
     with make_executor(_workers(args), args.scheduler) as pool:
@@ -147,7 +148,7 @@ def cmd_table2(args) -> int:
         return 0
     if args.pfc:  # fail on an unwritable path now, not after the calibration
         Path(args.pfc).parent.mkdir(parents=True, exist_ok=True)
-    out = Path(args.out or DEFAULT_OUT)
+    out = writable_folder(args.out or DEFAULT_OUT)
     t0 = time.perf_counter()
     if args.targets:
         site = read_targets(args.targets)
@@ -176,7 +177,7 @@ def cmd_interface(args) -> int:
     from ..calibration.interface import calibrate_interface, interface_file
     from ..io import write_json
 
-    out = Path(args.out or "jackdem-out/interface")
+    out = writable_folder(args.out or "jackdem-out/interface")
     layers = ([layer_key(v) for v in args.layers.split(",")] if args.layers
               else list(LAYER_KEYS))
     if not 0.1 <= args.ratio <= 1.0:

@@ -17,7 +17,7 @@ from jackdem.calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
 from jackdem.dem.provenance import provenance
 
 from ..field import LAYER_KEYS, layer_key
-from ..io import save_figure, write_csv, write_json
+from ..io import save_figure, writable_folder, write_csv, write_json
 from ..soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
 from .common import DefaultsFormatter, porosity_value, positive_int, specimen_discs
 
@@ -79,7 +79,7 @@ def _setup(args):
     sample = soil_sample(key, params, n=args.particles, porosity=args.porosity)
     settings = _loading(args)
     _warn_if_not_the_calibration_protocol(args, settings)
-    out = Path(args.out or f"jackdem-out/lab/{key}")
+    out = writable_folder(args.out or f"jackdem-out/lab/{key}")
     meta = {"layer": key, "parameters": params, "parameter_source": source,
             "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
             "seed": args.seed, "site_targets_table1": site_targets(key),
@@ -189,7 +189,7 @@ def cmd_table2(args) -> dict:
 
     from ..field import load_layers
     from ..soils import table2_parameters
-    out = Path(args.out or "jackdem-out/lab/table2")
+    out = writable_folder(args.out or "jackdem-out/lab/table2")
     settings = _loading(args)
     rows, details = [], {}
     t0 = time.perf_counter()
