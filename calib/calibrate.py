@@ -171,13 +171,36 @@ def run_evaluation(evaluator, index: int, point: dict, seed: int, particles: int
             "error": error, "seconds": time.perf_counter() - t0}
 
 
+#: what each kind of history record must hold (name: type), so that a line that parses
+#: but is damaged is kept aside with its line number instead of failing later
+RECORD_FIELDS = {
+    "header": {"config": dict},
+    "plan": {"batch": int, "phase": str, "evaluations": list},
+    "evaluation": {"index": int, "point": dict, "seed": int, "particles": int,
+                   "outputs": dict},
+    "estimate": {"after": int, "point": dict, "mean": dict},
+    "verdict": {"batch": int, "ok": bool, "verified": dict, "point": dict},
+    "session": {"wall_s": (int, float)},
+}
+
+
+def is_history_record(rec: dict) -> bool:
+    kind = rec.get("type")
+    if not isinstance(kind, str):
+        return False
+    fields = RECORD_FIELDS.get(kind, {})  # a kind this version does not know: kept
+    return all(isinstance(rec.get(name), types) and not isinstance(rec.get(name), bool)
+               or (types is bool and isinstance(rec.get(name), bool))
+               for name, types in fields.items())
+
+
 class History(Journal):
     """The calibration's JSON-lines journal (:class:`dem.journal.Journal`: every record on
     disk before ``append`` returns; a torn tail trimmed, bad lines kept aside). A record
-    is an object with a ``type``."""
+    is an object with a ``type`` and the fields :data:`RECORD_FIELDS` names for it."""
 
     def __init__(self, path):
-        super().__init__(path, is_record=lambda rec: isinstance(rec.get("type"), str))
+        super().__init__(path, is_record=is_history_record)
 
 
 def completed(futures):

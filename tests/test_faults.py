@@ -172,3 +172,20 @@ def test_an_output_folder_that_is_a_file_is_refused_at_the_start(argv, tmp_path,
     err = capsys.readouterr().err
     assert str(blocker) in err and "Traceback" not in err
     assert time.monotonic() - started < 20  # before any specimen or site is made
+
+
+def test_a_history_line_that_parses_but_is_damaged_is_kept_aside(tmp_path):
+    from jackdem.dem.journal import JournalWarning
+
+    path = tmp_path / "h.jsonl"
+    first = Calibration(standin_config(budget=12), StandInEvaluator(), path,
+                        SerialExecutor()).run()
+    lines = path.read_text().splitlines()
+    damaged = lines[:4] + ['{"type": "evaluation", "index": 3}'] + lines[4:]
+    path.write_text("\n".join(damaged) + "\n")
+    with pytest.warns(JournalWarning, match="line.* 5 .*kept aside"):
+        again = Calibration(standin_config(budget=12), StandInEvaluator(), path,
+                            SerialExecutor()).run(resume=True)
+    assert again.point == first.point and again.finished_before
+    assert path.read_text().splitlines() == lines  # every whole record kept, in order
+    assert '"index": 3}' in path.with_name("h.jsonl.rejected").read_text()
