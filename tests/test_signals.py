@@ -111,3 +111,25 @@ def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_pat
     assert done.returncode == 0, done.stderr
     meta = json.loads(done.stdout)
     assert meta["complete"] and meta["rows"] == 30 and meta["resumed_from_row"] == kept
+
+
+def test_pool_workers_end_themselves_when_the_command_is_killed(tmp_path):
+    """SIGKILL (the OOM killer, a crash) gives the command no chance to stop its pool:
+    the workers notice their parent is gone and end within seconds."""
+    out = tmp_path / "cal"
+    proc = subprocess.Popen(JACKDEM + ["calibrate", "--layer", "medium_sand", "--particles",
+                                       "150", "--search-particles", "150", "--budget", "40",
+                                       "--workers", "2", "--out", str(out)],
+                            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    history = out / "history_medium_sand.jsonl"
+    _wait_for(lambda: history.exists() and '"type": "evaluation"' in history.read_text(),
+              240, "a finished evaluation", proc)
+    workers = [w for w in _children(proc.pid)]
+    assert workers
+    proc.kill()
+    proc.wait(timeout=30)
+    end = time.monotonic() + 15
+    while any(_alive(w) for w in workers) and time.monotonic() < end:
+        time.sleep(0.2)
+    assert not any(_alive(w) for w in workers), "pool workers outlived a killed command"
