@@ -189,3 +189,14 @@ def test_a_history_line_that_parses_but_is_damaged_is_kept_aside(tmp_path):
     assert again.point == first.point and again.finished_before
     assert path.read_text().splitlines() == lines  # every whole record kept, in order
     assert '"index": 3}' in path.with_name("h.jsonl.rejected").read_text()
+
+
+def test_measured_depths_out_of_order_are_refused_with_the_row(tmp_path):
+    from jackdem.pipeline.discrepancy.measured import read_measured
+
+    path = tmp_path / "m.csv"
+    depths = [0.2, 0.4, 0.8, 0.6, 1.0]
+    path.write_text("pile,condition,depth_m,total_kN,provenance\n" + "".join(
+        f"P1,a,{z},{100 * z},reported\n" for z in depths))
+    with pytest.raises(ValueError, match=r"row 5, depth_m = 0.6 does not rise .*\(0.8\)"):
+        read_measured(path, "pile")

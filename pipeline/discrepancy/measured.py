@@ -90,6 +90,7 @@ def read_measured(path, model: str, condition: str | None = None) -> Measured:
         raise ValueError(f"{path}: no rows")
     _check_values(frame, path, ["x", "y"] if model == "lab" else ["depth_m", "total_kN"],
                   nonnegative=["x"] if model == "lab" else ["depth_m", "total_kN"])
+    _check_increasing(frame, path, model)
     measured = _lab(frame, path) if model == "lab" else _pile(frame, path, condition)
     for channel in measured.channels:
         if len(channel.x) < MIN_POINTS:
@@ -100,6 +101,22 @@ def read_measured(path, model: str, condition: str | None = None) -> Measured:
 
 #: points a measured channel needs for its segments to say anything
 MIN_POINTS = 4
+
+
+def _check_increasing(frame: pd.DataFrame, path: Path, model: str) -> None:
+    """Each curve's x (a pile's depths, a specimen's strains or stresses) rises down the
+    file: rows out of order are usually two curves run together, or a typing slip."""
+    keys, x = ((["specimen", "test", "sigma3_kPa", "quantity"], "x") if model == "lab"
+               else (["pile", "condition"], "depth_m"))
+    values = pd.to_numeric(frame[x])
+    for _, group in frame.assign(_x=values).groupby(keys, dropna=False, sort=False):
+        steps = np.diff(group["_x"].to_numpy(float))
+        if (steps <= 0).any():
+            k = int(np.argmax(steps <= 0)) + 1
+            row = int(group.index[k]) + 2
+            raise ValueError(f"{path}: row {row}, {x} = {group['_x'].iloc[k]:g} does not rise "
+                             f"from the row before ({group['_x'].iloc[k - 1]:g}) within its "
+                             f"curve ({', '.join(str(group[c].iloc[0]) for c in keys)})")
 
 
 def _check_values(frame: pd.DataFrame, path: Path, columns, nonnegative) -> None:
