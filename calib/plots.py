@@ -185,10 +185,11 @@ def convergence_figure(history: list[dict], config):
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=min(4, len(labels)),
                frameon=False)
-    fig.suptitle(f"calibration of {config.name} (the scale turns logarithmic beyond twice "
+    name = config.name.replace("_", " ")
+    fig.suptitle(f"calibration of {name} (the scale turns logarithmic beyond twice "
                  "the tolerance where points lie far out)" if any(
                      ax.get_yscale() == "symlog" for ax in axes[0]) else
-                 f"calibration of {config.name}", fontsize=10)
+                 f"calibration of {name}", fontsize=10)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
     return fig
 

@@ -323,7 +323,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
         "layers": layers.reset_index().to_dict(orient="records"),
         "fmt": lambda v, d=1: "—" if v is None or (isinstance(v, float) and math.isnan(v))
-        else f"{v:.{d}f}",
+        else f"{round(v, d) + 0.0:.{d}f}",  # + 0.0: no "-0.00"
     }
     env = Environment(loader=FileSystemLoader(TEMPLATE.parent),
                       autoescape=select_autoescape(["html"]))
