@@ -165,6 +165,14 @@ def next_step(result: dict) -> str:
                 "runs you report (its parameter is above), and say so.")
     if result.get("gap_before", {}).get("p_value", 1) >= 0.05:
         return "Nothing to do: model and measurement agree within the noise."
+    edge = [f"{row['name']} ({'; '.join(row['at_bound'])})" for row in
+            (result.get("ranking") or [])[:2] if row.get("at_bound")]
+    if edge:
+        return ("No candidate explains the gap, and the nearest run to the edge of their "
+                "ranges: " + ", ".join(edge) + ". Widen such a range once, up to its "
+                "physical limit, and rerun; if the gap still does not close, revisit the "
+                "calibration of the layers the disagreeing segments lie in, or check the "
+                "record itself.")
     return ("No candidate explains the gap. Revisit the calibration of the layers the "
             "disagreeing segments lie in, check the record itself (see the plausibility of "
             "the field values), or add a candidate effect to the registry.")
