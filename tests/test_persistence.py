@@ -46,6 +46,16 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json"]
 
 
+def _header(**extra) -> dict:
+    return {"type": "header", "config": {}, **extra}
+
+
+def _evaluation(index, **extra) -> dict:
+    """A history record with every field its kind needs (calib.calibrate.RECORD_FIELDS)."""
+    return {"type": "evaluation", "index": index, "point": {}, "seed": 0, "particles": 150,
+            "outputs": {}, **extra}
+
+
 def _torn(path, records, tail):
     path.write_text("".join(json.dumps(r) + "\n" for r in records) + tail)
 
@@ -56,11 +66,11 @@ def _torn(path, records, tail):
 ])
 def test_a_torn_last_line_loses_nothing_whole_and_the_next_record_survives(tmp_path, make):
     path = tmp_path / "h.jsonl"
-    whole = [{"type": "header", "key": "0"}, {"type": "evaluation", "key": "1"}]
+    whole = [_header(key="0"), _evaluation(1, key="1")]
     _torn(path, whole, '{"type": "evaluation", "ke')  # killed in the middle of a write
     journal = make(path)
     assert journal.load() == whole
-    journal.append({"type": "evaluation", "key": "2"})
+    journal.append(_evaluation(2, key="2"))
     again = make(path)
     assert [r["key"] for r in again.load()] == ["0", "1", "2"]
     assert path.read_text().count("\n") == 3  # the fragment is gone, each record on a line
@@ -84,16 +94,16 @@ def test_the_evaluation_store_keeps_the_run_after_a_torn_line(tmp_path):
 
 def test_a_whole_last_record_without_its_newline_is_kept(tmp_path):
     path = tmp_path / "h.jsonl"
-    path.write_text('{"type": "header"}\n{"type": "evaluation", "index": 0}')
+    path.write_text(json.dumps(_header()) + "\n" + json.dumps(_evaluation(0)))
     history = History(path)
     assert len(history.load()) == 2
-    history.append({"type": "evaluation", "index": 1})
+    history.append(_evaluation(1))
     assert [r.get("index") for r in History(path).load()] == [None, 0, 1]
 
 
 def test_a_bad_line_in_the_middle_is_kept_aside_and_nothing_after_it_lost(tmp_path):
     path = tmp_path / "h.jsonl"
-    records = [{"type": "header"}] + [{"type": "evaluation", "index": k} for k in range(6)]
+    records = [_header()] + [_evaluation(k) for k in range(6)]
     lines = [json.dumps(r) for r in records]
     lines.insert(3, "garbage }{")
     lines.insert(5, "[1, 2]")  # parses, but is not a record
