@@ -50,14 +50,19 @@ def _wait_for(condition, timeout: float, what: str, proc) -> None:
     pytest.fail(f"no {what} within {timeout} s")
 
 
-def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_path):
+def _start_calibration(tmp_path):
+    """A small real calibration on a 2-worker pool, long enough to be interrupted."""
     out = tmp_path / "cal"
-    history = out / "history_medium_sand.jsonl"
     proc = subprocess.Popen(JACKDEM + ["calibrate", "--layer", "medium_sand", "--particles",
                                        "150", "--search-particles", "150", "--budget", "40",
                                        "--workers", "2", "--out", str(out)],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
+    return proc, out / "history_medium_sand.jsonl"
+
+
+def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_path):
+    proc, history = _start_calibration(tmp_path)
 
     def evaluations() -> int:
         if not history.exists():
@@ -116,16 +121,10 @@ def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_pat
 def test_pool_workers_end_themselves_when_the_command_is_killed(tmp_path):
     """SIGKILL (the OOM killer, a crash) gives the command no chance to stop its pool:
     the workers notice their parent is gone and end within seconds."""
-    out = tmp_path / "cal"
-    proc = subprocess.Popen(JACKDEM + ["calibrate", "--layer", "medium_sand", "--particles",
-                                       "150", "--search-particles", "150", "--budget", "40",
-                                       "--workers", "2", "--out", str(out)],
-                            cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    history = out / "history_medium_sand.jsonl"
+    proc, history = _start_calibration(tmp_path)
     _wait_for(lambda: history.exists() and '"type": "evaluation"' in history.read_text(),
               240, "a finished evaluation", proc)
-    workers = [w for w in _children(proc.pid)]
+    workers = _children(proc.pid)
     assert workers
     proc.kill()
     proc.wait(timeout=30)
