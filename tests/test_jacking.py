@@ -194,8 +194,9 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
 
     cfg = JackingConfig(condition="a", preset="test", seed=3, snapshot_depths=())
     done = {"complete": True, "config": jacking._config_dict(cfg.resolved(), tmp_path),
-            "preset": cfg.preset_record(), "mark": "finished"}
+            "preset": cfg.preset_record(), "mark": "finished", "rows": 2}
     (tmp_path / "run.json").write_text(json.dumps(done))
+    (tmp_path / "jacking.csv").write_text("depth_m,total_kN\n0.02,1\n0.04,2\n")
     calls = []
     monkeypatch.setattr(jacking, "run_jacking",
                         lambda config, out, resume=False, **kw: calls.append(
@@ -208,6 +209,10 @@ def test_a_finished_run_is_reused_only_for_the_same_config_and_preset_contents(
     (tmp_path / "run.json").write_text(json.dumps(done))
     assert jacking.run_or_reuse(cfg, tmp_path)["mark"] == "new"
     assert [resume for _, resume in calls] == [False, False]  # no checkpoint to resume
+    done["preset"]["rmax"] /= 2
+    (tmp_path / "run.json").write_text(json.dumps(done))
+    (tmp_path / "jacking.csv").write_text("depth_m,total_kN\n0.02,1\n")  # cut short
+    assert jacking.run_or_reuse(cfg, tmp_path)["mark"] == "new"  # not a finished run
 
 
 def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, full_run):

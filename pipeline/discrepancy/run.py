@@ -140,17 +140,25 @@ def build_model(config: DiagnosisConfig, measured):
 def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
     """The diagnosis ``config`` describes, on ``executor`` (default: a pool of
     ``config.workers``); writes ``config.out`` and returns the JSON document."""
-    from jackdem.calib.executor import default_workers, make_executor
-
     from .measured import read_measured
-    from .section import curves_figure, gap_figure, render_page, render_section
-    from .workflow import diagnose
 
     measured = read_measured(config.measured, config.model,
                              config.condition if config.model == "pile" else None)
     model = build_model(config, measured)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
+    from jackdem.dem.lock import folder_lock
+    from jackdem.dem.provenance import portable_command
+    with folder_lock(out, portable_command()):  # one diagnosis appends to its store
+        return _diagnose_into(config, measured, model, out, log, executor)
+
+
+def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
+    from jackdem.calib.executor import default_workers, make_executor
+
+    from .section import curves_figure, gap_figure, render_page, render_section
+    from .workflow import diagnose
+
     if executor is None:
         workers = config.workers or default_workers()
         pool = make_executor(workers, config.scheduler)

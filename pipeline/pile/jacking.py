@@ -609,7 +609,13 @@ def finished_meta(out, config: JackingConfig) -> dict | None:
     meta_file = Path(out) / "run.json"
     if not meta_file.is_file():
         return None
-    meta = json.loads(meta_file.read_text())
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        return None  # a damaged record of a run: the run is made again
+    csv = Path(out) / "jacking.csv"
+    if not csv.is_file() or sum(1 for _ in open(csv)) - 1 != meta.get("rows"):
+        return None  # the CSV it describes is missing or holds other rows: not finished
     cfg = config.resolved()
     recorded = dict(meta.get("config") or {})
     recorded["effects"] = recorded.get("effects") or {}  # older runs wrote null for none
@@ -626,8 +632,11 @@ def run_or_reuse(config: JackingConfig, out, cache_dir=None) -> dict:
     if meta is not None:
         return meta
     progress = Path(out) / "checkpoint" / "progress.json"
-    resume = progress.is_file() and checkpoint_matches(json.loads(progress.read_text()),
-                                                       config, out)
+    try:
+        state = json.loads(progress.read_text()) if progress.is_file() else None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        state = None  # a damaged checkpoint record: start over
+    resume = state is not None and checkpoint_matches(state, config, out)
     return run_jacking(config, out, resume=resume, cache_dir=cache_dir, progress=False)
 
 
