@@ -27,6 +27,7 @@ from .baseline import BaselineInputs, static_capacity
 from .compare import CompareError, compare_condition, load_run, plug_stages
 from .compare import PAPER_PLUG_STAGES
 from .mechanism import scorecard
+from .plausibility import plausibility
 from ..discrepancy.section import parameter_text
 from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers
 from ..io import file_png, write_text
@@ -299,6 +300,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "stages": [[s for s in plug_stages(f, len(PAPER_PLUG_STAGES[condition]))
                         if s["to_m"] - s["from_m"] >= MIN_STAGE_SHOWN_M] for f in frames],
             "baseline_table": baseline_table(condition, base, metrics),
+            "plausibility": plausibility(condition),
             "mechanism": [scorecard(f, condition) for f in frames],
             "paper_stages": PAPER_PLUG_STAGES[condition],
             "images": {"resistance": _png(resistance_plot(condition, frames, base)),
@@ -430,6 +432,17 @@ def markdown_summary(ctx: dict) -> str:
             lines.append(f"| {r['depth_m']:.0f} | {r['layer'].replace('_', ' ')} | "
                          f"{fmt(r['total_kN'], 0)} | {fmt(r['field_kN'], 0)} | "
                          f"{fmt(r['dem_kN'], 0)} |")
+        lines.append("")
+    lines += ["## Plausibility of the record", ""]
+    for c in ctx["conditions"]:
+        p = c["plausibility"]
+        lines += [f"Condition {c['name']}: {p['statement']}", "",
+                  "| depth (m) | field mean (kN) | full base (MPa) | UWA-05 band (kN) | "
+                  "uniform q_c implied (MPa) |", "|---|---|---|---|---|"]
+        for r in p["rows"]:
+            lines.append(f"| {r['depth_m']:.0f} | {r['field_kN']:.0f} | "
+                         f"{r['q_full_base_MPa']:.1f} | {r['band_kN'][0]:.0f}–"
+                         f"{r['band_kN'][1]:.0f} | {r['implied_uniform_qc_MPa']:.1f} |")
         lines.append("")
     for d in ctx.get("discrepancy_docs", []):
         lines += ["", f"## Discrepancy: {d.get('title')}"
