@@ -48,3 +48,22 @@ def test_the_field_record_against_the_band():
     assert "beyond any Table 1 soil" in a["statement"]
     b = plausibility("b")
     assert not any(r["above_band"] for r in b["rows"] if r["depth_m"] <= 5)
+
+
+def test_the_gap_is_split_by_segment_and_the_peak_reported_separately():
+    import json
+
+    from jackdem.pipeline.discrepancy.section import segment_shares
+    from jackdem.pipeline.field import FIELD_DATA
+
+    a = json.loads((FIELD_DATA / "diagnosis" / "field-a" / "discrepancy.json").read_text())
+    shares = segment_shares(a)
+    assert sum(r["share"] for r in shares["rows"]) == pytest.approx(1.0)
+    peak = shares["without_peak"]
+    assert peak and "2 m" in peak["segments"][0]
+    # χ² without the peak segment over the points left, from the segments themselves
+    rest = [s for s in a["segments"] if not (s["x_from"] <= 2.0 <= s["x_to"])]
+    assert peak["rms_z"] == pytest.approx(
+        math.sqrt(sum(s["chi2"] for s in rest) / sum(s["points"] for s in rest)))
+    b = json.loads((FIELD_DATA / "diagnosis" / "field-b" / "discrepancy.json").read_text())
+    assert segment_shares(b)["without_peak"] is None  # b has no peak to set aside

@@ -128,6 +128,12 @@ decides, and an estimate "not checked" was not worth a run.</p>
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
+<p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
+<table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>
+{% for s in shares.rows %}<tr><td>{{ s.label }}</td><td>{{ s.points }}</td><td>{{ '%.0f' % (100 * s.share) }} %</td><td>{{ s.direction }}</td></tr>{% endfor %}</table>
+{% if shares.without_peak %}<p>The segment holding the 2 m peak ({{ shares.without_peak.segments | join('; ') }}) carries
+{{ '%.0f' % (100 * shares.without_peak.share) }} % of the χ²; without it the gap is
+{{ '%.2f' % shares.without_peak.rms_z }} (RMS standardised residual over {{ shares.without_peak.points }} points).</p>{% endif %}
 <p><b>What to do next.</b> {{ next_step }}</p>
 <figure><img src="{{ curves }}" alt="curves {{ slug }}"><figcaption class="small">The measured
 curves (mean ± 2 SE of the replicates) beside the model before and after each added or
@@ -146,7 +152,34 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     env.filters["parameter_text"] = parameter_text
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
                                            title=title, slug=slug, note=note,
-                                           next_step=next_step(result))
+                                           next_step=next_step(result),
+                                           shares=segment_shares(result))
+
+
+#: the depth of condition a's field peak (paper Sec. 3: 805-935 kN at 2 m)
+PEAK_DEPTH_M = 2.0
+
+
+def segment_shares(result: dict) -> dict:
+    """How much of the χ² before comes from each segment, and the gap of a condition-a
+    pile diagnosis with the segment holding the 2 m peak set aside (reported separately):
+    a gap made by one record feature reads differently from one spread over the curve."""
+    segs = result.get("segments") or []
+    total = sum(s["chi2"] for s in segs) or float("nan")
+    rows = [{"label": s["label"], "points": s["points"], "share": s["chi2"] / total,
+             "direction": s.get("direction", ""), "significant": s.get("significant")}
+            for s in segs]
+    condition = (result.get("model_setup") or {}).get("condition")
+    peak = [s for s in segs if result.get("model") == "pile" and condition == "a"
+            and s["x_from"] - 1e-9 <= PEAK_DEPTH_M <= s["x_to"] + 1e-9]
+    without = None
+    if peak:
+        chi2 = total - sum(s["chi2"] for s in peak)
+        points = sum(s["points"] for s in segs) - sum(s["points"] for s in peak)
+        without = {"segments": [s["label"] for s in peak],
+                   "share": sum(s["chi2"] for s in peak) / total,
+                   "rms_z": math.sqrt(chi2 / points) if points else None, "points": points}
+    return {"rows": rows, "without_peak": without}
 
 
 def next_step(result: dict) -> str:
