@@ -225,7 +225,9 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
     if result.finished_before and calibrated.is_file():
         if log:
             log(f"{key}: this calibration had finished ({result.stopped}); nothing was run "
-                f"and {calibrated.name} is unchanged (another --out starts a new one)")
+                f"and {calibrated.name} is unchanged (another --out starts a new one; to "
+                f"check it again on other seeds: jackdem verify --layer {key} --params "
+                f"{portable_path(calibrated, Path.cwd())} --seeds 201-208)")
         return json.loads(calibrated.read_text())
     params = {**job.site.base_parameters(), **result.point}
     params = {k: float(v) for k, v in params.items()}
