@@ -68,8 +68,8 @@ class Effect:
                                for p in self.parameters]}
 
 
-def _per_layer(doc: str) -> tuple[EffectParameter, ...]:
-    return tuple(EffectParameter(key, "-", 1.0, 0.1, 3.0, log=True, doc=f"{doc} in {key}")
+def _per_layer(doc: str, low: float = 0.1, high: float = 3.0) -> tuple[EffectParameter, ...]:
+    return tuple(EffectParameter(key, "-", 1.0, low, high, log=True, doc=f"{doc} in {key}")
                  for key in LAYER_KEYS)
 
 
@@ -95,6 +95,11 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
     Effect("interface_friction",
            "pile-soil friction a multiple of the soil-soil friction, per layer",
            (PILE,), _per_layer("pile-soil fric / soil fric")),
+    Effect("layer_strength",
+           "in-situ strength unlike the lab's: a layer's soil-soil friction and contact-bond "
+           "strengths scaled together (the diagnosis can then say 'the filling sand would "
+           "need N x its Table 1 strength')",
+           (LAB, PILE), _per_layer("fric, cb_tens and cb_shears factor", 0.5, 10.0)),
     Effect("layer_boundary_offset",
            "layer boundaries deeper (+) or shallower (-) than profiles.json (Table 1 "
            "thicknesses vary strongly across the site)",
@@ -181,9 +186,15 @@ def lab_applicable(name: str, sample) -> str | None:
     return None
 
 
-def apply_lab(sample, settings, effects: dict | None):
-    """(sample, loading settings) with the lab effects of ``effects`` switched on."""
+def apply_lab(sample, settings, effects: dict | None, layer: str | None = None):
+    """(sample, loading settings) with the lab effects of ``effects`` switched on
+    (``layer``: the sample's layer key, for the per-layer effects)."""
     effects = check_effects(effects, LAB)
+    if "layer_strength" in effects and layer is not None:
+        f = value(effects, "layer_strength", layer)
+        m = sample.material
+        sample = sample.with_params(fric=f * m.fric, cb_tens=f * m.cb_tens,
+                                    cb_shears=f * m.cb_shears)
     if "rolling_resistance" in effects:
         sample = sample.with_params(rr_fric=value(effects, "rolling_resistance", "rr_fric"))
     if "bond_strength_ratio" in effects and sample.bonded:
@@ -195,10 +206,16 @@ def apply_lab(sample, settings, effects: dict | None):
     return sample, settings
 
 
-def soil_params_with_effects(params: dict, bonded: bool, effects: dict | None) -> dict:
+def soil_params_with_effects(params: dict, bonded: bool, effects: dict | None,
+                             key: str | None = None) -> dict:
     """A layer's micro-parameters with the soil-level pile effects (rolling resistance,
-    bond strength ratio) applied before the site is generated."""
+    bond strength ratio, the layer ``key``'s strength factor) applied before the site is
+    generated."""
     params = dict(params)
+    if effects and "layer_strength" in effects and key is not None:
+        f = value(effects, "layer_strength", key)
+        for name in ("fric", "cb_tens", "cb_shears"):
+            params[name] = f * params.get(name, 0.0)
     if effects and "rolling_resistance" in effects:
         params["rr_fric"] = value(effects, "rolling_resistance", "rr_fric")
     if effects and "bond_strength_ratio" in effects and bonded:

@@ -41,11 +41,12 @@ def smooth_on(x_raw, y_raw, x_grid) -> np.ndarray:
 
 
 def lab_task(sample: SoilSample, settings: LoadingSettings, sigma3, stages, seed: int,
-             effects: dict) -> dict:
-    """One lab evaluation with effects: raw curves {channel: (x, y)} (one thread)."""
+             effects: dict, layer: str | None = None) -> dict:
+    """One lab evaluation with effects: raw curves {channel: (x, y)} (one thread);
+    ``layer``: the sample's layer, for per-layer effects."""
     from jackdem.calib.evaluate import evaluate
 
-    sample, settings = apply_lab(sample, settings, effects)
+    sample, settings = apply_lab(sample, settings, effects, layer)
     r = evaluate(sample, sigma3, settings, seed=seed, threads=1,
                  oedometer=bool(stages), oedometer_stages_kPa=tuple(stages) or (100.0, 200.0))
     out = {}
@@ -88,7 +89,8 @@ class LabModel:
     def submit(self, executor, effects: dict, threads: int = 1) -> list:
         # a lab evaluation is seconds: its tests share the cores as processes instead
         return [executor.submit(lab_task, self.sample, self.settings, self.sigma3_kPa,
-                                self.stages_kPa, seed, effects) for seed in self.seeds]
+                                self.stages_kPa, seed, effects, self.layer)
+                for seed in self.seeds]
 
     def on_grid(self, raws: list[dict], measured: Measured) -> dict:
         out = {}
@@ -104,7 +106,10 @@ class LabModel:
         return lab_applicable(name, self.sample)
 
     def relevant_parameters(self, name: str):
-        return list(EFFECTS[name].parameters)
+        params = list(EFFECTS[name].parameters)
+        if name == "layer_strength":  # one layer's specimen: only its own factor acts
+            params = [p for p in params if p.name == self.layer]
+        return params
 
     def label(self, channel: Channel, x0: float, x1: float) -> str:
         if channel.test == "oedometer":
@@ -213,7 +218,7 @@ class PileModel:
 
     def relevant_parameters(self, name: str):
         params = list(EFFECTS[name].parameters)
-        if name == "interface_friction":
+        if name in ("interface_friction", "layer_strength"):
             keys = {layer["key"] for layer in self.pushed_layers()}
             params = [p for p in params if p.name in keys]
         if name == "layer_boundary_offset":

@@ -76,7 +76,7 @@ def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int
     params, source = layer_parameters(key, params_file)
     sample = soil_sample(key, params, n=particles)
     raw = lab_task(sample, LAB_CURVE_SETTINGS, tuple(sigma3_kPa), tuple(stages_kPa),
-                   model_seed, effects)
+                   model_seed, effects, key)
     rng = np.random.default_rng(seed)
     channels = []
     for s3 in sorted(sigma3_kPa):

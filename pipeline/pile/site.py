@@ -188,7 +188,7 @@ def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAU
     for layer in layers:
         params, source = layer_parameters(layer["key"], params_file)
         bonded = soil_sample(layer["key"], params, porosity=porosity).bonded
-        params = soil_params_with_effects(params, bonded, effects)
+        params = soil_params_with_effects(params, bonded, effects, layer["key"])
         sample = soil_sample(layer["key"], params, porosity=porosity)
         items.append(sample.material)
         meta.append({"key": layer["key"], "parameters": params, "parameter_source": source,
