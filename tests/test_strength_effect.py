@@ -60,3 +60,28 @@ def test_the_site_materials_carry_the_layer_factor():
     for j, key in enumerate(keys):
         if key != "filling_sand":
             assert strong[j].fric == plain[j].fric
+
+
+def test_a_named_strength_factor_is_given_in_lab_terms(tmp_path):
+    import json
+
+    from jackdem.calib.evaluate import evaluate
+    from jackdem.calib.executor import SerialExecutor
+    from jackdem.pipeline.discrepancy.run import implied_macro
+    from jackdem.pipeline.discrepancy.section import render_section
+    from jackdem.pipeline.field import FIELD_DATA
+
+    macro = implied_macro({"filling_sand": 3.0, "medium_sand": 1.0}, None, SerialExecutor(),
+                          particles=150, seeds=(3,))
+    assert set(macro) == {"filling_sand"}  # a factor of 1 says nothing
+    m = macro["filling_sand"]
+    base = evaluate(soil_sample("filling_sand", table2_parameters("filling_sand"), n=150),
+                    settings=QUASI_STATIC, seed=3)
+    assert m["c_kPa"] > base.c_kPa + 5.0 and m["table1"]["c_kPa"] == 5.0
+    doc = json.loads((FIELD_DATA / "diagnosis" / "field-a" / "discrepancy.json").read_text())
+    doc["named_effects"] = [{"name": "layer_strength", "parameters": {"filling_sand": 3.0},
+                             "delta_bic": 50.0, "at_bound": [], "where": [],
+                             "implied_macro": macro}]
+    html = render_section(doc, "", "", "t", "t")
+    assert "In lab terms, filling sand at 3× its strength: c = " in html
+    assert "against Table 1's" in html

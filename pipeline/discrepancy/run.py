@@ -153,6 +153,38 @@ def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
         return _diagnose_into(config, measured, model, out, log, executor)
 
 
+#: specimen size and seeds of the lab tests behind a named strength factor's macro
+#: properties: the search size of the calibration, two seeds (a number to read, not a
+#: verified one)
+IMPLIED_MACRO_PARTICLES, IMPLIED_MACRO_SEEDS = 800, (0, 1)
+
+
+def implied_macro(factors: dict, params_file, executor, particles: int =
+                  IMPLIED_MACRO_PARTICLES, seeds=IMPLIED_MACRO_SEEDS) -> dict:
+    """c, φ and Es of every layer whose strength factor is not 1, from lab tests with the
+    scaled parameters, beside its Table 1 values: "the filling sand would need N x its
+    strength" in the properties an engineer knows."""
+    from jackdem.calib.biaxial import QUASI_STATIC
+    from jackdem.calib.evaluate import evaluate
+
+    from ..effects import apply_lab
+    from ..soils import layer_parameters, site_targets, soil_sample
+
+    out = {}
+    for key, factor in factors.items():
+        if abs(factor - 1.0) < 1e-6:
+            continue
+        params, _ = layer_parameters(key, params_file)
+        sample, settings = apply_lab(soil_sample(key, params, n=particles), QUASI_STATIC,
+                                     {"layer_strength": {key: factor}}, key)
+        fits = [evaluate(sample, settings=settings, seed=s, executor=executor) for s in seeds]
+        mean = {name: sum(getattr(f, name) for f in fits) / len(fits)
+                for name in ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa")}
+        out[key] = {"factor": factor, **mean, "table1": site_targets(key),
+                    "particles": particles, "seeds": list(seeds)}
+    return out
+
+
 def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     from jackdem.calib.executor import default_workers, make_executor
 
@@ -170,6 +202,10 @@ def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
         diagnosis = diagnose(measured, model, runner_pool, config.candidates,
                              rounds=config.rounds, fit_calls=config.fit_calls, out=out,
                              log=log)
+        for named in diagnosis.document.get("named_effects", []):
+            if named["name"] == "layer_strength":  # what the factor means in lab terms
+                named["implied_macro"] = implied_macro(named["parameters"], config.params,
+                                                       runner_pool)
     save_figure(out / "curves.png", curves_figure(measured, diagnosis), dpi=100)
     save_figure(out / "gaps.png", gap_figure(diagnosis.document), dpi=100)
     where = model.describe().get("layer") or "condition " + model.condition

@@ -104,7 +104,10 @@ SECTION = """
 <p><b>{{ r.verdict }}.</b>
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
 ({{ e.parameters | parameter_text }};
-ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% endfor %}
+ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% for key, m in (e.implied_macro or {}).items() %}
+In lab terms, {{ key | replace('_', ' ') }} at {{ '%.2g' % m.factor }}× its strength: c = {{ '%.1f' % m.c_kPa }} kPa,
+φ = {{ '%.1f' % m.phi_deg }}° (c = 0 fit {{ '%.1f' % m.phi_c0_deg }}°), Es = {{ '%.1f' % m.es_MPa }} MPa, against Table 1's
+c = {{ m.table1.c_kPa if m.table1.c_kPa is not none else '/' }} kPa, φ = {{ m.table1.phi_deg }}°, Es = {{ m.table1.es_MPa }} MPa ({{ m.particles }}-disc specimens, seeds {{ m.seeds | join(', ') }}).{% endfor %}{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
 {{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
 {{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from earlier diagnoses){% endif %}.
