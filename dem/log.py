@@ -28,7 +28,7 @@ def configure(verbosity: int = NORMAL, stream=None) -> None:
     _QUIET = verbosity <= QUIET
     for handler in [h for h in LOG.handlers if getattr(h, "_jackdem", False)]:
         LOG.removeHandler(handler)
-    handler = logging.StreamHandler(stream or sys.stderr)
+    handler = logging.StreamHandler(stream) if stream is not None else _CurrentStderr()
     handler._jackdem = True
     if verbosity >= VERBOSE:
         handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
@@ -38,6 +38,22 @@ def configure(verbosity: int = NORMAL, stream=None) -> None:
     LOG.setLevel(logging.DEBUG if verbosity >= VERBOSE else
                  logging.WARNING if verbosity <= QUIET else logging.INFO)
     LOG.propagate = False  # one line per message, not again through the root logger
+
+
+class _CurrentStderr(logging.StreamHandler):
+    """A handler on whatever ``sys.stderr`` is when a message comes (a notebook, pytest
+    or a caller may swap it after :func:`configure`)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):  # StreamHandler sets it; the current stderr always wins
+        pass
 
 
 def quiet() -> bool:
