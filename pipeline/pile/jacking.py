@@ -324,6 +324,8 @@ class JackingRun:
             if (self.out / "run.json").exists():
                 LOG.warning(f"{self.out}: replacing the earlier run in this folder")
                 (self.out / "run.json").unlink()
+            # nor its ParaView series an index of snapshots this run may not make
+            (self.out / "vtk" / "series.pvd").unlink(missing_ok=True)
             self.sim, self.state = _install_pile(self.site, cfg, self.geometry)
         self.pile = self.state.pile(self.geometry)
         layers = self.site.layers
