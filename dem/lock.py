@@ -23,7 +23,9 @@ class FolderBusy(RuntimeError):
     """Another live jackdem process holds the output folder."""
 
 
-def _alive(pid: int) -> bool:
+def _alive(pid) -> bool:
+    if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
+        return False  # a damaged lock names no process (and kill(-1, 0) would ask all)
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -56,7 +58,7 @@ def folder_lock(folder, command: str, name: str = LOCK_NAME):
         except FileExistsError:
             holder = _holder(path)
             same_host = holder is not None and holder.get("host") == me["host"]
-            if holder and same_host and _alive(int(holder.get("pid", -1))):
+            if holder and same_host and _alive(holder.get("pid")):
                 raise FolderBusy(
                     f"{folder} is in use by another jackdem run (pid {holder['pid']}, "
                     f"'{holder.get('command')}', since {holder.get('since')}); wait for it "

@@ -200,3 +200,12 @@ def test_measured_depths_out_of_order_are_refused_with_the_row(tmp_path):
         f"P1,a,{z},{100 * z},reported\n" for z in depths))
     with pytest.raises(ValueError, match=r"row 5, depth_m = 0.6 does not rise .*\(0.8\)"):
         read_measured(path, "pile")
+
+
+def test_a_damaged_lock_file_is_taken_over(tmp_path):
+    (tmp_path / LOCK_NAME).write_text("{not json")
+    with folder_lock(tmp_path, "jackdem jack new") as lock:
+        assert json.loads(lock.read_text())["pid"] == os.getpid()
+    (tmp_path / LOCK_NAME).write_text(json.dumps({"host": os.uname().nodename}))  # no pid
+    with folder_lock(tmp_path, "jackdem jack new"):
+        pass
