@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_open
+from .log import LOG
 
 
 def contact_force_magnitude(sim) -> np.ndarray:
@@ -99,8 +100,15 @@ class PvdSeries:
         self.time_name = time_name
         self.entries: dict[float, list[str]] = {}
         if self.path.exists():
-            for item in ET.parse(self.path).getroot().iter("DataSet"):
-                self.entries.setdefault(float(item.get("timestep")), []).append(item.get("file"))
+            try:
+                for item in ET.parse(self.path).getroot().iter("DataSet"):
+                    self.entries.setdefault(float(item.get("timestep")), []).append(
+                        item.get("file"))
+            except (ET.ParseError, TypeError, ValueError):
+                # an index is rebuilt from what comes next; the VTU files themselves stay
+                LOG.warning(f"{self.path}: damaged, started again (earlier snapshots are "
+                            "still in the folder, no longer indexed)")
+                self.entries = {}
 
     def add(self, time: float, files) -> None:
         """Index ``files`` (paths in the series' folder) at ``time``."""
