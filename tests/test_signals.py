@@ -79,6 +79,7 @@ def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_
     assert proc.returncode == 130
     last = err.strip().splitlines()[-1]
     assert last.startswith("jackdem calibrate: interrupted;") and "--resume" in last
+    assert "continue with: jackdem calibrate --layer medium_sand" in last
     assert "Traceback" not in err
     end = time.monotonic() + 10
     while any(_alive(w) for w in workers) and time.monotonic() < end:

@@ -31,7 +31,8 @@ def exit_status(exc: KeyboardInterrupt) -> int:
 
 
 def _again(args, flag: str | None = None) -> str:
-    command = portable_command()
+    # the program by its console name, however it was started (python -m gives __main__.py)
+    command = " ".join(["jackdem", *portable_command().split()[1:]])
     if flag and flag not in command.split():
         command += f" {flag}"
     return command
