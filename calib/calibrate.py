@@ -184,14 +184,20 @@ RECORD_FIELDS = {
 }
 
 
+def _of_type(value, types) -> bool:
+    # JSON's true/false are Python bools, which are also ints: a bool field takes only a
+    # bool, a number field never one
+    if types is bool:
+        return isinstance(value, bool)
+    return isinstance(value, types) and not isinstance(value, bool)
+
+
 def is_history_record(rec: dict) -> bool:
     kind = rec.get("type")
     if not isinstance(kind, str):
         return False
     fields = RECORD_FIELDS.get(kind, {})  # a kind this version does not know: kept
-    return all(isinstance(rec.get(name), types) and not isinstance(rec.get(name), bool)
-               or (types is bool and isinstance(rec.get(name), bool))
-               for name, types in fields.items())
+    return all(_of_type(rec.get(name), types) for name, types in fields.items())
 
 
 class History(Journal):

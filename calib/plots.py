@@ -149,6 +149,7 @@ def convergence_figure(history: list[dict], config):
             ax.axhline(sign * tol / 2, color="k", ls=":", lw=0.8,
                        label="half the tolerance" if sign > 0 else None)
         ax.axhline(0, color="k", lw=0.5)
+        reach = [abs(float(v)) for v in err(ys)] if ys.size else []
         for k, v in enumerate(verdicts):
             entry = v["verified"].get(t.output, {})
             if entry.get("mean") is None:
@@ -159,14 +160,10 @@ def convergence_figure(history: list[dict], config):
             ax.errorbar([n_search + 1 + k], [e_mid], yerr=[e_se], fmt="D",
                         color="tab:green" if entry.get("ok") else "tab:red", capsize=3,
                         label="verification mean ± SE" if k == 0 else None)
+            reach.append(abs(e_mid) + e_se)
         # every point and marker stays in view: far ones on a symmetric-log scale, so that
         # the tolerance band keeps its linear size in the middle
-        shown = [abs(float(v)) for v in err(ys)] if ys.size else []
-        shown += [abs(float(err(v["verified"][t.output]["mean"]))) + (
-            100 * (v["verified"][t.output].get("se") or 0) / t.value if t.log
-            else v["verified"][t.output].get("se") or 0)
-            for v in verdicts if v["verified"].get(t.output, {}).get("mean") is not None]
-        span = max([3 * tol] + [v for v in shown if np.isfinite(v)])
+        span = max([3 * tol] + [v for v in reach if np.isfinite(v)])
         if span > 6 * tol:
             from matplotlib.ticker import FuncFormatter, NullLocator
             ax.set_yscale("symlog", linthresh=2 * tol)

@@ -34,8 +34,10 @@ class Journal:
         self._whole_bytes: int | None = None  # file length up to the last whole record
         self.rejected: list[int] = []  # line numbers kept aside at the last load
 
-    def load(self) -> list[dict]:
-        """Read every whole record; see the module docstring for what is not one."""
+    def load(self, keep_aside: bool = True) -> list[dict]:
+        """Read every whole record; see the module docstring for what is not one.
+        ``keep_aside=False`` only reads (a report of someone else's, or an installed,
+        journal): bad lines are skipped and the file is left as it is."""
         self.records, self.rejected, self._whole_bytes = [], [], None
         if not self.path.is_file():
             return self.records
@@ -60,7 +62,7 @@ class Journal:
                 self.records.append(record)  # whole, only its newline is missing
                 whole = len(data)
             self._whole_bytes = whole  # the next append trims to here (and adds a newline)
-        if bad:
+        if bad and keep_aside:
             self._set_aside(bad, lines)
         return self.records
 

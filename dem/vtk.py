@@ -143,10 +143,7 @@ class SnapshotSeries:
     def record(self, sim, time: float, stem: str | None = None) -> list[Path]:
         """Write a snapshot at ``time`` (file stem: ``stem``, else ``t_<number>``)."""
         extra = self.point_data(sim) if self.point_data is not None else None
-        stem = stem or f"t_{len(self._entries()):04d}"
-        files = write_snapshot(self.folder, stem, sim, extra)
-        PvdSeries(self.pvd, self.time_name).add(time, files)
+        index = PvdSeries(self.pvd, self.time_name)
+        files = write_snapshot(self.folder, stem or f"t_{len(index.entries):04d}", sim, extra)
+        index.add(time, files)
         return files
-
-    def _entries(self) -> dict:
-        return PvdSeries(self.pvd, self.time_name).entries

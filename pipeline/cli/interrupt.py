@@ -30,7 +30,7 @@ def exit_status(exc: KeyboardInterrupt) -> int:
     return 128 + (signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
 
 
-def _again(args, flag: str | None = None) -> str:
+def _again(flag: str | None = None) -> str:
     # the program by its console name, however it was started (python -m gives __main__.py)
     command = " ".join(["jackdem", *portable_command().split()[1:]])
     if flag and flag not in command.split():
@@ -43,14 +43,14 @@ def kept_and_next(args) -> str:
     command = args.command
     if command == "calibrate":
         return ("every finished evaluation is kept in the layer's history file; continue "
-                f"with: {_again(args, '--resume')}")
+                f"with: {_again('--resume')}")
     if command == "jack":
         return ("the last checkpoint is kept (one every 0.2 m of push by default; the push "
-                f"since then is redone); continue with: {_again(args, '--resume')}")
+                f"since then is redone); continue with: {_again('--resume')}")
     if command in ("run", "table2", "interface"):
         return ("finished calibrations, evaluations and pile runs are kept; continue with "
-                f"the same command: {_again(args)}")
+                f"the same command: {_again()}")
     if command == "discrepancy":
         return ("every finished model run is kept in the diagnosis folder; continue with "
-                f"the same command: {_again(args)}")
+                f"the same command: {_again()}")
     return "it keeps no partial result; run it again"

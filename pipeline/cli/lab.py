@@ -50,12 +50,14 @@ def _warn_if_not_the_calibration_protocol(args, settings) -> None:
     """A calibrated parameter file records the size and rate its properties were judged
     at; tests at another size or rate give other values (size bias, rate effect), which
     reads as a failed calibration unless said."""
-    import json
-
     from jackdem.dem.log import LOG
+
+    from ..soils import read_json_object
+    if args.params is None:
+        return
     try:
-        record = json.loads(Path(args.params).read_text())
-    except (TypeError, OSError, ValueError):
+        record = read_json_object(Path(args.params), args.params, "parameter file")
+    except ValueError:  # reported when the parameters are read
         return
     particles = record.get("verify_particles") if isinstance(record, dict) else None
     rate = (record.get("loading") or {}).get("rate") if isinstance(record, dict) else None

@@ -616,7 +616,7 @@ def finished_meta(out, config: JackingConfig) -> dict | None:
     except (UnicodeDecodeError, json.JSONDecodeError):
         return None  # a damaged record of a run: the run is made again
     csv = Path(out) / "jacking.csv"
-    if not csv.is_file() or sum(1 for _ in open(csv)) - 1 != meta.get("rows"):
+    if not csv.is_file() or _data_rows(csv) != meta.get("rows"):
         return None  # the CSV it describes is missing or holds other rows: not finished
     cfg = config.resolved()
     recorded = dict(meta.get("config") or {})
@@ -624,6 +624,11 @@ def finished_meta(out, config: JackingConfig) -> dict | None:
     same = (recorded == _config_dict(cfg, out)
             and meta.get("preset") == cfg.preset_record())
     return meta if meta.get("complete") and same else None
+
+
+def _data_rows(csv: Path) -> int:
+    with open(csv) as fh:
+        return sum(1 for _ in fh) - 1  # the header is not a row
 
 
 def run_or_reuse(config: JackingConfig, out, cache_dir=None) -> dict:

@@ -59,7 +59,7 @@ def bearing_factors(phi_deg: float) -> tuple[float, float]:
     return nq, nc
 
 
-def _layer_at(profile: list[dict], layers: pd.DataFrame, z: float) -> pd.Series:
+def layer_at(profile: list[dict], layers: pd.DataFrame, z: float) -> pd.Series:
     for item in profile:
         if item["top_m"] <= z < item["bottom_m"]:
             return layers.loc[item["key"]]
@@ -118,11 +118,11 @@ def _capacity_at(z, plug, profile, layers, inputs, d_out, d_in, a_ann, a_in) -> 
     sigma = 0.0
     if z > 0:
         for zm, dz in zip(*_steps(0.0, z, inputs.step_m)):
-            gamma, c, delta = _soil(_layer_at(profile, layers, zm), inputs)
+            gamma, c, delta = _soil(layer_at(profile, layers, zm), inputs)
             sigma_mid = sigma + gamma * dz / 2
             outer += math.pi * d_out * (inputs.adhesion * c + k * sigma_mid * math.tan(delta)) * dz
             sigma += gamma * dz
-    tip = _layer_at(profile, layers, max(z - 1e-9, 0.0))
+    tip = layer_at(profile, layers, max(z - 1e-9, 0.0))
     _, c_tip, _ = _soil(tip, inputs)
     nq, nc = bearing_factors(float(tip["phi_deg"]))
     q_b = nq * sigma + nc * c_tip
@@ -130,7 +130,7 @@ def _capacity_at(z, plug, profile, layers, inputs, d_out, d_in, a_ann, a_in) -> 
     friction, s_plug = 0.0, 0.0
     if plug > 0:
         for zm, dz in zip(*_steps(z - plug, z, inputs.step_m)):
-            gamma, c, delta = _soil(_layer_at(profile, layers, zm), inputs)
+            gamma, c, delta = _soil(layer_at(profile, layers, zm), inputs)
             a = 4.0 * k * math.tan(delta) / d_in
             # exact solution of dσ/dh = γ + a·σ over the step, and its integral
             if a > 0:

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from ..field import load_curves, load_layers, load_profiles
-from .baseline import _layer_at
+from .baseline import layer_at as profile_layer
 
 D_OUT, D_IN = 0.18, 0.164  # m (paper Sec. 2.3)
 D_CPT = 0.0357  # m, a 10 cm² cone
@@ -82,7 +82,7 @@ def uwa05_capacity(depth_m: float, layer_at, qc_of, ifr: float, step_m: float = 
 def _layer_lookup(condition: str):
     """z -> the Table 1 row of the soil at depth z in ``condition``'s profile."""
     layers, profile = load_layers(), load_profiles()[condition]
-    return lambda z: _layer_at(profile, layers, z)
+    return lambda z: profile_layer(profile, layers, z)
 
 
 def uniform_qc_for(total_kN: float, depth_m: float, condition: str) -> float:

@@ -164,7 +164,8 @@ def convergence_png(cal_dir: Path, key: str) -> str | None:
     history = cal_dir / f"history_{key}.jsonl"
     if history.is_file():
         try:
-            return _png(convergence_from_history(Journal(history).load()))
+            records = Journal(history).load(keep_aside=False)  # a report never rewrites it
+            return _png(convergence_from_history(records))
         except (ValueError, KeyError, TypeError):
             pass  # an older or foreign history: the saved figure says what it can
     return file_png(cal_dir / f"convergence_{key}.png")
