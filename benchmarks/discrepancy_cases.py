@@ -22,6 +22,13 @@ ROOT = Path(__file__).resolve().parents[1]
 PARAMS = str(ROOT / "field_data" / "calibration" / "table2.json")
 
 LAB_CASES = ["rolling_resistance=0.15", "bond_strength_ratio=0.3", "loading_rate=20", ""]
+# (layer, effect, specimen seed of the data): measurements from a specimen that is not
+# the model's (seed 0), as real ones always are (issue 24 part 6); run with --other-seeds
+LAB_OTHER_SEED_CASES = [("medium_sand", "", 15), ("filling_sand", "", 16),
+                        ("medium_sand", "rolling_resistance=0.2", 11),
+                        ("coarse_sand", "rolling_resistance=0.4", 12),
+                        ("filling_sand", "bond_strength_ratio=0.5", 13),
+                        ("filling_sand", "layer_strength.filling_sand=2.0", 13)]
 # the calibrated top layers have little friction (fric 0.05-0.07; their bonds carry the
 # strength), so a shaft factor has little to scale in the 1 m test pile: the cases below
 # act on bonds, rolling and the pile-soil friction instead
@@ -31,32 +38,36 @@ PILE_CASES = [("a", "shallow_disturbance=0.6"), ("a", "rolling_resistance=0.3"),
 
 
 def one_case(model: str, effect: str, condition: str | None, work: Path, particles: int,
-             workers: int, cache: Path) -> dict:
+             workers: int, cache: Path, layer: str = "filling_sand", model_seed: int = 0,
+             extra: tuple = ()) -> dict:
     from jackdem.pipeline.cli.main import main
     from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
     name = (effect or "null").replace("=", "-").replace(".", "-") + (
-        f"-{condition}" if condition else "")
+        f"-{condition}" if condition else f"-{layer}-s{model_seed}")
     data = work / f"{model}-{name}.csv"
     common = ["--params", PARAMS]
     if model == "lab":
-        where = ["--layer", "filling_sand", "--particles", str(particles)]
+        where = ["--layer", layer, "--particles", str(particles)]
     else:
         where = ["--condition", condition, "--preset", "test", "--cache", str(cache)]
     t0 = time.perf_counter()
     noise = "0.02" if model == "lab" else "0.03"  # as in tests/test_discrepancy.py for lab
     assert main(["synth", "--model", model, "--effect", effect, "--noise", noise,
-                 "--seed", "1", "--out", str(data)] + where + common) == 0
+                 "--seed", "1", "--model-seed", str(model_seed), "--out", str(data)]
+                + where + common) == 0
     t_synth = time.perf_counter() - t0
     out = work / f"diag-{model}-{name}"
     seeds = ["--seeds", "0,1,2"] if model == "pile" else []
     t1 = time.perf_counter()
     assert main(["discrepancy", "--measured", str(data), "--model", model, "--out", str(out),
-                 "--workers", str(workers), "--fit-calls", "10"] + where + common + seeds) == 0
+                 "--workers", str(workers), "--fit-calls", "10"] + where + common + seeds
+                + list(extra)) == 0
     t_diag = time.perf_counter() - t1
     doc = json.loads((out / "discrepancy.json").read_text())
     truth = hidden_truth(data)
-    row = {"case": effect or "null", "condition": condition, "named": [
+    row = {"case": effect or "null", "condition": condition, "layer": layer,
+           "model_seed": model_seed, "named": [
         e["name"] for e in doc["named_effects"]], "first_ranked": (doc["ranking"][0]["name"]
                                                                    if doc["ranking"] else None),
         "gap_before": doc["gap_before"]["rms_z"], "gap_after": doc["gap_after"]["rms_z"],
@@ -85,18 +96,29 @@ def main(argv=None) -> int:
     parser.add_argument("--particles", type=int, default=150)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--only", default=None, help="run only cases containing this text")
+    parser.add_argument("--other-seeds", action="store_true",
+                        help="lab: the cases whose data come from other specimen seeds")
+    parser.add_argument("--scatter-seeds", default=None,
+                        help="pass --scatter-seeds N to the lab diagnoses")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="jackdem-discrepancy-"))
     cache = work / "cache"
-    cases = ([(None, e) for e in LAB_CASES] if args.model == "lab" else PILE_CASES)
+    if args.model == "lab" and args.other_seeds:
+        cases = [(None, e, layer, s) for layer, e, s in LAB_OTHER_SEED_CASES]
+    elif args.model == "lab":
+        cases = [(None, e, "filling_sand", 0) for e in LAB_CASES]
+    else:
+        cases = [(c, e, None, 0) for c, e in PILE_CASES]
+    extra = ("--scatter-seeds", args.scatter_seeds) if args.scatter_seeds is not None else ()
     rows = []
-    for condition, effect in cases:
+    for condition, effect, layer, model_seed in cases:
         if args.only and args.only not in (effect or "null"):
             continue
-        row = one_case(args.model, effect, condition, work, args.particles, args.workers, cache)
+        row = one_case(args.model, effect, condition, work, args.particles, args.workers, cache,
+                       layer or "filling_sand", model_seed, extra)
         rows.append(row)
-        print(f"{row['case']:<45} cond {row['condition'] or '-'}: named {row['named'] or '-'}"
+        print(f"{row['case']:<45} {row['condition'] or row['layer']} s{row['model_seed']}: named {row['named'] or '-'}"
               f", fitted {row.get('fitted')}, gap {row['gap_before']:.2f} -> "
               f"{row['gap_after']:.2f} ({100 * row['gap_shrink']:.0f} %), {row['runs']} runs, "
               f"{row['diagnosis_s']:.0f} s -> {'PASS' if row['pass'] else 'FAIL'}",

@@ -34,12 +34,25 @@ class EffectParameter:
     high: float
     log: bool = False
     doc: str = ""
+    #: the physical limit a diagnosis may widen the search range to, once, when a fit
+    #: ends on a bound (None: the range is the limit); ``limit_why`` says where it comes
+    #: from
+    limit_low: float | None = None
+    limit_high: float | None = None
+    limit_why: str = ""
+
+    @property
+    def allowed(self) -> tuple[float, float]:
+        """The values a configuration may give: the search range or its physical limit."""
+        return (self.low if self.limit_low is None else self.limit_low,
+                self.high if self.limit_high is None else self.limit_high)
 
     def check(self, effect: str, value) -> float:
+        lo, hi = self.allowed
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value) or not (self.low <= value <= self.high):
+                or not math.isfinite(value) or not (lo <= value <= hi):
             raise ValueError(f"effects.{effect}.{self.name} = {value!r} is out of range: "
-                             f"allowed {self.low:g}..{self.high:g}"
+                             f"allowed {lo:g}..{hi:g}"
                              + ("" if self.unit == "-" else f" {self.unit}"))
         return float(value)
 
@@ -64,13 +77,15 @@ class Effect:
     def describe(self) -> dict:
         return {"name": self.name, "summary": self.summary, "models": list(self.models),
                 "parameters": [{"name": p.name, "unit": p.unit, "off": p.off, "low": p.low,
-                                "high": p.high, "log": p.log, "doc": p.doc}
+                                "high": p.high, "log": p.log, "doc": p.doc,
+                                "limit": list(p.allowed), "limit_why": p.limit_why}
                                for p in self.parameters]}
 
 
-def _per_layer(doc: str, low: float = 0.1, high: float = 3.0) -> tuple[EffectParameter, ...]:
-    return tuple(EffectParameter(key, "-", 1.0, low, high, log=True, doc=f"{doc} in {key}")
-                 for key in LAYER_KEYS)
+def _per_layer(doc: str, low: float = 0.1, high: float = 3.0, **limits
+               ) -> tuple[EffectParameter, ...]:
+    return tuple(EffectParameter(key, "-", 1.0, low, high, log=True, doc=f"{doc} in {key}",
+                                 **limits) for key in LAYER_KEYS)
 
 
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
@@ -79,7 +94,10 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "pile-soil contacts (the minimum mixing rule would switch it off there)",
            (LAB, PILE),
            (EffectParameter("rr_fric", "-", 0.0, 0.0, 0.5,
-                            doc="rolling-resistance coefficient"),)),
+                            doc="rolling-resistance coefficient", limit_high=1.0,
+                            limit_why="the rolling moment is limited to rr_fric x the "
+                                      "radius x the normal force: above 1 its lever arm "
+                                      "would exceed the grain"),)),
     Effect("bond_strength_ratio",
            "contact-bond shear strength a multiple of the tensile strength (Table 2 ties "
            "them 1:1), in the bonded layers",
@@ -99,7 +117,14 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "in-situ strength unlike the lab's: a layer's soil-soil friction and contact-bond "
            "strengths scaled together (the diagnosis can then say 'the filling sand would "
            "need N x its Table 1 strength')",
-           (LAB, PILE), _per_layer("fric, cb_tens and cb_shears factor", 0.5, 10.0)),
+           (LAB, PILE), _per_layer(
+               "fric, cb_tens and cb_shears factor", 0.5, 10.0, limit_low=0.25,
+               limit_high=25.0,
+               limit_why="a judgement, not a law: at 25 x, the fill's calibrated particle "
+                         "friction (0.11) reaches 2.8, near the top of the calibration's "
+                         "own search range (3.0); a layer beyond it is not a soil that "
+                         "calibration could describe. At 0.25 x a sand keeps a quarter of "
+                         "its friction")),
     Effect("layer_boundary_offset",
            "layer boundaries deeper (+) or shallower (-) than profiles.json (Table 1 "
            "thicknesses vary strongly across the site)",
@@ -113,7 +138,9 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "settling",
            (PILE,),
            (EffectParameter("strength_loss", "-", 0.0, 0.0, 0.9,
-                            doc="fraction of the top layer's fric and bond strength lost"),)),
+                            doc="fraction of the top layer's fric and bond strength lost",
+                            limit_high=0.99,
+                            limit_why="a layer cannot lose more than all its strength"),)),
     Effect("axisymmetric_plug",
            "a tube's plug, not a slot's: a plug between two walls arches by a Janssen "
            "exponent 2·K·tanδ·L/W, a tube's by 4·K·tanδ·L/D, so the inner faces get the "
@@ -229,6 +256,9 @@ def help_text() -> str:
     lines = []
     for e in EFFECTS.values():
         ps = ", ".join(f"{p.name} [{p.low:g}..{p.high:g}{' ' + p.unit if p.unit != '-' else ''}"
-                       f", off {p.off:g}]" for p in e.parameters)
+                       f", off {p.off:g}" + (f", widened to {p.allowed[0]:g}.."
+                                             f"{p.allowed[1]:g} at most"
+                                             if p.allowed != (p.low, p.high) else "") + "]"
+                       for p in e.parameters)
         lines.append(f"{e.name} ({'/'.join(e.models)}): {ps}")
     return "; ".join(lines)

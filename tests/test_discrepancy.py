@@ -37,7 +37,7 @@ def test_registry_has_six_or_more_effects_with_off_values_inside_their_bounds():
 
 @pytest.mark.parametrize("effects, words", [
     ({"warp_drive": {}}, "unknown effect 'warp_drive'"),
-    ({"rolling_resistance": {"rr_fric": 0.9}}, "rr_fric = 0.9 is out of range: allowed 0..0.5"),
+    ({"rolling_resistance": {"rr_fric": 1.2}}, "rr_fric = 1.2 is out of range: allowed 0..1"),
     ({"rolling_resistance": {"mu": 0.1}}, "unknown parameter 'mu'"),
     ({"shaft_factor_3d": {"factor": 2.0}}, "applies to pile models, not lab"),
     ({"rolling_resistance": 0.2}, "must be an object of parameters"),
@@ -146,15 +146,41 @@ def test_analytic_hidden_effect_is_named_recovered_and_closed():
     assert r["named_effects"][0]["at_bound"] == []
 
 
-def test_analytic_effect_beyond_its_range_is_named_on_the_bound_and_flagged():
-    # twice the registry's largest rolling resistance: the fit stops at 0.5 and says so
-    truth = analytic_curve({}) + 2 * SHAPES["rolling_resistance"]({"rr_fric": 0.5})
-    r = run_analytic(truth, rounds=1)
+def test_analytic_effect_beyond_its_range_is_refitted_once_up_to_its_physical_limit():
+    # 1.5 x the registry's largest rolling resistance: the first fit stops at 0.5, says so,
+    # and the range is widened once to the parameter's physical limit (1.0), where the
+    # fit finds the truth; both fits are reported
+    truth = analytic_curve({}) + 1.5 * SHAPES["rolling_resistance"]({"rr_fric": 0.5})
+    r = run_analytic(truth, rounds=1, fit_calls=10)
     named = r["named_effects"][0]
     assert named["name"] == "rolling_resistance"
-    assert named["parameters"]["rr_fric"] == pytest.approx(0.5, rel=1e-6)
-    assert named["at_bound"] == ["rr_fric at the top of its range (0.5)"]
-    assert r["gap_after"]["p_value"] < 0.01  # the other half is left over
+    first = named["widened"]["first_fit"]
+    assert first["parameters"]["rr_fric"] == pytest.approx(0.5, rel=1e-6)
+    assert first["at_bound"] == ["rr_fric at the top of its range (0.5)"]
+    assert named["widened"]["range"] == {"rr_fric": [0.0, 1.0]}
+    assert "lever arm" in named["widened"]["why"]["rr_fric"]
+    assert named["parameters"]["rr_fric"] == pytest.approx(0.75, rel=0.05)
+    assert named["at_bound"] == [] and named["widened"]["widened_fit"]["chi2"] < first["chi2"]
+    assert r["gap_after"]["p_value"] > 0.01
+
+
+def test_analytic_effect_beyond_its_physical_limit_ends_on_it_and_is_flagged():
+    truth = analytic_curve({}) + 3 * SHAPES["rolling_resistance"]({"rr_fric": 0.5})
+    r = run_analytic(truth, rounds=1, fit_calls=10)
+    named = r["named_effects"][0]
+    assert named["parameters"]["rr_fric"] == pytest.approx(1.0, rel=1e-6)
+    assert named["at_bound"] == ["rr_fric at the top of its range (1)"]
+    assert r["gap_after"]["p_value"] < 0.01  # the other third is left over
+
+
+def test_a_bound_without_a_physical_limit_beyond_it_is_not_widened():
+    from jackdem.calib.fit import Dimension
+    from jackdem.pipeline.discrepancy.workflow import widened
+    cand = Candidate("bond_strength_ratio", [Dimension("shear_to_tension", 0.2, 5.0, True)])
+    assert widened(cand, {"shear_to_tension": 5.0}) is None
+    with pytest.raises(ValueError, match=r"allowed 0\.25\.\.25"):
+        check_effects({"layer_strength": {"filling_sand": 26.0}}, "lab")
+    assert check_effects({"layer_strength": {"filling_sand": 20.0}}, "lab")
 
 
 def test_analytic_null_case_finds_nothing():
@@ -256,9 +282,13 @@ def synth_and_diagnose(tmp_path, effect, capsys, name="case"):
                  "--particles", "150", "--params", PARAMS, "--noise", "0.02", "--seed", "1",
                  "--out", str(data)]) == 0
     capsys.readouterr()
+    # a twin experiment: the data come from the model's own specimen (seed 0), so the
+    # specimen scatter of real data is left out of the noise (at 150 discs it is several
+    # times these effects; tests/test_specimen_scatter.py checks data from other specimens)
     argv = ["discrepancy", "--measured", str(data), "--model", "lab", "--layer",
             "filling_sand", "--particles", "150", "--params", PARAMS, "--workers", "2",
-            "--fit-calls", "10", "--out", str(tmp_path / name), "--json"]
+            "--fit-calls", "10", "--out", str(tmp_path / name), "--json",
+            "--scatter-seeds", "0"]
     assert main(argv) == 0
     return json.loads(capsys.readouterr().out), data, argv
 

@@ -74,6 +74,10 @@ def add_parsers(sub) -> None:
                           "piles are 6 m deep)")
     dis.add_argument("--particles", type=specimen_discs, default=800, help="lab specimen discs")
     dis.add_argument("--seeds", default="0", help="model seeds, comma-separated (mean used)")
+    dis.add_argument("--scatter-seeds", type=int, default=8, metavar="N",
+                     help="lab: N specimens of the model's own (seeds 1000, 1001, ...) whose "
+                          "seed-to-seed covariance joins the noise, since a real specimen is "
+                          "never the model's; 0 leaves it out (default: %(default)s)")
     dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
     dis.add_argument("--fit-calls", type=positive_int, default=8,
                      help="model runs of the scikit-optimize fit of a named effect")
@@ -134,7 +138,7 @@ def diagnosis_config(args) -> DiagnosisConfig:
         measured=args.measured, model=args.model, out=args.out, layer=args.layer,
         condition=args.condition, params=args.params, candidates=args.candidates,
         preset=args.preset, particles=args.particles, seeds=parse_seeds(args.seeds),
-        rounds=args.rounds, fit_calls=args.fit_calls, push_speed=args.push_speed,
+        scatter_seeds=args.scatter_seeds, rounds=args.rounds, fit_calls=args.fit_calls, push_speed=args.push_speed,
         cache=args.cache, workers=args.workers, scheduler=args.scheduler)
 
 

@@ -74,17 +74,25 @@ class LabModel:
     seeds: tuple[int, ...] = (0,)
     settings: LoadingSettings = LAB_CURVE_SETTINGS
     kind: str = LAB
+    #: specimen seeds of the model's own scatter (:mod:`.noise`); () leaves it out
+    scatter_seeds: tuple[int, ...] = ()
+    #: on_grid keeps each seed's curves (K, n) instead of their mean (the scatter runs)
+    keep_seeds: bool = False
+    #: a lab evaluation takes seconds: every candidate's linear estimate gets its check run
+    check_every_candidate = True
 
     @classmethod
     def for_measured(cls, layer: str, sample: SoilSample, measured: Measured,
-                     seeds=(0,), settings: LoadingSettings = LAB_CURVE_SETTINGS):
+                     seeds=(0,), settings: LoadingSettings = LAB_CURVE_SETTINGS,
+                     scatter_seeds=()):
         s3 = sorted({c.sigma3_kPa for c in measured.channels if c.test == "biaxial"})
         stages = sorted({float(x) for c in measured.channels if c.test == "oedometer"
                          for x in c.x})
         if len(s3) < 2:
             raise ValueError(f"{measured.source}: the lab model needs biaxial curves at two "
                              f"or more confining stresses, found {s3}")
-        return cls(layer, sample, tuple(s3), tuple(stages), tuple(seeds), settings)
+        return cls(layer, sample, tuple(s3), tuple(stages), tuple(seeds), settings,
+                   scatter_seeds=tuple(scatter_seeds))
 
     def submit(self, executor, effects: dict, threads: int = 1) -> list:
         # a lab evaluation is seconds: its tests share the cores as processes instead
@@ -99,7 +107,7 @@ class LabModel:
                 raise ValueError(f"the lab model has no curve {c.name!r}")
             curves = [smooth_on(*raw[c.name], c.x) if c.test == "biaxial"
                       else np.interp(c.x, *raw[c.name]) for raw in raws]
-            out[c.name] = np.mean(curves, axis=0)
+            out[c.name] = np.array(curves) if self.keep_seeds else np.mean(curves, axis=0)
         return out
 
     def not_applicable(self, name: str) -> str | None:
@@ -118,6 +126,7 @@ class LabModel:
 
     def describe(self) -> dict:
         return {"layer": self.layer, "particles": int(self.sample.n), "seeds": list(self.seeds),
+                **({"per_seed": True} if self.keep_seeds else {}),
                 "sigma3_kPa": list(self.sigma3_kPa), "oedometer_stages_kPa":
                 list(self.stages_kPa), "loading": asdict(self.settings),
                 "material": asdict(self.sample.material), "bonded": self.sample.bonded}

@@ -29,6 +29,8 @@ class DiagnosisConfig:
     params: parameter file (None: paper Table 2). candidates: ``"all"`` or effect names.
     preset: pile preset of the model runs. particles: lab specimen discs.
     seeds: model seeds (their mean is the model; their scatter is in the noise).
+    scatter_seeds: lab: specimens of the model's own whose seed-to-seed covariance joins
+    the noise (real specimens are never the model's; 0 leaves it out).
     rounds: effects added at most. fit_calls: model runs of a named effect's fit.
     push_speed: pile: m/s the measured piles were pushed at, ``"unknown"`` or ``"auto"``.
     cache: settled-container cache (pile). out: output folder.
@@ -45,6 +47,7 @@ class DiagnosisConfig:
     preset: str = "quick"
     particles: int = 800
     seeds: tuple[int, ...] = (0,)
+    scatter_seeds: int = 8
     rounds: int = 2
     fit_calls: int = 8
     push_speed: str = "auto"
@@ -59,6 +62,10 @@ class DiagnosisConfig:
             raise ValueError("--model lab needs --layer")
         if not self.seeds:
             raise ValueError("--seeds: give at least one seed")
+        if isinstance(self.scatter_seeds, bool) or not isinstance(self.scatter_seeds, int) \
+                or self.scatter_seeds < 0 or self.scatter_seeds in (1, 2):
+            raise ValueError(f"--scatter-seeds {self.scatter_seeds!r}: allowed 0 (none) or a "
+                             "whole number >= 3 (a covariance needs three specimens)")
         for name in ("rounds", "fit_calls", "particles"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -83,6 +90,20 @@ class DiagnosisConfig:
         return cls(measured=str(FIELD_CURVES), model="pile", condition=condition,
                    params=params, preset=preset, rounds=rounds, out=str(out),
                    cache=str(cache) if cache else None)
+
+
+#: the first specimen seed of the model's own scatter; far from the seeds a user or a
+#: synthetic case would pick, and never one of the model's seeds
+SCATTER_SEED_START = 1000
+
+
+def scatter_seed_list(count: int, model_seeds) -> tuple[int, ...]:
+    seeds, s = [], SCATTER_SEED_START
+    while len(seeds) < count:
+        if s not in model_seeds:
+            seeds.append(s)
+        s += 1
+    return tuple(seeds)
 
 
 def parse_seeds(text: str) -> tuple[int, ...]:
@@ -125,7 +146,9 @@ def build_model(config: DiagnosisConfig, measured):
         key = layer_key(config.layer)
         params, _ = layer_parameters(key, config.params)
         return LabModel.for_measured(key, soil_sample(key, params, n=config.particles),
-                                     measured, config.seeds)
+                                     measured, config.seeds,
+                                     scatter_seeds=scatter_seed_list(config.scatter_seeds,
+                                                                     config.seeds))
     condition = config.condition or measured.condition
     if config.condition and measured.condition and config.condition != measured.condition:
         raise ValueError(f"--condition {config.condition} but {config.measured} holds "

@@ -44,6 +44,7 @@ from jackdem.dem.jsonsafe import json_ready
 
 from ..effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
+from .noise import NoiseModel, SeedScatter, finite_mask, scatter_scale
 from .store import EvaluationStore, Runner
 
 ALPHA = 0.01
@@ -64,17 +65,42 @@ CHECK_EXCESS_CLOSED = 0.5 * MIN_EXCESS_CLOSED
 
 @dataclass
 class Residual:
+    """Measured mean minus model on the measured grid: ``z``, standardised per point by
+    its marginal SD (for segments, figures and display; NaN: not compared) and, when the
+    noise is correlated (specimen scatter), its χ² in whitened coordinates."""
+
     z: dict[str, np.ndarray]  # standardised residual per channel (NaN: not compared)
     sd: dict[str, np.ndarray]  # the SD used
+    noise: NoiseModel | None = None
+    raw: dict[str, np.ndarray] | None = None  # measured − model, in the channel's units
 
     @property
     def values(self) -> np.ndarray:
         v = np.concatenate([self.z[k] for k in self.z])
         return v[np.isfinite(v)]
 
+    def vector(self) -> np.ndarray:
+        """The raw residual over the noise model's concatenated grid."""
+        return self.noise.concat(self.raw)
+
     @property
     def chi2(self) -> float:
+        if self.noise is not None and self.noise.correlated:
+            v = self.vector()
+            return self.noise.chi2(v, finite_mask(v))
         return float(np.sum(self.values ** 2))
+
+    def segment_chi2(self, name: str, inside: np.ndarray) -> float:
+        """χ² of the points ``inside`` (a mask over channel ``name``), with their
+        correlations when the noise has any."""
+        if self.noise is None or not self.noise.correlated:
+            z = self.z[name][inside]
+            return float(np.sum(z[np.isfinite(z)] ** 2))
+        v = self.vector()
+        mask = finite_mask(v) & self.noise.concat(
+            {n: (inside if n == name else np.zeros(self.z[n].size, bool))
+             for n in self.noise.names}).astype(bool)
+        return self.noise.chi2(v, mask)
 
     @property
     def n(self) -> int:
@@ -95,13 +121,23 @@ def model_scatter(sim: dict) -> dict[str, float]:
     return {k: float(np.nan_to_num(difference_sd(v))) for k, v in sim.items()}
 
 
-def residual(measured: Measured, sim: dict, meas_sd: dict, scatter: dict) -> Residual:
-    z, sds = {}, {}
-    for c in measured.channels:
-        sd = np.sqrt(meas_sd[c.name] ** 2 + scatter.get(c.name, 0.0) ** 2)
-        z[c.name] = (c.mean - sim[c.name]) / sd
-        sds[c.name] = sd
-    return Residual(z, sds)
+def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
+                specimens: SeedScatter | None = None, model_specimens: int = 1) -> NoiseModel:
+    """The covariance of (measured − model): measurement noise and model jitter per point,
+    plus the model's specimen scatter when it was measured (see :mod:`.noise`)."""
+    names = [c.name for c in measured.channels]
+    diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
+            for c in measured.channels}
+    replicates = min(c.replicates for c in measured.channels)
+    return NoiseModel(names, diag, specimens,
+                      scatter_scale(model_specimens, replicates) if specimens else 0.0)
+
+
+def residual(measured: Measured, sim: dict, noise: NoiseModel) -> Residual:
+    sds = noise.marginal_sd()
+    raw = {c.name: c.mean - sim[c.name] for c in measured.channels}
+    z = {name: raw[name] / sds[name] for name in raw}
+    return Residual(z, sds, noise, raw)
 
 
 def segments(measured: Measured, res: Residual, label, alpha: float = ALPHA) -> list[dict]:
@@ -123,13 +159,17 @@ def segments(measured: Measured, res: Residual, label, alpha: float = ALPHA) -> 
         else:
             ends = [zz.size]
         start = 0
+        where = np.flatnonzero(ok)
         for end in ends:
             seg = zz[start:end]
+            inside = np.zeros(z.size, bool)
+            inside[where[start:end]] = True
+            seg_chi2 = res.segment_chi2(c.name, inside)
             found.append({"channel": c.name, "x_from": float(x[start]),
                           "x_to": float(x[end - 1]), "points": int(seg.size),
-                          "chi2": float(np.sum(seg ** 2)), "mean_z": float(np.mean(seg)),
+                          "chi2": seg_chi2, "mean_z": float(np.mean(seg)),
                           "rms_z": float(np.sqrt(np.mean(seg ** 2))),
-                          "p": float(chi2.sf(np.sum(seg ** 2), seg.size)),
+                          "p": float(chi2.sf(seg_chi2, seg.size)),
                           "label": label(c, float(x[start]), float(x[end - 1]))})
             start = end
     for s in found:
@@ -199,7 +239,7 @@ def _with(current: dict, cand: Candidate, u) -> dict:
 
 
 def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
-         res_now: Residual, meas_sd, scatter) -> list[dict]:
+         res_now: Residual, noise: NoiseModel) -> list[dict]:
     """Signatures, linear estimates, a check run each, and ΔBIC; best first."""
     from scipy.optimize import lsq_linear
 
@@ -222,43 +262,59 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
     outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
     sig: dict[str, list] = {}
     for (cand, j, u), out in zip(probes, outs):
-        r = residual(measured, out, meas_sd, scatter)
+        r = residual(measured, out, noise)
         cand.tried.append((u, r.chi2))
         sig.setdefault(cand.effect, []).append((j, u, out))
-    z_now = np.concatenate([res_now.z[c.name] for c in measured.channels])
-    sd_all = np.concatenate([res_now.sd[c.name] for c in measured.channels])
-    sim_all = np.concatenate([sim_now[c.name] for c in measured.channels])
-    checks = []
+    # the fit works in whitened coordinates: a probe's change of the model, in units of
+    # the noise and with its correlations (a shape that a specimen change could make
+    # counts for little)
+    r_now, sim_all = noise.concat(res_now.raw), noise.concat(sim_now)
+    checks, frames = [], {}
     for cand in cands:
         u0 = cand.off_unit()
+        probes_of = [(j, u, noise.concat(out)) for j, u, out in sig[cand.effect]]
+        ok = finite_mask(r_now, *(v for _, _, v in probes_of))
+        z_now = noise.whiten(r_now, ok)
+        frames[cand.effect] = ok
         # one column per probe (parameter and side), a coefficient >= 0 scaling that probe's
         # step up to the end of the range: a piecewise-linear model around "off"
         cols, steps, which, reach = [], [], [], []
-        for j, u, out in sig[cand.effect]:
-            s = np.concatenate([out[c.name] for c in measured.channels])
-            cols.append((s - sim_all) / sd_all)
+        for j, u, v in probes_of:
+            cols.append(noise.whiten(v - sim_all, ok))
             step = u[j] - u0[j]
             steps.append(step)
             which.append(j)
             reach.append(((1.0 - u0[j]) if step > 0 else u0[j]) / abs(step))
         S = np.array(cols).T
-        ok = np.all(np.isfinite(S), axis=1) & np.isfinite(z_now)
-        fit = lsq_linear(S[ok], z_now[ok], bounds=(np.zeros(len(reach)), np.array(reach)))
+        fit = lsq_linear(S, z_now, bounds=(np.zeros(len(reach)), np.array(reach)))
         u_hat = u0.copy()
         for a, step, j in zip(fit.x, steps, which):
             u_hat[j] += a * step
         u_hat = np.clip(u_hat, 0, 1)
-        cand.evidence = {"chi2_linear": float(np.sum((z_now[ok] - S[ok] @ fit.x) ** 2)),
+        cand.evidence = {"chi2_linear": float(np.sum((z_now - S @ fit.x) ** 2)),
                          "estimate_linear": cand.values(u_hat),
-                         "signature_alignment": float(_cosine(S[ok], z_now[ok])),
+                         "signature_alignment": float(_cosine(S, z_now)),
                          "checked": False}
         if np.max(np.abs(u_hat - u0)) > 1e-6:
             checks.append((cand, u_hat))
-    checks = worth_checking(checks, res_now)
+    checks = checks if getattr(runner.model, "check_every_candidate", False) else \
+        worth_checking(checks, res_now)
     outs = runner.outputs([_with(current, c, u) for c, u in checks])
+    refine = []
     for (cand, u), out in zip(checks, outs):
-        cand.tried.append((u, residual(measured, out, meas_sd, scatter).chi2))
+        cand.tried.append((u, residual(measured, out, noise).chi2))
         cand.evidence["checked"] = True
+        u_next = secant_step(cand, u, noise.concat(out), sim_all, r_now,
+                             frames[cand.effect], noise)
+        if u_next is not None:
+            refine.append((cand, u_next))
+    # a strongly nonlinear effect (a strength factor that saturates) is misjudged by the
+    # probes' straight line; one secant step through the check run corrects the estimate
+    # before the candidates are compared
+    outs = runner.outputs([_with(current, c, u) for c, u in refine])
+    for (cand, u), out in zip(refine, outs):
+        cand.tried.append((u, residual(measured, out, noise).chi2))
+        cand.evidence["estimate_secant"] = cand.values(u)
     table = []
     n = res_now.n
     for cand in cands:
@@ -276,15 +332,46 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
     return table
 
 
-def at_bound(effect: str, values: dict) -> list[str]:
-    """The parameters of ``values`` that sit on a bound of their range (and are not "off"
-    there): the effect would need more than the registry allows."""
+#: a secant step is run when it moves the estimate by more than this fraction of the
+#: distance from "off" to the check point (less is within what a DEM run resolves)
+SECANT_MIN_CHANGE = 0.1
+
+
+def secant_step(cand: Candidate, u_check, out_check, sim_all, r_now, ok, noise):
+    """The point on the line from "off" through the check run that fits the residual
+    best when the model's change along it is taken as that run's change scaled (the
+    secant), or None when it lies within :data:`SECANT_MIN_CHANGE` of the check."""
+    u0 = cand.off_unit()
+    d = np.asarray(u_check, float) - u0
+    if not np.any(np.abs(d) > 1e-9):
+        return None
+    mask = ok & np.isfinite(out_check)
+    col = noise.whiten(out_check - sim_all, mask)
+    zz = noise.whiten(r_now, mask)
+    denom = float(col @ col)
+    if denom <= 0:
+        return None
+    # how far the unit cube lets the line go
+    with np.errstate(divide="ignore", invalid="ignore"):
+        room = np.where(d > 0, (1.0 - u0) / d, np.where(d < 0, -u0 / d, np.inf))
+    t = float(np.clip((col @ zz) / denom, 0.0, float(np.min(room))))
+    if abs(t - 1.0) <= SECANT_MIN_CHANGE:
+        return None
+    return np.clip(u0 + t * d, 0.0, 1.0)
+
+
+def at_bound(effect: str, values: dict, dims: list[Dimension] | None = None) -> list[str]:
+    """The parameters of ``values`` that sit on a bound of their range (``dims``: a
+    widened one; default the registry's), and are not "off" there: the effect would need
+    more than that range allows."""
     hits = []
+    ranges = {d.name: (d.low, d.high) for d in dims} if dims else {}
     for p in EFFECTS[effect].parameters:
         v = values.get(p.name)
         if v is None or math.isclose(v, p.off, rel_tol=1e-9, abs_tol=1e-12):
             continue
-        for bound, word in ((p.low, "bottom"), (p.high, "top")):
+        low, high = ranges.get(p.name, (p.low, p.high))
+        for bound, word in ((low, "bottom"), (high, "top")):
             if math.isclose(v, bound, rel_tol=1e-6, abs_tol=1e-9):
                 hits.append(f"{p.name} at the {word} of its range ({bound:g})")
     return hits
@@ -312,7 +399,7 @@ def _cosine(S: np.ndarray, z: np.ndarray) -> float:
     return float(np.nanmax(cos)) if np.isfinite(cos).any() else 0.0
 
 
-def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
+def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel,
                calls: int, batch: int, seed: int) -> tuple[dict, float]:
     """scikit-optimize GP search of the candidate's parameters, started from the runs
     already made for it (log χ² as the objective); the best run found."""
@@ -329,7 +416,7 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
             warnings.filterwarnings("ignore", "The objective has been evaluated")
             xs = opt.ask(n_points=min(batch, left))
         outs = runner.outputs([_with(current, cand, np.array(x)) for x in xs])
-        chis = [residual(measured, o, meas_sd, scatter).chi2 for o in outs]
+        chis = [residual(measured, o, noise).chi2 for o in outs]
         opt.tell(xs, [math.log(max(c, 1e-9)) for c in chis])
         cand.tried += [(np.array(x), c) for x, c in zip(xs, chis)]
         left -= len(xs)
@@ -337,7 +424,54 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, meas_sd, scatter,
     return cand.values(u_best), chi2_best
 
 
+def widened(cand: Candidate, values: dict) -> Candidate | None:
+    """The candidate with each parameter that ``values`` puts on a bound of its range
+    widened to that parameter's physical limit (:attr:`EffectParameter.limit_high`), its
+    runs carried over; None when no such parameter has room beyond its range."""
+    params = {p.name: p for p in EFFECTS[cand.effect].parameters}
+    dims, grew = [], False
+    for d in cand.dims:
+        p, v = params[d.name], values[d.name]
+        low, high = d.low, d.high
+        limit_low, limit_high = p.allowed
+        off = math.isclose(v, p.off, rel_tol=1e-9, abs_tol=1e-12)
+        if not off and math.isclose(v, d.high, rel_tol=1e-6) and limit_high > d.high:
+            high, grew = limit_high, True
+        if not off and math.isclose(v, d.low, rel_tol=1e-6, abs_tol=1e-9) \
+                and limit_low < d.low:
+            low, grew = limit_low, True
+        dims.append(Dimension(d.name, low, high, d.log))
+    if not grew:
+        return None
+    wide = Candidate(cand.effect, dims)
+    for u, chi2 in cand.tried:  # the same runs, in the wider range's coordinates
+        v = cand.values(u)
+        wide.tried.append((np.array([float(dd.to_unit(v[dd.name])) for dd in dims]), chi2))
+    return wide
+
+
 # ---- the workflow ---------------------------------------------------------------------
+
+def specimen_scatter(model, measured: Measured, executor, out: Path | None, effects: dict,
+                     log=None) -> SeedScatter | None:
+    """The model's specimen-to-specimen covariance on the measured grid, from its
+    ``scatter_seeds`` (none: None), the runs kept in ``OUT/scatter.jsonl``."""
+    seeds = tuple(getattr(model, "scatter_seeds", ()) or ())
+    if not seeds:
+        return None
+    from dataclasses import replace
+
+    from .noise import seed_covariance
+    per_seed = replace(model, seeds=seeds, keep_seeds=True)
+    store = EvaluationStore(out / "scatter.jsonl" if out else None,
+                            {"model": per_seed.identity() if hasattr(per_seed, "identity")
+                             else per_seed.describe(),
+                             "grid": [c.x.tolist() for c in measured.channels]})
+    if log:
+        log(f"specimen scatter: the model on {len(seeds)} specimen seeds of its own")
+    curves = Runner(per_seed, measured, executor, store, log).outputs([effects])[0]
+    return seed_covariance(curves, [c.name for c in measured.channels], seeds)
+
 
 @dataclass
 class Diagnosis:
@@ -372,8 +506,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     meas_sd, how = noise_sd(measured)
     current = check_effects(base_effects or {}, model.kind)
     sim0 = runner.outputs([current])[0]
-    scatter = model_scatter(sim0)
-    res0 = residual(measured, sim0, meas_sd, scatter)
+    specimens = specimen_scatter(model, measured, executor, out, current, log)
+    noise = noise_model(measured, meas_sd, model_scatter(sim0), specimens,
+                        len(getattr(model, "seeds", (0,))))
+    res0 = residual(measured, sim0, noise)
     segs0 = segments(measured, res0, model.label, alpha)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
@@ -392,7 +528,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         if not cands:
             verdict = "significant disagreement, and no candidate left to try"
             break
-        table = rank(runner, cands, current, sim_now, res_now, meas_sd, scatter)
+        table = rank(runner, cands, current, sim_now, res_now, noise)
         best = table[0]
         round_doc = {"round": r + 1, "chi2": res_now.chi2, "points": res_now.n,
                      "rms_z": res_now.rms, "p_value": p, "ranking": table,
@@ -410,11 +546,33 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                        "significant disagreement that no candidate explains")
             break
         cand = next(c for c in cands if c.effect == best["name"])
-        values, chi2_fit = fit_effect(runner, cand, current, meas_sd, scatter, fit_calls,
+        values, chi2_fit = fit_effect(runner, cand, current, noise, fit_calls,
                                       batch, seed + r)
+        widening = None
+        wide = widened(cand, values)
+        if wide is not None:
+            # the fit ended on a bound: the effect may need more than the range allows.
+            # Once, the range grows to the parameter's physical limit and the fit goes on
+            # from the same runs; both fits are reported
+            first = {"parameters": values, "chi2": chi2_fit,
+                     "at_bound": at_bound(cand.effect, values)}
+            values_w, chi2_w = fit_effect(runner, wide, current, noise, fit_calls, batch,
+                                          seed + r + 100)
+            widening = {"first_fit": first, "range": {d.name: [d.low, d.high]
+                                                      for d in wide.dims},
+                        "why": {d.name: EFFECTS[cand.effect].parameter(d.name).limit_why
+                                for d in wide.dims},
+                        "widened_fit": {"parameters": values_w, "chi2": chi2_w,
+                                        "at_bound": at_bound(cand.effect, values_w,
+                                                             wide.dims)}}
+            if log:
+                log(f"  {cand.effect} ended on a bound; range widened to its physical "
+                    f"limit: chi2 {chi2_fit:.1f} -> {chi2_w:.1f}")
+            if chi2_w < chi2_fit:
+                values, cand = values_w, wide
         trial = merge(current, {cand.effect: values})
         sim_new = runner.outputs([trial])[0]
-        res_new = residual(measured, sim_new, meas_sd, scatter)
+        res_new = residual(measured, sim_new, noise)
         dbic = res_now.chi2 - (res_new.chi2 + cand.k * math.log(res_now.n))
         segs = segments(measured, res_now, model.label, alpha)
         after = segment_gaps(measured, segs, res_new)
@@ -439,7 +597,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                       "indistinguishable_from": rivals,
                       # a fit that ends on its bound would have gone further: the size
                       # of the effect is then a floor, and the mechanism less certain
-                      "at_bound": at_bound(cand.effect, values),
+                      "at_bound": at_bound(cand.effect, values,
+                                           wide.dims if widening else None),
+                      **({"widened": widening} if widening else {}),
                       "where": [{k: s[k] for k in ("label", "channel", "x_from", "x_to",
                                                    "rms_z", "rms_z_after", "significant")}
                                 for s in where]})
@@ -467,7 +627,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                           "scatter (1 = within the noise)",
         "segments": segs0,
         "ranking": rounds_out[0]["ranking"] if rounds_out else [],
-        "rounds": rounds_out, "noise": how, "alpha": alpha, "bic_threshold": BIC_STRONG,
+        "rounds": rounds_out, "noise": how, "noise_model": noise.describe(),
+        "alpha": alpha, "bic_threshold": BIC_STRONG,
         "runs": runner.runs, "runs_reused": len(runner.reused),
         "seconds": time.perf_counter() - t0,
     }

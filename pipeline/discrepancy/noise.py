@@ -1,0 +1,170 @@
+"""What a model–measurement difference is allowed to be: the noise model of the
+discrepancy workflow.
+
+The difference between a measured curve and the model's has three parts that are not a
+missing effect:
+
+* the measurement's own noise (:func:`.measured.noise_sd`), independent point to point;
+* the model's point-to-point jitter (a DEM curve is rough), independent as well;
+* the specimen (or site) itself: a measurement never comes from the model's own
+  specimen, and two specimens of one material differ along whole curves (one is a little
+  stronger at every strain, dilates a little more). That part is correlated from point
+  to point and between the tests of a specimen.
+
+The first two are a diagonal covariance. The third is measured, not assumed: the model is
+run on a few specimen seeds of its own (:func:`seed_covariance`), and their sample
+covariance, shrunk toward its diagonal by the Ledoit–Wolf rule (a handful of seeds cannot
+span every direction a specimen may vary in), is added, scaled by how many specimens each
+side averages. The residual's χ² is then the Mahalanobis form rᵀΣ⁻¹r (χ²(N) when nothing
+is missing), and candidate effects are fitted in the whitened coordinates, so a shape that
+a specimen change could make weighs little and one that no specimen makes weighs much.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def ledoit_wolf(x: np.ndarray) -> tuple[np.ndarray, float]:
+    """Ledoit & Wolf (2004) shrinkage of the sample covariance of ``x`` (samples ×
+    variables, each variable already scaled to unit SD) toward the identity: (covariance,
+    shrinkage intensity in [0, 1])."""
+    k, p = x.shape
+    xc = x - x.mean(axis=0)
+    s = xc.T @ xc / k
+    mu = float(np.trace(s)) / p
+    delta2 = float(np.sum((s - mu * np.eye(p)) ** 2)) / p
+    beta2 = sum(float(np.sum((np.outer(r, r) - s) ** 2)) for r in xc) / (k * k * p)
+    lam = 1.0 if delta2 <= 0 else min(beta2, delta2) / delta2
+    return lam * mu * np.eye(p) + (1.0 - lam) * s, lam
+
+
+@dataclass
+class SeedScatter:
+    """The model's specimen-to-specimen covariance over the concatenated grid of
+    ``names`` (per seed curves in, K ≥ 3 seeds)."""
+
+    names: list[str]
+    sizes: list[int]
+    cov: np.ndarray  # (N, N) covariance of ONE specimen's curves about the mean
+    seeds: list[int]
+    shrinkage: float
+    sd_relative: dict[str, float] = field(default_factory=dict)  # median SD / curve RMS
+
+    def describe(self) -> dict:
+        return {"seeds": self.seeds, "shrinkage": self.shrinkage,
+                "sd_relative_median": self.sd_relative,
+                "what": "covariance of one specimen's curves about the mean of "
+                        f"{len(self.seeds)} model specimens (Ledoit-Wolf shrinkage "
+                        f"{self.shrinkage:.2f} toward its diagonal)"}
+
+
+def seed_covariance(curves: dict[str, np.ndarray], names: list[str],
+                    seeds) -> SeedScatter:
+    """:class:`SeedScatter` from per-seed curves ``{channel: (K, n)}`` on the measured
+    grid. Points where a seed's curve is missing (NaN) get no correlation."""
+    blocks = [np.atleast_2d(np.asarray(curves[n], float)) for n in names]
+    k = blocks[0].shape[0]
+    if k < 3:
+        raise ValueError(f"specimen scatter needs 3 or more seeds, got {k}")
+    y = np.concatenate(blocks, axis=1)
+    sd = np.nanstd(y, axis=0, ddof=1)
+    ok = np.all(np.isfinite(y), axis=0) & (sd > 0)
+    p = y.shape[1]
+    cov = np.zeros((p, p))
+    lam = 1.0
+    if ok.sum() >= 2:
+        z = (y[:, ok] - y[:, ok].mean(axis=0)) / sd[ok]
+        corr, lam = ledoit_wolf(z)
+        # Ledoit-Wolf's identity target is a unit diagonal in these units: the SDs stay
+        # the sample's, only the correlations shrink (a covariance with K-1 modes would
+        # call every other direction noiseless)
+        corr = corr / np.sqrt(np.outer(np.diag(corr), np.diag(corr)))
+        idx = np.flatnonzero(ok)
+        cov[np.ix_(idx, idx)] = corr * np.outer(sd[ok], sd[ok])
+    rel, start = {}, 0
+    for n, b in zip(names, blocks):
+        s = sd[start:start + b.shape[1]]
+        rms = float(np.sqrt(np.nanmean(b ** 2)))
+        rel[n] = float(np.nanmedian(s) / rms) if rms > 0 and np.isfinite(s).any() else 0.0
+        start += b.shape[1]
+    return SeedScatter(list(names), [b.shape[1] for b in blocks], cov,
+                       [int(s) for s in seeds], float(lam), rel)
+
+
+class NoiseModel:
+    """Covariance of (measured mean − model mean) over the concatenated grid of
+    ``names``: ``diag`` (variance per point: measurement noise and model jitter) plus,
+    when ``scatter`` is given, its specimen covariance × ``scale`` (1/specimens in the
+    model's mean + 1/specimens in the measurement's)."""
+
+    def __init__(self, names: list[str], diag: dict[str, np.ndarray],
+                 scatter: SeedScatter | None = None, scale: float = 0.0):
+        self.names = list(names)
+        self.sizes = [int(np.size(diag[n])) for n in self.names]
+        self.diag = np.concatenate([np.asarray(diag[n], float) for n in self.names])
+        self.cov = np.diag(self.diag)
+        self.scatter, self.scale = scatter, float(scale)
+        if scatter is not None:
+            if scatter.names != self.names or scatter.sizes != self.sizes:
+                raise ValueError("specimen scatter was measured on another grid")
+            self.cov = self.cov + self.scale * scatter.cov
+        self._chol: dict[bytes, np.ndarray] = {}
+
+    @property
+    def correlated(self) -> bool:
+        return self.scatter is not None and self.scale > 0
+
+    def concat(self, r: dict[str, np.ndarray]) -> np.ndarray:
+        return np.concatenate([np.asarray(r[n], float) for n in self.names])
+
+    def split(self, v: np.ndarray) -> dict[str, np.ndarray]:
+        out, start = {}, 0
+        for n, size in zip(self.names, self.sizes):
+            out[n] = v[start:start + size]
+            start += size
+        return out
+
+    def marginal_sd(self) -> dict[str, np.ndarray]:
+        return self.split(np.sqrt(np.diag(self.cov)))
+
+    def whiten(self, v: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """L⁻¹ v[mask] with Σ[mask, mask] = L Lᵀ: coordinates in which the noise is white,
+        so that Σ w² is rᵀΣ⁻¹r."""
+        key = mask.tobytes()
+        if key not in self._chol:
+            sub = self.cov[np.ix_(mask, mask)]
+            self._chol[key] = np.linalg.cholesky(sub)
+        from scipy.linalg import solve_triangular
+        return solve_triangular(self._chol[key], v[mask], lower=True)
+
+    def chi2(self, v: np.ndarray, mask: np.ndarray) -> float:
+        if not mask.any():
+            return 0.0
+        w = self.whiten(v, mask)
+        return float(w @ w)
+
+    def describe(self) -> dict:
+        doc = {"correlated": self.correlated}
+        if self.scatter is not None:
+            doc["specimen_scatter"] = {**self.scatter.describe(), "scale": self.scale}
+        return doc
+
+
+def scatter_scale(model_specimens: int, measured_replicates: int) -> float:
+    """Specimen variance in (measured mean − model mean), in units of one specimen's: each
+    side's mean of independent specimens contributes 1/count."""
+    return 1.0 / max(1, model_specimens) + 1.0 / max(1, measured_replicates)
+
+
+def finite_mask(*vectors: np.ndarray) -> np.ndarray:
+    ok = np.ones(vectors[0].shape, bool)
+    for v in vectors:
+        ok &= np.isfinite(v)
+    return ok
+
+
+def rms(chi2: float, n: int) -> float:
+    return math.sqrt(chi2 / n) if n else math.nan
