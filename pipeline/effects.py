@@ -150,6 +150,14 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (PILE,),
            (EffectParameter("inner_friction_factor", "-", 1.0, 1.0, 3.0,
                             doc="inner-face friction / the layer's pile-soil friction"),)),
+    Effect("section_joints",
+           "construction: the piles come in 2 m sections (paper Sec. 2.3), so the jacking "
+           "stops at every joint (2 m, 4 m, ...) while the next section is welded on; the "
+           "pile stands still there, the soil relaxing under its load, then restarts",
+           (PILE,),
+           (EffectParameter("pause_s", "s", 0.0, 0.0, 10.0,
+                            doc="model seconds the pile stands at each joint (at the "
+                                "quick preset's 0.02 m/s, 1 s is one 0.02 m row's push)"),)),
     Effect("shaft_factor_3d",
            "the 2D-to-3D mapping of shaft friction (a plane-strain wall is not a pipe's "
            "curved face): outer and inner friction scaled",

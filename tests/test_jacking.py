@@ -242,3 +242,35 @@ def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, fu
     assert Path(again.params_file).resolve() == (elsewhere / "calibration" /
                                                   "table2.json").resolve()
     assert finished_meta(elsewhere / "jack" / "a", again) is not None
+
+
+def test_section_joints_stop_the_pile_and_a_resumed_run_pauses_once(tmp_path, cache,
+                                                                     monkeypatch):
+    """section_joints: the pile stands at every section joint (sections shortened to
+    0.1 m here, so the 0.3 m push meets two), keeps its row depths, relaxes while it
+    stands, and a run interrupted between the joints resumes to the same rows."""
+    from jackdem.pipeline.pile import jacking
+
+    setup = jacking.load_setup()
+    setup["pile"]["section_length_m"] = 0.1
+    monkeypatch.setattr(jacking, "load_setup", lambda: setup)
+    cfg = JackingConfig(condition="b", preset="test", depth=0.3, snapshot_depths=(),
+                        checkpoint_m=0.1, effects={"section_joints": {"pause_s": 0.3}})
+    whole = tmp_path / "whole"
+    meta = run_jacking(cfg, whole, cache_dir=cache, progress=False)
+    pauses = meta["pauses"]
+    assert [p["depth_m"] for p in pauses] == [0.1, 0.2]
+    assert all(p["steps"] == round(0.3 / meta["timestep_s"]) for p in pauses)
+    # standing still, the soil relaxes: the force on the pile drops
+    assert all(0 < p["force_2d_after_N_per_m"] < p["force_2d_before_N_per_m"]
+               for p in pauses), pauses
+    a = pd.read_csv(whole / "jacking.csv")
+    assert np.allclose(a["depth_m"], np.arange(1, 16) * 0.02)
+    jumps = np.diff(a["step"].to_numpy())
+    assert jumps[4] == jumps[0] + pauses[0]["steps"] and jumps[9] == jumps[0] + pauses[1]["steps"]
+    parts = tmp_path / "parts"
+    first = run_jacking(cfg, parts, cache_dir=cache, progress=False, stop_after_rows=7)
+    assert not first["complete"] and len(first.get("pauses", [])) == 1
+    second = run_jacking(cfg, parts, resume=True, cache_dir=cache, progress=False)
+    assert second["complete"] and second["pauses"] == pauses
+    pd.testing.assert_frame_equal(a, pd.read_csv(parts / "jacking.csv"))

@@ -28,6 +28,7 @@ from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
 
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
+from ..field import load_setup
 from ..io import save_figure, write_csv, write_json
 from .geometry import INNER, Pile, PileGeometry, add_pile, pile_material
 from ..soils import read_effects, read_pile_friction
@@ -206,13 +207,17 @@ class PileState:
     step0: int
     material: int
     pile_fric: float | str
+    #: section joints the pile has stood at (the section_joints effect), so that a resumed
+    #: run neither skips a pause nor repeats one
+    pauses_done: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict) -> "PileState":
-        return cls(**{f.name: data[f.name] for f in fields(cls)})
+        return cls(**{f.name: data[f.name] for f in fields(cls)
+                      if f.name in data or f.name != "pauses_done"})
 
     def pile(self, geometry: PileGeometry) -> Pile:
         return Pile(self.group, self.first_segment, self.centre_x, self.tip0_y, geometry)
@@ -251,7 +256,7 @@ class Recorder:
                 and len(run.rows) - self.rows_at_start >= run.stop_after_rows):
             self.stopped_early = True
             return True
-        return len(run.rows) >= run.n_rows
+        return len(run.rows) >= run.rows_goal
 
     def record(self, sim: Simulation, depth: float) -> None:
         """One row at tip depth ``depth`` from the interval's averaged forces."""
@@ -298,6 +303,8 @@ class JackingRun:
         self.geometry = PileGeometry()
         self.factors = self.geometry.factors()
         self.n_rows = int(round(self.cfg.depth / self.cfg.record_m))
+        self.rows_goal = self.n_rows  # the push stops at this row (a joint, or the end)
+        self.pauses: list[dict] = []  # the section joints stood at (section_joints)
         self.rows: list[dict] = []
         self.snapshots_done: set[str] = set()
         self.resumed_from: int | None = None
@@ -358,6 +365,7 @@ class JackingRun:
         self.state = PileState.from_dict(state["pile"])
         self.rows = state["rows"]
         self.snapshots_done = set(state["snapshots_done"])
+        self.pauses = list(state.get("pauses") or [])
         self.resumed_from = len(self.rows)
         self.earlier_seconds = float(state.get("jacking_seconds", 0.0))
 
@@ -380,16 +388,56 @@ class JackingRun:
                                        "{remaining}{postfix}]")
         self.recorder = Recorder(self)
         self.t_run = time.perf_counter()
+        joints = self.joint_rows()
         try:
-            if len(self.rows) < self.n_rows:
-                total_steps = ((self.n_rows + state.row_offset) * state.steps_per_row
+            while len(self.rows) < self.n_rows and not self.recorder.stopped_early:
+                # at a joint the pile stands before it goes on (section_joints)
+                if state.pauses_done < len(joints) and len(self.rows) >= joints[
+                        state.pauses_done]:
+                    self.pause_at_joint(joints[state.pauses_done])
+                    continue
+                self.rows_goal = (joints[state.pauses_done] if state.pauses_done < len(joints)
+                                  else self.n_rows)
+                total_steps = ((self.rows_goal + state.row_offset) * state.steps_per_row
                                - (sim.step - state.step0))
                 sim.cycle(total_steps + state.steps_per_row, callback=self.recorder,
                           every=state.sample_every)
+                if len(self.rows) < self.rows_goal and not self.recorder.stopped_early:
+                    raise RuntimeError(f"the push ended at row {len(self.rows)} before row "
+                                       f"{self.rows_goal}: the step count is inconsistent")
         finally:  # also when interrupted: the bar's last line before the message
             if self.bar is not None:
                 self.bar.close()
         self.run_seconds = time.perf_counter() - self.t_run
+
+    def joint_rows(self) -> list[int]:
+        """Rows after which the pile stands at a section joint (the section_joints
+        effect; none when it is off): every section length (paper Sec. 2.3) above the
+        final depth."""
+        if effect_value(self.cfg.effects, "section_joints", "pause_s") <= 0:
+            return []
+        section = float(load_setup()["pile"]["section_length_m"])
+        rows_per_section = int(round(section / self.cfg.record_m))
+        return list(range(rows_per_section, self.n_rows, rows_per_section))
+
+    def pause_at_joint(self, row: int) -> None:
+        """The pile stands still for the effect's pause while the soil relaxes under it;
+        its force before and after goes into run.json's ``pauses``. The jacking clock
+        (``step0``) moves on by the pause, so rows keep their depths."""
+        sim, state = self.sim, self.state
+        pause_s = effect_value(self.cfg.effects, "section_joints", "pause_s")
+        steps = max(1, int(round(pause_s / sim.dt)))
+        before = self.pile.vertical_forces(sim)["group"]
+        sim.set_group_velocity(state.group, 0.0, 0.0)
+        sim.cycle(steps)
+        after = self.pile.vertical_forces(sim)["group"]
+        sim.set_group_velocity(state.group, 0.0, -self.cfg.pile_speed)
+        state.step0 += steps
+        state.pauses_done += 1
+        self.pauses.append({"depth_m": round(row * self.cfg.record_m, 6), "pause_s": pause_s,
+                            "steps": steps, "force_2d_before_N_per_m": float(before),
+                            "force_2d_after_N_per_m": float(after)})
+        self.checkpoint(sim)
 
     def write_vtk(self, sim: Simulation, depth: float) -> None:
         """The snapshot at tip depth ``depth`` as VTU files, added to ``vtk/series.pvd``.
@@ -416,7 +464,8 @@ class JackingRun:
             "format": PROGRESS_FORMAT, "config": _config_dict(self.cfg, self.out),
             "preset": self.cfg.preset_record(), "checkpoint": name,
             "pile": self.state.to_dict(), "rows": self.rows,
-            "snapshots_done": sorted(self.snapshots_done), "jacking_seconds": seconds})
+            "snapshots_done": sorted(self.snapshots_done), "jacking_seconds": seconds,
+            "pauses": self.pauses})
         for old in self.ckpt_dir.glob("state-*.npz"):
             if old.name != name:
                 old.unlink()
@@ -443,6 +492,7 @@ class JackingRun:
                                   "values": self.factors},
             "timestep_s": sim.dt, "density_scale": cfg.density_scale,
             "speed_m_s": cfg.pile_speed,
+            **({"pauses": self.pauses} if self.pauses else {}),
             "max_inertial_number": float(frame["inertial_number"].max()) if len(frame)
             else None,
             "max_inertial_number_below_1m": (float(frame.loc[below_1m, "inertial_number"]
