@@ -162,6 +162,9 @@ def test_analytic_effect_beyond_its_range_is_refitted_once_up_to_its_physical_li
     assert named["parameters"]["rr_fric"] == pytest.approx(0.75, rel=0.05)
     assert named["at_bound"] == [] and named["widened"]["widened_fit"]["chi2"] < first["chi2"]
     assert r["gap_after"]["p_value"] > 0.01
+    from jackdem.pipeline.discrepancy.section import render_section
+    html = render_section(r, "c.png", "g.png", "analytic", "analytic")
+    assert "widened once to its physical limit (rr_fric 0..1: the rolling moment" in html
 
 
 def test_analytic_effect_beyond_its_physical_limit_ends_on_it_and_is_flagged():

@@ -86,6 +86,10 @@ def test_other_specimen_raises_a_false_alarm_only_without_the_models_scatter():
         assert with_["noise_model"]["correlated"]
     assert alarms_without >= 4  # the offset alone is "significant" on most
     assert alarms_with == 0
+    from jackdem.pipeline.discrepancy.section import render_section
+    html = render_section(with_, "c.png", "g.png", "analytic", "analytic")
+    assert "specimen-to-specimen scatter: covariance of one specimen" in html.replace(
+        "&#39;", "'")
 
 
 def test_a_hidden_effect_in_another_specimen_is_still_named_and_recovered():

@@ -104,7 +104,10 @@ SECTION = """
 <p><b>{{ r.verdict }}.</b>
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
 ({{ e.parameters | parameter_text }};
-ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% for key, m in (e.implied_macro or {}).items() %}
+ΔBIC {{ '%.0f' % e.delta_bic }}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% if e.widened %}
+The first fit ended on its range ({{ e.widened.first_fit.parameters | parameter_text }}, χ² {{ '%.1f' % e.widened.first_fit.chi2 }});
+the range was widened once to its physical limit ({% for k, v in e.widened.range.items() %}{{ k }} {{ '%g' % v[0] }}..{{ '%g' % v[1] }}: {{ e.widened.why[k] }}{% if not loop.last %}; {% endif %}{% endfor %})
+and refitted: {{ e.widened.widened_fit.parameters | parameter_text }}, χ² {{ '%.1f' % e.widened.widened_fit.chi2 }}.{% endif %}{% for key, m in (e.implied_macro or {}).items() %}
 In lab terms, {{ key | replace('_', ' ') }} at {{ '%.2g' % m.factor }}× its strength: c = {{ '%.1f' % m.c_kPa }} kPa,
 φ = {{ '%.1f' % m.phi_deg }}° (c = 0 fit {{ '%.1f' % m.phi_c0_deg }}°), Es = {{ '%.1f' % m.es_MPa }} MPa, against Table 1's
 c = {{ m.table1.c_kPa if m.table1.c_kPa is not none else '/' }} kPa, φ = {{ m.table1.phi_deg }}°, Es = {{ m.table1.es_MPa }} MPa ({{ m.particles }}-disc specimens, seeds {{ m.seeds | join(', ') }}).{% endfor %}{% endfor %}
@@ -125,10 +128,12 @@ decides, and an estimate "not checked" was not worth a run.</p>
 <td>{{ '%.1f' % row.chi2_before }}</td><td>{{ '%.1f' % row.chi2_best }}</td>
 <td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
 <td>{{ row.runs }}</td>
-<td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{{ row.estimate_linear | parameter_text }}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}</td></tr>{% endfor %}</table>
+<td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{{ row.estimate_linear | parameter_text }}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}{% if row.estimate_secant %}; secant step {{ row.estimate_secant | parameter_text }}{% endif %}</td></tr>{% endfor %}</table>
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
-<p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.
+<p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.{% if r.noise_model and r.noise_model.specimen_scatter %}
+Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
+(a measured specimen is never the model's own); χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
@@ -188,6 +193,10 @@ def segment_shares(result: dict) -> dict:
 def next_step(result: dict) -> str:
     """What a user would do after this verdict."""
     bound = [b for e in result.get("named_effects", []) for b in e.get("at_bound") or []]
+    if bound and any(e.get("widened") for e in result.get("named_effects", [])):
+        return ("The named effect was widened once to its physical limit and still ends on it ("
+                + "; ".join(bound) + "): it is standing in for something larger than it can "
+                "be. Read it as a direction, not a size.")
     if bound:
         return ("The named effect sits at the edge of its range (" + "; ".join(bound)
                 + "): widen the range once, up to its physical limit, and rerun; if it keeps "
