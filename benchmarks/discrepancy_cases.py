@@ -35,6 +35,11 @@ LAB_OTHER_SEED_CASES = [("medium_sand", "", 15), ("filling_sand", "", 16),
 PILE_CASES = [("a", "shallow_disturbance=0.6"), ("a", "rolling_resistance=0.3"),
               ("a", "loading_rate=5"), ("b", "rolling_resistance=0.3"),
               ("a", "interface_friction.filling_sand=2.5"), ("a", "")]
+# the effects of issue 24 (a 1 m pile meets no 2 m section joint, so section_joints is
+# measured at the quick preset instead: benchmarks/gap_parts.py), and a null case whose
+# three piles stand on site seeds 3-5, not the diagnosis's 0-2 (as real piles never do)
+PILE_CASES_24 = [("a", "axisymmetric_plug=2", 0), ("a", "layer_strength.filling_sand=2.0", 0),
+                 ("a", "", 3)]
 
 
 def one_case(model: str, effect: str, condition: str | None, work: Path, particles: int,
@@ -44,7 +49,7 @@ def one_case(model: str, effect: str, condition: str | None, work: Path, particl
     from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
     name = (effect or "null").replace("=", "-").replace(".", "-") + (
-        f"-{condition}" if condition else f"-{layer}-s{model_seed}")
+        f"-{condition}-s{model_seed}" if condition else f"-{layer}-s{model_seed}")
     data = work / f"{model}-{name}.csv"
     common = ["--params", PARAMS]
     if model == "lab":
@@ -98,6 +103,8 @@ def main(argv=None) -> int:
     parser.add_argument("--only", default=None, help="run only cases containing this text")
     parser.add_argument("--other-seeds", action="store_true",
                         help="lab: the cases whose data come from other specimen seeds")
+    parser.add_argument("--issue24", action="store_true",
+                        help="pile: the cases of the new effects and the other-site null")
     parser.add_argument("--scatter-seeds", default=None,
                         help="pass --scatter-seeds N to the lab diagnoses")
     parser.add_argument("--json", action="store_true")
@@ -108,6 +115,8 @@ def main(argv=None) -> int:
         cases = [(None, e, layer, s) for layer, e, s in LAB_OTHER_SEED_CASES]
     elif args.model == "lab":
         cases = [(None, e, "filling_sand", 0) for e in LAB_CASES]
+    elif args.issue24:
+        cases = [(c, e, None, s) for c, e, s in PILE_CASES_24]
     else:
         cases = [(c, e, None, 0) for c, e in PILE_CASES]
     extra = ("--scatter-seeds", args.scatter_seeds) if args.scatter_seeds is not None else ()

@@ -6,6 +6,10 @@ with a pause at every 2 m section joint (``section_joints``), the total resistan
 relaxation and restart.
 
     python benchmarks/gap_parts.py [--seeds 0] [--work jackdem-out/gap-parts]
+    python benchmarks/gap_parts.py --diagnose jackdem-out/field-new   # then: the field
+        # diagnoses of both conditions with the two new candidates, started from copies of
+        # the shipped ones (field_data/diagnosis/, whose stored runs they reuse) and from
+        # the runs above
 
 Resumable: finished runs in --work are reused (``run_or_reuse``); results in
 ``benchmarks/results/gap_parts.json``.
@@ -13,6 +17,7 @@ Resumable: finished runs in --work are reused (``run_or_reuse``); results in
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -60,6 +65,50 @@ def field_mean(condition: str) -> dict:
     return out
 
 
+def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
+    """Field diagnoses (site seed 0, one round) of both conditions with the two new
+    candidates only, in copies of the shipped diagnoses; the probe runs above are copied
+    into each copy's run folder under the names the diagnosis gives them, their recorded
+    parameter path rewritten for the new place (run.json keeps it relative)."""
+    import shutil
+
+    from jackdem.calib.executor import make_executor
+    from jackdem.dem.provenance import portable_path
+    from jackdem.pipeline.discrepancy.run import DiagnosisConfig, run_diagnosis
+    from jackdem.pipeline.discrepancy.store import effects_key
+    from jackdem.pipeline.effects import check_effects
+    from jackdem.pipeline.io import write_json
+
+    docs = []
+    for condition in "ab":
+        target = out / f"field-{condition}"
+        if not target.exists():
+            shutil.copytree(ROOT / "field_data" / "diagnosis" / f"field-{condition}", target)
+        for variant, effects in VARIANTS.items():
+            src = work / f"{condition}-{variant}-s0"
+            if not effects or not (src / "run.json").is_file():
+                continue
+            dst = target / "runs" / f"{condition}-quick-{effects_key(check_effects(effects, 'pile'))}-s0"
+            if not dst.exists():
+                shutil.copytree(src, dst, ignore=shutil.ignore_patterns("checkpoint"))
+                meta = json.loads((dst / "run.json").read_text())
+                meta["config"]["params_file"] = portable_path(PARAMS, dst)
+                write_json(dst / "run.json", meta)
+        cfg = DiagnosisConfig.field(condition, "quick", PARAMS, target)
+        cfg = DiagnosisConfig(**{**cfg.__dict__, "candidates": ("axisymmetric_plug",
+                                                                "section_joints")})
+        with make_executor(workers) as pool:
+            doc = run_diagnosis(cfg, log=lambda m: print(m, file=sys.stderr, flush=True),
+                                executor=pool)
+        docs.append(doc)
+        for row in doc["ranking"]:
+            print(f"{condition}: {row['name']}: closes {100 * row['closes_excess']:.1f} % of "
+                  f"the excess chi2 at {row['parameters']} (dBIC {row['delta_bic']:.0f}"
+                  f"{'; ' + '; '.join(row['at_bound']) if row['at_bound'] else ''})")
+        print(f"{condition}: {doc['verdict']}")
+    return docs
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -68,6 +117,8 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                              "gap_parts.json"))
+    parser.add_argument("--diagnose", default=None, metavar="DIR",
+                        help="after the runs: the field diagnoses with the new candidates")
     args = parser.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     work = Path(args.work).resolve()
@@ -102,6 +153,8 @@ def main(argv=None) -> int:
         print(f"{row['condition']} {row['variant']:<22} x none: " + ", ".join(
             f"{d} m {row['ratio_to_none'][d]:.2f}" for d in row["at"]) + "; field/model: "
             + ", ".join(f"{row['field_over_model'][d]:.1f}" for d in row["at"]))
+    if args.diagnose:
+        diagnose_new_candidates(work, Path(args.diagnose).resolve(), args.workers)
     return 0
 
 

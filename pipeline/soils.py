@@ -124,6 +124,17 @@ def read_parameter_file(path) -> dict[str, dict]:
     return {"*": check_parameters(params, str(path))}
 
 
+def parameter_digest(path) -> str:
+    """SHA-256 of what a parameter file gives a model run: its layers' parameters, the
+    pile–soil friction table and the effects, as checked values. Provenance (the command
+    that wrote it, timings, versions) does not count, so a file whose record is rewritten
+    still keys the same stored runs."""
+    import hashlib
+    content = {"layers": read_parameter_file(path), "pile_fric": read_pile_friction(path),
+               "effects": read_effects(path)}
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
 def read_pile_friction(path) -> dict[str, float]:
     """The ``pile_fric`` table of a parameter file ({layer key: pile–soil friction
     coefficient}; {} when it has none): what ``jackdem interface`` calibrates."""

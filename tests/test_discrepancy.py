@@ -392,3 +392,41 @@ def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(t
     for bad in ("0", "-0.1", "fast", "nan", "inf"):
         with pytest.raises(ValueError, match="--push-speed"):
             measured_speed(bad, tmp_path / "synth.csv")
+
+
+def test_the_shipped_field_diagnoses_rebuild_from_their_stored_runs():
+    """The stores of field_data/diagnosis/ key their runs by the model's identity, the
+    parameter file by what it gives the runs (not its bytes: its provenance may be
+    rewritten), so a rerun finds every run without making one."""
+    from jackdem.pipeline.discrepancy.models import PileModel
+    from jackdem.pipeline.discrepancy.measured import read_measured
+    from jackdem.pipeline.discrepancy.run import FIELD_CURVES
+    from jackdem.pipeline.soils import parameter_digest
+
+    for condition in "ab":
+        folder = FIELD_DATA / SHIPPED_DIAGNOSES / f"field-{condition}"
+        measured = read_measured(FIELD_CURVES, "pile", condition)
+        model = PileModel(condition, "quick", PARAMS, str(folder / "runs"))
+        store = EvaluationStore(folder / "evaluations.jsonl", {
+            "model": model.identity(), "grid": [c.x.tolist() for c in measured.channels]})
+        doc = json.loads((folder / "discrepancy.json").read_text())
+        named = [merge_named(doc, r) for r in doc["rounds"]]
+        assert store.get({}) is not None and all(store.get(e) is not None for e in named)
+    # the digest ignores provenance, not parameters
+    import tempfile
+    text = Path(PARAMS).read_text()
+    with tempfile.TemporaryDirectory() as tmp:
+        other = Path(tmp) / "p.json"
+        other.write_text(text.replace('"command": "', '"command": "moved '))
+        assert parameter_digest(other) == parameter_digest(PARAMS)
+        doc = json.loads(text)
+        first = next(iter(doc["layers"]))
+        doc["layers"][first]["fric"] *= 1.01
+        other.write_text(json.dumps(doc))
+        assert parameter_digest(other) != parameter_digest(PARAMS)
+
+
+def merge_named(doc: dict, round_doc: dict) -> dict:
+    """The effect set a round's best-ranked candidate was run with (its best parameters)."""
+    row = round_doc["ranking"][0]
+    return {row["name"]: check_effects({row["name"]: row["parameters"]}, "pile")[row["name"]]}

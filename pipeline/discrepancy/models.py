@@ -184,9 +184,8 @@ class PileModel:
         self.preset_contents = cfg.preset_record()  # a preset name may be redefined
         self.params_sha256 = None
         if self.params_file:
-            import hashlib
-            from pathlib import Path
-            self.params_sha256 = hashlib.sha256(Path(self.params_file).read_bytes()).hexdigest()
+            from ..soils import parameter_digest
+            self.params_sha256 = parameter_digest(self.params_file)
         self.layers = profile_in_container(self.condition, cfg.spec.depth_m)
         from ..soils import layer_parameters, soil_sample
         self.bonded = {layer["key"]: soil_sample(layer["key"], layer_parameters(
