@@ -7,7 +7,7 @@ relaxation and restart.
 
     python benchmarks/gap_parts.py [--seeds 0] [--work jackdem-out/gap-parts]
     python benchmarks/gap_parts.py --diagnose jackdem-out/field-new   # then: the field
-        # diagnoses of both conditions with the two new candidates, started from copies of
+        # diagnoses of both conditions with the two new candidates added, from copies of
         # the shipped ones (field_data/diagnosis/, whose stored runs they reuse) and from
         # the runs above
 
@@ -67,7 +67,8 @@ def field_mean(condition: str) -> dict:
 
 def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
     """Field diagnoses (site seed 0, one round) of both conditions with the two new
-    candidates only, in copies of the shipped diagnoses; the probe runs above are copied
+    candidates beside the old ones, in copies of the shipped diagnoses (whose runs of the
+    old candidates are reused); the probe runs above are copied
     into each copy's run folder under the names the diagnosis gives them, their recorded
     parameter path rewritten for the new place (run.json keeps it relative)."""
     import shutil
@@ -76,7 +77,7 @@ def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
     from jackdem.dem.provenance import portable_path
     from jackdem.pipeline.discrepancy.run import DiagnosisConfig, run_diagnosis
     from jackdem.pipeline.discrepancy.store import effects_key
-    from jackdem.pipeline.effects import check_effects
+    from jackdem.pipeline.effects import EFFECTS, check_effects
     from jackdem.pipeline.io import write_json
 
     docs = []
@@ -95,8 +96,10 @@ def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
                 meta["config"]["params_file"] = portable_path(PARAMS, dst)
                 write_json(dst / "run.json", meta)
         cfg = DiagnosisConfig.field(condition, "quick", PARAMS, target)
-        cfg = DiagnosisConfig(**{**cfg.__dict__, "candidates": ("axisymmetric_plug",
-                                                                "section_joints")})
+        # every pile candidate but the per-layer strength factor, whose probes (two per
+        # layer the pile reaches) would cost eight more runs per condition
+        cfg = DiagnosisConfig(**{**cfg.__dict__, "candidates": tuple(
+            n for n, e in EFFECTS.items() if "pile" in e.models and n != "layer_strength")})
         with make_executor(workers) as pool:
             doc = run_diagnosis(cfg, log=lambda m: print(m, file=sys.stderr, flush=True),
                                 executor=pool)
