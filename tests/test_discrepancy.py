@@ -430,3 +430,26 @@ def merge_named(doc: dict, round_doc: dict) -> dict:
     """The effect set a round's best-ranked candidate was run with (its best parameters)."""
     row = round_doc["ranking"][0]
     return {row["name"]: check_effects({row["name"]: row["parameters"]}, "pile")[row["name"]]}
+
+
+def test_a_pile_model_submits_one_run_per_site_seed_in_its_own_folder(tmp_path):
+    """What a pile diagnosis hands its pool (no run is made): one task per seed, each in a
+    folder named by the effect set, so a rerun finds its runs."""
+    from jackdem.pipeline.discrepancy.models import PileModel, pile_task
+    from jackdem.pipeline.discrepancy.store import effects_key
+
+    class Recording:
+        def __init__(self):
+            self.calls = []
+
+        def submit(self, fn, *args):
+            self.calls.append((fn, args))
+            return len(self.calls)
+
+    model = PileModel("a", "test", PARAMS, str(tmp_path / "runs"), seeds=(0, 1))
+    pool = Recording()
+    effects = {"section_joints": {"pause_s": 5.0}}
+    assert model.submit(pool, effects, threads=2) == [1, 2]
+    for seed, (fn, args) in zip((0, 1), pool.calls):
+        assert fn is pile_task and args[3] == seed and args[4] == effects
+        assert args[5] == f"{tmp_path / 'runs'}/a-test-{effects_key(effects)}-s{seed}"

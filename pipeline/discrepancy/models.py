@@ -194,7 +194,7 @@ class PileModel:
     def submit(self, executor, effects: dict, threads: int = 1) -> list:
         """One task per seed, each on ``threads`` numba threads (the numbers do not
         depend on it)."""
-        from .workflow import effects_key
+        from .store import effects_key
         return [executor.submit(pile_task, self.condition, self.preset, self.params_file,
                                 seed, effects,
                                 f"{self.work_dir}/{self.condition}-{self.preset}-"
