@@ -208,6 +208,18 @@ def implied_macro(factors: dict, params_file, executor, particles: int =
     return out
 
 
+def recorded_measurement(path, out: Path) -> str:
+    """The measurement file as a diagnosis records it, never a path of this machine: a
+    file of jackdem's field data by its name there (``field_data/piles/curves.csv``),
+    any other relative to the diagnosis folder."""
+    from jackdem.dem.provenance import portable_path
+    path = Path(path).resolve()
+    try:
+        return "field_data/" + path.relative_to(FIELD_DATA.resolve()).as_posix()
+    except ValueError:
+        return portable_path(path, out)
+
+
 def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     from jackdem.calib.executor import default_workers, make_executor
 
@@ -234,6 +246,7 @@ def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     where = model.describe().get("layer") or "condition " + model.condition
     title = f"{config.model} model, {where}, {Path(config.measured).name}"
     doc = dict(diagnosis.document)
+    doc["measured"] = recorded_measurement(config.measured, out)
     doc.update({"title": title, **provenance(), "workers": workers,
                 "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
                             "evaluations.jsonl"]})
