@@ -15,8 +15,7 @@ The first two are a diagonal covariance. The third is measured, not assumed: the
 run on a few specimen seeds of its own (:func:`seed_covariance`), and their sample
 covariance, shrunk toward its diagonal by the Ledoit–Wolf rule (a handful of seeds cannot
 span every direction a specimen may vary in), is added, scaled by how many specimens each
-side averages (the model's runs are shifted to its specimens' mean, so its side is the
-mean of K). The residual's χ² is then the Mahalanobis form rᵀΣ⁻¹r (χ²(N) when nothing
+side averages. The residual's χ² is then the Mahalanobis form rᵀΣ⁻¹r (χ²(N) when nothing
 is missing), and candidate effects are fitted in the whitened coordinates, so a shape that
 a specimen change could make weighs little and one that no specimen makes weighs much.
 """
@@ -53,7 +52,6 @@ class SeedScatter:
     seeds: list[int]
     shrinkage: float
     sd_relative: dict[str, float] = field(default_factory=dict)  # median SD / curve RMS
-    mean: dict[str, np.ndarray] | None = None  # the K specimens' mean curve per channel
 
     def describe(self) -> dict:
         return {"seeds": self.seeds, "shrinkage": self.shrinkage,
@@ -93,8 +91,7 @@ def seed_covariance(curves: dict[str, np.ndarray], names: list[str],
         rel[n] = float(np.nanmedian(s) / rms) if rms > 0 and np.isfinite(s).any() else 0.0
         start += b.shape[1]
     return SeedScatter(list(names), [b.shape[1] for b in blocks], cov,
-                       [int(s) for s in seeds], float(lam), rel,
-                       {n: np.nanmean(b, axis=0) for n, b in zip(names, blocks)})
+                       [int(s) for s in seeds], float(lam), rel)
 
 
 class NoiseModel:
@@ -115,8 +112,6 @@ class NoiseModel:
                 raise ValueError("specimen scatter was measured on another grid")
             self.cov = self.cov + self.scale * scatter.cov
         self._chol: dict[bytes, np.ndarray] = {}
-        #: added to every model run before it is compared (see workflow.noise_model)
-        self.model_offset: dict[str, np.ndarray] | None = None
 
     @property
     def correlated(self) -> bool:
@@ -152,9 +147,7 @@ class NoiseModel:
         return float(w @ w)
 
     def describe(self) -> dict:
-        doc = {"correlated": self.correlated,
-               "model_offset": "the run without effects shifted to the mean of the "
-                               "specimen-scatter seeds" if self.model_offset else None}
+        doc = {"correlated": self.correlated}
         if self.scatter is not None:
             doc["specimen_scatter"] = {**self.scatter.describe(), "scale": self.scale}
         return doc

@@ -122,42 +122,21 @@ def model_scatter(sim: dict) -> dict[str, float]:
 
 
 def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
-                specimens: SeedScatter | None = None, model_specimens: int = 1,
-                sim0: dict | None = None) -> NoiseModel:
+                specimens: SeedScatter | None = None, model_specimens: int = 1) -> NoiseModel:
     """The covariance of (measured − model): measurement noise and model jitter per point,
-    plus the model's specimen scatter when it was measured (see :mod:`.noise`).
-
-    With specimen scatter, the model's own specimens' mean (``specimens.mean``) also
-    corrects the model: every run is shifted by (that mean − ``sim0``, the run without
-    effects), so the model stands for the mean specimen rather than its one seed (a
-    control variate: the same packing deviates alike with and without an effect), and
-    the model side's specimen variance falls from 1/seeds to 1/K."""
+    plus the model's specimen scatter when it was measured (see :mod:`.noise`), for a
+    model that averages ``model_specimens`` specimens."""
     names = [c.name for c in measured.channels]
     diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
             for c in measured.channels}
     replicates = min(c.replicates for c in measured.channels)
-    if specimens is None:
-        return NoiseModel(names, diag)
-    offset = None
-    if sim0 is not None and specimens.mean is not None:
-        offset = {n: np.nan_to_num(specimens.mean[n] - sim0[n]) for n in names}
-        model_specimens = len(specimens.seeds)
-    noise = NoiseModel(names, diag, specimens, scatter_scale(model_specimens, replicates))
-    noise.model_offset = offset
-    return noise
-
-
-def as_compared(sim: dict, noise: NoiseModel) -> dict:
-    """A model run as the residual compares it (with the specimen-mean offset)."""
-    offset = getattr(noise, "model_offset", None) or {}
-    return {k: np.asarray(v, float) + offset.get(k, 0.0) for k, v in sim.items()}
+    return NoiseModel(names, diag, specimens,
+                      scatter_scale(model_specimens, replicates) if specimens else 0.0)
 
 
 def residual(measured: Measured, sim: dict, noise: NoiseModel) -> Residual:
     sds = noise.marginal_sd()
-    offset = getattr(noise, "model_offset", None) or {}
-    raw = {c.name: c.mean - (sim[c.name] + offset.get(c.name, 0.0))
-           for c in measured.channels}
+    raw = {c.name: c.mean - sim[c.name] for c in measured.channels}
     z = {name: raw[name] / sds[name] for name in raw}
     return Residual(z, sds, noise, raw)
 
@@ -530,10 +509,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     sim0 = runner.outputs([current])[0]
     specimens = specimen_scatter(model, measured, executor, out, current, log)
     noise = noise_model(measured, meas_sd, model_scatter(sim0), specimens,
-                        len(getattr(model, "seeds", (0,))), sim0)
+                        len(getattr(model, "seeds", (0,))))
     res0 = residual(measured, sim0, noise)
     segs0 = segments(measured, res0, model.label, alpha)
-    sims = {"before": as_compared(sim0, noise)}  # the curves the residuals see
+    sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
     sim_now, res_now = sim0, res0
     for r in range(rounds):
@@ -563,7 +542,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                     out = runner.store.get(merge(current, {row["name"]: row["parameters"]}))
                     if out is not None:
                         sims[f"with {row['name']} (closes {100 * row['closes_excess']:.0f} "
-                             "% of the excess)"] = as_compared(out, noise)
+                             "% of the excess)"] = out
             verdict = ((f"{_names(named)} added; " if named else "") +
                        "significant disagreement that no candidate explains")
             break
@@ -626,7 +605,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                                                    "rms_z", "rms_z_after", "significant")}
                                 for s in where]})
         current, sim_now, res_now = trial, sim_new, res_new
-        sims[f"after {cand.effect}"] = as_compared(sim_new, noise)
+        sims[f"after {cand.effect}"] = sim_new
     else:
         verdict = (f"{_names(named)} added; the disagreement is still significant after "
                    "the last round" if res_now.p_value() < alpha else
