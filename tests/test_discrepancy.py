@@ -453,3 +453,11 @@ def test_a_pile_model_submits_one_run_per_site_seed_in_its_own_folder(tmp_path):
     for seed, (fn, args) in zip((0, 1), pool.calls):
         assert fn is pile_task and args[3] == seed and args[4] == effects
         assert args[5] == f"{tmp_path / 'runs'}/a-test-{effects_key(effects)}-s{seed}"
+
+
+def test_section_joints_are_no_candidate_for_a_push_that_ends_before_the_first_joint(tmp_path):
+    from jackdem.pipeline.discrepancy.models import PileModel
+    short = PileModel("a", "test", PARAMS, str(tmp_path / "runs"))  # a 1 m push
+    assert "before the first section joint (2 m" in short.not_applicable("section_joints")
+    assert PileModel("a", "quick", PARAMS, str(tmp_path / "runs")).not_applicable(
+        "section_joints") is None

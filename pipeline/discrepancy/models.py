@@ -215,6 +215,12 @@ class PileModel:
         if name == "bond_strength_ratio" and not any(
                 self.bonded[layer["key"]] for layer in self.pushed_layers()):
             return "no bonded layer within the pushed depth"
+        if name == "section_joints":
+            from ..field import load_setup
+            section = float(load_setup()["pile"]["section_length_m"])
+            if self.depth_m <= section + 1e-9:
+                return (f"the push ends at {self.depth_m:g} m, before the first section "
+                        f"joint ({section:g} m, paper Sec. 2.3)")
         if name == "loading_rate" and self.measured_speed_m_s is not None \
                 and self.measured_speed_m_s <= self.speed_m_s:
             # the effect only speeds the model up (factor >= 1): resistance it adds is
