@@ -79,8 +79,9 @@ def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_
         _, err = proc.communicate(timeout=10)
     except subprocess.TimeoutExpired:
         # CPython drops a KeyboardInterrupt raised while a finaliser (__del__) runs, with
-        # "Exception ignored in ...": that Ctrl-C is lost, and a user presses it again
-        # (seen once in CI: the calibration then ran to its end with status 0)
+        # "Exception ignored in ...": that Ctrl-C is lost, and a user presses it again.
+        # Once in CI one SIGINT left the calibration running to its end with status 0;
+        # a lost interrupt of this kind is the likely cause, not a proven one
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
