@@ -17,6 +17,13 @@ pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 JACKDEM = [sys.executable, "-m", "jackdem.pipeline.cli"]
 
 
+def _ctrl_c_as_at_a_terminal() -> None:
+    """The child's Ctrl-C as at a terminal. A shell starts background jobs with SIGINT
+    ignored, and Python then installs no KeyboardInterrupt handler: under such a runner
+    (a CI job started with ``&``) the command would rightly ignore the test's SIGINT."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
@@ -57,7 +64,7 @@ def _start_calibration(tmp_path):
                                        "150", "--search-particles", "150", "--budget", "40",
                                        "--workers", "2", "--out", str(out)],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=_ctrl_c_as_at_a_terminal)
     return proc, out / "history_medium_sand.jsonl"
 
 
@@ -75,20 +82,12 @@ def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_
     assert workers  # the pool is running
     before = evaluations()
     proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        # CPython drops a KeyboardInterrupt raised while a finaliser (__del__) runs, with
-        # "Exception ignored in ...": that Ctrl-C is lost, and a user presses it again.
-        # Once in CI one SIGINT left the calibration running to its end with status 0;
-        # a lost interrupt of this kind is the likely cause, not a proven one
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err[-2000:]
     last = err.strip().splitlines()[-1]
     assert last.startswith("jackdem calibrate: interrupted;") and "--resume" in last
     assert "continue with: jackdem calibrate --layer medium_sand" in last
-    assert "Traceback" not in err.split("Exception ignored in")[0]
+    assert "Traceback" not in err
     end = time.monotonic() + 10
     while any(_alive(w) for w in workers) and time.monotonic() < end:
         time.sleep(0.2)
@@ -106,7 +105,8 @@ def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_pat
     args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.6", "--out",
             str(out), "--cache", str(tmp_path / "cache")]
     proc = subprocess.Popen(JACKDEM + args, cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_ctrl_c_as_at_a_terminal)
     progress = out / "checkpoint" / "progress.json"
     _wait_for(progress.exists, 240, "a checkpoint", proc)
     proc.send_signal(signum)
