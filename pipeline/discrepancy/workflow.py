@@ -3,7 +3,8 @@ effect explains it, add that effect, and show the gap shrink.
 
 1. **Where.** The residual (measured mean minus simulation) on the measurement's grid,
    standardised by the measurement noise (:func:`.measured.noise_sd`) and the
-   model's own point-to-point scatter. It is then cut into segments by change-point
+   model's own point-to-point scatter; for a lab model also by its specimen-to-specimen
+   scatter, a covariance (:mod:`.noise`), so that χ² is rᵀΣ⁻¹r. It is then cut into segments by change-point
    segmentation (``ruptures`` Pelt, l2 cost, penalty 3·ln n). A segment is significant
    when its χ² exceeds the noise at p < α, Bonferroni-corrected over the segments. Each
    segment is labelled with what the model knows there (test and strain range, or depth,
@@ -15,7 +16,9 @@ effect explains it, add that effect, and show the gap shrink.
    signatures to the residual (piecewise linear around "off") estimates the parameters.
    One more model run at that estimate checks it, for the best estimate and those that
    close at least a quarter of the excess χ² (the others could not clear the bar of
-   step 3 unless the linear model were badly off). The candidate's evidence
+   step 3 unless the linear model were badly off; a lab model checks every one), and a
+   secant step through the check corrects a strongly nonlinear estimate. A fit that ends
+   on a bound is widened once to the parameter's physical limit. The candidate's evidence
    is the smallest χ² seen, and its score is ΔBIC = χ²_now − (χ²_candidate + k·ln N):
    k parameters, N points.
 3. **Add it.** When the disagreement is significant (p < α overall), the best ΔBIC
