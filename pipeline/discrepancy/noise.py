@@ -21,7 +21,6 @@ a specimen change could make weighs little and one that no specimen makes weighs
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -165,6 +164,3 @@ def finite_mask(*vectors: np.ndarray) -> np.ndarray:
         ok &= np.isfinite(v)
     return ok
 
-
-def rms(chi2: float, n: int) -> float:
-    return math.sqrt(chi2 / n) if n else math.nan

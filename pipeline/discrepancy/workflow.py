@@ -430,7 +430,7 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel
 
 def widened(cand: Candidate, values: dict) -> Candidate | None:
     """The candidate with each parameter that ``values`` puts on a bound of its range
-    widened to that parameter's physical limit (:attr:`EffectParameter.limit_high`), its
+    widened to that parameter's physical limit (:attr:`EffectParameter.allowed`), its
     runs carried over; None when no such parameter has room beyond its range."""
     params = {p.name: p for p in EFFECTS[cand.effect].parameters}
     dims, grew = [], False
