@@ -158,6 +158,17 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (EffectParameter("pause_s", "s", 0.0, 0.0, 10.0,
                             doc="model seconds the pile stands at each joint (at the "
                                 "quick preset's 0.02 m/s, 1 s is one 0.02 m row's push)"),)),
+    Effect("in_situ_stress",
+           "an in-situ stress state: before the pile starts, the container's side walls "
+           "(in segments) are servoed to K0 = factor x (1 - sin phi) of each layer (Jaky, "
+           "phi from Table 1) at the geostatic vertical stress, instead of whatever "
+           "gravity settling between rigid walls leaves (the settled K0 is measured and "
+           "recorded either way)",
+           (PILE,),
+           (EffectParameter("k0_factor", "-", 0.0, 0.0, 2.0,
+                            doc="K0 / (1 - sin phi); 0 (off): the settled state. Below the "
+                                "active state (about 0.5 here) the soil yields and the "
+                                "walls stop at the K0 they reached (recorded)"),)),
     Effect("shaft_factor_3d",
            "the 2D-to-3D mapping of shaft friction (a plane-strain wall is not a pipe's "
            "curved face): outer and inner friction scaled",

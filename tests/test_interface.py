@@ -80,3 +80,35 @@ def test_interface_command_writes_a_params_file_the_pile_reads(tmp_path):
     assert abs(d["delta_deg"] - d["target_delta_deg"]) <= 0.5 or not d["within_tolerance"]
     assert read_pile_friction(out / "interface.json") == {"medium_sand": d["pile_fric"]}
     assert "medium_sand" in read_parameter_file(out / "interface.json")
+
+
+def _fake_measure(cap_deg):
+    """Steady δ of a wall of friction μ for discs that slide up to atan μ and roll above
+    ``cap_deg``: δ = min(atan μ, cap)."""
+    def measure(evaluator, wall_fric, seeds, executor):
+        d = min(math.degrees(math.atan(wall_fric)), cap_deg)
+        return {"wall_fric": float(wall_fric), "delta_deg": d, "delta_se_deg": 0.1,
+                "delta_peak_deg": d + 1.0, "per_seed": [d, d], "seconds": 0.0}
+    return measure
+
+
+def test_a_target_above_the_rolling_plateau_stops_at_the_least_friction_on_it(monkeypatch):
+    """Round discs cap δ where they roll along the wall: when more wall friction no
+    longer raises δ, the calibration stops (two tests, not seven), says the target is
+    not reachable and keeps the least friction on the plateau."""
+    from jackdem.pipeline.calibration import interface as itf
+
+    table2 = Path(__file__).resolve().parents[1] / "field_data/calibration/table2.json"
+    monkeypatch.setattr(itf, "_measure", _fake_measure(15.0))
+    d = itf.calibrate_interface("medium_sand", table2, executor=None)
+    target = 28 * 2 / 3  # 18.7°, above the 15° cap
+    assert d["target_delta_deg"] == pytest.approx(target)
+    assert len(d["tests"]) == 2 and not d["within_tolerance"]
+    assert d["plateau_deg"] == pytest.approx(15.0)
+    assert d["pile_fric"] == pytest.approx(math.tan(math.radians(target)))
+    assert "not reachable" in d["note"]
+    # below the cap the bisection finds the target as before
+    monkeypatch.setattr(itf, "_measure", _fake_measure(25.0))
+    d = itf.calibrate_interface("medium_sand", table2, executor=None)
+    assert d["within_tolerance"] and d["plateau_deg"] is None and d["note"] is None
+    assert d["delta_deg"] == pytest.approx(target, abs=0.5)

@@ -40,6 +40,9 @@ DEFAULT_SEEDS = (1, 2)
 #: stop when the seed-averaged steady δ is this close to its target (degrees)
 TOLERANCE_DEG = 0.5
 MAX_TESTS = 7
+#: a wall friction that raises δ by less than this over the last lower one has reached
+#: the plateau where the discs roll along the wall instead of sliding (degrees)
+PLATEAU_DEG = 0.3
 
 
 def interface_target(layer, ratio: float = INTERFACE_RATIO) -> float:
@@ -71,6 +74,7 @@ def calibrate_interface(layer, params_file, executor, ratio: float = INTERFACE_R
     tests = []
     t0 = time.perf_counter()
     best = None
+    plateau = None
     for _ in range(MAX_TESTS):
         # bisection on a log scale: δ(μ) flattens as the discs roll rather than slide
         mu = math.sqrt(lo * hi) if tests else lo
@@ -82,6 +86,20 @@ def calibrate_interface(layer, params_file, executor, ratio: float = INTERFACE_R
             best = m
         if abs(m["delta_deg"] - target) <= TOLERANCE_DEG:
             break
+        below = [t for t in tests[:-1] if t["wall_fric"] < mu]
+        if m["delta_deg"] < target and below and \
+                m["delta_deg"] - max(below, key=lambda t: t["wall_fric"])["delta_deg"] < PLATEAU_DEG:
+            # more friction no longer raises δ: the discs roll along the wall, and the
+            # target lies above what this soil's discs can give at any wall friction.
+            # The least friction on the plateau is the interface (more changes nothing)
+            plateau = m["delta_deg"]
+            best = min((t for t in tests if plateau - t["delta_deg"] < PLATEAU_DEG),
+                       key=lambda t: t["wall_fric"])
+            if log:
+                log(f"{key}: δ stays at {plateau:.2f}° for any wall friction above "
+                    f"{best['wall_fric']:.3f} (the discs roll); target {target:.2f}° "
+                    "not reachable")
+            break
         if m["delta_deg"] < target:
             lo = mu
         else:
@@ -92,6 +110,11 @@ def calibrate_interface(layer, params_file, executor, ratio: float = INTERFACE_R
             "pile_fric": best["wall_fric"], "delta_deg": best["delta_deg"],
             "delta_se_deg": best["delta_se_deg"], "delta_peak_deg": best["delta_peak_deg"],
             "within_tolerance": reached, "tolerance_deg": TOLERANCE_DEG,
+            "plateau_deg": plateau,
+            "note": None if plateau is None else (
+                f"δ reaches a plateau of {plateau:.2f}° (discs roll along the wall): the "
+                f"target {target:.2f}° is not reachable with round discs; pile_fric is the "
+                "least friction on the plateau"),
             "particle_fric": params["fric"], "tests": tests, "seeds": list(map(int, seeds)),
             "particles": int(particles), "sigma_n_kPa": list(DEFAULT_SIGMA_N_KPA),
             "parameter_source": source, "seconds": round(time.perf_counter() - t0, 1)}

@@ -28,7 +28,9 @@ from jackdem.dem.log import LOG
 from ..effects import soil_params_with_effects
 from ..effects import value as effect_value
 from ..field import load_layers, load_profiles
+from ..io import write_json
 from ..soils import DEFAULT_POROSITY, layer_parameters, soil_sample
+from .insitu import K0_TOLERANCE, SEGMENT_M, bring_to_k0, k0_by_layer
 
 GENERATOR_VERSION = "site/1"  # bump when the container recipe changes (invalidates caches)
 
@@ -203,25 +205,41 @@ def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAU
     return materials, meta, wall_id
 
 
-def container_walls(width: float, height: float, wall_id: int, materials) -> Walls:
+def container_walls(width: float, height: float, wall_id: int, materials,
+                    segment_m: float | None = None) -> Walls:
+    """The bottom and two side walls. ``segment_m``: side walls in pieces of about that
+    height up to ``height``, each a wall group of its own (so each can be servoed: the
+    in-situ stress state, :mod:`.insitu`), then one piece above; None: one piece each."""
     walls = Walls.empty()
     top = 1.5 * height  # side walls rise above the surface: heaved soil stays inside
     walls.add_group([((0.0, 0.0), (width, 0.0))], wall_id, materials)
-    walls.add_group([((width, 0.0), (width, top))], wall_id, materials)
-    walls.add_group([((0.0, top), (0.0, 0.0))], wall_id, materials)
+    if segment_m is None:
+        walls.add_group([((width, 0.0), (width, top))], wall_id, materials)
+        walls.add_group([((0.0, top), (0.0, 0.0))], wall_id, materials)
+        return walls
+    n = max(1, int(math.ceil(height / segment_m - 1e-9)))
+    ys = [height * k / n for k in range(n + 1)] + [top]
+    for y0, y1 in zip(ys[:-1], ys[1:]):
+        walls.add_group([((width, y0), (width, y1))], wall_id, materials)
+    for y0, y1 in zip(ys[:-1], ys[1:]):
+        walls.add_group([((0.0, y1), (0.0, y0))], wall_id, materials)
     return walls
 
 
 def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
-              layers: list[dict]) -> str:
+              layers: list[dict], k0_factor: float = 0.0) -> str:
     """Hash of everything the settled container depends on: recipe, condition, preset,
-    seed, each layer's parameters and its depths (profiles.json or shifted)."""
+    seed, each layer's parameters and its depths (profiles.json or shifted), and the
+    in-situ stress state it was brought to (only when one was: older keys stay valid)."""
     depths = [(layer["key"], layer["top_m"], layer["bottom_m"]) for layer in layers]
     # the parameters count, not the name of the file they came from
     meta = [{k: v for k, v in m.items() if k != "parameter_source"} for m in meta]
-    text = json.dumps({"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
-                       "seed": int(seed), "layers": meta, "depths": depths},
-                      sort_keys=True, default=str)
+    recipe = {"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
+              "seed": int(seed), "layers": meta, "depths": depths}
+    if k0_factor:
+        recipe["in_situ"] = {"k0_factor": float(k0_factor), "segment_m": SEGMENT_M,
+                             "tolerance": K0_TOLERANCE}
+    text = json.dumps(recipe, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:12]
 
 
@@ -241,9 +259,12 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
         layer["bonded"] = meta[k]["bonded"]
         layer["unit_weight_kN_m3"] = float(load_layers().loc[layer["key"],
                                                              "unit_weight_kN_m3"])
-    key = cache_key(condition, spec, seed, meta, layers)
+    k0_factor = effect_value(effects, "in_situ_stress", "k0_factor")
+    key = cache_key(condition, spec, seed, meta, layers, k0_factor)
     cache_dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = cache_dir / f"settled-{condition}-{spec.name}-s{seed}-{key}.npz"
+    # what bringing the container to K0 did cannot be measured again from the result
+    in_situ_file = path.with_suffix(".in_situ.json")
     info = {"cache_file": path.name, "cache_key": key, "layers": meta,
             "generator": GENERATOR_VERSION}
     sim = None
@@ -256,22 +277,36 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
         except CheckpointError as exc:  # a cache is disposable: make it again
             LOG.warning(f"{exc}; the settled site is generated again")
             path.unlink(missing_ok=True)
+    if sim is not None and k0_factor and not in_situ_file.is_file():
+        sim = None  # a K0 site whose record of the K0 step is lost: made again
     if sim is None:
         sim = _generate(layers, spec, seed, materials, wall_id, threads, progress,
-                        settle_ratio, max_settle_steps, info)
+                        settle_ratio, max_settle_steps, info,
+                        segment_m=SEGMENT_M if k0_factor else None)
+        if k0_factor:
+            surface = _surface(sim, spec.width_m)
+            record = bring_to_k0(sim, layers, surface, spec.width_m, k0_factor)
+            sim.time, sim.step = 0.0, 0
+            write_json(in_situ_file, record)
         sim.save(path)
         info["from_cache"] = False
     info["bonds"] = sim.bond_count
     surface = _surface(sim, spec.width_m)
+    if k0_factor:
+        info["in_situ"] = json.loads(in_situ_file.read_text())
+    else:
+        # the settled state's K0, measured on every site (issue 23: report it first)
+        info["in_situ"] = {"k0_factor": 0.0, "settled": k0_by_layer(sim, layers, surface,
+                                                                    spec.width_m)}
     return Site(sim, layers, surface, spec.width_m, info)
 
 
 def _generate(layers, spec, seed, materials, wall_id, threads, progress, settle_ratio,
-              max_settle_steps, info) -> Simulation:
+              max_settle_steps, info, segment_m: float | None = None) -> Simulation:
     t0 = time.perf_counter()
     height, width = spec.depth_m, spec.width_m
     regions = site_regions(layers, spec)
-    walls = container_walls(width, height, wall_id, materials)
+    walls = container_walls(width, height, wall_id, materials, segment_m)
     domain = (-width, -0.5 * height, 2 * width, 2 * height)
     sim = fill_regions(regions, walls, materials, seed=seed, threads=threads,
                        progress=progress, domain=domain, max_relax_steps=2000)

@@ -1,0 +1,181 @@
+"""The paper's soil-plug mechanism, variant by variant (issue 23, part 4): pile runs of
+both conditions at the zoned ``quick`` preset on two site seeds, for each model variant,
+scored by the mechanism scorecard (``pipeline.report.mechanism``) against Sec. 4.3.1's
+stages, condition a's drop after the soft→hard interface and condition b's coarse-sand
+jump.
+
+    python benchmarks/mechanism_study.py [--variants NAME,...] [--seeds 0,1]
+        [--work jackdem-out/mechanism] [--workers 2]
+
+Resumable: every run lives in ``--work/<variant>-<condition>-s<seed>`` and a finished one
+is reused (``run_or_reuse``), an interrupted one resumed from its checkpoint. The
+results are rewritten after every finished run, in
+``benchmarks/results/mechanism_study.json``. Each run is single-threaded; ``--workers``
+runs that many at a time (issue 23 asks for two at a time on 2 cores).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CALIBRATED = "field_data/calibration/table2.json"
+INTERFACE = "field_data/calibration/interface.json"
+
+#: name -> (parameter file relative to the project or None for the paper's Table 2,
+#: effects, what it changes). Each keeps the verified Table 1 properties of every layer
+#: unless its text says otherwise.
+VARIANTS = {
+    "paper_table2": (None, {}, "the paper's Table 2 micro-parameters (field_data/"
+                     "paper_table2.csv); pile-soil friction = each layer's particle "
+                     "friction. Not our calibration: in this engine they give other "
+                     "Table 1 properties (README 'Paper Table 2')"),
+    "calibrated": (CALIBRATED, {}, "the shipped calibration (Table 1 verified); pile-soil "
+                   "friction = each layer's particle friction"),
+    "calibrated_interface": (INTERFACE, {}, "the shipped calibration with the calibrated "
+                             "pile-soil interface (delta = 2/3 phi per layer, jackdem "
+                             "interface)"),
+    "calibrated_interface_k0": (INTERFACE, {"in_situ_stress": {"k0_factor": 1.0}},
+                                "as calibrated_interface, the container brought to "
+                                "K0 = 1 - sin(phi) per layer before the pile starts"),
+    "calibrated_k0": (CALIBRATED, {"in_situ_stress": {"k0_factor": 1.0}},
+                      "the shipped calibration, the container brought to K0 = 1 - "
+                      "sin(phi) per layer before the pile starts"),
+    "calibrated_rolling_0.3": (CALIBRATED, {"rolling_resistance": {"rr_fric": 0.3}},
+                               "the shipped calibration with rolling resistance 0.3 in "
+                               "every soil and at the pile: changes every layer's Table 1 "
+                               "properties (not recalibrated)"),
+}
+DEFAULT_VARIANTS = ("paper_table2", "calibrated", "calibrated_interface",
+                    "calibrated_interface_k0")
+DEPTHS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+
+
+def one_run(variant: str, condition: str, seed: int, work: str, cache: str) -> dict:
+    from jackdem.pipeline.discrepancy.models import pile_run
+    from jackdem.pipeline.report.mechanism import scorecard
+
+    params, effects, _ = VARIANTS[variant]
+    t0 = time.perf_counter()
+    frame, meta = pile_run(condition, "quick", str(ROOT / params) if params else None, seed,
+                           effects, Path(work) / f"{variant}-{condition}-s{seed}", cache,
+                           threads=1)
+    at = {f"{d:g}": {k: float(np.interp(d, frame["depth_m"], frame[k]))
+                     for k in ("total_kN", "inner_kN", "outer_kN", "tip_kN",
+                               "plug_length_m")} for d in DEPTHS}
+    return {"variant": variant, "condition": condition, "seed": seed, "at": at,
+            "scorecard": scorecard(frame, condition), "in_situ": meta.get("in_situ"),
+            "run_seconds": meta["timings_s"]["total"], "seconds": time.perf_counter() - t0}
+
+
+def _check(card: dict, cid: str) -> dict | None:
+    return next((c for c in card["checks"] if c["id"] == cid), None)
+
+
+def targets(rows: list[dict]) -> dict:
+    """Issue 23's targets for one variant's runs: condition a's stall (start 0.7-1.3 m,
+    end 1.7-2.3 m) and drop (≥ 30 %) in every seed; condition b's stages (± 0.3 m) and
+    jump (5-20 %) in every seed."""
+    out = {}
+    a = [r for r in rows if r["condition"] == "a"]
+    b = [r for r in rows if r["condition"] == "b"]
+    if a:
+        def stall(r):
+            return any(s["kind"] == "stall" and 0.7 <= s["from_m"] <= 1.3
+                       and 1.7 <= s["to_m"] <= 2.3 for s in r["scorecard"]["stages"])
+        drops = [(_check(r["scorecard"], "drop_after_interface") or {}).get("measured")
+                 for r in a]
+        out["a_stall_1_to_2m"] = all(stall(r) for r in a)
+        out["a_drop"] = drops
+        out["a_drop_at_least_30pc"] = all(d is not None and d >= 0.30 for d in drops)
+    if b:
+        stage_ids = ("stage_growth_to_stall_2m", "stage_stall_to_growth_4m")
+        jumps = [(_check(r["scorecard"], "coarse_sand_jump") or {}).get("measured")
+                 for r in b]
+        out["b_stages"] = all(all((_check(r["scorecard"], i) or {}).get("met")
+                                  for i in stage_ids) for r in b)
+        out["b_jump"] = jumps
+        out["b_jump_5_to_20pc"] = all(j is not None and 0.05 <= j <= 0.20 for j in jumps)
+    return out
+
+
+def stages_text(card: dict) -> str:
+    return " | ".join(f"{s['kind']} {s['from_m']:.1f}-{s['to_m']:.1f}" for s in card["stages"])
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variants", default=",".join(DEFAULT_VARIANTS),
+                        help=f"comma-separated, of {', '.join(VARIANTS)}")
+    parser.add_argument("--seeds", default="0,1")
+    parser.add_argument("--conditions", default="a,b")
+    parser.add_argument("--work", default="jackdem-out/mechanism")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
+                                             "mechanism_study.json"))
+    args = parser.parse_args(argv)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        parser.error(f"--variants: unknown {unknown}; allowed {', '.join(VARIANTS)}")
+    seeds = [int(s) for s in args.seeds.split(",")]
+    conditions = [c.strip() for c in args.conditions.split(",")]
+    work = Path(args.work).resolve()
+    cache = str(work / "cache")
+    jobs = [(v, c, s) for s in seeds for v in variants for c in conditions]
+
+    from jackdem.dem.provenance import provenance
+    from jackdem.pipeline.io import write_json
+
+    out = Path(args.out)
+    old = json.loads(out.read_text()) if out.is_file() else {}
+    # runs of other variants from earlier invocations stay in the results
+    rows = [r for r in old.get("runs", [])
+            if (r["variant"], r["condition"], r["seed"]) not in set(jobs)]
+
+    def save():
+        by_variant = {}
+        for v in VARIANTS:
+            mine = [r for r in rows if r["variant"] == v]
+            if mine:
+                by_variant[v] = {"description": VARIANTS[v][2], "parameters": VARIANTS[v][0]
+                                 or "field_data/paper_table2.csv", "effects": VARIANTS[v][1],
+                                 "seeds": sorted({r["seed"] for r in mine}),
+                                 "targets": targets(mine)}
+        write_json(out, {"preset": "quick", "definition": "issue 23 targets: a stall "
+                         "starting 0.7-1.3 m and ending 1.7-2.3 m and a drop >= 30 % after "
+                         "the 2 m interface in condition a; condition b's stages within "
+                         "+-0.3 m of 2 m and 4 m and its coarse-sand jump 5-20 %, in every "
+                         "site seed", "variants": by_variant,
+                         "runs": sorted(rows, key=lambda r: (r["variant"], r["condition"],
+                                                             r["seed"])),
+                         **provenance()})
+
+    with ProcessPoolExecutor(args.workers) as pool:
+        futures = {pool.submit(one_run, v, c, s, str(work), cache): (v, c, s)
+                   for v, c, s in jobs}
+        for f in as_completed(futures):
+            row = f.result()
+            rows.append(row)
+            save()
+            card = row["scorecard"]
+            print(f"{row['variant']} {row['condition']} s{row['seed']}: "
+                  f"{stages_text(card)}; met {card['met']}/{card['judged']}; "
+                  + ", ".join(f"{d} m {row['at'][d]['total_kN']:.0f} kN"
+                              for d in ("1", "2", "4", "6"))
+                  + f" ({row['run_seconds']:.0f} s)", file=sys.stderr, flush=True)
+    for v in variants:
+        mine = [r for r in rows if r["variant"] == v]
+        print(f"{v}: {targets(mine)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
