@@ -36,8 +36,13 @@ from .biaxial import LoadingSettings, consolidate
 from .specimen import BOTTOM, SOIL, TOP, SoilSample, box_size, make_specimen
 
 DEFAULT_SIGMA_N_KPA = (50.0, 100.0, 200.0)
-#: shear displacement of a test, in mean disc diameters (peak and a steady slide within it)
-DISPLACEMENT_DIAMETERS = 2.0
+#: shear displacement of a test, in mean disc diameters: the peak within the first one or
+#: two, then a steady slide. The steady δ is the mean over the slide after STEADY_FROM of
+#: it (three diameters): over the last half diameter of a 2-diameter slide, the sands'
+#: steady δ scattered by 2.6-4.8° from seed to seed (the ~20 discs at the wall stick and
+#: slip), too much to calibrate to ± 0.5°
+DISPLACEMENT_DIAMETERS = 4.0
+STEADY_FROM = 0.25
 
 
 @dataclass
@@ -89,6 +94,12 @@ def run_interface_shear(sample: SoilSample, sigma_n_kPa: float, wall_fric: float
     sim = specimen if specimen is not None else make_specimen(sample, seed, threads=threads)
     settings.apply_to(sim, threads)
     pile_wall(sim, wall_fric)
+    # the sliding wall reaches back by the travel beyond the left side wall, so the
+    # corner under the specimen stays closed all the way
+    segments = sim.walls.segments_of(BOTTOM)
+    left_end = np.where(sim.walls.p1[segments, 0] < sim.walls.p2[segments, 0], 0, 1)
+    for seg, end in zip(segments, left_end):
+        (sim.walls.p1 if end == 0 else sim.walls.p2)[seg, 0] -= travel
     sigma = sigma_n_kPa * 1e3
     consolidate(sim, sigma, settings, walls=(TOP,))
     if sample.bonded:
@@ -111,7 +122,7 @@ def run_interface_shear(sample: SoilSample, sigma_n_kPa: float, wall_fric: float
     sim.set_group_velocity(BOTTOM, 0.0, 0.0)
     curve = pd.DataFrame(rows, columns=["displacement_m", "tau_kPa", "sigma_n_kPa", "ratio"])
     ratio = curve["ratio"].to_numpy()
-    tail = ratio[len(ratio) * 3 // 4:]
+    tail = ratio[int(len(ratio) * STEADY_FROM):]
     return InterfaceResult(
         sigma_n_kPa=float(sigma_n_kPa), wall_fric=float(wall_fric), curve=curve,
         delta_peak_deg=math.degrees(math.atan(float(np.nanmax(ratio)))),

@@ -36,7 +36,7 @@ from .targets import site_layer
 
 #: δ / φ of a steel pile face (see the module docstring)
 INTERFACE_RATIO = 2.0 / 3.0
-DEFAULT_SEEDS = (1, 2)
+DEFAULT_SEEDS = (1, 2, 3, 4)
 #: stop when the seed-averaged steady δ is this close to its target (degrees)
 TOLERANCE_DEG = 0.5
 MAX_TESTS = 7
@@ -87,7 +87,9 @@ def calibrate_interface(layer, params_file, executor, ratio: float = INTERFACE_R
         if abs(m["delta_deg"] - target) <= TOLERANCE_DEG:
             break
         below = [t for t in tests[:-1] if t["wall_fric"] < mu]
-        if m["delta_deg"] < target and below and \
+        # (only while no test has reached the target: once one has, it is bracketed)
+        bracketed = any(t["delta_deg"] >= target for t in tests)
+        if m["delta_deg"] < target and below and not bracketed and \
                 m["delta_deg"] - max(below, key=lambda t: t["wall_fric"])["delta_deg"] < PLATEAU_DEG:
             # more friction no longer raises δ: the discs roll along the wall, and the
             # target lies above what this soil's discs can give at any wall friction.

@@ -13,6 +13,7 @@ from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_P
                                   parse_bounds, verify_parameters)
 from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 
+from ..calibration.interface import DEFAULT_SEEDS as INTERFACE_SEEDS
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
 from ..calibration.targets import read_targets, site_layer
 from ..field import FIELD_DATA, LAYER_KEYS, layer_key
@@ -320,7 +321,8 @@ def add_calibration_parsers(sub) -> None:
                      help="the soils' parameter file, e.g. field_data/calibration/table2.json")
     itf.add_argument("--layers", default=None, help="only these layers (comma-separated)")
     itf.add_argument("--ratio", type=float, default=2 / 3, help="target δ / φ")
-    itf.add_argument("--seeds", default="1,2", help="specimen seeds averaged per test")
+    itf.add_argument("--seeds", default=",".join(map(str, INTERFACE_SEEDS)),
+                     help="specimen seeds averaged per test (default: %(default)s)")
     itf.add_argument("--out", default=None, help="output folder (default: jackdem-out/"
                                                  "interface)")
     itf.add_argument("--particles", type=specimen_discs, default=800, help="discs per specimen")
