@@ -99,3 +99,17 @@ def test_the_effect_is_checked_and_recorded_in_run_json(tmp_path, cache):
     rec = meta["site"]["in_situ"]
     assert rec["reached"] and math.isclose(rec["k0_factor"], 1.0)
     assert {"settled", "after"} <= set(rec)
+
+
+def test_the_report_says_which_horizontal_stress_the_pile_met():
+    from jackdem.pipeline.report.render import in_situ_text
+
+    settled = {"k0_factor": 0.0, "settled": [
+        {"layer": "filling_sand", "k0": 0.626, "jaky_k0": 0.691}]}
+    assert in_situ_text(settled).endswith("filling sand 0.63 (Jaky 0.69); as gravity "
+                                          "settling left it.")
+    brought = {"k0_factor": 1.0, "settled": settled["settled"],
+               "after": [{"layer": "filling_sand", "k0": 0.70, "jaky_k0": 0.691}]}
+    text = in_situ_text(brought)
+    assert "filling sand 0.70 (Jaky 0.69)" in text and "settled it was 0.63" in text
+    assert in_situ_text(None) is None  # runs made before the state was recorded

@@ -36,6 +36,25 @@ from ..soils import table2_parameters
 TEMPLATE = Path(__file__).with_name("report.html.j2")
 
 
+
+def in_situ_text(record: dict | None) -> str | None:
+    """One sentence on the horizontal stress a run's pile met (run.json site.in_situ):
+    K0 = σh/σv per layer at the container walls, against Jaky's 1 − sin φ."""
+    if not record:
+        return None  # a run made before the in-situ state was recorded
+    brought = record.get("k0_factor", 0.0) > 0
+    rows = record.get("after") if brought else record.get("settled")
+    parts = [f"{r['layer'].replace('_', ' ')} {r['k0']:.2f} (Jaky {r['jaky_k0']:.2f})"
+             for r in rows or [] if r.get("k0") is not None]
+    how = (f"brought to K0 = {record['k0_factor']:g} × (1 − sin φ) before the pile "
+           f"(in_situ_stress; settled it was "
+           + ", ".join(f"{r['k0']:.2f}" for r in record.get("settled") or []
+                       if r.get("k0") is not None) + ")"
+           if brought else "as gravity settling left it")
+    return ("horizontal stress the pile met, K0 = σh/σv at the container's side walls: "
+            + ", ".join(parts) + f"; {how}.")
+
+
 def _png(fig) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
@@ -314,7 +333,9 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                       "max_inertial_number": i.get("max_inertial_number"),
                       "quasi_static": (i.get("max_inertial_number_below_1m") or 1.0) < 1e-3,
                       "seconds": (i.get("timings_s") or {}).get("total"),
-                      "versions": i.get("versions")} for d, i in zip(dirs, infos)],
+                      "versions": i.get("versions"),
+                      "k0_text": in_situ_text((i.get("site") or {}).get("in_situ"))}
+                     for d, i in zip(dirs, infos)],
         })
     diagnoses = discrepancy_sections(out)
     context = {
@@ -410,6 +431,9 @@ def markdown_summary(ctx: dict) -> str:
                   f"| NRMSE | {fmt(m['nrmse'], 2)} | {fmt(b['nrmse'], 2)} |",
                   f"| band fraction | {fmt(m['band_fraction'], 2)} | "
                   f"{fmt(b['band_fraction'], 2)} |"]
+        for meta in c["meta"]:
+            if meta.get("k0_text"):
+                lines += ["", f"Site seed {meta['seed']}: {meta['k0_text']}"]
         for k, card in enumerate(c.get("mechanism", []), 1):
             seed = c["meta"][k - 1]["seed"]
             lines += ["", f"Mechanism (paper Sec. 4.3), site seed {seed}: {card['met']} of "
