@@ -47,6 +47,10 @@ VARIANTS = {
     "calibrated_k0": (CALIBRATED, {"in_situ_stress": {"k0_factor": 1.0}},
                       "the shipped calibration, the container brought to K0 = 1 - "
                       "sin(phi) per layer before the pile starts"),
+    "paper_table2_k0": (None, {"in_situ_stress": {"k0_factor": 1.0}},
+                        "the paper's Table 2, the container brought to K0 = 1 - sin(phi) "
+                        "per layer before the pile starts (settled, its stiff packing "
+                        "keeps K0 = 1.2-1.9 from the generation)"),
     "calibrated_rolling_0.3": (CALIBRATED, {"rolling_resistance": {"rr_fric": 0.3}},
                                "the shipped calibration with rolling resistance 0.3 in "
                                "every soil and at the pile: changes every layer's Table 1 "
