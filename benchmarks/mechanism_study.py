@@ -113,6 +113,34 @@ def stages_text(card: dict) -> str:
     return " | ".join(f"{s['kind']} {s['from_m']:.1f}-{s['to_m']:.1f}" for s in card["stages"])
 
 
+def ship(variant: str, results: dict) -> Path:
+    """Write the variant as a --params file, ``field_data/mechanism/<variant>.json``: every
+    layer's parameters, its pile_fric table and effects, what it changes, and its
+    scorecard targets from the study."""
+    from jackdem.dem.provenance import provenance
+    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.io import write_json
+    from jackdem.pipeline.soils import layer_parameters, read_pile_friction
+
+    params, effects, description = VARIANTS[variant]
+    path = str(ROOT / params) if params else None
+    doc = {"units": "SI",
+           "layers": {k: layer_parameters(k, path)[0] for k in LAYER_KEYS},
+           "pile_fric": read_pile_friction(path), "effects": effects,
+           "variant": variant, "changes": description,
+           "made_from": params or "field_data/paper_table2.csv",
+           "study": {"preset": results.get("preset"),
+                     "targets": results["variants"][variant]["targets"],
+                     "seeds": results["variants"][variant]["seeds"],
+                     "results": "benchmarks/results/mechanism_study.json"},
+           "parameter_source": "benchmarks/mechanism_study.py --ship", **provenance()}
+    if not doc["pile_fric"]:
+        del doc["pile_fric"]
+    out = ROOT / "field_data" / "mechanism" / f"{variant}.json"
+    write_json(out, doc)
+    return out
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -124,7 +152,16 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                              "mechanism_study.json"))
+    parser.add_argument("--ship", default=None, metavar="VARIANT",
+                        help="write that variant as field_data/mechanism/VARIANT.json from "
+                             "the results (no runs)")
     args = parser.parse_args(argv)
+    if args.ship:
+        if args.ship not in VARIANTS:
+            parser.error(f"--ship: unknown variant {args.ship!r}")
+        results = json.loads(Path(args.out).read_text())
+        print(ship(args.ship, results))
+        return 0
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
