@@ -152,6 +152,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                              "mechanism_study.json"))
+    parser.add_argument("--rescore", action="store_true",
+                        help="score every stored run again from its jacking.csv in --work "
+                             "(after a change of the scorecard; no runs)")
     parser.add_argument("--ship", default=None, metavar="VARIANT",
                         help="write that variant as field_data/mechanism/VARIANT.json from "
                              "the results (no runs)")
@@ -179,7 +182,7 @@ def main(argv=None) -> int:
     old = json.loads(out.read_text()) if out.is_file() else {}
     # runs of other variants from earlier invocations stay in the results
     rows = [r for r in old.get("runs", [])
-            if (r["variant"], r["condition"], r["seed"]) not in set(jobs)]
+            if args.rescore or (r["variant"], r["condition"], r["seed"]) not in set(jobs)]
 
     def save():
         by_variant = {}
@@ -199,6 +202,15 @@ def main(argv=None) -> int:
                                                              r["seed"])),
                          **provenance()})
 
+    if args.rescore:
+        import pandas as pd
+
+        from jackdem.pipeline.report.mechanism import scorecard
+        for row in rows:
+            frame = pd.read_csv(work / f"{row['variant']}-{row['condition']}-s{row['seed']}"
+                                / "jacking.csv")
+            row["scorecard"] = scorecard(frame, row["condition"])
+        jobs = []
     with ProcessPoolExecutor(args.workers) as pool:
         futures = {pool.submit(one_run, v, c, s, str(work), cache): (v, c, s)
                    for v, c, s in jobs}
@@ -212,7 +224,9 @@ def main(argv=None) -> int:
                   + ", ".join(f"{d} m {row['at'][d]['total_kN']:.0f} kN"
                               for d in ("1", "2", "4", "6"))
                   + f" ({row['run_seconds']:.0f} s)", file=sys.stderr, flush=True)
-    for v in variants:
+    if args.rescore:
+        save()
+    for v in (sorted({r["variant"] for r in rows}) if args.rescore else variants):
         mine = [r for r in rows if r["variant"] == v]
         print(f"{v}: {targets(mine)}")
     return 0

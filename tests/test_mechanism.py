@@ -46,7 +46,9 @@ def test_paper_stages_and_drop_are_found():
     c = checks(card)
     assert all(c[k]["met"] for k in ("stage_growth_to_stall_1m", "stage_stall_to_growth_2m",
                                      "stage_growth_to_stall_4m"))
-    assert c["drop_after_interface"]["measured"] == pytest.approx(0.5, abs=0.01)
+    # on 0.2 m means: the sharp 800 kN corner averages to 763 kN and the trough to about
+    # 425, so the synthetic 50 % drop reads 44 %
+    assert c["drop_after_interface"]["measured"] == pytest.approx(0.44, abs=0.01)
     assert c["drop_after_interface"]["met"]
     assert card["met"] == card["judged"]
     assert "Sec. 4.3.1" in c["stage_growth_to_stall_1m"]["quote"]
@@ -60,7 +62,33 @@ def test_a_late_stall_and_a_small_drop_are_not_met_and_say_by_how_much():
     assert c["stage_growth_to_stall_1m"]["by"] == "+0.60 m"
     assert c["stage_stall_to_growth_2m"]["met"]
     assert not c["drop_after_interface"]["met"]
-    assert c["drop_after_interface"]["measured"] == pytest.approx(0.1, abs=0.01)
+    # 10 % at the sharp corner, 6.4 % on 0.2 m means
+    assert 0.05 < c["drop_after_interface"]["measured"] < 0.1
+
+
+def test_running_mean_keeps_a_straight_line_and_a_sparse_record():
+    from jackdem.pipeline.report.mechanism import running_mean
+    line = 3.0 * Z + 1.0
+    inner = (Z > 0.2) & (Z < 5.8)
+    assert running_mean(Z, line, 0.2)[inner] == pytest.approx(line[inner])
+    sparse = np.array([0.5, 1.0, 1.5])  # a field record: no neighbour within 0.1 m
+    assert running_mean(sparse, np.array([1.0, 5.0, 2.0]), 0.2).tolist() == [1.0, 5.0, 2.0]
+
+
+def test_row_to_row_noise_on_a_rising_curve_is_not_a_drop():
+    """A DEM record fluctuates by up to a third between 0.02 m rows; on a steadily rising
+    resistance that is no drop (the raw peak and trough gave 46-52 % on such runs)."""
+    rng = np.random.default_rng(3)
+    rising = np.interp(Z, [0, 2, 4, 6], [10, 60, 250, 500])
+    noisy = rising * (1 + rng.uniform(-0.3, 0.3, Z.size))
+    c = checks(scorecard(run_frame(PAPER_A, total=noisy), "a"))
+    assert c["drop_after_interface"]["measured"] < 0.2
+    assert not c["drop_after_interface"]["met"]
+    # and a real drop under the same noise is still found
+    c = checks(scorecard(run_frame(PAPER_A, total=resistance_with_drop(0.5) * (
+        1 + rng.uniform(-0.3, 0.3, Z.size))), "a"))
+    assert c["drop_after_interface"]["met"]
+    assert c["drop_after_interface"]["measured"] == pytest.approx(0.44, abs=0.08)
 
 
 def test_a_stall_shorter_than_0_4_m_is_not_a_stage():

@@ -155,10 +155,24 @@ def _interface(condition: str, key: str) -> float | None:
     return None
 
 
+def running_mean(z: np.ndarray, v: np.ndarray, width: float) -> np.ndarray:
+    """Mean of ``v`` over the rows within ± width/2 of each row's depth (a record sparser
+    than that keeps its values)."""
+    out = np.empty_like(v, dtype=float)
+    for i, zi in enumerate(z):
+        sel = np.abs(z - zi) <= 0.5 * width + 1e-9
+        out[i] = np.nanmean(v[sel])
+    return out
+
+
 def drop_check(frame: pd.DataFrame, z_interface: float) -> dict:
-    """1 − (least resistance in the 1 m below the interface) / (peak in the 1 m above)."""
+    """1 − (least resistance in the 1 m below the interface) / (peak in the 1 m above), on
+    the resistance averaged over IFR_WINDOW_M: a DEM record row by row fluctuates by a
+    third between neighbouring 0.02 m rows (a stiff packing's force chains build and
+    break), and the raw peak and trough of a steadily rising curve then made a "drop" of
+    46-52 % (the paper's Table 2, both site seeds)."""
     z = frame["depth_m"].to_numpy(float)
-    r = frame["total_kN"].to_numpy(float)
+    r = running_mean(z, frame["total_kN"].to_numpy(float), IFR_WINDOW_M)
     above, below = _window(z, r, z_interface - 1.0, z_interface), _window(
         z, r, z_interface, z_interface + 1.0)
     deepest = float(np.nanmax(z)) if z.size else 0.0
@@ -168,7 +182,8 @@ def drop_check(frame: pd.DataFrame, z_interface: float) -> dict:
                       f"≥ {DROP_AT_LEAST:.0%}", None, "not reached")
     drop = 1.0 - float(below.min()) / float(above.max()) if above.max() > 0 else math.nan
     return _check("drop_after_interface", f"resistance drops after the soft→hard interface "
-                  f"at {z_interface:g} m (peak in the 1 m above vs least in the 1 m below)",
+                  f"at {z_interface:g} m (peak in the 1 m above vs least in the 1 m below, "
+                  f"{IFR_WINDOW_M:g} m means)",
                   QUOTES["drop"], drop, f"≥ {DROP_AT_LEAST:.0%}", drop >= DROP_AT_LEAST,
                   f"{drop - DROP_AT_LEAST:+.0%}", "fraction")
 
