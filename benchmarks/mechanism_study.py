@@ -141,6 +141,27 @@ def ship(variant: str, results: dict) -> Path:
     return out
 
 
+def markdown(results: dict) -> str:
+    """The study as a table: per variant, condition and seed, the plug stages, a's drop
+    or b's jump, inner friction's share of the trend, checks met, and R at 2 and 6 m."""
+    lines = ["| variant | condition, seed | plug stages (m; g growth, s stall) | a: drop / "
+             "b: jump | inner share | met | R at 2 / 6 m (kN) |", "|---|---|---|---|---|---|---|"]
+    for r in results["runs"]:
+        card = r["scorecard"]
+        by_id = {c["id"]: c for c in card["checks"]}
+        key = by_id.get("drop_after_interface") or by_id.get("coarse_sand_jump") or {}
+        inner = by_id.get("inner_dominates_trend", {}).get("measured")
+        stages = ", ".join(f"{s['kind'][0]} {s['from_m']:.1f}–{s['to_m']:.1f}"
+                           for s in card["stages"])
+        value = key.get("measured")
+        lines.append(f"| {r['variant']} | {r['condition']}, {r['seed']} | {stages} | "
+                     + ("—" if value is None else f"{100 * value:.0f} %") + " | "
+                     + ("—" if inner is None else f"{100 * inner:.0f} %")
+                     + f" | {card['met']}/{card['judged']} | {r['at']['2']['total_kN']:.0f} / "
+                       f"{r['at']['6']['total_kN']:.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -155,10 +176,15 @@ def main(argv=None) -> int:
     parser.add_argument("--rescore", action="store_true",
                         help="score every stored run again from its jacking.csv in --work "
                              "(after a change of the scorecard; no runs)")
+    parser.add_argument("--markdown", action="store_true",
+                        help="print the results as a Markdown table (no runs)")
     parser.add_argument("--ship", default=None, metavar="VARIANT",
                         help="write that variant as field_data/mechanism/VARIANT.json from "
                              "the results (no runs)")
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(Path(args.out).read_text())))
+        return 0
     if args.ship:
         if args.ship not in VARIANTS:
             parser.error(f"--ship: unknown variant {args.ship!r}")

@@ -113,3 +113,26 @@ def test_the_report_says_which_horizontal_stress_the_pile_met():
     text = in_situ_text(brought)
     assert "filling sand 0.70 (Jaky 0.69)" in text and "settled it was 0.63" in text
     assert in_situ_text(None) is None  # runs made before the state was recorded
+
+
+def test_the_shipped_mechanism_variant_is_a_params_file_of_what_it_says():
+    """field_data/mechanism/calibrated_interface.json: the shipped calibration's soils and
+    the calibrated interface's pile friction, readable as a jacking --params file."""
+    from pathlib import Path
+
+    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.soils import layer_parameters, read_effects, read_pile_friction
+
+    root = Path(__file__).resolve().parents[1] / "field_data"
+    variant = root / "mechanism" / "calibrated_interface.json"
+    assert (root / "mechanism" / "README.md").is_file()
+    for key in LAYER_KEYS:
+        assert layer_parameters(key, variant)[0] == layer_parameters(
+            key, root / "calibration" / "table2.json")[0]
+    assert read_pile_friction(variant) == read_pile_friction(
+        root / "calibration" / "interface.json")
+    assert read_effects(variant, "pile") == {}
+    cfg = JackingConfig(condition="a", preset="test", params_file=str(variant)).resolved()
+    assert cfg.effects == {}
+    doc = json.loads(variant.read_text())
+    assert doc["variant"] == "calibrated_interface" and "interface" in doc["changes"]
