@@ -132,7 +132,7 @@ def _segment_targets(sim, segments, surface_y: float, width: float, layers, fact
 
 
 def bring_to_k0(sim, layers: list[dict], surface_y: float, width: float, factor: float,
-                max_steps: int = MAX_K0_STEPS, ratio: float = 1e-3) -> dict:
+                max_steps: int = MAX_K0_STEPS, ratio: float = 1e-3, progress=None) -> dict:
     """Servo every side segment below the surface to K0 = factor·(1 − sin φ) of the
     layers it faces, then stop the walls. Returns what was done: the segments, steps,
     whether every target was reached, and the K0 per layer before and after."""
@@ -170,7 +170,7 @@ def bring_to_k0(sim, layers: list[dict], surface_y: float, width: float, factor:
         state["worst"] = float(err.max())
         return state["worst"] < K0_TOLERANCE and s.unbalanced_force_ratio() < ratio
 
-    sim.cycle(max_steps, callback=converged, every=200)
+    sim.cycle(max_steps, callback=converged, every=200, progress=progress)
     reached = converged(sim)
     for g in groups:
         sim.servo.on[g] = 0

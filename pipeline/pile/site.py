@@ -285,7 +285,8 @@ def build_site(condition: str, spec: Preset, seed: int = 0, params_file=None,
                         segment_m=SEGMENT_M if k0_factor else None)
         if k0_factor:
             surface = _surface(sim, spec.width_m)
-            record = bring_to_k0(sim, layers, surface, spec.width_m, k0_factor)
+            record = bring_to_k0(sim, layers, surface, spec.width_m, k0_factor,
+                                 progress=progress)
             sim.time, sim.step = 0.0, 0
             write_json(in_situ_file, record)
         sim.save(path)
