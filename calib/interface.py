@@ -39,8 +39,9 @@ DEFAULT_SIGMA_N_KPA = (50.0, 100.0, 200.0)
 #: shear displacement of a test, in mean disc diameters: the peak within the first one or
 #: two, then a steady slide. The steady δ is the mean over the slide after STEADY_FROM of
 #: it (three diameters): over the last half diameter of a 2-diameter slide, the sands'
-#: steady δ scattered by 2.6-4.8° from seed to seed (the ~20 discs at the wall stick and
-#: slip), too much to calibrate to ± 0.5°
+#: steady δ scattered by 2.6-4.8° from seed to seed, too much to calibrate to ± 0.5°. Over
+#: the longer slide a specimen's ~20 wall discs still either slide as a block (δ = atan of
+#: the wall friction) or partly roll (lower), so the sands' δ remains known to about ± 2°
 DISPLACEMENT_DIAMETERS = 4.0
 STEADY_FROM = 0.25
 
