@@ -57,8 +57,11 @@ MAX_VERIFICATIONS = 3
 MIN_SEARCH_BATCHES = 2
 MIN_SEARCH_BATCHES_WITH_PRIOR = 1
 #: verification-size specimens within this distance (unit cube, context included) of an
-#: answer measure its size bias; farther ones only stand in until a bias batch there
-LOCAL_RADIUS = 0.15
+#: answer measure its size bias; farther ones only stand in until a bias batch there.
+#: 0.15 let medium sand's answer move from its bias specimens at fric 1.15 to fric 0.95
+#: (0.047 away) and carry their bias over: −0.3° there, −1.1° at the answer (16 seeds).
+#: On the log-fric axis 0.03 is a 13 % change in fric.
+LOCAL_RADIUS = 0.03
 #: two points closer than this in the unit cube are the same point (a failed answer is
 #: never verified again on other seeds)
 SAME_POINT = 1e-3
@@ -469,6 +472,11 @@ class Calibration:
             return ("plan", "bias", [point] * n,
                     [self._seed_base() + start + i for i in range(n)], cfg.verify_particles)
         if est.on_target and settled and not failed_here:
+            # an answer whose size bias was only carried over from elsewhere is not yet
+            # on target at the verification size: measure it there first (issue 22:
+            # medium sand's bias specimens sat 0.05 away and its φ verified 0.8° low)
+            if cfg.multi_fidelity and local < 2 and left > 0:
+                return large_batch()
             return ("verify", est, "on target")
         if left <= 0:
             if failed_here:
