@@ -456,7 +456,14 @@ def test_size_bias_is_measured_at_the_answer_of_each_layer(tmp_path):
                          prior=load_prior([tmp_path / "a.jsonl"], b)).run()
     truth = truth_in_tolerances(ev, result.point, 1600, TARGETS_B)
     assert all(abs(e) <= 1.0 for e in truth.values()), truth
-    answer = SPACE.to_unit(result.point)
     bias = [r for r in result.history if r.get("type") == "evaluation" and r["phase"] == "bias"]
-    assert bias and min(np.linalg.norm(SPACE.to_unit(r["point"]) - answer)
-                        for r in bias) <= LOCAL_RADIUS
+    # every verified point had its own bias measured: at least two bias specimens within
+    # 0.03 of it (not carried over from where the answer was before; 0.05 away, medium
+    # sand's bias was −0.3° where its answer's was −1.1°)
+    assert LOCAL_RADIUS <= 0.03
+    verified = [r["point"] for r in result.history if r.get("type") == "verdict"]
+    assert verified and bias
+    for point in verified:
+        near = [r for r in bias if np.linalg.norm(SPACE.to_unit(r["point"])
+                                                  - SPACE.to_unit(point)) <= 0.03]
+        assert len(near) >= 2, (point, len(bias))
