@@ -44,6 +44,15 @@ VARIANTS = {
     "calibrated_interface_k0": (INTERFACE, {"in_situ_stress": {"k0_factor": 1.0}},
                                 "as calibrated_interface, the container brought to "
                                 "K0 = 1 - sin(phi) per layer before the pile starts"),
+    "calibrated_interface_wall_bonds": (
+        INTERFACE, {"pile_wall_bonds": {"strength_ratio": 1.0}},
+        "as calibrated_interface, with contact bonds between the bonded layers and the pile "
+        "wall (each layer's own cb_tens and cb_shears; they form as contacts do and break "
+        "like soil bonds)"),
+    "calibrated_interface_wall_bonds_5": (
+        INTERFACE, {"pile_wall_bonds": {"strength_ratio": 5.0}},
+        "as calibrated_interface_wall_bonds, the pile-wall bonds 5 x the layer's own "
+        "strengths (the effect's physical limit): is any adhesion enough to stall a plug?"),
     "calibrated_k0": (CALIBRATED, {"in_situ_stress": {"k0_factor": 1.0}},
                       "the shipped calibration, the container brought to K0 = 1 - "
                       "sin(phi) per layer before the pile starts"),

@@ -74,7 +74,7 @@ def profile(sim: Simulation, steps: int, reps: int) -> dict:
     def walls():
         K.wall_forces(p.pos, p.vel, p.spin, p.radius, mass_in, p.material, work._table,
                       work.dt, w.p1, w.p2, w.group, w.material, w.group_vel, c.pw_start,
-                      work._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, *pw)
+                      work._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.pw_bond, *pw)
         K.accumulate_walls(c.pw_w, pw[0], pw[1], pw[3], w.group, w.wall_force,
                            w.group_force, w.group_stiffness)
 

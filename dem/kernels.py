@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .constants import WALL_APART, WALL_BONDED, WALL_TOUCHING
 from .laws import linear_bond_rolling, pair_kn, pair_rbar, wall_kn
 
 # status codes returned by run_steps
@@ -227,7 +228,7 @@ def _closer_in_group(x, y, d, k, w, start, end, pw_w, p1, p2, wgroup):
 @njit(cache=True, fastmath=FAST)
 def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                 p1, p2, wgroup, wmaterial, group_vel,
-                pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn):
+                pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, pw_bond, pw_fx, pw_fy, pw_t, pw_kn):
     """Particle–wall contact forces (force and torque on the particle) per wall pair.
 
     Serial: wall pairs are few (the boundary layer of discs), so a parallel region would
@@ -238,6 +239,15 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
     contact. Such an end-point contact is dropped when the disc is closer to another
     segment of the same group, or exactly as close to one added earlier (lower index), so
     the body feels one contact, not two.
+
+    Wall bonds (PFC's linearcbond on a ball–facet contact): where the pair table gives a
+    particle material and a wall material both bond strengths > 0, a contact is bonded at
+    the step it forms (``pw_bond``: apart -> bonded). It then carries tension and breaks
+    as a particle bond does; a broken one stays unbonded while the disc touches the wall
+    (touching) and can bond again only after it has left it (apart). A moving wall (a
+    pile) thus bonds to the soil it meets, and the soil's adhesion must be broken as the
+    wall slides past. A bond does not follow a disc round a corner of a wall group: the
+    contact then passes to the neighbouring segment, unbonded.
     """
     for k in range(pw_w.shape[0]):
         i = pw_i[k]
@@ -246,11 +256,14 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
         x = pos[i, 0]
         y = pos[i, 1]
         qx, qy, t, d = segment_distance(x, y, p1[w, 0], p1[w, 1], p2[w, 0], p2[w, 1])
-        if d < r and (t == 0.0 or t == 1.0):
+        bonded = pw_bond[k] == WALL_BONDED
+        duplicate = False
+        if (d < r or bonded) and (t == 0.0 or t == 1.0):
             if _closer_in_group(x, y, d, k, w, pw_start[i], pw_start[i + 1], pw_w, p1, p2,
                                 wgroup):
-                d = r  # duplicate of the contact with the neighbouring segment
-        if d >= r or d == 0.0:
+                duplicate = True  # the contact with the neighbouring segment
+        if (d >= r and not bonded) or duplicate or d == 0.0:
+            pw_bond[k] = WALL_APART
             pw_fs[k] = 0.0
             pw_mr[k] = 0.0
             pw_fn[k] = 0.0
@@ -276,9 +289,20 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
         c_visc = 2.0 * beta * math.sqrt(mass_in[i] * kn) if beta > 0.0 else 0.0
         rr = table[T_RR, mati, matw]
         kr = ks * r * r if rr > 0.0 else 0.0
-        fn, fs, mr, _, _ = linear_bond_rolling(
+        cbt = table[T_CBT, mati, matw]
+        cbs = table[T_CBS, mati, matw]
+        if pw_bond[k] == WALL_APART:  # the contact forms at this step
+            bonded = cbt > 0.0 and cbs > 0.0
+        area = 2.0 * r  # the ball–wall contact section (1 m thick), as for kn
+        fn, fs, mr, bonded, _ = linear_bond_rolling(
             overlap, vn, vt, -spin[i], dt, kn, ks, c_visc, table[T_FRIC, mati, matw],
-            kr, rr * r, 0.0, 0.0, pw_fs[k], pw_mr[k], False)
+            kr, rr * r, cbt * area, cbs * area, pw_fs[k], pw_mr[k], bonded)
+        if bonded:
+            pw_bond[k] = WALL_BONDED
+        elif overlap > 0.0:
+            pw_bond[k] = WALL_TOUCHING
+        else:  # a bond broke in tension: the disc has left the wall
+            pw_bond[k] = WALL_APART
         pw_fn[k] = fn
         pw_fs[k] = fs
         pw_mr[k] = mr
@@ -465,7 +489,7 @@ def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, ta
               p1, p2, wgroup, wmaterial, wall_force, group_vel, group_force, group_stiffness,
               servo_on, servo_target, servo_dir, servo_alpha, servo_vmax,
               pp_start, pp_i, pp_j, pp_fs, pp_mr, pp_bond, pp_fn,
-              pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, ref_pos, ref_p1,
+              pw_start, pw_i, pw_w, pw_fs, pw_mr, pw_fn, pw_bond, ref_pos, ref_p1,
               rows, ovf_start, jmax, first, ovf, pw_fx, pw_fy, pw_t, pw_kn, force, torque,
               chunk_disp2):
     """Advance up to ``nsteps`` steps. Returns (status, steps_done, particle).
@@ -483,7 +507,7 @@ def run_steps(nsteps, threads, dt, gx, gy, inertia_scale, half_skin2, domain, ta
     for s in range(nsteps):
         wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
                     p1, p2, wgroup, wmaterial, group_vel, pw_start, pw_i, pw_w,
-                    pw_fs, pw_mr, pw_fn, pw_fx, pw_fy, pw_t, pw_kn)
+                    pw_fs, pw_mr, pw_fn, pw_bond, pw_fx, pw_fy, pw_t, pw_kn)
         accumulate_walls(pw_w, pw_fx, pw_fy, pw_kn, wgroup, wall_force, group_force,
                          group_stiffness)
         if serial:

@@ -16,6 +16,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .constants import WALL_BONDED
 from .kernels import segment_distance
 from .laws import wall_kn
 
@@ -191,7 +192,8 @@ def _scan_walls(pos, radius, skin, p1, p2, counts, offsets, out_w, fill):
 
 
 @njit(parallel=True, cache=True)
-def _carry_wall_history(new_start, new_w, old_start, old_w, old_fs, old_mr, new_fs, new_mr):
+def _carry_wall_history(new_start, new_w, old_start, old_w, old_fs, old_mr, old_bond,
+                        new_fs, new_mr, new_bond):
     n = new_start.shape[0] - 1
     for i in prange(n):
         for k in range(new_start[i], new_start[i + 1]):
@@ -199,15 +201,20 @@ def _carry_wall_history(new_start, new_w, old_start, old_w, old_fs, old_mr, new_
                 if old_w[q] == new_w[k]:
                     new_fs[k] = old_fs[q]
                     new_mr[k] = old_mr[q]
+                    new_bond[k] = old_bond[q]
                     break
 
 
-def build_wall_list(pos, radius, skin, p1, p2, old_start, old_w, old_fs, old_mr):
+def build_wall_list(pos, radius, skin, p1, p2, old_start, old_w, old_fs, old_mr, old_bond):
+    """New particle–wall pair list with history (shear force, rolling moment, contact
+    state) carried over. Returns (start, w, fs, mr, bond, lost wall bonds)."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     dummy = np.zeros(0, np.int64)
+    lost = int(np.count_nonzero(old_bond == WALL_BONDED))
     if p1.shape[0] == 0 or n == 0:
-        return np.zeros(n + 1, np.int64), dummy.copy(), np.zeros(0), np.zeros(0)
+        return (np.zeros(n + 1, np.int64), dummy.copy(), np.zeros(0), np.zeros(0),
+                np.zeros(0, np.uint8), lost)
     _scan_walls(pos, radius, skin, p1, p2, counts, dummy, dummy, False)
     start = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=start[1:])
@@ -215,8 +222,11 @@ def build_wall_list(pos, radius, skin, p1, p2, old_start, old_w, old_fs, old_mr)
     _scan_walls(pos, radius, skin, p1, p2, counts, start, new_w, True)
     fs = np.zeros(new_w.shape[0])
     mr = np.zeros(new_w.shape[0])
-    _carry_wall_history(start, new_w, old_start, old_w, old_fs, old_mr, fs, mr)
-    return start, new_w, fs, mr
+    bond = np.zeros(new_w.shape[0], np.uint8)
+    _carry_wall_history(start, new_w, old_start, old_w, old_fs, old_mr, old_bond, fs, mr,
+                        bond)
+    lost -= int(np.count_nonzero(bond == WALL_BONDED))
+    return start, new_w, fs, mr, bond, lost
 
 
 def spatial_order(pos: np.ndarray, radius: np.ndarray, skin: float) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 from . import checkpoint
 from . import kernels as K
 from .compile_note import announce_compilation
-from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY
+from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY, WALL_TOUCHING
 from .errors import SimulationError
 from .materials import Materials
 from .neighbors import build_pair_list, build_wall_list, critical_timestep, spatial_order
@@ -206,12 +206,13 @@ class Simulation:
             c.ref_p1 = np.full((w.n, 2), np.inf)
         start, pj, fs, mr, bond, lost = build_pair_list(
             p.pos, p.radius, self.skin, c.pp_start, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond)
-        pw_start, pw_w, pw_fs, pw_mr = build_wall_list(
-            p.pos, p.radius, self.skin, w.p1, w.p2, c.pw_start, c.pw_w, c.pw_fs, c.pw_mr)
+        pw_start, pw_w, pw_fs, pw_mr, pw_bond, wall_lost = build_wall_list(
+            p.pos, p.radius, self.skin, w.p1, w.p2, c.pw_start, c.pw_w, c.pw_fs, c.pw_mr,
+            c.pw_bond)
         self.contacts = Contacts(start, pj, fs, mr, bond, np.zeros(pj.shape[0]), pw_start,
-                                 pw_w, pw_fs, pw_mr, np.zeros(pw_w.shape[0]), p.pos.copy(),
-                                 w.p1.copy())
-        self.lost_bonds += lost
+                                 pw_w, pw_fs, pw_mr, np.zeros(pw_w.shape[0]), pw_bond,
+                                 p.pos.copy(), w.p1.copy())
+        self.lost_bonds += lost + wall_lost
         self.rebuilds += 1
         self.rebuilds_since_sort += 1
         self._alloc_work()
@@ -244,7 +245,7 @@ class Simulation:
         self.contacts = Contacts(
             pp_start, hi[srt], c.pp_fs[srt], c.pp_mr[srt], c.pp_bond[srt], c.pp_fn[srt],
             pw_start, c.pw_w[wsrt], c.pw_fs[wsrt], c.pw_mr[wsrt],
-            c.pw_fn[wsrt], c.ref_pos[order], c.ref_p1)
+            c.pw_fn[wsrt], c.pw_bond[wsrt], c.ref_pos[order], c.ref_p1)
         self.rebuilds_since_sort = 0
 
     def critical_timestep(self) -> float:
@@ -412,7 +413,8 @@ class Simulation:
             w.group_stiffness,
             s.on, s.target, s.direction, s.alpha, s.vmax,
             c.pp_start, self._pp_i, c.pp_j, c.pp_fs, c.pp_mr, c.pp_bond, c.pp_fn,
-            c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.ref_pos, c.ref_p1,
+            c.pw_start, self._pw_i, c.pw_w, c.pw_fs, c.pw_mr, c.pw_fn, c.pw_bond, c.ref_pos,
+            c.ref_p1,
             self._rows, self._ovf_start, self._jmax, self._first, self._ovf, *self._pw_out,
             self.force, self.torque, self._chunk_disp2)
 
@@ -488,7 +490,15 @@ class Simulation:
         """The simulation :meth:`export_state` described (arrays are copied)."""
         def build(kind, prefix):
             return kind(**{f.name: np.array(arrays[f"{prefix}.{f.name}"], copy=True)
+                           if f"{prefix}.{f.name}" in arrays else _missing(prefix, f.name)
                            for f in fields(kind)})
+
+        def _missing(prefix, name):
+            # checkpoints written before wall bonds existed: every wall contact unbonded
+            # (touching or not is found again at the next step; their walls never bond)
+            if (prefix, name) == ("c", "pw_bond"):
+                return np.full(np.asarray(arrays["c.pw_w"]).shape[0], WALL_TOUCHING, np.uint8)
+            raise KeyError(f"checkpoint array {prefix}.{name} is missing")
 
         sim = cls(build(Particles, "p"), build(Walls, "w"), Materials.from_json(meta["materials"]),
                   gravity=tuple(meta["gravity"]), dt=meta["dt"] if meta["dt_fixed"] else None,

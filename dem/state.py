@@ -10,6 +10,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .constants import WALL_BONDED
+
 #: Bits of :attr:`Particles.fixity`: a fixed degree of freedom keeps its velocity.
 FIX_X, FIX_Y, FIX_SPIN = 1, 2, 4
 
@@ -160,7 +162,10 @@ class Contacts:
     ``pp_j[pp_start[i]:pp_start[i+1]]``, sorted by j. History per pair: shear force
     ``pp_fs`` (N/m along t = (-n_y, n_x)), rolling moment ``pp_mr``, bond flag ``pp_bond``;
     ``pp_fn`` is the last normal force (compression positive). Particle–wall pairs use the ``pw_`` arrays in CSR
-    rows per particle. ``ref_pos``/``ref_p1`` are positions at the last rebuild.
+    rows per particle; ``pw_bond`` is a wall contact's state, :data:`WALL_APART` (not
+    touching), :data:`WALL_BONDED` or :data:`WALL_TOUCHING` (touching, unbonded: a wall bond
+    forms only when a contact does, see :func:`dem.kernels.wall_forces`). ``ref_pos``/
+    ``ref_p1`` are positions at the last rebuild.
     """
 
     pp_start: np.ndarray
@@ -174,6 +179,7 @@ class Contacts:
     pw_fs: np.ndarray
     pw_mr: np.ndarray
     pw_fn: np.ndarray
+    pw_bond: np.ndarray
     ref_pos: np.ndarray
     ref_p1: np.ndarray
 
@@ -183,12 +189,17 @@ class Contacts:
         zi = np.zeros(0, np.int64)
         return cls(np.zeros(n + 1, np.int64), zi.copy(), z.copy(), z.copy(), np.zeros(0, np.uint8),
                    z.copy(), np.zeros(n + 1, np.int64),
-                   zi.copy(), z.copy(), z.copy(), z.copy(), np.full((n, 2), np.inf),
-                   np.full((nw, 2), np.inf))
+                   zi.copy(), z.copy(), z.copy(), z.copy(), np.zeros(0, np.uint8),
+                   np.full((n, 2), np.inf), np.full((nw, 2), np.inf))
 
     @property
     def npairs(self) -> int:
         return self.pp_j.shape[0]
+
+    @property
+    def wall_bonds(self) -> int:
+        """Number of bonded particle–wall contacts."""
+        return int(np.count_nonzero(self.pw_bond == WALL_BONDED))
 
     def pair_i(self) -> np.ndarray:
         """Row index i of every pair, shape (m,)."""

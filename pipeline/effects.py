@@ -150,6 +150,21 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (PILE,),
            (EffectParameter("inner_friction_factor", "-", 1.0, 1.0, 3.0,
                             doc="inner-face friction / the layer's pile-soil friction"),)),
+    Effect("pile_wall_bonds",
+           "adhesion of the bonded layers to the pile: ball-wall contacts of the pile get "
+           "the linear contact-bond model (PFC can bond ball-facet contacts), with the "
+           "layer's own bond strengths times the ratio. A contact bonds as it forms and "
+           "breaks in tension or shear as a soil bond does, so the soil sliding along the "
+           "pile (outside, or a plug moving up the bore) must break its adhesion first; "
+           "the sands have no bonds and stay frictional",
+           (PILE,),
+           (EffectParameter("strength_ratio", "-", 0.0, 0.0, 2.0,
+                            doc="pile-soil bond strengths / the layer's soil-soil "
+                                "cb_tens and cb_shears (0: off)", limit_high=5.0,
+                            limit_why="a judgement: steel-clay adhesion is at most the "
+                                      "soil's undrained strength (alpha <= 1), and a "
+                                      "contact bond 5 x the soil's own is far beyond "
+                                      "that"),)),
     Effect("section_joints",
            "construction: the piles come in 2 m sections (paper Sec. 2.3), so the jacking "
            "stops at every joint (2 m, 4 m, ...) while the next section is welded on; the "

@@ -130,3 +130,28 @@ def test_axisymmetric_plug_doubles_the_inner_face_friction_and_maps_it_as_a_tube
     _, rows = short_run(tmp_path, cache, **effects)
     di = PileGeometry().inner_diameter
     assert np.allclose(rows["inner_kN"], rows["inner_2d_kN_per_m"] * np.pi * di / 2 / 2.0)
+
+
+def test_pile_wall_bonds_bond_the_bonded_layers_to_the_pile_and_not_the_sands(tmp_path, cache):
+    """Condition a at the test preset (paper Table 2, filling sand, bonded). The pile–soil
+    pair gets the ratio × the layer's bond strengths (a sand's are 0, so it stays
+    frictional); the filling sand's contacts with the pile bond as they form and hold the
+    soil to the shaft, so the shaft carries more than without them."""
+    effects = {"pile_wall_bonds": {"strength_ratio": 1.0}}
+    cfg = JackingConfig(condition="a", preset="test", effects=effects).resolved()
+    site = build_site("a", cfg.spec, 0, None, cache, effects=cfg.effects)
+    sim, state = _install_pile(site, cfg, PileGeometry())
+    for layer in site.layers:
+        soil = sim.materials[layer["material"]]
+        pair = sim.materials.mixed(layer["material"], state.material)
+        assert pair["cb_tens"] == pytest.approx(soil.cb_tens)
+        assert pair["cb_shears"] == pytest.approx(soil.cb_shears)
+        assert (soil.cb_tens > 0) == layer["bonded"]
+    assert site.layers[0]["bonded"]  # the test preset's 2 m container is filling sand only
+
+    _, plain = short_run(tmp_path / "plain", cache)
+    meta, bonded = short_run(tmp_path / "bonded", cache, **effects)
+    assert meta["pile_wall_bonds_at_end"] > 0
+    assert meta["config"]["effects"] == {"pile_wall_bonds": {"strength_ratio": 1.0}}
+    shaft = lambda f: float((f["outer_kN"] + f["inner_kN"]).mean())  # noqa: E731
+    assert shaft(bonded) > shaft(plain)

@@ -493,6 +493,8 @@ class JackingRun:
             "timestep_s": sim.dt, "density_scale": cfg.density_scale,
             "speed_m_s": cfg.pile_speed,
             **({"pauses": self.pauses} if self.pauses else {}),
+            **({"pile_wall_bonds_at_end": sim.contacts.wall_bonds}
+               if effect_value(cfg.effects, "pile_wall_bonds", "strength_ratio") > 0 else {}),
             "max_inertial_number": float(frame["inertial_number"].max()) if len(frame)
             else None,
             "max_inertial_number_below_1m": (float(frame.loc[below_1m, "inertial_number"]
@@ -596,18 +598,22 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
     tube = effect_value(effects, "axisymmetric_plug", "inner_friction_factor")
     inner_id = sim.materials.add(replace(pile_material(soil), name="pile inner face")) \
         if tube != 1.0 else None
+    # adhesion (pile_wall_bonds): a bonded layer's contacts with the pile bond as they form,
+    # at the ratio times its own bond strengths (the sands have none: they stay frictional)
+    adhesion = effect_value(effects, "pile_wall_bonds", "strength_ratio")
     for layer in site.layers:
         k = layer["material"]
         mat = sim.materials[k]
         fric = interface.get(layer["key"], mat.fric) if cfg.pile_fric is None else cfg.pile_fric
         fric *= effect_value(effects, "interface_friction", layer["key"])
+        bonds = {"cb_tens": adhesion * mat.cb_tens, "cb_shears": adhesion * mat.cb_shears}
         # rolling resistance at pile-soil contacts only when the effect asks for it (the
         # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
         sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio, fric=fric,
-                               rr_fric=rr_pile)
+                               rr_fric=rr_pile, **bonds)
         if inner_id is not None:
             sim.materials.set_pair(k, inner_id, emod=mat.emod, kratio=mat.kratio,
-                                   fric=fric * tube, rr_fric=rr_pile)
+                                   fric=fric * tube, rr_fric=rr_pile, **bonds)
     loss = effect_value(effects, "shallow_disturbance", "strength_loss")
     if loss > 0:
         # the top layer shaken loose: its soil-soil friction and bond strengths drop
