@@ -471,23 +471,23 @@ class Calibration:
             n = min(cfg.bias_batch, left)
             return ("plan", "bias", [point] * n,
                     [self._seed_base() + start + i for i in range(n)], cfg.verify_particles)
+        bias_time = cfg.multi_fidelity and not failed_here and left > 0 and (
+            settled or left <= cfg.bias_batch)
+        if bias_time and local < 2:
+            # the size bias is measured at the answer as soon as the search has settled
+            # (effort spent converging on the unshifted target is spent on the wrong
+            # answer), and again wherever the answer moves to; an answer on target with
+            # a bias carried over from elsewhere is not yet on target at the
+            # verification size (issue 22: medium sand's bias specimens sat 0.05 away
+            # and its φ verified 0.8° low)
+            return large_batch()
         if est.on_target and settled and not failed_here:
-            # an answer whose size bias was only carried over from elsewhere is not yet
-            # on target at the verification size: measure it there first (issue 22:
-            # medium sand's bias specimens sat 0.05 away and its φ verified 0.8° low)
-            if cfg.multi_fidelity and local < 2 and left > 0:
-                return large_batch()
             return ("verify", est, "on target")
         if left <= 0:
             if failed_here:
                 return ("stop", est, "budget spent after a failed verification")
             return ("verify", est, "budget spent before the posterior was on target")
-        if cfg.multi_fidelity and not failed_here and (settled or left <= cfg.bias_batch):
-            # the size bias is measured at the answer as soon as the search has settled
-            # (effort spent converging on the unshifted target is spent on the wrong
-            # answer), and again wherever the answer moves to
-            if local < 2:
-                return large_batch()
+        if bias_time:
             # centred, and what keeps the stop rule from being met is mostly what only
             # large specimens reduce: more of them at the answer, not small ones elsewhere
             centred = all(abs(e) <= CENTRE_FRACTION for e in est.error_tol.values())
