@@ -220,6 +220,12 @@ def main(argv=None) -> int:
             if args.rescore or (r["variant"], r["condition"], r["seed"]) not in set(jobs)]
 
     def save():
+        # another invocation may have added runs since this one started: keep them
+        nonlocal rows
+        if out.is_file() and not args.rescore:
+            mine = {(r["variant"], r["condition"], r["seed"]) for r in rows} | set(jobs)
+            rows = rows + [r for r in json.loads(out.read_text()).get("runs", [])
+                           if (r["variant"], r["condition"], r["seed"]) not in mine]
         by_variant = {}
         for v in VARIANTS:
             mine = [r for r in rows if r["variant"] == v]
