@@ -107,6 +107,9 @@ def main(argv=None) -> int:
                         help="pile: the cases of the new effects and the other-site null")
     parser.add_argument("--scatter-seeds", default=None,
                         help="pass --scatter-seeds N to the lab diagnoses")
+    parser.add_argument("--model-seeds", default=None,
+                        help="lab: the model's specimen seeds, e.g. 0,1,2,3 (their mean is "
+                             "the model; default the diagnosis's, 0)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="jackdem-discrepancy-"))
@@ -120,6 +123,8 @@ def main(argv=None) -> int:
     else:
         cases = [(c, e, None, 0) for c, e in PILE_CASES]
     extra = ("--scatter-seeds", args.scatter_seeds) if args.scatter_seeds is not None else ()
+    if args.model_seeds and args.model == "lab":
+        extra += ("--seeds", args.model_seeds)
     rows = []
     for condition, effect, layer, model_seed in cases:
         if args.only and args.only not in (effect or "null"):

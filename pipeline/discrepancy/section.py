@@ -7,6 +7,7 @@ import numpy as np
 
 from jackdem.calib.plots import subplots
 
+from .detection import describe_limit
 from .measured import Measured, noise_sd
 
 
@@ -136,6 +137,10 @@ Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter
 (a measured specimen is never the model's own); χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
+{% if r.detection_limits %}<p><b>What these data could not have seen.</b> Within the noise is not
+"no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) have made the disagreement significant:
+{% for row in r.detection_limits.rows %}{{ row | limit_text }}{% if not loop.last %}; {% endif %}{% endfor %}.
+Nearer "off", it passes as noise (linearised from one probe run per side: an order of magnitude).</p>{% endif %}
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
 <table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>
 {% for s in shares.rows %}<tr><td>{{ s.label }}</td><td>{{ s.points }}</td><td>{{ '%.0f' % (100 * s.share) }} %</td><td>{{ s.direction }}</td></tr>{% endfor %}</table>
@@ -158,6 +163,7 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     from jinja2 import Environment
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
+    env.filters["limit_text"] = describe_limit
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
                                            title=title, slug=slug, note=note,
                                            next_step=next_step(result),

@@ -28,6 +28,9 @@ effect explains it, add that effect, and show the gap shrink.
 4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
    Significant, but no candidate clears the bar: "unexplained", with where, how large,
    and how much each candidate would have closed.
+5. **What it could not see.** A diagnosis that ends within the noise reports, for a model
+   whose runs are cheap (lab), each remaining candidate's detection limit: the size from
+   which that effect would most likely have shown (:mod:`.detection`).
 
 Every model run is stored as a line of ``evaluations.jsonl`` in the output folder (fsynced)
 and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
@@ -47,6 +50,7 @@ from jackdem.dem.jsonsafe import json_ready
 
 from ..effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
+from .detection import DETECTION_POWER
 from .noise import NoiseModel, SeedScatter, finite_mask, scatter_scale
 from .store import EvaluationStore, Runner
 
@@ -242,6 +246,23 @@ def _with(current: dict, cand: Candidate, u) -> dict:
     return merge(current, {cand.effect: cand.values(u)})
 
 
+def probe_points(cand: Candidate) -> list[tuple[int, np.ndarray]]:
+    """(parameter index, unit point) of each probe of a candidate's signature."""
+    u0, out = cand.off_unit(), []
+    for j in range(cand.k):
+        # an "off" value inside the range is probed on both sides: the response need
+        # not be symmetric (weaker shear bonds break early; stronger ones hardly
+        # matter), so one side's signature says little about the other
+        for side in (+1.0, -1.0):
+            room = 1.0 - u0[j] if side > 0 else u0[j]
+            if room < 0.05:
+                continue
+            u = u0.copy()
+            u[j] = u0[j] + side * min(PROBE_STEP, room)
+            out.append((j, u))
+    return out
+
+
 def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
          res_now: Residual, noise: NoiseModel) -> list[dict]:
     """Signatures, linear estimates, a check run each, and ΔBIC; best first."""
@@ -250,19 +271,8 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
     measured = runner.measured
     probes = []
     for cand in cands:
-        u0 = cand.off_unit()
-        cand.tried.append((u0, res_now.chi2))  # "off" is the model as it stands
-        for j in range(cand.k):
-            # an "off" value inside the range is probed on both sides: the response need
-            # not be symmetric (weaker shear bonds break early; stronger ones hardly
-            # matter), so one side's signature says little about the other
-            for side in (+1.0, -1.0):
-                room = 1.0 - u0[j] if side > 0 else u0[j]
-                if room < 0.05:
-                    continue
-                u = u0.copy()
-                u[j] = u0[j] + side * min(PROBE_STEP, room)
-                probes.append((cand, j, u))
+        cand.tried.append((cand.off_unit(), res_now.chi2))  # "off": the model as it stands
+        probes += [(cand, j, u) for j, u in probe_points(cand)]
     outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
     sig: dict[str, list] = {}
     for (cand, j, u), out in zip(probes, outs):
@@ -489,8 +499,11 @@ class Diagnosis:
 
 def diagnose(measured: Measured, model, executor, candidates="all", rounds: int = 2,
              fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
-             seed: int = 0, base_effects: dict | None = None, log=None) -> Diagnosis:
-    """Run the workflow (see the module docstring)."""
+             seed: int = 0, base_effects: dict | None = None, log=None,
+             detection: bool | None = None) -> Diagnosis:
+    """Run the workflow (see the module docstring). ``detection``: report the detection
+    limits of step 5 when the disagreement ends within the noise (None: for a model whose
+    runs are cheap, a lab model)."""
     if rounds < 1:
         raise ValueError(f"rounds = {rounds}: must be >= 1")
     if candidates in ("all", None):
@@ -615,6 +628,17 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                    f"{_names(named)} added; the remaining disagreement is within the noise")
     if verdict is None:
         verdict = "stopped"
+    limits = None
+    if detection is None:
+        detection = bool(getattr(model, "check_every_candidate", False))
+    if detection and res_now.p_value() >= alpha:
+        from .detection import detection_limits
+        left, _ = candidate_list(model, names, current)
+        if left:
+            if log:
+                log("within the noise: the detection limit of each candidate")
+            limits = detection_limits(runner, left, current, sim_now, noise, res_now.n,
+                                      alpha)
     final_after = segment_gaps(measured, segs0, res_now)
     for s, a in zip(segs0, final_after):
         s["rms_z_after"] = a
@@ -632,6 +656,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "segments": segs0,
         "ranking": rounds_out[0]["ranking"] if rounds_out else [],
         "rounds": rounds_out, "noise": how, "noise_model": noise.describe(),
+        **({"detection_limits": {
+            "rows": limits, "power": DETECTION_POWER,
+            "what": "the value from which each candidate alone would have made the "
+                    f"disagreement significant (p < {alpha:g}) with probability "
+                    f"{DETECTION_POWER:g}, linearised from its probe run; nearer 'off' "
+                    "it most likely passes as noise"}} if limits is not None else {}),
         "alpha": alpha, "bic_threshold": BIC_STRONG,
         "runs": runner.runs, "runs_reused": len(runner.reused),
         "seconds": time.perf_counter() - t0,

@@ -1,0 +1,89 @@
+"""What a diagnosis that found nothing could not have seen: each candidate's detection
+limit.
+
+"Within the noise" is not "no effect": an effect smaller than the noise (for a lab model,
+mostly one specimen's difference from another) leaves the measurement unchanged within
+its scatter. For each candidate the workflow already knows its signature, the model's
+change at a probe value (:func:`.workflow.probe_points`). In whitened coordinates an
+effect of ``a`` probe steps adds a non-central part ``λ = a²·|s|²`` to χ², so the
+disagreement would have been significant (χ² above its ``1 − α`` quantile for ``N``
+points) with probability ``power`` once ``λ`` reaches the non-centrality
+:func:`required_noncentrality` gives. That ``a``, mapped back onto the parameter, is the
+detection limit: effects nearer "off" than it most likely pass as noise.
+
+The limit is linearised from one probe run per side (a saturating effect, such as weaker
+bonds that all break anyway, is detectable later than the line says) and the probe's
+change includes the DEM's chaotic jitter, so read it as an order of magnitude.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: the chance that an effect at the detection limit makes the disagreement significant
+DETECTION_POWER = 0.9
+
+
+def required_noncentrality(points: int, alpha: float, power: float = DETECTION_POWER) -> float:
+    """λ such that a χ² of ``points`` degrees of freedom with non-centrality λ exceeds the
+    central χ²'s ``1 − alpha`` quantile with probability ``power``."""
+    from scipy.optimize import brentq
+    from scipy.stats import chi2, ncx2
+
+    if points < 1:
+        raise ValueError(f"points = {points}: need at least one compared point")
+    crit = chi2.isf(alpha, points)
+    f = lambda lam: float(ncx2.sf(crit, points, lam)) - power  # noqa: E731
+    hi = 1.0
+    while f(hi) < 0:
+        hi *= 2.0
+    return float(brentq(f, 1e-9, hi, xtol=1e-6))
+
+
+def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points: int,
+                     alpha: float, power: float = DETECTION_POWER) -> list[dict]:
+    """One row per candidate parameter and probe side: the parameter value at which the
+    effect alone would most likely (``power``) have made the disagreement significant,
+    or ``None`` where even the end of its range would not."""
+    from .noise import finite_mask
+    from .workflow import _with, probe_points
+
+    lam = required_noncentrality(points, alpha, power)
+    probes = [(cand, j, u) for cand in cands for j, u in probe_points(cand)]
+    outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
+    sim_all = noise.concat(sim_now)
+    rows = []
+    for (cand, j, u), out in zip(probes, outs):
+        v = noise.concat(out)
+        ok = finite_mask(v, sim_all)
+        s = noise.whiten(v - sim_all, ok)
+        size = float(math.sqrt(float(s @ s)))
+        u0 = cand.off_unit()
+        step = float(u[j] - u0[j])
+        reach = ((1.0 - u0[j]) if step > 0 else u0[j]) / abs(step)
+        a = math.sqrt(lam) / size if size > 0 else math.inf
+        name = cand.dims[j].name
+        row = {"effect": cand.effect, "parameter": name,
+               "off": cand.values(u0)[name], "probe": cand.values(u)[name],
+               "probe_shift_rms_z": size / math.sqrt(max(1, int(ok.sum()))),
+               "probe_noncentrality": size * size, "required_noncentrality": lam}
+        if a <= reach:
+            ua = u0.copy()
+            ua[j] = u0[j] + a * step
+            row["detectable_from"] = cand.values(np.clip(ua, 0.0, 1.0))[name]
+        else:
+            row["detectable_from"] = None
+        rows.append(row)
+    return rows
+
+
+def describe_limit(row: dict) -> str:
+    """One line for a person: "rolling_resistance rr_fric: from about 0.08 (off 0)"."""
+    head = f"{row['effect']} {row['parameter']}"
+    side = "above" if row["probe"] > row["off"] else "below"
+    if row["detectable_from"] is None:
+        return (f"{head} ({side} {row['off']:g}): not within its range (the probe at "
+                f"{row['probe']:.3g} moves the curves by {row['probe_shift_rms_z']:.2f} "
+                "noise SD)")
+    return f"{head} ({side} {row['off']:g}): from about {row['detectable_from']:.3g}"

@@ -1,0 +1,122 @@
+"""Detection limits of a diagnosis that ends within the noise (issue 24 part 6): the
+non-centrality against the textbook power of a z-test, the limit of a linear effect in
+white noise against its closed form, and, on an analytic model, that an effect twice the
+reported limit is found and one a third of it passes as noise."""
+import math
+
+import numpy as np
+import pytest
+
+from jackdem.calib.executor import SerialExecutor
+from jackdem.calib.fit import Dimension
+from jackdem.pipeline.discrepancy.detection import (describe_limit, detection_limits,
+                                                    required_noncentrality)
+from jackdem.pipeline.discrepancy.measured import Channel, Measured
+from jackdem.pipeline.discrepancy.noise import NoiseModel
+from jackdem.pipeline.discrepancy.workflow import Candidate, diagnose
+from jackdem.pipeline.effects import EFFECTS, check_effects
+
+X = np.linspace(0.0, 1.0, 120)  # enough points that one curve's noise estimate is steady
+SIGNATURE = np.sin(np.pi * X)  # the rolling-resistance shape of the analytic model
+
+
+def test_noncentrality_is_the_power_of_a_two_sided_z_test():
+    # one degree of freedom: chi2 = (Z + sqrt(lam))^2, so power 0.5 at alpha 0.05 needs
+    # sqrt(lam) = z_0.975 = 1.960, and power 0.9 needs 1.960 + z_0.9 = 1.960 + 1.2816
+    assert required_noncentrality(1, 0.05, 0.5) == pytest.approx(1.95996 ** 2, abs=0.01)
+    assert required_noncentrality(1, 0.05, 0.9) == pytest.approx(3.24151 ** 2, abs=0.02)
+    # more points hide the same shift among more noise
+    assert required_noncentrality(100, 0.01) > required_noncentrality(10, 0.01)
+    with pytest.raises(ValueError, match="points"):
+        required_noncentrality(0, 0.01)
+
+
+class LinearRunner:
+    """Outputs of a model whose curve is 300·rr_fric·SIGNATURE, for effect sets."""
+
+    def outputs(self, effect_sets):
+        return [{"q": 300.0 * check_effects(e, "lab").get("rolling_resistance", {}).get(
+            "rr_fric", 0.0) * SIGNATURE} for e in effect_sets]
+
+
+def test_limit_of_a_linear_effect_in_white_noise_is_its_closed_form():
+    sd = 2.0
+    noise = NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)})
+    p = EFFECTS["rolling_resistance"].parameters[0]
+    cand = Candidate("rolling_resistance", [Dimension(p.name, p.low, p.high, p.log)])
+    rows = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                            X.size, 0.01)
+    (row,) = rows  # "off" is the bottom of the range: one side only
+    lam = required_noncentrality(X.size, 0.01)
+    # lam = (rr · 300 · |SIGNATURE| / sd)²
+    expected = math.sqrt(lam) * sd / (300.0 * np.linalg.norm(SIGNATURE))
+    assert row["detectable_from"] == pytest.approx(expected, rel=1e-9)
+    assert row["probe"] == pytest.approx(0.25) and row["off"] == 0.0
+    assert "from about" in describe_limit(row)
+    # a hundred times the noise: not within the range any more, and said so
+    loud = NoiseModel(["q"], {"q": np.full(X.size, (100 * sd) ** 2)})
+    far = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, loud,
+                           X.size, 0.01)[0]
+    assert far["detectable_from"] is None and "not within its range" in describe_limit(far)
+
+
+class AnalyticModel:
+    """A lab-kind model: 50 + 20x plus the rolling shape; one specimen, no scatter."""
+
+    seeds = (0,)
+    scatter_seeds = ()
+    kind = "lab"
+    check_every_candidate = True  # cheap runs: detection limits by default
+
+    def submit(self, executor, effects, threads=1):
+        return [executor.submit(_curve, check_effects(effects, "lab"))]
+
+    def on_grid(self, raws, measured):
+        return {"q": np.mean(raws, axis=0)}
+
+    def not_applicable(self, name):
+        return None
+
+    def relevant_parameters(self, name):
+        return list(EFFECTS[name].parameters)
+
+    def label(self, channel, x0, x1):
+        return f"q, {x0:.2f}-{x1:.2f}"
+
+    def describe(self):
+        return {"model": "analytic"}
+
+
+def _curve(effects):
+    return 50 + 20 * X + 300 * effects.get("rolling_resistance", {}).get(
+        "rr_fric", 0.0) * SIGNATURE
+
+
+def _measured(rr, noise_seed):
+    rng = np.random.default_rng(noise_seed)
+    y = _curve({"rolling_resistance": {"rr_fric": rr}}) + rng.normal(0.0, 1.0, X.size)
+    return Measured("lab", [Channel("q", X, y[None, :], "x", "q", "biaxial", 100.0)],
+                    "analytic")
+
+
+def _diagnose(measured):
+    return diagnose(measured, AnalyticModel(), SerialExecutor(),
+                    candidates=["rolling_resistance"], fit_calls=3).document
+
+
+def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
+    null = _diagnose(_measured(0.0, 0))
+    assert null["verdict"].startswith("no missing effect")
+    (row,) = null["detection_limits"]["rows"]
+    limit = row["detectable_from"]
+    assert 0.0 < limit < 0.05  # unit noise against a 300-unit signature
+    found = [bool(_diagnose(_measured(2.0 * limit, s))["named_effects"]) for s in range(4)]
+    missed = [bool(_diagnose(_measured(limit / 3.0, s))["named_effects"]) for s in range(4)]
+    assert all(found)
+    assert sum(missed) <= 1
+    from jackdem.pipeline.discrepancy.section import render_section
+    html = render_section(null, "c.png", "g.png", "analytic", "analytic")
+    assert "What these data could not have seen" in html
+    # once the only candidate is named, none is left whose limit could be reported
+    named = _diagnose(_measured(0.2, 0))
+    assert named["named_effects"] and "detection_limits" not in named
