@@ -110,12 +110,16 @@ def main(argv=None) -> int:
     parser.add_argument("--model-seeds", default=None,
                         help="lab: the model's specimen seeds, e.g. 0,1,2,3 (their mean is "
                              "the model; default the diagnosis's, 0)")
+    parser.add_argument("--data-seed", type=int, default=None,
+                        help="lab --other-seeds: make every selected case's data from this "
+                             "specimen seed instead of its own")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="jackdem-discrepancy-"))
     cache = work / "cache"
     if args.model == "lab" and args.other_seeds:
-        cases = [(None, e, layer, s) for layer, e, s in LAB_OTHER_SEED_CASES]
+        cases = [(None, e, layer, s if args.data_seed is None else args.data_seed)
+                 for layer, e, s in LAB_OTHER_SEED_CASES]
     elif args.model == "lab":
         cases = [(None, e, "filling_sand", 0) for e in LAB_CASES]
     elif args.issue24:

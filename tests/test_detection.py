@@ -120,3 +120,28 @@ def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
     # once the only candidate is named, none is left whose limit could be reported
     named = _diagnose(_measured(0.2, 0))
     assert named["named_effects"] and "detection_limits" not in named
+
+
+def test_a_specimen_offset_fakes_an_offset_effect_of_its_own_size():
+    # specimens that differ by an offset a ~ N(0, 2): along a constant signature any
+    # whitened fit finds exactly a - mean(a); between one model and one measured specimen
+    # that scatters by 2·√2
+    from jackdem.pipeline.discrepancy.noise import apparent_effect, seed_covariance
+    rng = np.random.default_rng(3)
+    offsets = rng.normal(0.0, 2.0, 400)
+    curves = {"q": 10 + offsets[:, None] + rng.normal(0.0, 0.05, (400, 12))}
+    scatter = seed_covariance(curves, ["q"], range(400))
+    noise = NoiseModel(["q"], {"q": np.full(12, 0.01)}, scatter, scale=2.0)
+    expected = np.std(offsets, ddof=1) * math.sqrt(2.0)
+    assert apparent_effect(noise, np.ones(12)) == pytest.approx(expected, rel=0.02)
+    assert apparent_effect(noise, 2.0 * np.ones(12)) == pytest.approx(expected / 2, rel=0.02)
+    assert apparent_effect(NoiseModel(["q"], {"q": np.full(12, 0.01)}), np.ones(12)) is None
+
+
+def test_per_point_noise_of_an_effect_is_the_least_squares_standard_error():
+    # white noise of SD 2 on 12 points, a constant signature: the mean's SE, 2/sqrt(12)
+    from jackdem.pipeline.discrepancy.noise import noise_sd_of_effect
+    noise = NoiseModel(["q"], {"q": np.full(12, 4.0)})
+    assert noise_sd_of_effect(noise, np.ones(12)) == pytest.approx(2.0 / math.sqrt(12))
+    assert noise_sd_of_effect(noise, 3.0 * np.ones(12)) == pytest.approx(
+        2.0 / math.sqrt(12) / 3.0)

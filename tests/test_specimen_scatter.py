@@ -99,6 +99,11 @@ def test_a_hidden_effect_in_another_specimen_is_still_named_and_recovered():
         assert [e["name"] for e in r["named_effects"]] == ["rolling_resistance"]
         assert r["named_effects"][0]["parameters"]["rr_fric"] == pytest.approx(0.1, rel=0.2)
         assert r["gap_shrink"] >= 0.6
+        # the spread a change of specimen and the noise give the fit (1 SD each way):
+        # the truth lies within 3 SD of the fit
+        low, high = r["named_effects"][0]["specimen_range"]["rr_fric"]
+        fitted, sd = r["named_effects"][0]["parameters"]["rr_fric"], (high - low) / 2
+        assert low < fitted < high and abs(fitted - 0.1) < 3 * sd
 
 
 def test_ledoit_wolf_leaves_plenty_of_samples_alone_and_shrinks_few():

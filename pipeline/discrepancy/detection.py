@@ -11,6 +11,11 @@ points) with probability ``power`` once ``λ`` reaches the non-centrality
 :func:`required_noncentrality` gives. That ``a``, mapped back onto the parameter, is the
 detection limit: effects nearer "off" than it most likely pass as noise.
 
+Where the model's scatter specimens were run, each row also says how large an effect of
+that shape a change of specimen alone fakes (:func:`.noise.apparent_effect`, measured on
+the specimens, 1 SD): the covariance is right in total but too confident along smooth
+shapes, so that figure is the honest floor for a single measured specimen.
+
 The limit is linearised from one probe run per side (a saturating effect, such as weaker
 bonds that all break anyway, is detectable later than the line says) and the probe's
 change includes the DEM's chaotic jitter, so read it as an order of magnitude.
@@ -46,7 +51,7 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     """One row per candidate parameter and probe side: the parameter value at which the
     effect alone would most likely (``power``) have made the disagreement significant,
     or ``None`` where even the end of its range would not."""
-    from .noise import finite_mask
+    from .noise import apparent_effect, finite_mask
     from .workflow import _with, probe_points
 
     lam = required_noncentrality(points, alpha, power)
@@ -74,16 +79,23 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             row["detectable_from"] = cand.values(np.clip(ua, 0.0, 1.0))[name]
         else:
             row["detectable_from"] = None
+        fake = apparent_effect(noise, np.where(ok, v - sim_all, np.nan))
+        if fake is not None:
+            # the size a change of specimen alone gives this shape (1 SD), measured
+            uf = u0.copy()
+            uf[j] = u0[j] + min(fake, reach) * step
+            row["specimen_fakes"] = cand.values(np.clip(uf, 0.0, 1.0))[name]
         rows.append(row)
     return rows
 
 
 def describe_limit(row: dict) -> str:
-    """One line for a person: "rolling_resistance rr_fric: from about 0.08 (off 0)"."""
-    head = f"{row['effect']} {row['parameter']}"
+    """One line for a person: "rolling_resistance rr_fric (above 0): from about 0.08"."""
     side = "above" if row["probe"] > row["off"] else "below"
+    head = f"{row['effect']} {row['parameter']} ({side} {row['off']:g})"
+    fake = (f"; a change of specimen alone gives it about {row['specimen_fakes']:.3g} "
+            "(1 SD)" if row.get("specimen_fakes") is not None else "")
     if row["detectable_from"] is None:
-        return (f"{head} ({side} {row['off']:g}): not within its range (the probe at "
-                f"{row['probe']:.3g} moves the curves by {row['probe_shift_rms_z']:.2f} "
-                "noise SD)")
-    return f"{head} ({side} {row['off']:g}): from about {row['detectable_from']:.3g}"
+        return (f"{head}: not within its range (the probe at {row['probe']:.3g} moves the "
+                f"curves by {row['probe_shift_rms_z']:.2f} noise SD){fake}")
+    return f"{head}: from about {row['detectable_from']:.3g}{fake}"

@@ -21,6 +21,7 @@ a specimen change could make weighs little and one that no specimen makes weighs
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,8 @@ class SeedScatter:
     seeds: list[int]
     shrinkage: float
     sd_relative: dict[str, float] = field(default_factory=dict)  # median SD / curve RMS
+    #: (K, N) each seed's curves on the concatenated grid (for :func:`apparent_effect`)
+    samples: np.ndarray | None = None
 
     def describe(self) -> dict:
         return {"seeds": self.seeds, "shrinkage": self.shrinkage,
@@ -90,7 +93,7 @@ def seed_covariance(curves: dict[str, np.ndarray], names: list[str],
         rel[n] = float(np.nanmedian(s) / rms) if rms > 0 and np.isfinite(s).any() else 0.0
         start += b.shape[1]
     return SeedScatter(list(names), [b.shape[1] for b in blocks], cov,
-                       [int(s) for s in seeds], float(lam), rel)
+                       [int(s) for s in seeds], float(lam), rel, y)
 
 
 class NoiseModel:
@@ -129,15 +132,18 @@ class NoiseModel:
     def marginal_sd(self) -> dict[str, np.ndarray]:
         return self.split(np.sqrt(np.diag(self.cov)))
 
+    def cholesky(self, mask: np.ndarray) -> np.ndarray:
+        """L with Σ[mask, mask] = L Lᵀ (kept per mask)."""
+        key = mask.tobytes()
+        if key not in self._chol:
+            self._chol[key] = np.linalg.cholesky(self.cov[np.ix_(mask, mask)])
+        return self._chol[key]
+
     def whiten(self, v: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """L⁻¹ v[mask] with Σ[mask, mask] = L Lᵀ: coordinates in which the noise is white,
         so that Σ w² is rᵀΣ⁻¹r."""
-        key = mask.tobytes()
-        if key not in self._chol:
-            sub = self.cov[np.ix_(mask, mask)]
-            self._chol[key] = np.linalg.cholesky(sub)
         from scipy.linalg import solve_triangular
-        return solve_triangular(self._chol[key], v[mask], lower=True)
+        return solve_triangular(self.cholesky(mask), v[mask], lower=True)
 
     def chi2(self, v: np.ndarray, mask: np.ndarray) -> float:
         if not mask.any():
@@ -164,3 +170,49 @@ def finite_mask(*vectors: np.ndarray) -> np.ndarray:
         ok &= np.isfinite(v)
     return ok
 
+
+
+def apparent_effect(noise: NoiseModel, signature: np.ndarray) -> float | None:
+    """How much of an effect a change of specimen alone fakes: the SD, over the model's
+    scatter specimens, of the amplitude of ``signature`` (a model change on the
+    concatenated grid) that the whitened least-squares fit finds in one specimen's
+    deviation from the others' mean, scaled to the specimens compared (× √scale).
+    In units of ``signature`` (1 = the whole change). None without scatter specimens.
+
+    This is measured, not derived from Σ: with a handful of specimens the covariance
+    is right in total (a held-out specimen's χ² is about its point count) but too
+    confident along smooth shapes, and an effect's signature is one."""
+    scatter = noise.scatter
+    if scatter is None or scatter.samples is None or noise.scale <= 0:
+        return None
+    y = np.asarray(scatter.samples, float)
+    k = y.shape[0]
+    mask = finite_mask(signature, *y)
+    if k < 3 or not mask.any():
+        return None
+    w = noise.whiten(signature, mask)
+    ww = float(w @ w)
+    if ww <= 0:
+        return None
+    amps = []
+    for i in range(k):
+        others = np.delete(y, i, axis=0).mean(axis=0)
+        amps.append(float(w @ noise.whiten(y[i] - others, mask)) / ww)
+    # y_i minus the others' mean scatters by (1 + 1/(k-1)) of one specimen's variance
+    sd_one = float(np.std(amps, ddof=1)) / math.sqrt(1.0 + 1.0 / (k - 1))
+    return sd_one * math.sqrt(noise.scale)
+
+
+def noise_sd_of_effect(noise: NoiseModel, signature: np.ndarray) -> float:
+    """The SD of the same whitened fit's amplitude of ``signature`` from the per-point
+    part of the noise alone (measurement noise and model jitter, ``noise.diag``): the
+    part :func:`apparent_effect` leaves out. Exact for the linear fit."""
+    mask = finite_mask(signature)
+    w = noise.whiten(signature, mask)
+    ww = float(w @ w)
+    if ww <= 0:
+        return math.inf
+    from scipy.linalg import solve_triangular
+    # amplitude = g·r with g = L^-T w / (w·w); its variance under diag noise D is g D g
+    g = solve_triangular(noise.cholesky(mask), w, lower=True, trans="T") / ww
+    return float(math.sqrt(float(np.sum(g * g * noise.diag[mask]))))

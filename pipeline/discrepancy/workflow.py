@@ -438,6 +438,31 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel
     return cand.values(u_best), chi2_best
 
 
+def specimen_range(cand: Candidate, values: dict, sim_with: dict, sim_without: dict,
+                   noise: NoiseModel) -> dict:
+    """``{"specimen_range": {param: [low, high]}}``: the fitted values 1 SD each way
+    (along the line from "off" through the fit), the SD being a change of specimen's
+    (measured on the model's scatter specimens, :func:`.noise.apparent_effect`) and the
+    per-point noise's (:func:`.noise.noise_sd_of_effect`) together; empty without
+    scatter specimens. An honest spread for one measured specimen, where the GLS fit's
+    own curvature is too confident along smooth shapes."""
+    from .noise import apparent_effect, noise_sd_of_effect
+
+    signature = noise.concat(sim_with) - noise.concat(sim_without)
+    specimen = apparent_effect(noise, signature)
+    if specimen is None:
+        return {}
+    per_point = noise_sd_of_effect(noise, signature)
+    sd = math.hypot(specimen, per_point)
+    u0 = cand.off_unit()
+    u = np.array([float(d.to_unit(values[d.name])) for d in cand.dims])
+    lo = cand.values(np.clip(u - sd * (u - u0), 0.0, 1.0))
+    hi = cand.values(np.clip(u + sd * (u - u0), 0.0, 1.0))
+    return {"specimen_range": {n: sorted([lo[n], hi[n]]) for n in values},
+            "sd_of_effect": {"specimen": specimen, "per_point_noise": per_point,
+                             "total": sd, "unit": "the fitted change (1 = off to fit)"}}
+
+
 def widened(cand: Candidate, values: dict) -> Candidate | None:
     """The candidate with each parameter that ``values`` puts on a bound of its range
     widened to that parameter's physical limit (:attr:`EffectParameter.allowed`), its
@@ -612,6 +637,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                   if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
                       "indistinguishable_from": rivals,
+                      **specimen_range(cand, values, sim_new, sim_now, noise),
                       # a fit that ends on its bound would have gone further: the size
                       # of the effect is then a floor, and the mechanism less certain
                       "at_bound": at_bound(cand.effect, values,
