@@ -145,3 +145,14 @@ def test_per_point_noise_of_an_effect_is_the_least_squares_standard_error():
     assert noise_sd_of_effect(noise, np.ones(12)) == pytest.approx(2.0 / math.sqrt(12))
     assert noise_sd_of_effect(noise, 3.0 * np.ones(12)) == pytest.approx(
         2.0 / math.sqrt(12) / 3.0)
+
+
+def test_lean_finds_a_signatures_amplitude_and_its_one_parameter_evidence():
+    from jackdem.pipeline.discrepancy.detection import lean_along
+    sd = 0.5
+    noise = NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)})
+    change = 10.0 * SIGNATURE
+    lean = lean_along(noise, 0.3 * change, change, specimen_sd=0.0, per_point_sd=0.1)
+    assert lean["amplitude"] == pytest.approx(0.3)
+    assert lean["delta_chi2"] == pytest.approx((0.3 * 10.0 / sd) ** 2 * np.sum(SIGNATURE ** 2))
+    assert lean["z"] == pytest.approx(3.0)

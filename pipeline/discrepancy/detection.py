@@ -47,11 +47,14 @@ def required_noncentrality(points: int, alpha: float, power: float = DETECTION_P
 
 
 def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points: int,
-                     alpha: float, power: float = DETECTION_POWER) -> list[dict]:
+                     alpha: float, power: float = DETECTION_POWER,
+                     residual: np.ndarray | None = None) -> list[dict]:
     """One row per candidate parameter and probe side: the parameter value at which the
     effect alone would most likely (``power``) have made the disagreement significant,
-    or ``None`` where even the end of its range would not."""
-    from .noise import apparent_effect, finite_mask
+    or ``None`` where even the end of its range would not. With ``residual`` (measured −
+    model on the concatenated grid), also where the data lean along that side's
+    signature (``lean``, see :func:`lean_along`)."""
+    from .noise import apparent_effect, finite_mask, noise_sd_of_effect
     from .workflow import _with, probe_points
 
     lam = required_noncentrality(points, alpha, power)
@@ -85,8 +88,39 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             uf = u0.copy()
             uf[j] = u0[j] + min(fake, reach) * step
             row["specimen_fakes"] = cand.values(np.clip(uf, 0.0, 1.0))[name]
+        if residual is not None and fake is not None:
+            change = np.where(ok, v - sim_all, np.nan)
+            row["lean"] = lean_along(noise, residual, change, fake,
+                                     noise_sd_of_effect(noise, change))
+            la = row["lean"]["amplitude"]
+            if la > 0:  # along this side; a negative lean belongs to the other side
+                ul = u0.copy()
+                ul[j] = u0[j] + min(la, reach) * step
+                row["lean"]["value"] = cand.values(np.clip(ul, 0.0, 1.0))[name]
         rows.append(row)
     return rows
+
+
+def lean_along(noise, residual: np.ndarray, change: np.ndarray, specimen_sd: float,
+               per_point_sd: float) -> dict:
+    """The whitened least-squares amplitude of one signature ``change`` in ``residual``
+    (1 = the whole probe change), its Δχ² (one parameter), and its z against the
+    measured spread of that amplitude (a change of specimen and the per-point noise).
+
+    A one-parameter fit sees a shift the omnibus χ² over every point dilutes: a
+    diagnosis "within the noise" may still lean clearly toward one effect. Reported, not
+    acted on (the verdict is the omnibus test's)."""
+    from .noise import finite_mask
+
+    ok = finite_mask(residual, change)
+    w, z = noise.whiten(change, ok), noise.whiten(residual, ok)
+    ww = float(w @ w)
+    if ww <= 0:
+        return {"amplitude": 0.0, "delta_chi2": 0.0, "z": 0.0}
+    amp = float(w @ z) / ww
+    sd = math.hypot(specimen_sd, per_point_sd)
+    return {"amplitude": amp, "delta_chi2": float(w @ z) ** 2 / ww,
+            "z": amp / sd if sd > 0 else math.inf}
 
 
 def describe_limit(row: dict) -> str:
@@ -95,6 +129,10 @@ def describe_limit(row: dict) -> str:
     head = f"{row['effect']} {row['parameter']} ({side} {row['off']:g})"
     fake = (f"; a change of specimen alone gives it about {row['specimen_fakes']:.3g} "
             "(1 SD)" if row.get("specimen_fakes") is not None else "")
+    lean = row.get("lean") or {}
+    if lean.get("value") is not None and lean["z"] >= 2.0:
+        fake += (f"; the data lean toward {lean['value']:.3g} (z {lean['z']:.1f} against "
+                 f"specimen and noise, Δχ² {lean['delta_chi2']:.1f})")
     if row["detectable_from"] is None:
         return (f"{head}: not within its range (the probe at {row['probe']:.3g} moves the "
                 f"curves by {row['probe_shift_rms_z']:.2f} noise SD){fake}")

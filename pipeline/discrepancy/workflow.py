@@ -664,7 +664,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             if log:
                 log("within the noise: the detection limit of each candidate")
             limits = detection_limits(runner, left, current, sim_now, noise, res_now.n,
-                                      alpha)
+                                      alpha, residual=res_now.vector())
     final_after = segment_gaps(measured, segs0, res_now)
     for s, a in zip(segs0, final_after):
         s["rms_z_after"] = a
