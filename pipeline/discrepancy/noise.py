@@ -129,6 +129,14 @@ class NoiseModel:
             start += size
         return out
 
+    def split_rows(self, m: np.ndarray) -> dict[str, np.ndarray]:
+        """Columns of ``m`` (rows × the concatenated grid) per channel."""
+        out, start = {}, 0
+        for n, size in zip(self.names, self.sizes):
+            out[n] = m[:, start:start + size]
+            start += size
+        return out
+
     def marginal_sd(self) -> dict[str, np.ndarray]:
         return self.split(np.sqrt(np.diag(self.cov)))
 
@@ -177,27 +185,33 @@ def apparent_effect(noise: NoiseModel, signature: np.ndarray) -> float | None:
     scatter specimens, of the amplitude of ``signature`` (a model change on the
     concatenated grid) that the whitened least-squares fit finds in one specimen's
     deviation from the others' mean, scaled to the specimens compared (× √scale).
-    In units of ``signature`` (1 = the whole change). None without scatter specimens.
+    In units of ``signature`` (1 = the whole change). None without four or more
+    scatter specimens.
 
-    This is measured, not derived from Σ: with a handful of specimens the covariance
-    is right in total (a held-out specimen's χ² is about its point count) but too
-    confident along smooth shapes, and an effect's signature is one."""
+    Each specimen is held out of the covariance that whitens it (Σ from the others):
+    a specimen inside the sample covariance lies in its span and is whitened away, so an
+    in-sample spread would be several times too small, as the GLS curvature is. A
+    measured specimen is never in that sample."""
     scatter = noise.scatter
     if scatter is None or scatter.samples is None or noise.scale <= 0:
         return None
     y = np.asarray(scatter.samples, float)
     k = y.shape[0]
     mask = finite_mask(signature, *y)
-    if k < 3 or not mask.any():
+    if k < 4 or not mask.any():
         return None
-    w = noise.whiten(signature, mask)
-    ww = float(w @ w)
-    if ww <= 0:
-        return None
+    diag = noise.split(noise.diag)
     amps = []
     for i in range(k):
-        others = np.delete(y, i, axis=0).mean(axis=0)
-        amps.append(float(w @ noise.whiten(y[i] - others, mask)) / ww)
+        rest = np.delete(y, i, axis=0)
+        held_out = NoiseModel(noise.names, diag, seed_covariance(
+            noise.split_rows(rest), noise.names,
+            [s for j, s in enumerate(scatter.seeds) if j != i]), noise.scale)
+        w = held_out.whiten(signature, mask)
+        ww = float(w @ w)
+        if ww <= 0:
+            return None
+        amps.append(float(w @ held_out.whiten(y[i] - rest.mean(axis=0), mask)) / ww)
     # y_i minus the others' mean scatters by (1 + 1/(k-1)) of one specimen's variance
     sd_one = float(np.std(amps, ddof=1)) / math.sqrt(1.0 + 1.0 / (k - 1))
     return sd_one * math.sqrt(noise.scale)
