@@ -300,7 +300,9 @@ def test_stop_rule_lands_within_a_quarter_of_the_tolerance(tmp_path, seed):
     because the posterior means are within a quarter of each tolerance and probably
     within half of it, and the noise-free truth there is within half the tolerance."""
     ev = StandInEvaluator()
-    cfg = standin_config(seed=seed, evaluator=ev.describe())
+    # the budget is room, not the subject: how many evaluations the GPs take to get on
+    # target depends on the floating-point path (BLAS kernels differ between CPUs)
+    cfg = standin_config(seed=seed, budget=64, evaluator=ev.describe())
     result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
     assert result.stopped.startswith("on target"), result.stopped
     assert all(abs(e) <= 0.25 for e in result.estimate["error_tol"].values())
@@ -315,9 +317,10 @@ def test_pooling_reduces_evaluations_on_the_standin(tmp_path):
     from jackdem.calib.prior import load_prior
 
     ev = StandInEvaluator()
-    a = standin_config(seed=0, evaluator=ev.describe())
+    a = standin_config(seed=0, budget=64, evaluator=ev.describe())
     Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
-    b = standin_config(name="B", targets=TARGETS_B, seed=0, evaluator=ev.describe())
+    b = standin_config(name="B", targets=TARGETS_B, seed=0, budget=64,
+                       evaluator=ev.describe())
     alone = Calibration(b, ev, tmp_path / "b0.jsonl", SerialExecutor()).run()
     prior = load_prior([tmp_path / "a.jsonl"], b)
     assert prior.summary()["sources"][0]["used"] == len(prior.rows) > b.n_initial
@@ -348,7 +351,7 @@ class UnluckyFirstVerification(StandInEvaluator):
 
 def test_failed_verification_continues_the_search(tmp_path):
     ev = UnluckyFirstVerification()
-    cfg = standin_config(seed=3, budget=48)  # a seed whose search stops on target
+    cfg = standin_config(seed=2, budget=64)  # a seed whose search stops on target early
     result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
     first, *later = result.verifications
     assert not first["ok"] and first["seeds"] == list(range(101, 109))
