@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from analytic_lab import CurveModel
 from jackdem.calib.executor import SerialExecutor
 from jackdem.calib.fit import Dimension
 from jackdem.pipeline.discrepancy.detection import (describe_limit, detection_limits,
@@ -60,34 +61,8 @@ def test_limit_of_a_linear_effect_in_white_noise_is_its_closed_form():
     assert far["detectable_from"] is None and "not within its range" in describe_limit(far)
 
 
-class AnalyticModel:
-    """A lab-kind model: 50 + 20x plus the rolling shape; one specimen, no scatter."""
-
-    seeds = (0,)
-    scatter_seeds = ()
-    kind = "lab"
-    check_every_candidate = True  # cheap runs: detection limits by default
-
-    def submit(self, executor, effects, threads=1):
-        return [executor.submit(_curve, check_effects(effects, "lab"))]
-
-    def on_grid(self, raws, measured):
-        return {"q": np.mean(raws, axis=0)}
-
-    def not_applicable(self, name):
-        return None
-
-    def relevant_parameters(self, name):
-        return list(EFFECTS[name].parameters)
-
-    def label(self, channel, x0, x1):
-        return f"q, {x0:.2f}-{x1:.2f}"
-
-    def describe(self):
-        return {"model": "analytic"}
-
-
-def _curve(effects):
+def _curve(effects, seed=0):
+    """50 + 20x plus the rolling shape; one specimen, no scatter."""
     return 50 + 20 * X + 300 * effects.get("rolling_resistance", {}).get(
         "rr_fric", 0.0) * SIGNATURE
 
@@ -100,7 +75,8 @@ def _measured(rr, noise_seed):
 
 
 def _diagnose(measured):
-    return diagnose(measured, AnalyticModel(), SerialExecutor(),
+    # cheap runs, as for the DEM lab model: detection limits by default
+    return diagnose(measured, CurveModel(_curve, check_every_candidate=True), SerialExecutor(),
                     candidates=["rolling_resistance"], fit_calls=3).document
 
 

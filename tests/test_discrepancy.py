@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from analytic_lab import CurveModel
 from jackdem.calib.executor import SerialExecutor
 from jackdem.pipeline.cli.main import main
 from jackdem.pipeline.discrepancy.store import EvaluationStore, Runner
@@ -85,35 +86,11 @@ SHAPES = {"rolling_resistance": lambda v: 300 * v["rr_fric"] * np.sin(np.pi * X)
           "bond_strength_ratio": lambda v: 10 * np.log(v["shear_to_tension"]) * (X < 0.3)}
 
 
-def analytic_curve(effects):
+def analytic_curve(effects, seed=0):
     y = 50 + 20 * X
     for name, values in effects.items():
         y = y + SHAPES[name](values)
     return y
-
-
-class AnalyticModel:
-    """A lab-kind model whose candidate signatures are known shapes."""
-
-    kind = "lab"
-
-    def submit(self, executor, effects, threads=1):
-        return [executor.submit(analytic_curve, check_effects(effects, "lab"))]
-
-    def on_grid(self, raws, measured):
-        return {"q": raws[0]}
-
-    def not_applicable(self, name):
-        return None
-
-    def relevant_parameters(self, name):
-        return list(EFFECTS[name].parameters)
-
-    def label(self, channel, x0, x1):
-        return f"q, {x0:.2f}-{x1:.2f}"
-
-    def describe(self):
-        return {"model": "analytic"}
 
 
 def measured_from(y, sd=1.0, seed=0):
@@ -128,7 +105,7 @@ def run_analytic(y, **kw):
 
 
 def run_analytic_diagnosis(y, **kw):
-    return diagnose(measured_from(y), AnalyticModel(), SerialExecutor(),
+    return diagnose(measured_from(y), CurveModel(analytic_curve), SerialExecutor(),
                     candidates=list(SHAPES), **kw)
 
 
@@ -234,22 +211,18 @@ def test_check_runs_go_to_the_best_linear_estimate_and_those_near_the_bar():
     assert worth_checking([], res) == []
 
 
-def flaky_curve(effects):
+def flaky_curve(effects, seed=0):
     if "loading_rate" in effects:
         raise ValueError("blew up at step 7")
     return analytic_curve(effects)
-
-
-class FlakyModel(AnalyticModel):
-    def submit(self, executor, effects, threads=1):
-        return [executor.submit(flaky_curve, check_effects(effects, "lab"))]
 
 
 def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
     effect_sets = [{"rolling_resistance": {"rr_fric": 0.1}}, {"loading_rate": {"factor": 2.0}},
                    {"bond_strength_ratio": {"shear_to_tension": 2.0}}]
     store = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "flaky"})
-    runner = Runner(FlakyModel(), measured_from(analytic_curve({})), SerialExecutor(), store)
+    runner = Runner(CurveModel(flaky_curve), measured_from(analytic_curve({})),
+                    SerialExecutor(), store)
     with pytest.raises(RuntimeError, match=r"1 of 3 model run\(s\) failed.*2 others are kept"
                                            r".*loading_rate.*blew up at step 7"):
         runner.outputs(effect_sets)
@@ -264,10 +237,10 @@ def test_idle_cores_go_to_the_runs_of_a_small_batch(monkeypatch):
 
     monkeypatch.setattr(store.os, "cpu_count", lambda: 4)
     pool = ProcessPoolExecutor(2)  # no process starts before a submit
-    runner = Runner(AnalyticModel(), None, pool, EvaluationStore(None))
+    runner = Runner(CurveModel(analytic_curve), None, pool, EvaluationStore(None))
     assert [runner.threads_per_task(n) for n in (1, 2, 3, 8)] == [4, 2, 1, 1]
     pool.shutdown()
-    remote = Runner(AnalyticModel(), None, object(), EvaluationStore(None))  # e.g. Dask
+    remote = Runner(CurveModel(analytic_curve), None, object(), EvaluationStore(None))  # e.g. Dask
     assert remote.threads_per_task(1) == 1
 
 

@@ -4,18 +4,18 @@ offset, data from another specimen raise a false alarm without the model's own s
 the noise and none with it, and a hidden effect is still recovered; the noise algebra
 against known answers."""
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from analytic_lab import CurveModel
 from jackdem.calib.executor import SerialExecutor
 from jackdem.pipeline.discrepancy.measured import Channel, Measured
 from jackdem.pipeline.discrepancy.noise import (NoiseModel, ledoit_wolf, scatter_scale,
                                                 seed_covariance)
 from jackdem.pipeline.discrepancy.run import DiagnosisConfig, scatter_seed_list
 from jackdem.pipeline.discrepancy.workflow import Residual, diagnose
-from jackdem.pipeline.effects import EFFECTS, check_effects
+from jackdem.pipeline.effects import check_effects
 
 X = np.linspace(0.0, 1.0, 40)
 SPECIMEN_SD = 3.0  # a specimen's offset: a curve a few % stronger or weaker everywhere
@@ -31,35 +31,6 @@ def specimen_curve(effects: dict, seed: int) -> np.ndarray:
     return y + 300 * rr * np.sin(np.pi * X)
 
 
-@dataclass
-class SpecimenModel:
-    """A lab-kind model whose specimens scatter like a DEM specimen's (whole curves)."""
-
-    seeds: tuple = (0,)
-    scatter_seeds: tuple = ()
-    keep_seeds: bool = False
-    kind: str = "lab"
-
-    def submit(self, executor, effects, threads=1):
-        return [executor.submit(specimen_curve, check_effects(effects, "lab"), s)
-                for s in self.seeds]
-
-    def on_grid(self, raws, measured):
-        return {"q": np.array(raws) if self.keep_seeds else np.mean(raws, axis=0)}
-
-    def not_applicable(self, name):
-        return None
-
-    def relevant_parameters(self, name):
-        return list(EFFECTS[name].parameters)
-
-    def label(self, channel, x0, x1):
-        return f"q, {x0:.2f}-{x1:.2f}"
-
-    def describe(self):
-        return {"model": "specimens", "seeds": list(self.seeds), "per_seed": self.keep_seeds}
-
-
 def measured_specimen(effects: dict, seed: int, noise_seed: int = 0) -> Measured:
     rng = np.random.default_rng(noise_seed)
     y = specimen_curve(effects, seed) + rng.normal(0.0, 1.0, X.size)
@@ -68,7 +39,8 @@ def measured_specimen(effects: dict, seed: int, noise_seed: int = 0) -> Measured
 
 
 def run(measured, scatter_seeds=()):
-    model = SpecimenModel(seeds=(0,), scatter_seeds=tuple(scatter_seeds))
+    # a lab-kind model whose specimens scatter like a DEM specimen's (whole curves)
+    model = CurveModel(specimen_curve, seeds=(0,), scatter_seeds=tuple(scatter_seeds))
     return diagnose(measured, model, SerialExecutor(), candidates=["rolling_resistance",
                                                                    "loading_rate"]).document
 
