@@ -139,9 +139,9 @@ Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
 {% if r.detection_limits %}<p><b>What these data could not have seen.</b> Within the noise is not
-"no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) have made the disagreement significant:
-{% for row in r.detection_limits.rows %}{{ row | limit_text }}{% if not loop.last %}; {% endif %}{% endfor %}.
-Nearer "off", it passes as noise (linearised from one probe run per side: an order of magnitude).</p>{% endif %}
+"no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) have made the disagreement
+significant from the value below; nearer "off" it passes as noise (linearised from one probe run per side: an order of magnitude).</p>
+<ul class="small">{% for row in r.detection_limits.rows %}<li>{{ row | limit_text }}</li>{% endfor %}</ul>{% endif %}
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
 <table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>
 {% for s in shares.rows %}<tr><td>{{ s.label }}</td><td>{{ s.points }}</td><td>{{ '%.0f' % (100 * s.share) }} %</td><td>{{ s.direction }}</td></tr>{% endfor %}</table>
