@@ -84,6 +84,12 @@ def one_case(model: str, effect: str, condition: str | None, work: Path, particl
         (param, value), = given.items()
         fitted = next((e["parameters"].get(param) for e in doc["named_effects"]
                        if e["name"] == hidden), None)
+        spread = next((e for e in doc["named_effects"] if e["name"] == hidden), {})
+        if spread.get("specimen_range"):
+            # how far the truth lies from the fit, in the reported 1-SD range's units
+            low, high = spread["specimen_range"][param]
+            row.update({"range_1sd": [low, high], "sd_of_effect": spread["sd_of_effect"],
+                        "truth_z": (value - fitted) / max(1e-12, (high - low) / 2)})
         row.update({"hidden": hidden, "truth": value, "fitted": fitted,
                     "error": None if fitted is None else fitted / value - 1,
                     "pass": (row["first_ranked"] == hidden and row["named"][:1] == [hidden]

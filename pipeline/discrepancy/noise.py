@@ -18,6 +18,12 @@ span every direction a specimen may vary in), is added, scaled by how many speci
 side averages. The residual's χ² is then the Mahalanobis form rᵀΣ⁻¹r (χ²(N) when nothing
 is missing), and candidate effects are fitted in the whitened coordinates, so a shape that
 a specimen change could make weighs little and one that no specimen makes weighs much.
+
+How far a fitted effect may lie from the truth is measured the same way: the scatter
+specimens are run with the fitted effect as well, and every pair of them is fitted, one
+as the model and one as the measurement (:func:`paired_effect`). An effect acts a
+little differently on every packing, and that is most of the error of a fit from one
+800-disc specimen; the covariance without the effect cannot show it.
 """
 from __future__ import annotations
 
@@ -230,3 +236,74 @@ def noise_sd_of_effect(noise: NoiseModel, signature: np.ndarray) -> float:
     # amplitude = g·r with g = L^-T w / (w·w); its variance under diag noise D is g D g
     g = solve_triangular(noise.cholesky(mask), w, lower=True, trans="T") / ww
     return float(math.sqrt(float(np.sum(g * g * noise.diag[mask]))))
+
+
+def paired_effect(noise: NoiseModel, off: np.ndarray, on: np.ndarray,
+                  model_specimens: int = 1, measured_replicates: int = 1) -> dict | None:
+    """How far the fitted size of an effect lands from the truth when the measured
+    specimen is not the model's, measured on the model's scatter specimens run without
+    (``off``) and with (``on``) the fitted effect (each K × N on the concatenated grid).
+
+    For every ordered pair of specimens, j standing in for the model and i for the
+    measurement, both held out of the covariance that whitens them, the whitened fit finds
+    an amplitude a_ij of j's own change (on_j − off_j) in on_i − off_j (1 = the fitted
+    effect exactly). Unlike :func:`apparent_effect`, which sees only how specimens differ
+    without the effect, this includes how the effect itself differs from specimen to
+    specimen (rolling resistance lifts one packing more than another), which measured
+    fits on 800-disc DEM specimens showed to be most of their error.
+
+    The pairs' variance is split as in a two-way layout, a_ij = μ + d_i + m_j + e_ij
+    (measured side, model side, the rest), so that the SD can be given for a model that
+    averages ``model_specimens`` specimens against ``measured_replicates`` measured ones:
+    √(σd²/R + (σm² + σe²)/M), the interaction counted with the model's mean (a first-order
+    rule). None with fewer than five specimens (each pair leaves three for Σ)."""
+    if noise.scatter is None or noise.scale <= 0:
+        return None
+    off, on = np.atleast_2d(np.asarray(off, float)), np.atleast_2d(np.asarray(on, float))
+    k = off.shape[0]
+    if k < 5 or on.shape != off.shape:
+        return None
+    mask = finite_mask(*off, *on)
+    if not mask.any():
+        return None
+    diag = noise.split(noise.diag)
+    seeds = list(noise.scatter.seeds) if len(noise.scatter.seeds) == k else list(range(k))
+    a = np.full((k, k), np.nan)
+    for i in range(k):
+        for j in range(i + 1, k):
+            keep = [m for m in range(k) if m not in (i, j)]
+            held_out = NoiseModel(noise.names, diag, seed_covariance(
+                noise.split_rows(off[keep]), noise.names, [seeds[m] for m in keep]),
+                noise.scale)
+            for data, model in ((i, j), (j, i)):
+                w = held_out.whiten(on[model] - off[model], mask)
+                ww = float(w @ w)
+                if ww > 0:
+                    a[data, model] = float(w @ held_out.whiten(on[data] - off[model],
+                                                               mask)) / ww
+    pairs = a[np.isfinite(a)]
+    if pairs.size < 2:
+        return None
+    total = float(np.var(pairs, ddof=1))
+    rows = float(np.var(np.nanmean(a, axis=1), ddof=1))  # measured side (+ e/(K-1))
+    cols = float(np.var(np.nanmean(a, axis=0), ddof=1))  # model side (+ e/(K-1))
+    rest = max(0.0, (total - rows - cols) / max(1e-9, 1.0 - 2.0 / (k - 1)))
+    measured_part = max(0.0, rows - rest / (k - 1))
+    model_part = max(0.0, cols - rest / (k - 1))
+
+    def sd(m: int) -> float:
+        return math.sqrt(measured_part / max(1, measured_replicates)
+                         + (model_part + rest) / max(1, m))
+
+    return {"sd": sd(model_specimens), "mean": float(np.mean(pairs)),
+            "sd_one_pair": math.sqrt(total), "pairs": int(pairs.size), "specimens": k,
+            "variance_parts": {"measured_specimen": measured_part,
+                               "model_specimen": model_part, "interaction": rest},
+            "sd_by_model_specimens": {str(m): sd(m) for m in
+                                      sorted({1, 4, 8, 16, int(model_specimens)})}}
+
+
+def rows_on_grid(noise: NoiseModel, curves: dict[str, np.ndarray]) -> np.ndarray:
+    """Per-seed curves ``{channel: (K, n)}`` as one K × N array on the concatenated grid."""
+    return np.concatenate([np.atleast_2d(np.asarray(curves[n], float))
+                           for n in noise.names], axis=1)

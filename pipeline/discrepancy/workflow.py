@@ -439,28 +439,54 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel
 
 
 def specimen_range(cand: Candidate, values: dict, sim_with: dict, sim_without: dict,
-                   noise: NoiseModel) -> dict:
+                   noise: NoiseModel, paired: dict | None = None) -> dict:
     """``{"specimen_range": {param: [low, high]}}``: the fitted values 1 SD each way
-    (along the line from "off" through the fit), the SD being a change of specimen's
-    (measured on the model's scatter specimens, :func:`.noise.apparent_effect`) and the
-    per-point noise's (:func:`.noise.noise_sd_of_effect`) together; empty without
-    scatter specimens. An honest spread for one measured specimen, where the GLS fit's
-    own curvature is too confident along smooth shapes."""
+    (along the line from "off" through the fit), the SD being a change of specimen's and
+    the per-point noise's (:func:`.noise.noise_sd_of_effect`) together; empty without
+    scatter specimens. The specimen part is ``paired`` (:func:`.noise.paired_effect`:
+    the scatter specimens run with the fitted effect) where given, else how much a
+    specimen change fakes without the effect (:func:`.noise.apparent_effect`), which
+    leaves out how the effect itself differs between specimens. An honest spread for one
+    measured specimen, where the GLS fit's own curvature is too confident along smooth
+    shapes."""
     from .noise import apparent_effect, noise_sd_of_effect
 
     signature = noise.concat(sim_with) - noise.concat(sim_without)
-    specimen = apparent_effect(noise, signature)
+    how = "paired"
+    specimen = paired["sd"] if paired else None
+    if specimen is None:
+        how = "baseline"
+        specimen = apparent_effect(noise, signature)
     if specimen is None:
         return {}
     per_point = noise_sd_of_effect(noise, signature)
     sd = math.hypot(specimen, per_point)
     u0 = cand.off_unit()
     u = np.array([float(d.to_unit(values[d.name])) for d in cand.dims])
+    doc = {"specimen": specimen, "per_point_noise": per_point, "total": sd,
+           "unit": "the fitted change (1 = off to fit)",
+           "specimen_from": (
+               f"{paired['specimens']} scatter specimens run with the fitted effect, "
+               f"every pair as model and measurement ({paired['pairs']} fits)"
+               if how == "paired" else
+               "the scatter specimens without the effect (the effect's own "
+               "specimen-to-specimen difference left out)")}
+    if paired:
+        doc["paired"] = paired
+        # what a model averaging more specimens would narrow the range to (1 SD, in
+        # the parameter's units along the fitted line)
+        doc["range_if_model_averages"] = {
+            m: {n: sorted(v) for n, v in _range_at(cand, u, u0, math.hypot(s, per_point))
+                .items()} for m, s in paired["sd_by_model_specimens"].items()}
+    return {"specimen_range": {n: sorted(v) for n, v in _range_at(cand, u, u0, sd).items()},
+            "sd_of_effect": doc}
+
+
+def _range_at(cand: Candidate, u: np.ndarray, u0: np.ndarray, sd: float) -> dict:
+    """The values ``sd`` of the fitted change each way from the fit ``u``."""
     lo = cand.values(np.clip(u - sd * (u - u0), 0.0, 1.0))
     hi = cand.values(np.clip(u + sd * (u - u0), 0.0, 1.0))
-    return {"specimen_range": {n: sorted([lo[n], hi[n]]) for n in values},
-            "sd_of_effect": {"specimen": specimen, "per_point_noise": per_point,
-                             "total": sd, "unit": "the fitted change (1 = off to fit)"}}
+    return {n: [lo[n], hi[n]] for n in lo}
 
 
 def widened(cand: Candidate, values: dict) -> Candidate | None:
@@ -491,25 +517,51 @@ def widened(cand: Candidate, values: dict) -> Candidate | None:
 
 # ---- the workflow ---------------------------------------------------------------------
 
-def specimen_scatter(model, measured: Measured, executor, out: Path | None, effects: dict,
-                     log=None) -> SeedScatter | None:
-    """The model's specimen-to-specimen covariance on the measured grid, from its
-    ``scatter_seeds`` (none: None), the runs kept in ``OUT/scatter.jsonl``."""
+def scatter_runner(model, measured: Measured, executor, out: Path | None,
+                   log=None) -> Runner | None:
+    """A runner of the model on its ``scatter_seeds`` one by one (none: None), the runs
+    kept in ``OUT/scatter.jsonl``."""
     seeds = tuple(getattr(model, "scatter_seeds", ()) or ())
     if not seeds:
         return None
     from dataclasses import replace
 
-    from .noise import seed_covariance
     per_seed = replace(model, seeds=seeds, keep_seeds=True)
     store = EvaluationStore(out / "scatter.jsonl" if out else None,
                             {"model": per_seed.identity() if hasattr(per_seed, "identity")
                              else per_seed.describe(),
                              "grid": [c.x.tolist() for c in measured.channels]})
+    return Runner(per_seed, measured, executor, store, log)
+
+
+def specimen_scatter(scatter: Runner | None, measured: Measured, effects: dict,
+                     log=None) -> SeedScatter | None:
+    """The model's specimen-to-specimen covariance on the measured grid, from the runs of
+    :func:`scatter_runner` with ``effects``."""
+    if scatter is None:
+        return None
+    from .noise import seed_covariance
+    seeds = scatter.model.seeds
     if log:
         log(f"specimen scatter: the model on {len(seeds)} specimen seeds of its own")
-    curves = Runner(per_seed, measured, executor, store, log).outputs([effects])[0]
+    curves = scatter.outputs([effects])[0]
     return seed_covariance(curves, [c.name for c in measured.channels], seeds)
+
+
+def paired_spread(scatter: Runner | None, model, current: dict, trial: dict,
+                  noise: NoiseModel, log=None) -> dict | None:
+    """:func:`.noise.paired_effect` of the effect ``trial`` adds to ``current``, from the
+    scatter specimens run with both; only for a model whose runs are cheap (a lab model:
+    K more runs)."""
+    if scatter is None or not getattr(model, "check_every_candidate", False):
+        return None
+    from .noise import paired_effect, rows_on_grid
+    if log:
+        log(f"  the fitted effect on the {len(scatter.model.seeds)} scatter specimens "
+            "(its spread from specimen to specimen)")
+    off, on = scatter.outputs([current, trial])
+    return paired_effect(noise, rows_on_grid(noise, off), rows_on_grid(noise, on),
+                         len(getattr(model, "seeds", (0,))))
 
 
 @dataclass
@@ -548,7 +600,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     meas_sd, how = noise_sd(measured)
     current = check_effects(base_effects or {}, model.kind)
     sim0 = runner.outputs([current])[0]
-    specimens = specimen_scatter(model, measured, executor, out, current, log)
+    scatter = scatter_runner(model, measured, executor, out, log)
+    specimens = specimen_scatter(scatter, measured, current, log)
     noise = noise_model(measured, meas_sd, model_scatter(sim0), specimens,
                         len(getattr(model, "seeds", (0,))))
     res0 = residual(measured, sim0, noise)
@@ -637,7 +690,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                   if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
                       "indistinguishable_from": rivals,
-                      **specimen_range(cand, values, sim_new, sim_now, noise),
+                      **specimen_range(cand, values, sim_new, sim_now, noise,
+                                       paired_spread(scatter, model, current, trial,
+                                                     noise, log)),
                       # a fit that ends on its bound would have gone further: the size
                       # of the effect is then a floor, and the mechanism less certain
                       "at_bound": at_bound(cand.effect, values,
