@@ -29,7 +29,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA  # noqa: E402
+from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, versions  # noqa: E402
 from jackdem.calib.oedometer import DEFAULT_STAGES_KPA  # noqa: E402
 from jackdem.dem.atomic import atomic_open  # noqa: E402
 from jackdem.pipeline.discrepancy.models import (LAB_CURVE_SETTINGS,  # noqa: E402
@@ -120,7 +120,9 @@ def main(argv=None) -> int:
     fine = np.linspace(0.0, max(RR_GRID), 101)
     summary = {"layer": args.layer, "particles": args.particles, "truth": args.truth,
                "model_seeds": model_seeds, "data_seeds": data_seeds,
-               "scatter_seeds": [scatter_seeds[0], scatter_seeds[-1]], "models": {}}
+               "scatter_seeds": [scatter_seeds[0], scatter_seeds[-1]],
+               "parameters": "field_data/calibration/table2.json", "noise_seed": 0,
+               "versions": versions(), "models": {}}
     for m in (1, 4, 8):
         groups = [model_seeds[i:i + m] for i in range(0, len(model_seeds) - m + 1, m)]
         noise = NoiseModel(names, diag, seed_covariance(rows_of(scatter), names,
