@@ -106,8 +106,8 @@ SECTION = """
 {% for e in r.named_effects %} Named: <b>{{ e.name }}</b>
 ({{ e.parameters | parameter_text }};
 ΔBIC {{ '%.0f' % e.delta_bic }}{% if e.specimen_range %}; a change of specimen and the noise move it
-within {% for k, v in e.specimen_range.items() %}{{ k }} {{ '%.3g' % v[0] }}–{{ '%.3g' % v[1] }}{% if not loop.last %}, {% endif %}{% endfor %}, 1 SD{% set wider = (e.sd_of_effect or {}).range_if_model_averages %}{% if wider and wider['8'] %}
-(from {{ e.sd_of_effect.specimen_from }}; a model averaging 8 specimens would narrow it to {% for k, v in wider['8'].items() %}{{ '%.3g' % v[0] }}–{{ '%.3g' % v[1] }}{% if not loop.last %}, {% endif %}{% endfor %}){% endif %}{% endif %}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% if e.widened %}
+within {% for k, v in e.specimen_range.items() %}{{ k }} {{ '%.3g' % v[0] }}–{{ '%.3g' % v[1] }}{% if not loop.last %}, {% endif %}{% endfor %}, 1 SD{% set wider = (e.sd_of_effect or {}).range_if_model_averages %}{% if wider and wider['8'] %},
+measured on {{ e.sd_of_effect.specimen_from }}; a model averaging 8 specimens would narrow it to {% for k, v in wider['8'].items() %}{{ '%.3g' % v[0] }}–{{ '%.3g' % v[1] }}{% if not loop.last %}, {% endif %}{% endfor %}{% endif %}{% endif %}){% if e.at_bound %}, with {{ e.at_bound | join(' and ') }}: the fit would have gone further{% endif %}.{% if e.widened %}
 The first fit ended on its range ({{ e.widened.first_fit.parameters | parameter_text }}, χ² {{ '%.1f' % e.widened.first_fit.chi2 }});
 the range was widened once to its physical limit ({% for k, v in e.widened.range.items() %}{{ k }} {{ '%g' % v[0] }}..{{ '%g' % v[1] }}: {{ e.widened.why[k] }}{% if not loop.last %}; {% endif %}{% endfor %})
 and refitted: {{ e.widened.widened_fit.parameters | parameter_text }}, χ² {{ '%.1f' % e.widened.widened_fit.chi2 }}.{% endif %}{% for key, m in (e.implied_macro or {}).items() %}

@@ -466,8 +466,8 @@ def specimen_range(cand: Candidate, values: dict, sim_with: dict, sim_without: d
     doc = {"specimen": specimen, "per_point_noise": per_point, "total": sd,
            "unit": "the fitted change (1 = off to fit)",
            "specimen_from": (
-               f"{paired['specimens']} scatter specimens run with the fitted effect, "
-               f"every pair as model and measurement ({paired['pairs']} fits)"
+               f"{paired['specimens']} scatter specimens run with the fitted effect "
+               f"(every pair as model and measurement, {paired['pairs']} fits)"
                if how == "paired" else
                "the scatter specimens without the effect (the effect's own "
                "specimen-to-specimen difference left out)")}
