@@ -551,8 +551,8 @@ def specimen_scatter(scatter: Runner | None, measured: Measured, effects: dict,
 def paired_spread(scatter: Runner | None, model, current: dict, trial: dict,
                   noise: NoiseModel, log=None) -> dict | None:
     """:func:`.noise.paired_effect` of the effect ``trial`` adds to ``current``, from the
-    scatter specimens run with both; only for a model whose runs are cheap (a lab model:
-    K more runs)."""
+    scatter specimens run with both, for the model's specimen count and the measurement's
+    replicates; only for a model whose runs are cheap (a lab model: K more runs)."""
     if scatter is None or not getattr(model, "check_every_candidate", False):
         return None
     from .noise import paired_effect, rows_on_grid
@@ -560,8 +560,9 @@ def paired_spread(scatter: Runner | None, model, current: dict, trial: dict,
         log(f"  the fitted effect on the {len(scatter.model.seeds)} scatter specimens "
             "(its spread from specimen to specimen)")
     off, on = scatter.outputs([current, trial])
+    replicates = min(c.replicates for c in scatter.measured.channels)
     return paired_effect(noise, rows_on_grid(noise, off), rows_on_grid(noise, on),
-                         len(getattr(model, "seeds", (0,))))
+                         len(getattr(model, "seeds", (0,))), replicates)
 
 
 @dataclass
