@@ -484,6 +484,16 @@ class Calibration:
         if est.on_target and settled and not failed_here:
             return ("verify", est, "on target")
         if left <= 0:
+            anchor = self._last_bias_point() if cfg.multi_fidelity and local < 2 else None
+            if anchor is not None and self._failed_at(anchor):
+                failed_here = True  # verified there already (a resumed run asks again)
+            elif anchor is not None:
+                # the budget ended after the answer had moved away from its last bias
+                # specimens: an answer is verified only where its size bias was measured,
+                # so the verification goes there
+                est, failed_here = estimate(model, anchor), False
+                self._record_estimate(est, model, n_search, len(u),
+                                      self._size_effect(model, anchor)[0], moved=True)
             if failed_here:
                 return ("stop", est, "budget spent after a failed verification")
             return ("verify", est, "budget spent before the posterior was on target")
@@ -517,6 +527,16 @@ class Calibration:
             return 0
         return self.config.n_initial
 
+    def _last_bias_point(self) -> np.ndarray | None:
+        """Unit point of this search's latest bias batch when two or more of its
+        specimens lie there (None otherwise)."""
+        rows = [e for e in self.history.of_type("evaluation")
+                if e.get("phase") == "bias" and not e.get("error")]
+        if not rows:
+            return None
+        u = np.asarray(self.config.space.to_unit(rows[-1]["point"]), float)
+        return u if len(self._local_large(u)) >= 2 else None
+
     def _failed_at(self, u) -> bool:
         for verdict in self.history.of_type("verdict"):
             if not verdict["ok"] and np.max(np.abs(
@@ -524,8 +544,12 @@ class Calibration:
                 return True
         return False
 
-    def _record_estimate(self, est, model, n_search: int, n_data: int, size_bias) -> None:
-        if any(r.get("after") == n_search for r in self.history.of_type("estimate")):
+    def _record_estimate(self, est, model, n_search: int, n_data: int, size_bias,
+                         moved: bool = False) -> None:
+        # one estimate per search count (a resumed run asks again); ``moved``: the answer
+        # moved to where its bias was measured, so that estimate is the one that counts
+        if not moved and any(r.get("after") == n_search
+                             for r in self.history.of_type("estimate")):
             return
         names = [t.output for t in model.targets]
         self.history.append({
