@@ -460,13 +460,19 @@ def test_size_bias_is_measured_at_the_answer_of_each_layer(tmp_path):
     truth = truth_in_tolerances(ev, result.point, 1600, TARGETS_B)
     assert all(abs(e) <= 1.0 for e in truth.values()), truth
     bias = [r for r in result.history if r.get("type") == "evaluation" and r["phase"] == "bias"]
-    # every verified point had its own bias measured: at least two bias specimens within
-    # 0.03 of it (not carried over from where the answer was before; 0.05 away, medium
-    # sand's bias was −0.3° where its answer's was −1.1°)
+    verdicts = [r for r in result.history if r.get("type") == "verdict"]
+    failed = {r["batch"] for r in verdicts if not r["ok"]}
+    # verification-size specimens that measure the bias: the bias batches, and a failed
+    # verification's specimens (a failed verification is data, as the code treats it)
+    large = bias + [r for r in result.history if r.get("type") == "evaluation"
+                    and r["phase"] == "verify" and r["batch"] in failed]
+    # every verified point had its own bias measured: at least two such specimens within
+    # 0.03 of it, not its own verification's (not carried over from where the answer was
+    # before; 0.05 away, medium sand's bias was −0.3° where its answer's was −1.1°)
     assert LOCAL_RADIUS <= 0.03
-    verified = [r["point"] for r in result.history if r.get("type") == "verdict"]
-    assert verified and bias
-    for point in verified:
-        near = [r for r in bias if np.linalg.norm(SPACE.to_unit(r["point"])
-                                                  - SPACE.to_unit(point)) <= 0.03]
-        assert len(near) >= 2, (point, len(bias))
+    assert verdicts and bias
+    for verdict in verdicts:
+        point = verdict["point"]
+        near = [r for r in large if r["batch"] != verdict["batch"] and np.linalg.norm(
+            SPACE.to_unit(r["point"]) - SPACE.to_unit(point)) <= 0.03]
+        assert len(near) >= 2, (point, len(bias), len(large))
