@@ -186,6 +186,12 @@ def finite_mask(*vectors: np.ndarray) -> np.ndarray:
 
 
 
+def _held_out(noise: NoiseModel, diag: dict, samples: np.ndarray, seeds) -> NoiseModel:
+    """``noise`` with its specimen covariance measured on ``samples`` (K × N) only."""
+    return NoiseModel(noise.names, diag, seed_covariance(noise.split_rows(samples),
+                                                         noise.names, seeds), noise.scale)
+
+
 def apparent_effect(noise: NoiseModel, signature: np.ndarray) -> float | None:
     """How much of an effect a change of specimen alone fakes: the SD, over the model's
     scatter specimens, of the amplitude of ``signature`` (a model change on the
@@ -210,9 +216,8 @@ def apparent_effect(noise: NoiseModel, signature: np.ndarray) -> float | None:
     amps = []
     for i in range(k):
         rest = np.delete(y, i, axis=0)
-        held_out = NoiseModel(noise.names, diag, seed_covariance(
-            noise.split_rows(rest), noise.names,
-            [s for j, s in enumerate(scatter.seeds) if j != i]), noise.scale)
+        held_out = _held_out(noise, diag, rest, [s for j, s in enumerate(scatter.seeds)
+                                                 if j != i])
         w = held_out.whiten(signature, mask)
         ww = float(w @ w)
         if ww <= 0:
@@ -272,9 +277,7 @@ def paired_effect(noise: NoiseModel, off: np.ndarray, on: np.ndarray,
     for i in range(k):
         for j in range(i + 1, k):
             keep = [m for m in range(k) if m not in (i, j)]
-            held_out = NoiseModel(noise.names, diag, seed_covariance(
-                noise.split_rows(off[keep]), noise.names, [seeds[m] for m in keep]),
-                noise.scale)
+            held_out = _held_out(noise, diag, off[keep], [seeds[m] for m in keep])
             for data, model in ((i, j), (j, i)):
                 w = held_out.whiten(on[model] - off[model], mask)
                 ww = float(w @ w)
