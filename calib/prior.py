@@ -118,7 +118,11 @@ def load_prior(paths, config, label=None) -> Prior:
         context = _context_of(old, config)
         if reason is None and context is None:
             reason = "no context (" + ", ".join(n for n, _ in config.context) + ") recorded"
-        evaluations = [r for r in records if r["type"] == "evaluation"]
+        # in evaluation-index order, not the order they finished in (a batch's results
+        # are appended as they complete, in an order a pool does not fix): the
+        # surrogates' data, and so the calibration, must not depend on it
+        evaluations = sorted((r for r in records if r["type"] == "evaluation"),
+                             key=lambda r: r.get("index", 0))
         used = 0
         for e in evaluations:
             why = reason or _row_problem(e, config, sizes, outputs)

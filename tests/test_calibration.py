@@ -395,6 +395,31 @@ def test_prior_skips_what_does_not_share_the_map(tmp_path):
     assert not prior.rows and "searches" in next(iter(prior.sources[0]["skipped"]))
 
 
+def test_prior_does_not_depend_on_the_order_evaluations_finished_in(tmp_path):
+    """A batch's evaluations are appended as they complete, in an order no pool fixes: a
+    prior history with its evaluation lines in another order gives the same rows, and
+    the calibration that uses it the same answer (before the rows were sorted, the
+    pooled stand-in calibration landed on a different answer run to run)."""
+    from jackdem.calib.prior import load_prior
+
+    ev = StandInEvaluator()
+    a = standin_config(seed=0, budget=12, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    lines = (tmp_path / "a.jsonl").read_text().splitlines()
+    evaluations = [i for i, line in enumerate(lines) if '"type": "evaluation"' in line]
+    assert len(evaluations) >= 8
+    shuffled = list(lines)
+    for i, j in zip(evaluations, reversed(evaluations)):
+        shuffled[i] = lines[j]
+    (tmp_path / "shuffled.jsonl").write_text("\n".join(shuffled) + "\n")
+    b = standin_config(name="B", targets=TARGETS_B, seed=1, budget=16, evaluator=ev.describe())
+    prior, reordered = (load_prior([tmp_path / f], b) for f in ("a.jsonl", "shuffled.jsonl"))
+    assert prior.rows == reordered.rows
+    answers = [Calibration(b, ev, tmp_path / f"b{k}.jsonl", SerialExecutor(), prior=p).run()
+               .point for k, p in enumerate((prior, reordered))]
+    assert answers[0] == answers[1]
+
+
 NEW_SITE = textwrap.dedent("""\
     id,key,name,thickness_min_m,thickness_max_m,bearing_capacity_kPa,unit_weight_kN_m3,c_kPa,phi_deg,es_MPa,contact_model
     1,dune_sand,Dune sand,1,3,180,18.5,,29,22.0,linear
