@@ -62,6 +62,8 @@ MIN_SEARCH_BATCHES_WITH_PRIOR = 1
 #: (0.047 away) and carry their bias over: −0.3° there, −1.1° at the answer (16 seeds).
 #: On the log-fric axis 0.03 is a 13 % change in fric.
 LOCAL_RADIUS = 0.03
+#: evaluations within LOCAL_RADIUS of an answer before it may stop "on target"
+MEASURED_AT_ANSWER = 2
 #: two points closer than this in the unit cube are the same point (a failed answer is
 #: never verified again on other seeds)
 SAME_POINT = 1e-3
@@ -415,6 +417,23 @@ class Calibration:
         dist = np.linalg.norm(self._inputs(large)[:, :width] - here, axis=1)
         return [e for e, d in zip(large, dist) if d <= LOCAL_RADIUS]
 
+    def _measured_at(self, u) -> bool:
+        """Whether at least MEASURED_AT_ANSWER evaluations (any size, the prior's
+        included) lie within LOCAL_RADIUS of ``u``. A posterior on target where nothing
+        was measured is an extrapolation: pooled from another layer, the stand-in's
+        answer jumped to an unmeasured corner whose posterior said φ 28.0 ± 0.22° and
+        whose truth was 26.6°; there the next batch replicates the answer instead."""
+        _, _, rows = self._data(self.config.search_particles, ("initial", "search"))
+        if self.config.multi_fidelity:
+            rows = rows + self._large_rows()
+        if len(rows) == 0:
+            return False
+        cfg = self.config
+        width = cfg.space.ndim + len(self._context_names())
+        here = np.concatenate([np.asarray(u, float), self._context_vector()])[:width]
+        dist = np.linalg.norm(self._inputs(rows)[:, :width] - here, axis=1)
+        return int(np.sum(dist <= LOCAL_RADIUS)) >= MEASURED_AT_ANSWER
+
     def _size_effect(self, model, u_star):
         """At the answer: the verification-size minus search-size posterior means (the
         size bias there), and the share of the verification-size variance that the
@@ -481,7 +500,7 @@ class Calibration:
             # verification size (issue 22: medium sand's bias specimens sat 0.05 away
             # and its φ verified 0.8° low)
             return large_batch()
-        if est.on_target and settled and not failed_here:
+        if est.on_target and settled and not failed_here and self._measured_at(u_star):
             return ("verify", est, "on target")
         if left <= 0:
             anchor = self._last_bias_point() if cfg.multi_fidelity and local < 2 else None
