@@ -65,6 +65,13 @@ VARIANTS = {
                                "every soil and at the pile: changes every layer's Table 1 "
                                "properties (not recalibrated)"),
 }
+VARIANTS["calibrated_interface_bore"] = (
+    INTERFACE, {}, "as calibrated_interface, on the quick-bore site: 5-9 mm discs within "
+    "0.15 m of the pile axis (12 across the 164 mm bore; the paper and quick have 6), "
+    "jacked to 3.2 m, which holds condition a's stall and drop (about 4x a quick run a "
+    "metre); lab properties do not depend on disc size (tests/test_zoned_site.py)")
+#: variants on another site or to another depth than quick's 6 m: {preset, depth}
+VARIANT_SITE = {"calibrated_interface_bore": {"preset": "quick-bore", "depth": 3.2}}
 DEFAULT_VARIANTS = ("paper_table2", "calibrated", "calibrated_interface",
                     "calibrated_interface_k0")
 DEPTHS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
@@ -75,14 +82,18 @@ def one_run(variant: str, condition: str, seed: int, work: str, cache: str) -> d
     from jackdem.pipeline.report.mechanism import scorecard
 
     params, effects, _ = VARIANTS[variant]
+    site = VARIANT_SITE.get(variant, {})
     t0 = time.perf_counter()
-    frame, meta = pile_run(condition, "quick", str(ROOT / params) if params else None, seed,
+    frame, meta = pile_run(condition, site.get("preset", "quick"),
+                           str(ROOT / params) if params else None, seed,
                            effects, Path(work) / f"{variant}-{condition}-s{seed}", cache,
-                           threads=1)
+                           threads=1, depth=site.get("depth"))
+    reached = float(frame["depth_m"].max())
     at = {f"{d:g}": {k: float(np.interp(d, frame["depth_m"], frame[k]))
                      for k in ("total_kN", "inner_kN", "outer_kN", "tip_kN",
-                               "plug_length_m")} for d in DEPTHS}
+                               "plug_length_m")} for d in DEPTHS if d <= reached + 1e-6}
     return {"variant": variant, "condition": condition, "seed": seed, "at": at,
+            "preset": site.get("preset", "quick"), "depth_m": reached,
             "scorecard": scorecard(frame, condition), "in_situ": meta.get("in_situ"),
             "run_seconds": meta["timings_s"]["total"], "seconds": time.perf_counter() - t0}
 
@@ -166,8 +177,9 @@ def markdown(results: dict) -> str:
         lines.append(f"| {r['variant']} | {r['condition']}, {r['seed']} | {stages} | "
                      + ("—" if value is None else f"{100 * value:.0f} %") + " | "
                      + ("—" if inner is None else f"{100 * inner:.0f} %")
-                     + f" | {card['met']}/{card['judged']} | {r['at']['2']['total_kN']:.0f} / "
-                       f"{r['at']['6']['total_kN']:.0f} |")
+                     + f" | {card['met']}/{card['judged']} | "
+                     + " / ".join(f"{r['at'][d]['total_kN']:.0f}" if d in r["at"] else "—"
+                                  for d in ("2", "6")) + " |")
     return "\n".join(lines)
 
 
@@ -232,6 +244,7 @@ def main(argv=None) -> int:
             if mine:
                 by_variant[v] = {"description": VARIANTS[v][2], "parameters": VARIANTS[v][0]
                                  or "field_data/paper_table2.csv", "effects": VARIANTS[v][1],
+                                 **({"site": VARIANT_SITE[v]} if v in VARIANT_SITE else {}),
                                  "seeds": sorted({r["seed"] for r in mine}),
                                  "targets": targets(mine)}
         write_json(out, {"preset": "quick", "definition": "issue 23 targets: a stall "
@@ -263,7 +276,7 @@ def main(argv=None) -> int:
             print(f"{row['variant']} {row['condition']} s{row['seed']}: "
                   f"{stages_text(card)}; met {card['met']}/{card['judged']}; "
                   + ", ".join(f"{d} m {row['at'][d]['total_kN']:.0f} kN"
-                              for d in ("1", "2", "4", "6"))
+                              for d in ("1", "2", "4", "6") if d in row["at"])
                   + f" ({row['run_seconds']:.0f} s)", file=sys.stderr, flush=True)
     if args.rescore:
         save()

@@ -126,3 +126,56 @@ def test_lab_properties_do_not_depend_on_disc_size():
     fine, coarse = ((r.c_kPa, r.phi_deg, r.es_MPa, r.e50_MPa) for r in results)
     assert fine == coarse
     assert 10.0 < fine[1] < 40.0 and fine[2] > 1.0  # a real result, not NaNs
+
+
+BORE = replace(ZONE, bore_width_m=0.1, bore_radius_factor=0.5)
+
+
+def test_bore_band_has_the_finer_discs_on_the_axis_only():
+    """Issue 23's bore resolution: the ``quick-bore`` band (0.3 m on the axis, as deep as
+    the fine zone) has half the fine radii; the boxes still tile the container, and
+    nothing outside the band gets them."""
+    spec = PRESETS["quick-bore"]
+    zone, cx = spec.zone, 0.5 * spec.width_m
+    regions = site_regions(layers_of("a", spec), spec)
+    area = sum((r.box[2] - r.box[0]) * (r.box[3] - r.box[1]) for r in regions)
+    assert area == pytest.approx(spec.width_m * spec.depth_m)
+    bore = [r for r in regions if r.sizes.rmax <= 0.5 * spec.rmax + 1e-12]
+    assert bore and all(r.sizes.rmin == pytest.approx(0.5 * spec.rmin) for r in bore)
+    for r in bore:
+        x0, y0, x1, y1 = r.box
+        assert x0 == pytest.approx(cx - 0.15) and x1 == pytest.approx(cx + 0.15)
+        assert spec.depth_m - y0 <= zone.depth_m + 0.1  # the fine zone's bottom (snapped)
+    fine_depth = sum(r.box[3] - r.box[1] for r in bore)
+    assert fine_depth == pytest.approx(zone.depth_m, abs=0.1)
+    # the fine discs still fill the rest of the fine zone, beside the band
+    assert any(r.sizes.rmax == pytest.approx(spec.rmax) for r in regions)
+
+
+def test_bore_band_checks_its_fields_and_keeps_older_cache_keys():
+    from jackdem.pipeline.pile.site import cache_key
+
+    with pytest.raises(ValueError, match="bore_radius_factor = 0.4"):
+        replace(ZONE, bore_width_m=0.1, bore_radius_factor=0.4)
+    with pytest.raises(ValueError, match="bore_width_m = 0.3"):
+        replace(ZONE, bore_width_m=0.3, bore_radius_factor=0.5)
+    off = replace(SPEC, zone=replace(ZONE, bore_width_m=0.1, bore_radius_factor=1.0))
+    assert cache_key("a", off, 0, [], []) == cache_key("a", SPEC, 0, [], [])
+    assert cache_key("a", replace(SPEC, zone=BORE), 0, [], []) != cache_key("a", SPEC, 0, [], [])
+
+
+def test_settled_bore_discs_stay_in_their_band(tmp_path):
+    """Half-size discs beside the fine ones (a radius step of 2, inside the pore-size
+    rule) stay in their band while the container settles: at most 1 % stray beyond it by
+    more than a fine diameter (2 of 523 did, by about 4), none leave the fine zone or
+    sink below it."""
+    spec = replace(SPEC, name="test-bore", zone=BORE)
+    site = build_site("a", spec, seed=0, cache_dir=tmp_path)
+    p = site.sim.particles
+    small = p.radius < spec.rmin  # only the band's discs are below the fine minimum
+    assert small.sum() > 200
+    off = np.abs(p.pos[:, 0] - 0.5 * spec.width_m)
+    depth = site.surface_y - p.pos[:, 1]
+    assert np.mean(off[small] < 0.5 * BORE.bore_width_m + 2 * spec.rmax) >= 0.99
+    assert np.all(off[small] < 0.5 * BORE.width_m)
+    assert np.all(depth[small] < BORE.depth_m + 2 * spec.rmax)

@@ -133,9 +133,9 @@ class LabModel:
 
 
 def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict, out_dir,
-             cache_dir=None, threads=None):
+             cache_dir=None, threads=None, depth=None):
     """One pile run with effects (resumes a finished or interrupted run in ``out_dir``):
-    (jacking.csv frame, run.json)."""
+    (jacking.csv frame, run.json). ``depth``: final tip depth (m; None: the preset's)."""
     import tempfile
     from pathlib import Path
 
@@ -144,7 +144,8 @@ def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict,
     from ..pile.jacking import JackingConfig, run_or_reuse
 
     cfg = JackingConfig(condition=condition, preset=preset, params_file=params_file,
-                        seed=seed, effects=effects, snapshot_depths=(), threads=threads)
+                        seed=seed, effects=effects, snapshot_depths=(), threads=threads,
+                        depth=depth)
     out = Path(out_dir) if out_dir is not None else Path(tempfile.mkdtemp(prefix="jackdem-"))
     meta = run_or_reuse(cfg, out, cache_dir)
     return pd.read_csv(out / "jacking.csv"), meta

@@ -16,7 +16,7 @@ import json
 import math
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 
@@ -48,6 +48,10 @@ class Zone:
     of the container has ``coarse_rmin``..``coarse_rmax``. Every zone of a layer keeps the
     layer's porosity, density and contact parameters: PFC's deformability makes the
     contact stiffness independent of disc size.
+
+    ``bore_width_m`` > 0 (issue 23's bore resolution): a band that wide on the axis, as
+    deep as the fine zone, has the fine radii × ``bore_radius_factor`` (at least 0.5, so
+    that the step to the fine discs stays within the pore-size rule).
     """
 
     width_m: float
@@ -55,6 +59,8 @@ class Zone:
     transition_m: float
     coarse_rmin: float
     coarse_rmax: float
+    bore_width_m: float = 0.0
+    bore_radius_factor: float = 1.0
 
     def __post_init__(self):
         for name in ("width_m", "depth_m", "transition_m", "coarse_rmin", "coarse_rmax"):
@@ -64,6 +70,18 @@ class Zone:
         if self.coarse_rmax < self.coarse_rmin:
             raise ValueError(f"Zone coarse radii {self.coarse_rmin!r}..{self.coarse_rmax!r}: "
                              "allowed coarse_rmin <= coarse_rmax")
+        b = self.bore_width_m
+        if not (isinstance(b, (int, float)) and math.isfinite(b) and 0 <= b < self.width_m):
+            raise ValueError(f"Zone.bore_width_m = {b!r} is out of range: allowed 0 (off) "
+                             f"to below the fine zone's width {self.width_m} m")
+        f = self.bore_radius_factor
+        if not (isinstance(f, (int, float)) and math.isfinite(f) and 0.5 <= f <= 1.0):
+            raise ValueError(f"Zone.bore_radius_factor = {f!r} is out of range: allowed "
+                             "0.5 to 1 (finer discs would fall through the fine ones' pores)")
+
+    @property
+    def has_bore(self) -> bool:
+        return self.bore_width_m > 0 and self.bore_radius_factor < 1.0
 
     def transition_radii(self, rmin: float, rmax: float) -> tuple[float, float]:
         return math.sqrt(rmin * self.coarse_rmin), math.sqrt(rmax * self.coarse_rmax)
@@ -97,7 +115,6 @@ class Preset:
 
     def with_layer_radii(self, layer_radii) -> "Preset":
         """A copy with per-layer radii; checks keys and values."""
-        from dataclasses import replace
 
         from ..field import layer_key
         checked = []
@@ -115,6 +132,9 @@ class Preset:
 #: benchmarks/zoned_vs_paper.py)
 QUICK_ZONE = Zone(width_m=0.6, depth_m=6.6, transition_m=0.15, coarse_rmin=0.030,
                   coarse_rmax=0.050)
+#: ``quick`` with half-size discs (5–9 mm) in a 0.3 m band on the axis: 11.7 across the
+#: 164 mm bore instead of the paper's 5.9 (issue 23's bore-resolution variant)
+QUICK_BORE_ZONE = replace(QUICK_ZONE, bore_width_m=0.3, bore_radius_factor=0.5)
 
 PRESETS = {
     "test": Preset("test", 1.0, 2.0, 0.012, 0.020, 1.0, 0.1, 100.0, (0.5, 1.0),
@@ -123,6 +143,11 @@ PRESETS = {
                     (1.0, 2.0, 3.0, 4.0, 5.0, 6.0), zone=QUICK_ZONE,
                     note="~9,600 discs in 2.8 m × 10 m, zoned: the paper's 10–18 mm within "
                          "0.3 m of the pile axis and to 6.6 m deep, 30–50 mm farther out"),
+    "quick-bore": Preset("quick-bore", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
+                         (1.0, 2.0, 3.0, 4.0, 5.0, 6.0), zone=QUICK_BORE_ZONE,
+                         note="quick with 5–9 mm discs within 0.15 m of the pile axis to "
+                              "6.6 m deep (12 across the bore, the paper 6): ~18,000 discs, "
+                              "about 4× a quick run"),
     "coarse": Preset("coarse", 2.8, 10.0, 0.019, 0.033, 6.0, 0.02, 100.0,
                      (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
                      note="~10,500 discs of 19–33 mm everywhere (the quick preset before the "
@@ -234,7 +259,12 @@ def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
     depths = [(layer["key"], layer["top_m"], layer["bottom_m"]) for layer in layers]
     # the parameters count, not the name of the file they came from
     meta = [{k: v for k, v in m.items() if k != "parameter_source"} for m in meta]
-    recipe = {"v": GENERATOR_VERSION, "condition": condition, "preset": asdict(spec),
+    preset_fields = asdict(spec)
+    if spec.zone is not None and not spec.zone.has_bore:
+        # a zone without a bore band hashes as before the band existed (caches stay valid)
+        for name in ("bore_width_m", "bore_radius_factor"):
+            preset_fields["zone"].pop(name, None)
+    recipe = {"v": GENERATOR_VERSION, "condition": condition, "preset": preset_fields,
               "seed": int(seed), "layers": meta, "depths": depths}
     if k0_factor:
         recipe["in_situ"] = {"k0_factor": float(k0_factor), "segment_m": SEGMENT_M,
@@ -343,7 +373,9 @@ def site_regions(layers: list[dict], spec: Preset) -> list[Region]:
     if cx - half - t <= 0.0:
         raise ValueError(f"zone width {zone.width_m} m + 2 × transition {t} m does not fit "
                          f"in the {width} m container")
-    xs = [0.0, cx - half - t, cx - half, cx + half, cx + half + t, width]
+    bore = 0.5 * zone.bore_width_m if zone.has_bore else 0.0
+    xs = sorted({0.0, cx - half - t, cx - half, cx + half, cx + half + t, width}
+                | ({cx - bore, cx + bore} if bore else set()))
     boundaries = [layer["bottom_m"] for layer in layers]
     breaks = []
     for b in (zone.depth_m, zone.depth_m + t):
@@ -355,6 +387,8 @@ def site_regions(layers: list[dict], spec: Preset) -> list[Region]:
         breaks[1] = trans_bottom
 
     def kind(xm: float, dm: float) -> str:
+        if abs(xm - cx) < bore and dm < fine_bottom:
+            return "bore"
         if abs(xm - cx) < half and dm < fine_bottom:
             return "fine"
         if abs(xm - cx) < half + t and dm < trans_bottom:
@@ -364,7 +398,8 @@ def site_regions(layers: list[dict], spec: Preset) -> list[Region]:
     regions = []
     for layer in layers:
         fine = spec.radii(layer["key"])
-        radii = {"fine": fine, "transition": zone.transition_radii(*fine),
+        radii = {"fine": fine, "bore": tuple(zone.bore_radius_factor * r for r in fine),
+                 "transition": zone.transition_radii(*fine),
                  "coarse": (zone.coarse_rmin, zone.coarse_rmax)}
         top, bottom = layer["top_m"], layer["bottom_m"]
         ds = sorted({top, bottom} | {b for b in breaks if top < b < bottom})
