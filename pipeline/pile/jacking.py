@@ -32,7 +32,7 @@ from ..field import load_setup
 from ..io import save_figure, write_csv, write_json
 from .geometry import INNER, Pile, PileGeometry, add_pile, pile_material
 from ..soils import read_effects, read_pile_friction
-from .site import PRESETS, Preset, build_site, preset
+from .site import PRESETS, Preset, build_site, preset, preset_fields
 
 CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
                "total_2d_kN_per_m", "outer_2d_kN_per_m", "inner_2d_kN_per_m",
@@ -143,7 +143,7 @@ class JackingConfig:
     def preset_record(self) -> dict:
         """The preset's contents as run.json and checkpoints record them (JSON types), so
         that a run of a since redefined preset name can be told apart."""
-        return json.loads(json.dumps(asdict(self.spec)))
+        return json.loads(json.dumps(preset_fields(self.spec)))
 
     @property
     def spec(self) -> Preset:

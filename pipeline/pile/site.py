@@ -251,6 +251,17 @@ def container_walls(width: float, height: float, wall_id: int, materials,
     return walls
 
 
+def preset_fields(spec: Preset) -> dict:
+    """The preset's contents as a dict, as caches, run.json, checkpoints and stored runs
+    know them: a zone without a bore band has no bore fields, as before the band existed
+    (so their keys and resume checks stay valid)."""
+    out = asdict(spec)
+    if spec.zone is not None and not spec.zone.has_bore:
+        for name in ("bore_width_m", "bore_radius_factor"):
+            out["zone"].pop(name, None)
+    return out
+
+
 def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
               layers: list[dict], k0_factor: float = 0.0) -> str:
     """Hash of everything the settled container depends on: recipe, condition, preset,
@@ -259,12 +270,7 @@ def cache_key(condition: str, spec: Preset, seed: int, meta: list[dict],
     depths = [(layer["key"], layer["top_m"], layer["bottom_m"]) for layer in layers]
     # the parameters count, not the name of the file they came from
     meta = [{k: v for k, v in m.items() if k != "parameter_source"} for m in meta]
-    preset_fields = asdict(spec)
-    if spec.zone is not None and not spec.zone.has_bore:
-        # a zone without a bore band hashes as before the band existed (caches stay valid)
-        for name in ("bore_width_m", "bore_radius_factor"):
-            preset_fields["zone"].pop(name, None)
-    recipe = {"v": GENERATOR_VERSION, "condition": condition, "preset": preset_fields,
+    recipe = {"v": GENERATOR_VERSION, "condition": condition, "preset": preset_fields(spec),
               "seed": int(seed), "layers": meta, "depths": depths}
     if k0_factor:
         recipe["in_situ"] = {"k0_factor": float(k0_factor), "segment_m": SEGMENT_M,
