@@ -162,6 +162,10 @@ def test_bore_band_checks_its_fields_and_keeps_older_cache_keys():
     off = replace(SPEC, zone=replace(ZONE, bore_width_m=0.1, bore_radius_factor=1.0))
     assert cache_key("a", off, 0, [], []) == cache_key("a", SPEC, 0, [], [])
     assert cache_key("a", replace(SPEC, zone=BORE), 0, [], []) != cache_key("a", SPEC, 0, [], [])
+    # run.json's and the stored runs' record of a preset: unchanged where there is no band
+    from jackdem.pipeline.pile.jacking import JackingConfig
+    assert "bore_width_m" not in JackingConfig(preset="quick").preset_record()["zone"]
+    assert JackingConfig(preset="quick-bore").preset_record()["zone"]["bore_width_m"] == 0.3
 
 
 def test_settled_bore_discs_stay_in_their_band(tmp_path):
