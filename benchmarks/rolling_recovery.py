@@ -89,6 +89,10 @@ def main(argv=None) -> int:
     parser.add_argument("--model-seeds", default="0-7")
     parser.add_argument("--data-seeds", default="8-27")
     parser.add_argument("--scatter-seeds", default="1000-1023")
+    parser.add_argument("--no-data-nulls", action="store_true",
+                        help="run the data specimens at the hidden value only (their runs "
+                             "without it serve only the peak-strength summary): saves a "
+                             "third of the runs at large sizes")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", required=True)
     parser.add_argument("--json", default=None, help="write the summary here too")
@@ -100,7 +104,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = ([(s, rr) for s in model_seeds for rr in RR_GRID]
-            + [(s, rr) for s in data_seeds for rr in (0.0, args.truth)]
+            + [(s, rr) for s in data_seeds
+               for rr in ((args.truth,) if args.no_data_nulls else (0.0, args.truth))]
             + [(s, 0.0) for s in scatter_seeds])
     t0 = time.time()
     runs = run_all(jobs, args.layer, args.particles, out / "runs.pkl", args.workers)
@@ -123,7 +128,7 @@ def main(argv=None) -> int:
                "scatter_seeds": [scatter_seeds[0], scatter_seeds[-1]],
                "parameters": "field_data/calibration/table2.json", "noise_seed": 0,
                "versions": versions(), "models": {}}
-    for m in (1, 4, 8):
+    for m in (m for m in (1, 4, 8) if m <= len(model_seeds)):
         groups = [model_seeds[i:i + m] for i in range(0, len(model_seeds) - m + 1, m)]
         noise = NoiseModel(names, diag, seed_covariance(rows_of(scatter), names,
                                                         scatter_seeds), 1.0 / m + 1.0)
@@ -158,7 +163,8 @@ def main(argv=None) -> int:
     q200 = next(n for n in names if "200 kPa" in n and n.endswith("q_kPa"))
     peaks = {s: float(np.nanmax(runs[(s, 0.0)][q200][1]))
              for s in sorted({s for s, r in runs if r == 0.0})}
-    groups = {"model": model_seeds, "data": data_seeds, "scatter": scatter_seeds}
+    groups = {"model": model_seeds, "scatter": scatter_seeds,
+              **({} if args.no_data_nulls else {"data": data_seeds})}
     summary["peak_q_200kPa_kPa"] = {
         g: {"mean": float(np.mean([peaks[s] for s in seeds])),
             "sd": float(np.std([peaks[s] for s in seeds], ddof=1))}
