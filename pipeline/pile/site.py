@@ -115,7 +115,6 @@ class Preset:
 
     def with_layer_radii(self, layer_radii) -> "Preset":
         """A copy with per-layer radii; checks keys and values."""
-
         from ..field import layer_key
         checked = []
         for name, rmin, rmax in layer_radii:
@@ -146,8 +145,8 @@ PRESETS = {
     "quick-bore": Preset("quick-bore", 2.8, 10.0, 0.010, 0.018, 6.0, 0.02, 100.0,
                          (1.0, 2.0, 3.0, 4.0, 5.0, 6.0), zone=QUICK_BORE_ZONE,
                          note="quick with 5–9 mm discs within 0.15 m of the pile axis to "
-                              "6.6 m deep (12 across the bore, the paper 6): ~18,000 discs, "
-                              "about 4× a quick run"),
+                              "6.6 m deep (12 across the bore, the paper 6): ~17,300 discs, "
+                              "about 4–5× a quick run"),
     "coarse": Preset("coarse", 2.8, 10.0, 0.019, 0.033, 6.0, 0.02, 100.0,
                      (1.0, 2.0, 3.0, 4.0, 5.0, 6.0),
                      note="~10,500 discs of 19–33 mm everywhere (the quick preset before the "
