@@ -92,9 +92,9 @@ def main(argv=None) -> int:
         print(f"{n} seeds: {sum(half[n]):.2f} of {len(half[n])} layers expected within half; "
               f"P(at least {k}) = {at_least(half[n], k):.2f}")
     if args.json:
-        from jackdem.dem.atomic import atomic_open
-        with atomic_open(args.json, "w") as fh:
-            json.dump(summary, fh, indent=1)
+        from jackdem.dem.provenance import provenance
+        from jackdem.pipeline.io import write_json
+        write_json(args.json, {**summary, **provenance()})
     return 0
 
 
