@@ -408,14 +408,16 @@ class Calibration:
     def _local_large(self, u) -> list[dict]:
         """Verification-size rows within LOCAL_RADIUS of the search point ``u`` (context
         included): where the size bias of an answer has been measured."""
-        large = self._large_rows()
-        if not large:
+        return self._near(self._large_rows(), u)
+
+    def _near(self, rows: list[dict], u) -> list[dict]:
+        """The rows within LOCAL_RADIUS of the search point ``u`` (context included)."""
+        if not rows:
             return []
-        cfg = self.config
-        width = cfg.space.ndim + len(self._context_names())
+        width = self.config.space.ndim + len(self._context_names())
         here = np.concatenate([np.asarray(u, float), self._context_vector()])[:width]
-        dist = np.linalg.norm(self._inputs(large)[:, :width] - here, axis=1)
-        return [e for e, d in zip(large, dist) if d <= LOCAL_RADIUS]
+        dist = np.linalg.norm(self._inputs(rows)[:, :width] - here, axis=1)
+        return [e for e, d in zip(rows, dist) if d <= LOCAL_RADIUS]
 
     def _measured_at(self, u) -> bool:
         """Whether at least MEASURED_AT_ANSWER evaluations (any size, the prior's
@@ -426,13 +428,7 @@ class Calibration:
         _, _, rows = self._data(self.config.search_particles, ("initial", "search"))
         if self.config.multi_fidelity:
             rows = rows + self._large_rows()
-        if len(rows) == 0:
-            return False
-        cfg = self.config
-        width = cfg.space.ndim + len(self._context_names())
-        here = np.concatenate([np.asarray(u, float), self._context_vector()])[:width]
-        dist = np.linalg.norm(self._inputs(rows)[:, :width] - here, axis=1)
-        return int(np.sum(dist <= LOCAL_RADIUS)) >= MEASURED_AT_ANSWER
+        return len(self._near(rows, u)) >= MEASURED_AT_ANSWER
 
     def _size_effect(self, model, u_star):
         """At the answer: the verification-size minus search-size posterior means (the
