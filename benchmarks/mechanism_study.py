@@ -68,10 +68,13 @@ VARIANTS = {
 VARIANTS["calibrated_interface_bore"] = (
     INTERFACE, {}, "as calibrated_interface, on the quick-bore site: 5-9 mm discs within "
     "0.15 m of the pile axis (12 across the 164 mm bore; the paper and quick have 6), "
-    "jacked to 3.2 m, which holds condition a's stall and drop (about 4x a quick run a "
-    "metre); lab properties do not depend on disc size (tests/test_zoned_site.py)")
-#: variants on another site or to another depth than quick's 6 m: {preset, depth}
-VARIANT_SITE = {"calibrated_interface_bore": {"preset": "quick-bore", "depth": 3.2}}
+    "jacked to 3.2 m in condition a (its stall and drop lie above 3 m) and 4.6 m in b (its "
+    "stall from 2 to 4 m and the coarse-sand jump at 4 m); about 4x a quick run a metre; "
+    "lab properties do not depend on disc size (tests/test_zoned_site.py)")
+#: variants on another site or to another depth than quick's 6 m: {preset, depth per
+#: condition}; the bore runs stop below the depths the scorecard checks, to save time
+VARIANT_SITE = {"calibrated_interface_bore": {"preset": "quick-bore",
+                                              "depth": {"a": 3.2, "b": 4.6}}}
 DEFAULT_VARIANTS = ("paper_table2", "calibrated", "calibrated_interface",
                     "calibrated_interface_k0")
 DEPTHS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
@@ -87,7 +90,7 @@ def one_run(variant: str, condition: str, seed: int, work: str, cache: str) -> d
     frame, meta = pile_run(condition, site.get("preset", "quick"),
                            str(ROOT / params) if params else None, seed,
                            effects, Path(work) / f"{variant}-{condition}-s{seed}", cache,
-                           threads=1, depth=site.get("depth"))
+                           threads=1, depth=site.get("depth", {}).get(condition))
     reached = float(frame["depth_m"].max())
     at = {f"{d:g}": {k: float(np.interp(d, frame["depth_m"], frame[k]))
                      for k in ("total_kN", "inner_kN", "outer_kN", "tip_kN",
