@@ -65,9 +65,10 @@ def field_mean(condition: str) -> dict:
     return out
 
 
-def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
-    """Field diagnoses (site seed 0, one round) of both conditions with the two new
-    candidates beside the old ones, in copies of the shipped diagnoses (whose runs of the
+def diagnose_new_candidates(work: Path, out: Path, workers: int, conditions: str = "ab",
+                            layer_strength: bool = False) -> list[dict]:
+    """Field diagnoses (site seed 0, one round) of the conditions with the two new
+    candidates beside the old ones (and ``layer_strength`` too when asked), in copies of the shipped diagnoses (whose runs of the
     old candidates are reused); the probe runs above are copied
     into each copy's run folder under the names the diagnosis gives them, their recorded
     parameter path rewritten for the new place (run.json keeps it relative)."""
@@ -81,7 +82,7 @@ def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
     from jackdem.pipeline.io import write_json
 
     docs = []
-    for condition in "ab":
+    for condition in conditions:
         target = out / f"field-{condition}"
         if not target.exists():
             shutil.copytree(ROOT / "field_data" / "diagnosis" / f"field-{condition}", target)
@@ -96,10 +97,11 @@ def diagnose_new_candidates(work: Path, out: Path, workers: int) -> list[dict]:
                 meta["config"]["params_file"] = portable_path(PARAMS, dst)
                 write_json(dst / "run.json", meta)
         cfg = DiagnosisConfig.field(condition, "quick", PARAMS, target)
-        # every pile candidate but the per-layer strength factor, whose probes (two per
-        # layer the pile reaches) would cost eight more runs per condition
+        # every pile candidate; the per-layer strength factor only when asked, since its
+        # probes (two per layer the pile reaches) cost eight more runs in a, six in b
         cfg = DiagnosisConfig(**{**cfg.__dict__, "candidates": tuple(
-            n for n, e in EFFECTS.items() if "pile" in e.models and n != "layer_strength")})
+            n for n, e in EFFECTS.items() if "pile" in e.models
+            and (layer_strength or n != "layer_strength"))})
         with make_executor(workers) as pool:
             doc = run_diagnosis(cfg, log=lambda m: print(m, file=sys.stderr, flush=True),
                                 executor=pool)
@@ -122,7 +124,21 @@ def main(argv=None) -> int:
                                              "gap_parts.json"))
     parser.add_argument("--diagnose", default=None, metavar="DIR",
                         help="after the runs: the field diagnoses with the new candidates")
+    parser.add_argument("--conditions", default="ab",
+                        help="the conditions --diagnose diagnoses (default: ab)")
+    parser.add_argument("--layer-strength", action="store_true",
+                        help="--diagnose with the per-layer strength factor as a candidate "
+                             "too (eight more pile runs in a, six in b)")
+    parser.add_argument("--diagnose-only", action="store_true",
+                        help="skip the probe runs and results above (the copied diagnoses "
+                             "already hold them) and only diagnose")
     args = parser.parse_args(argv)
+    if args.diagnose_only:
+        if not args.diagnose:
+            parser.error("--diagnose-only needs --diagnose DIR")
+        diagnose_new_candidates(Path(args.work).resolve(), Path(args.diagnose).resolve(),
+                                args.workers, args.conditions, args.layer_strength)
+        return 0
     seeds = [int(s) for s in args.seeds.split(",")]
     work = Path(args.work).resolve()
     cache = str(work / "cache")
@@ -157,7 +173,8 @@ def main(argv=None) -> int:
             f"{d} m {row['ratio_to_none'][d]:.2f}" for d in row["at"]) + "; field/model: "
             + ", ".join(f"{row['field_over_model'][d]:.1f}" for d in row["at"]))
     if args.diagnose:
-        diagnose_new_candidates(work, Path(args.diagnose).resolve(), args.workers)
+        diagnose_new_candidates(work, Path(args.diagnose).resolve(), args.workers,
+                                args.conditions, args.layer_strength)
     return 0
 
 
