@@ -68,8 +68,9 @@ def field_mean(condition: str) -> dict:
 def diagnose_new_candidates(work: Path, out: Path, workers: int, conditions: str = "ab",
                             layer_strength: bool = False) -> list[dict]:
     """Field diagnoses (site seed 0, one round) of the conditions with the two new
-    candidates beside the old ones (and ``layer_strength`` too when asked), in copies of the shipped diagnoses (whose runs of the
-    old candidates are reused); the probe runs above are copied
+    candidates beside the old ones (and ``layer_strength`` too when asked), in copies of
+    the shipped diagnoses (whose runs of the old candidates are reused); the probe runs
+    above are copied
     into each copy's run folder under the names the diagnosis gives them, their recorded
     parameter path rewritten for the new place (run.json keeps it relative)."""
     import shutil
@@ -133,6 +134,8 @@ def main(argv=None) -> int:
                         help="skip the probe runs and results above (the copied diagnoses "
                              "already hold them) and only diagnose")
     args = parser.parse_args(argv)
+    if not args.conditions or set(args.conditions) - set("ab"):
+        parser.error(f"--conditions: {args.conditions!r}; allowed: a, b or ab")
     if args.diagnose_only:
         if not args.diagnose:
             parser.error("--diagnose-only needs --diagnose DIR")
