@@ -230,6 +230,22 @@ def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
     assert [again.get(e) is not None for e in effect_sets] == [True, False, True]
 
 
+def test_a_probe_value_off_in_its_last_bits_reuses_the_stored_run(tmp_path):
+    # measured in the field diagnosis of 2026-12-22: the shaft factor's low probe came back
+    # as 0.316227766016838 against the stored 0.31622776601683794, and a pile run was redone
+    stored = {"shaft_factor_3d": {"factor": 0.31622776601683794}}
+    store = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "m"})
+    store.put(stored, {"q": np.array([1.0, 2.0])}, 1.0)
+    again = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "m"})
+    found = again.get({"shaft_factor_3d": {"factor": 0.316227766016838}})
+    assert found is not None and found["q"].tolist() == [1.0, 2.0]
+    assert again.get({"shaft_factor_3d": {"factor": 0.3163}}) is None  # a real change
+    # another model's store never borrows these runs, rounded or not
+    other = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "other"})
+    assert other.get(stored) is None
+    assert other.get({"shaft_factor_3d": {"factor": 0.316227766016838}}) is None
+
+
 def test_idle_cores_go_to_the_runs_of_a_small_batch(monkeypatch):
     from concurrent.futures import ProcessPoolExecutor
 

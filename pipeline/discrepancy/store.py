@@ -22,6 +22,24 @@ def effects_key(effects: dict) -> str:
     return hashlib.sha256(json.dumps(effects, sort_keys=True).encode()).hexdigest()[:16]
 
 
+#: significant digits at which two effect values count as the same run: a probe value
+#: computed along another arithmetic path (0.316227766016838 against
+#: 0.31622776601683794) differs in its last bits, and a pile run costs minutes
+SAME_VALUE_DIGITS = 12
+
+
+def rounded(value):
+    """``value`` (an effects dict, nested) with every float rounded to
+    :data:`SAME_VALUE_DIGITS` significant digits."""
+    if isinstance(value, dict):
+        return {k: rounded(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [rounded(v) for v in value]
+    if isinstance(value, float) and np.isfinite(value):
+        return float(f"{value:.{SAME_VALUE_DIGITS}g}")
+    return value
+
+
 class EvaluationStore:
     """Model outputs by effect set, kept in a JSON-lines file so nothing finished is lost.
     Keys include the model's description, so a folder reused for another model, layer or
@@ -31,6 +49,9 @@ class EvaluationStore:
         self.path = path
         self.model_key = json.dumps(model_key or {}, sort_keys=True, default=str)
         self.items: dict[str, dict] = {}
+        # the same records by their rounded effects (a second index, so that the stored
+        # keys, and every existing store, stay valid)
+        self.near: dict[str, dict] = {}
         self.journal = None
         if path is not None:
             # one recovery rule with the calibration history: a line torn by a kill is
@@ -38,13 +59,23 @@ class EvaluationStore:
             self.journal = Journal(path, is_record=lambda rec: isinstance(rec.get("key"), str)
                                    and isinstance(rec.get("y"), dict))
             for rec in self.journal.load():
-                self.items[rec["key"]] = rec
+                self._index(rec)
 
     def key(self, effects: dict) -> str:
         return effects_key({"model": self.model_key, "effects": effects})
 
+    def near_key(self, effects: dict) -> str:
+        return effects_key({"model": self.model_key, "effects": rounded(effects)})
+
+    def _index(self, rec: dict) -> None:
+        self.items[rec["key"]] = rec
+        # only a record of this model (its key recomputes) joins the rounded index: a
+        # folder reused for another model must never hand back that model's runs
+        if isinstance(rec.get("effects"), dict) and rec["key"] == self.key(rec["effects"]):
+            self.near.setdefault(self.near_key(rec["effects"]), rec)
+
     def get(self, effects: dict):
-        rec = self.items.get(self.key(effects))
+        rec = self.items.get(self.key(effects)) or self.near.get(self.near_key(effects))
         return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
 
     def put(self, effects: dict, outputs: dict, seconds: float) -> None:
@@ -52,7 +83,7 @@ class EvaluationStore:
         its end (a pile run's own compute time is in its run.json)."""
         rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
                "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
-        self.items[rec["key"]] = rec
+        self._index(rec)
         if self.journal is not None:
             self.journal.append(rec)
 
