@@ -22,6 +22,15 @@ from .field import LAYER_KEYS
 
 LAB, PILE = "lab", "pile"
 
+#: the parts of a field gap an effect can stand for (issue 24): a diagnosis reports the
+#: share of its gap each part explains (:mod:`.discrepancy.parts`); the record itself is
+#: judged there too, by the share of the χ² its suspect segment carries
+PARTS = {"geometry": "2D geometry (plane strain against a tube)",
+         "soil": "soil and pile–soil interface (strength, particle shape, adhesion, "
+                 "stress state)",
+         "construction": "construction (joints, shaking, jacking speed)",
+         "profile": "site profile (layer boundaries)"}
+
 
 @dataclass(frozen=True)
 class EffectParameter:
@@ -63,6 +72,8 @@ class Effect:
     summary: str
     models: tuple[str, ...]
     parameters: tuple[EffectParameter, ...]
+    #: which part of a field gap it stands for (a key of :data:`PARTS`)
+    part: str
 
     def parameter(self, name: str) -> EffectParameter:
         for p in self.parameters:
@@ -76,6 +87,7 @@ class Effect:
 
     def describe(self) -> dict:
         return {"name": self.name, "summary": self.summary, "models": list(self.models),
+                "part": self.part,
                 "parameters": [{"name": p.name, "unit": p.unit, "off": p.off, "low": p.low,
                                 "high": p.high, "log": p.log, "doc": p.doc,
                                 "limit": list(p.allowed), "limit_why": p.limit_why}
@@ -97,22 +109,26 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
                             doc="rolling-resistance coefficient", limit_high=1.0,
                             limit_why="the rolling moment is limited to rr_fric x the "
                                       "radius x the normal force: above 1 its lever arm "
-                                      "would exceed the grain"),)),
+                                      "would exceed the grain"),),
+           part="soil"),
     Effect("bond_strength_ratio",
            "contact-bond shear strength a multiple of the tensile strength (Table 2 ties "
            "them 1:1), in the bonded layers",
            (LAB, PILE),
            (EffectParameter("shear_to_tension", "-", 1.0, 0.2, 5.0, log=True,
-                            doc="cb_shears / cb_tens"),)),
+                            doc="cb_shears / cb_tens"),),
+           part="soil"),
     Effect("loading_rate",
            "loading faster than the quasi-static protocol (inertia; the rate study shows "
            "rate raises bonded-soil cohesion)",
            (LAB, PILE),
            (EffectParameter("factor", "-", 1.0, 1.0, 30.0, log=True,
-                            doc="platen or pile speed / the protocol's"),)),
+                            doc="platen or pile speed / the protocol's"),),
+           part="construction"),
     Effect("interface_friction",
            "pile-soil friction a multiple of the soil-soil friction, per layer",
-           (PILE,), _per_layer("pile-soil fric / soil fric")),
+           (PILE,), _per_layer("pile-soil fric / soil fric"),
+           part="soil"),
     Effect("layer_strength",
            "in-situ strength unlike the lab's: a layer's soil-soil friction and contact-bond "
            "strengths scaled together (the diagnosis can then say 'the filling sand would "
@@ -124,14 +140,16 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
                          "friction (0.11) reaches 2.8, near the top of the calibration's "
                          "own search range (3.0); a layer beyond it is not a soil that "
                          "calibration could describe. At 0.25 x a sand keeps a quarter of "
-                         "its friction")),
+                         "its friction"),
+           part="soil"),
     Effect("layer_boundary_offset",
            "layer boundaries deeper (+) or shallower (-) than profiles.json (Table 1 "
            "thicknesses vary strongly across the site)",
            (PILE,),
            tuple(EffectParameter(f"boundary_{k}_m", "m", 0.0, -0.6, 0.6,
                                  doc=f"shift of the {k}. layer boundary from the top")
-                 for k in (1, 2, 3))),
+                 for k in (1, 2, 3)),
+           part="profile"),
     Effect("shallow_disturbance",
            "the top layer loosened by pile shaking (paper Sec. 3: 'large shaking of the "
            "test pile' in the filling sand): friction and bond strength lowered after "
@@ -140,7 +158,8 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (EffectParameter("strength_loss", "-", 0.0, 0.0, 0.9,
                             doc="fraction of the top layer's fric and bond strength lost",
                             limit_high=0.99,
-                            limit_why="a layer cannot lose more than all its strength"),)),
+                            limit_why="a layer cannot lose more than all its strength"),),
+           part="construction"),
     Effect("axisymmetric_plug",
            "a tube's plug, not a slot's: a plug between two walls arches by a Janssen "
            "exponent 2·K·tanδ·L/W, a tube's by 4·K·tanδ·L/D, so the inner faces get the "
@@ -149,7 +168,8 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "metre instead of π·Di/2; at 2, plug base stress × π·Di²/4)",
            (PILE,),
            (EffectParameter("inner_friction_factor", "-", 1.0, 1.0, 3.0,
-                            doc="inner-face friction / the layer's pile-soil friction"),)),
+                            doc="inner-face friction / the layer's pile-soil friction"),),
+           part="geometry"),
     Effect("pile_wall_bonds",
            "adhesion of the bonded layers to the pile: ball-wall contacts of the pile get "
            "the linear contact-bond model (PFC can bond ball-facet contacts), with the "
@@ -164,7 +184,8 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
                             limit_why="a judgement: steel-clay adhesion is at most the "
                                       "soil's undrained strength (alpha <= 1), and a "
                                       "contact bond 5 x the soil's own is far beyond "
-                                      "that"),)),
+                                      "that"),),
+           part="soil"),
     Effect("section_joints",
            "construction: the piles come in 2 m sections (paper Sec. 2.3), so the jacking "
            "stops at every joint (2 m, 4 m, ...) while the next section is welded on; the "
@@ -172,7 +193,8 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (PILE,),
            (EffectParameter("pause_s", "s", 0.0, 0.0, 10.0,
                             doc="model seconds the pile stands at each joint (at the "
-                                "quick preset's 0.02 m/s, 1 s is one 0.02 m row's push)"),)),
+                                "quick preset's 0.02 m/s, 1 s is one 0.02 m row's push)"),),
+           part="construction"),
     Effect("in_situ_stress",
            "an in-situ stress state: before the pile starts, the container's side walls "
            "(in segments) are servoed to K0 = factor x (1 - sin phi) of each layer (Jaky, "
@@ -183,13 +205,15 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            (EffectParameter("k0_factor", "-", 0.0, 0.0, 2.0,
                             doc="K0 / (1 - sin phi); 0 (off): the settled state. Below the "
                                 "active state (about 0.5 here) the soil yields and the "
-                                "walls stop at the K0 they reached (recorded)"),)),
+                                "walls stop at the K0 they reached (recorded)"),),
+           part="soil"),
     Effect("shaft_factor_3d",
            "the 2D-to-3D mapping of shaft friction (a plane-strain wall is not a pipe's "
            "curved face): outer and inner friction scaled",
            (PILE,),
            (EffectParameter("factor", "-", 1.0, 0.3, 3.0, log=True,
-                            doc="multiplier on the mapped outer and inner friction"),)),
+                            doc="multiplier on the mapped outer and inner friction"),),
+           part="geometry"),
 )}
 
 

@@ -71,6 +71,9 @@ def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
         assert words in html
     md = (tmp_path / "report.md").read_text()
     assert "## Condition a" in md and "## Condition b" in md and "baseline" in md
+    # the shipped field diagnoses, split by part (issue 24 part 5), in both
+    assert 'id="gap-parts"' in html and "## The field gap, part by part" in md
+    assert "2D geometry" in html and "the record itself" in md
     # the verdict says the numbers: 0.9x and 1.0x the field mean, averaged 0.95x
     assert "RMSE" in html and "post-peak drop" in html
 

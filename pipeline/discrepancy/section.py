@@ -149,6 +149,12 @@ significant from the value below; nearer "off" it passes as noise (linearised fr
 {% if shares.without_peak %}<p>The segment holding the 2 m peak ({{ shares.without_peak.segments | join('; ') }}) carries
 {{ '%.0f' % (100 * shares.without_peak.share) }} % of the χ²; without it the gap is
 {{ '%.2f' % shares.without_peak.rms_z }} (RMS standardised residual over {{ shares.without_peak.points }} points).</p>{% endif %}
+{% if parts %}<p><b>The gap, part by part</b> (each part's best candidate alone, as a share of
+the χ² beyond the noise; shares of two parts do not add up):</p>
+<table><tr><th>part</th><th>best candidate</th><th>closes</th><th>others in the part</th></tr>
+{% for p in parts %}<tr><td>{{ p.label }}</td><td>{{ p | part_sentence }}</td>
+<td>{% if p.closes_excess is not none %}{{ '%.0f' % (100 * p.closes_excess) }} %{% elif p.chi2_share is defined and p.chi2_share is not none %}{{ '%.0f' % (100 * p.chi2_share) }} % of χ²{% else %}—{% endif %}</td>
+<td>{% for c in p.candidates[1:] %}{{ c.name }} {{ '%.0f' % (100 * [c.closes_excess or 0, 0] | max) }} %{% if not loop.last %}, {% endif %}{% endfor %}</td></tr>{% endfor %}</table>{% endif %}
 <p><b>What to do next.</b> {{ next_step }}</p>
 <figure><img src="{{ curves }}" alt="curves {{ slug }}"><figcaption class="small">The measured
 curves (mean ± 2 SE of the replicates) beside the model before and after each added or
@@ -165,11 +171,15 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     from jinja2 import Environment
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
+    from .parts import gap_by_part, part_sentence  # parts reads this module's shares
+
     env.filters["limit_text"] = describe_limit
+    env.filters["part_sentence"] = part_sentence
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
                                            title=title, slug=slug, note=note,
                                            next_step=next_step(result),
-                                           shares=segment_shares(result))
+                                           shares=segment_shares(result),
+                                           parts=gap_by_part(result))
 
 
 #: the depth of condition a's field peak (paper Sec. 3: 805-935 kN at 2 m)

@@ -342,6 +342,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         "header": report_header(out, table_file, calibrations, conditions),
         "discrepancies": [d["html"] for d in diagnoses], "out_name": out.name,
         "discrepancy_docs": [d["doc"] for d in diagnoses],
+        "gap_parts": gap_parts_summary([d["doc"] for d in diagnoses]),
         "title": title, "rows": rows, "calibrations": calibrations,
         "convergence": {k: convergence_png(cal_dir, k) for k in calibrations},
         "conditions": conditions, "baseline_inputs": BaselineInputs().__dict__,
@@ -391,6 +392,23 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
                               note)
         found.append({"doc": doc, "html": html})
     return found
+
+
+def gap_parts_summary(docs: list[dict]) -> dict | None:
+    """The pile diagnoses' gaps split by part (:mod:`..discrepancy.parts`), side by side:
+    ``{"columns": [titles], "rows": [{"label", "cells": [sentence per diagnosis]}]}``."""
+    from ..discrepancy.parts import gap_by_part, part_sentence
+
+    split = [(d, gap_by_part(d)) for d in docs]
+    split = [(d, parts) for d, parts in split if parts]
+    if not split:
+        return None
+    columns = [f"{d.get('title', '')}{' (shipped)' if d.get('shipped') else ''}: gap "
+               f"{d['gap_before']['rms_z']:.1f}" for d, _ in split]
+    rows = [{"label": part["label"],
+             "cells": [part_sentence(parts[k], others=True) for _, parts in split]}
+            for k, part in enumerate(split[0][1])]
+    return {"columns": columns, "rows": rows}
 
 
 def markdown_summary(ctx: dict) -> str:
@@ -469,6 +487,15 @@ def markdown_summary(ctx: dict) -> str:
                          f"{r['q_full_base_MPa']:.1f} | {r['band_kN'][0]:.0f}–"
                          f"{r['band_kN'][1]:.0f} | {r['implied_uniform_qc_MPa']:.1f} |")
         lines.append("")
+    parts = ctx.get("gap_parts")
+    if parts:
+        lines += ["", "## The field gap, part by part", "",
+                  "Each part's best candidate alone, as a share of the χ² beyond the noise "
+                  "(shares of two parts do not add up).", "",
+                  "| part | " + " | ".join(parts["columns"]) + " |",
+                  "|---|" + "---|" * len(parts["columns"])]
+        for row in parts["rows"]:
+            lines.append(f"| {row['label']} | " + " | ".join(row["cells"]) + " |")
     for d in ctx.get("discrepancy_docs", []):
         lines += ["", f"## Discrepancy: {d.get('title')}"
                   + (" (shipped, made with the shipped calibration)" if d.get("shipped")
