@@ -74,10 +74,12 @@ def add_parsers(sub) -> None:
                           "piles are 6 m deep)")
     dis.add_argument("--particles", type=specimen_discs, default=800, help="lab specimen discs")
     dis.add_argument("--seeds", default="0", help="model seeds, comma-separated (mean used)")
-    dis.add_argument("--scatter-seeds", type=int, default=8, metavar="N",
-                     help="lab: N specimens of the model's own (seeds 1000, 1001, ...) whose "
-                          "seed-to-seed covariance joins the noise, since a real specimen is "
-                          "never the model's; 0 leaves it out (default: %(default)s)")
+    dis.add_argument("--scatter-seeds", type=int, default=None, metavar="N",
+                     help="N specimens (lab) or site seeds (pile) of the model's own (seeds "
+                          "1000, 1001, ...) whose seed-to-seed covariance joins the noise, "
+                          "since a real specimen or site is never the model's; 0 leaves it "
+                          "out (default: 8 for the lab; 0 for the pile, whose runs take "
+                          "minutes each: 3 adds three runs)")
     dis.add_argument("--rounds", type=positive_int, default=2, help="effects added at most")
     dis.add_argument("--fit-calls", type=positive_int, default=8,
                      help="model runs of the scikit-optimize fit of a named effect")

@@ -173,6 +173,11 @@ class PileModel:
     #: loading-rate candidate that would push the model faster than they were
     measured_speed_m_s: float | None = None
     kind: str = PILE
+    #: site seeds of the model's own whose seed-to-seed covariance joins the noise
+    #: (:mod:`.noise`): the field piles stand in one real site, never the model's
+    scatter_seeds: tuple[int, ...] = ()
+    #: on_grid keeps each seed's curve (K, n) instead of their mean (the scatter runs)
+    keep_seeds: bool = False
 
     def __post_init__(self):
         from ..pile.jacking import JackingConfig
@@ -205,7 +210,7 @@ class PileModel:
     def on_grid(self, raws: list, measured: Measured) -> dict:
         c = measured.channels[0]
         curves = [smooth_on(z, r, c.x) for z, r, _ in raws]
-        return {c.name: np.mean(curves, axis=0)}
+        return {c.name: np.array(curves) if self.keep_seeds else np.mean(curves, axis=0)}
 
     def pushed_layers(self) -> list[dict]:
         return [layer for layer in self.layers if layer["top_m"] < self.depth_m]
@@ -271,4 +276,6 @@ class PileModel:
         shipped field diagnosis's) is found from any checkout."""
         return {"condition": self.condition, "preset": self.preset,
                 "preset_contents": self.preset_contents, "params_sha256": self.params_sha256,
-                "seeds": list(self.seeds), "depth_m": self.depth_m, "layers": self.layers}
+                "seeds": list(self.seeds), "depth_m": self.depth_m, "layers": self.layers,
+                # only the scatter runs' store has it: every earlier key stays valid
+                **({"per_seed": True} if self.keep_seeds else {})}

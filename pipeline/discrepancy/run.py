@@ -20,6 +20,10 @@ from ..io import file_png, save_figure, write_json, write_text
 FIELD_CURVES = FIELD_DATA / "piles" / "curves.csv"
 
 
+#: scatter seeds when none are given: a lab run takes seconds, a pile run minutes
+DEFAULT_SCATTER_SEEDS = {"lab": 8, "pile": 0}
+
+
 @dataclass(frozen=True)
 class DiagnosisConfig:
     """Everything that defines a diagnosis (the ``jackdem discrepancy`` options).
@@ -29,8 +33,10 @@ class DiagnosisConfig:
     params: parameter file (None: paper Table 2). candidates: ``"all"`` or effect names.
     preset: pile preset of the model runs. particles: lab specimen discs.
     seeds: model seeds (their mean is the model; their scatter is in the noise).
-    scatter_seeds: lab: specimens of the model's own whose seed-to-seed covariance joins
-    the noise (real specimens are never the model's; 0 leaves it out).
+    scatter_seeds: specimens (lab) or site seeds (pile) of the model's own whose
+    seed-to-seed covariance joins the noise (real specimens and sites are never the
+    model's; 0 leaves it out; None: 8 for the lab, 0 for the pile, whose runs take
+    minutes: ``--scatter-seeds 3`` adds three).
     rounds: effects added at most. fit_calls: model runs of a named effect's fit.
     push_speed: pile: m/s the measured piles were pushed at, ``"unknown"`` or ``"auto"``.
     cache: settled-container cache (pile). out: output folder.
@@ -47,7 +53,7 @@ class DiagnosisConfig:
     preset: str = "quick"
     particles: int = 800
     seeds: tuple[int, ...] = (0,)
-    scatter_seeds: int = 8
+    scatter_seeds: int | None = None
     rounds: int = 2
     fit_calls: int = 8
     push_speed: str = "auto"
@@ -62,6 +68,8 @@ class DiagnosisConfig:
             raise ValueError("--model lab needs --layer")
         if not self.seeds:
             raise ValueError("--seeds: give at least one seed")
+        if self.scatter_seeds is None:
+            object.__setattr__(self, "scatter_seeds", DEFAULT_SCATTER_SEEDS[self.model])
         if isinstance(self.scatter_seeds, bool) or not isinstance(self.scatter_seeds, int) \
                 or self.scatter_seeds < 0 or self.scatter_seeds in (1, 2):
             raise ValueError(f"--scatter-seeds {self.scatter_seeds!r}: allowed 0 (none) or a "
@@ -157,7 +165,8 @@ def build_model(config: DiagnosisConfig, measured):
                      str(Path(config.params).resolve()) if config.params else None,
                      str(Path(config.out).resolve() / "runs"), config.seeds,
                      str(Path(config.cache).resolve()) if config.cache else None,
-                     measured_speed(config.push_speed, config.measured))
+                     measured_speed(config.push_speed, config.measured),
+                     scatter_seeds=scatter_seed_list(config.scatter_seeds, config.seeds))
 
 
 def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
