@@ -135,8 +135,10 @@ decides, and an estimate "not checked" was not worth a run.</p>
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.{% if r.noise_model and r.noise_model.specimen_scatter %}
-Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
-(a measured specimen is never the model's own); χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
+{% if r.model == 'pile' %}Plus the model's site-to-site scatter (site seeds {{ r.noise_model.specimen_scatter.seeds | join(', ') }}, each a specimen of the site here):
+{{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
+(the field piles stand in one real site, never the model's){% else %}Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
+(a measured specimen is never the model's own){% endif %}; χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
 Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
 ΔBIC &gt; {{ r.bic_threshold }}.</p>
 {% if r.detection_limits %}<p><b>What these data could not have seen.</b> Within the noise is not

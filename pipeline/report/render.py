@@ -404,7 +404,9 @@ def gap_parts_summary(docs: list[dict]) -> dict | None:
     if not split:
         return None
     columns = [f"{d.get('title', '')}{' (shipped)' if d.get('shipped') else ''}: gap "
-               f"{d['gap_before']['rms_z']:.1f}" for d, _ in split]
+               f"{d['gap_before']['rms_z']:.1f}"
+               + (", site scatter in the noise" if (d.get("noise_model") or {})
+                  .get("specimen_scatter") else "") for d, _ in split]
     rows = [{"label": part["label"],
              "cells": [part_sentence(parts[k], others=True) for _, parts in split]}
             for k, part in enumerate(split[0][1])]
