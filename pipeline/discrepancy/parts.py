@@ -2,7 +2,8 @@
 each kind of missing physics explains, with its parameter and whether it sits at a bound.
 
 Every pile effect of the registry belongs to one part (:attr:`Effect.part`): the 2D
-geometry, the in-situ soil, the construction, or the site profile. A part's share is that
+geometry, the soil and its interface with the pile, the construction, or the site
+profile. A part's share is that
 of its best candidate *alone* (the fraction of the χ² beyond the noise it closes, by its
 check run where one was made, else by the linear estimate from its probe), so the shares
 of two parts do not add up: each says how far that part by itself gets. The record is the

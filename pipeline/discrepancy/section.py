@@ -171,10 +171,10 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
                    note: str = "") -> str:
     """The HTML section; ``note`` (trusted HTML) says where a shipped diagnosis came from."""
     from jinja2 import Environment
+
+    from .parts import gap_by_part, part_sentence  # parts reads this module's shares
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
-    from .parts import gap_by_part, part_sentence  # parts reads this module's shares
-
     env.filters["limit_text"] = describe_limit
     env.filters["part_sentence"] = part_sentence
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
