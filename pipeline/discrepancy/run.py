@@ -232,7 +232,7 @@ def recorded_measurement(path, out: Path) -> str:
 def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     from jackdem.calib.executor import default_workers, make_executor
 
-    from .section import curves_figure, gap_figure, render_page, render_section
+    from .section import curves_figure, gap_figure
     from .workflow import diagnose
 
     if executor is None:
@@ -258,9 +258,18 @@ def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     doc["measured"] = recorded_measurement(config.measured, out)
     doc.update({"title": title, **provenance(), "workers": workers,
                 "outputs": ["discrepancy.json", "curves.png", "gaps.png", "discrepancy.html",
-                            "evaluations.jsonl"]})
-    section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
-                             title, out.name)
-    write_text(out / "discrepancy.html", render_page(section, title))
+                            "evaluations.jsonl"]
+                + (["scatter.jsonl"] if (out / "scatter.jsonl").is_file() else [])})
+    write_page(out, doc)
     write_json(out / "discrepancy.json", doc)
     return doc
+
+
+def write_page(out: Path, doc: dict) -> None:
+    """OUT/discrepancy.html from the document and OUT's figures (also to refresh the page
+    of a finished diagnosis after the section's wording changed)."""
+    from .section import render_page, render_section
+
+    section = render_section(doc, file_png(out / "curves.png"), file_png(out / "gaps.png"),
+                             doc["title"], out.name)
+    write_text(out / "discrepancy.html", render_page(section, doc["title"]))
