@@ -107,7 +107,11 @@ def part_sentence(part: dict, others: bool = False) -> str:
     if best.get("widened_from"):
         text += f"; first fit {parameter_text(best['widened_from'])}, on its bound"
     if others and len(part["candidates"]) > 1:
-        text += "; also " + ", ".join(
-            f"{c['name']} {100 * max(0.0, c['closes_excess'] or 0.0):.0f} %"
-            for c in part["candidates"][1:])
+        text += "; also " + others_text(part)
     return text
+
+
+def others_text(part: dict) -> str:
+    """The part's candidates after its best, each with its share: 'a 3 %, b 0 %'."""
+    return ", ".join(f"{c['name']} {100 * max(0.0, c['closes_excess'] or 0.0):.0f} %"
+                     for c in part["candidates"][1:])

@@ -156,7 +156,7 @@ the χ² beyond the noise; shares of two parts do not add up):</p>
 <table><tr><th>part</th><th>best candidate</th><th>closes</th><th>others in the part</th></tr>
 {% for p in parts %}<tr><td>{{ p.label }}</td><td>{{ p | part_sentence }}</td>
 <td>{% if p.closes_excess is not none %}{{ '%.0f' % (100 * p.closes_excess) }} %{% elif p.chi2_share is defined and p.chi2_share is not none %}{{ '%.0f' % (100 * p.chi2_share) }} % of χ²{% else %}—{% endif %}</td>
-<td>{% for c in p.candidates[1:] %}{{ c.name }} {{ '%.0f' % (100 * [c.closes_excess or 0, 0] | max) }} %{% if not loop.last %}, {% endif %}{% endfor %}</td></tr>{% endfor %}</table>{% endif %}
+<td>{{ p | others_text }}</td></tr>{% endfor %}</table>{% endif %}
 <p><b>What to do next.</b> {{ next_step }}</p>
 <figure><img src="{{ curves }}" alt="curves {{ slug }}"><figcaption class="small">The measured
 curves (mean ± 2 SE of the replicates) beside the model before and after each added or
@@ -172,11 +172,12 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     """The HTML section; ``note`` (trusted HTML) says where a shipped diagnosis came from."""
     from jinja2 import Environment
 
-    from .parts import gap_by_part, part_sentence  # parts reads this module's shares
+    from .parts import gap_by_part, others_text, part_sentence  # parts reads the shares
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
     env.filters["limit_text"] = describe_limit
     env.filters["part_sentence"] = part_sentence
+    env.filters["others_text"] = others_text
     return env.from_string(SECTION).render(r=result, curves=curves_png, gaps=gaps_png,
                                            title=title, slug=slug, note=note,
                                            next_step=next_step(result),
