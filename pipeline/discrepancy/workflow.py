@@ -543,7 +543,8 @@ def specimen_scatter(scatter: Runner | None, measured: Measured, effects: dict,
     from .noise import seed_covariance
     seeds = scatter.model.seeds
     if log:
-        log(f"specimen scatter: the model on {len(seeds)} specimen seeds of its own")
+        what = "site" if getattr(scatter.model, "kind", "") == "pile" else "specimen"
+        log(f"{what} scatter: the model on {len(seeds)} {what} seeds of its own")
     curves = scatter.outputs([effects])[0]
     return seed_covariance(curves, [c.name for c in measured.channels], seeds)
 
