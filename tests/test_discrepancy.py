@@ -230,6 +230,19 @@ def test_a_failed_model_run_is_named_and_the_others_are_kept(tmp_path):
     assert [again.get(e) is not None for e in effect_sets] == [True, False, True]
 
 
+def test_the_log_names_the_runs_being_made_and_not_those_reused(tmp_path):
+    # a pile run takes minutes: the log says which effect sets it waits for
+    store = EvaluationStore(tmp_path / "evaluations.jsonl", {"model": "m"})
+    lines = []
+    runner = Runner(CurveModel(analytic_curve), measured_from(analytic_curve({})),
+                    SerialExecutor(), store, lines.append)
+    runner.outputs([{"rolling_resistance": {"rr_fric": 0.1}}])
+    lines.clear()
+    runner.outputs([{"rolling_resistance": {"rr_fric": 0.1}}, {},
+                    {"loading_rate": {"factor": 20.0 / 3.0}}])
+    assert lines[0] == ("  running 2 model run(s): no effect; loading_rate(factor=6.67)")
+
+
 def test_a_probe_value_off_in_its_last_bits_reuses_the_stored_run(tmp_path):
     # measured in the field diagnosis of 2026-12-22: the shaft factor's low probe came back
     # as 0.316227766016838 against the stored 0.31622776601683794, and a pile run was redone

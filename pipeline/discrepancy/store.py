@@ -88,6 +88,19 @@ class EvaluationStore:
             self.journal.append(rec)
 
 
+def _describe(effects: dict) -> str:
+    """One effect set in a line: ``name(param=value, ...)``, or "no effect"."""
+    if not effects:
+        return "no effect"
+
+    def fmt(v):
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    return ", ".join(f"{name}(" + ", ".join(f"{k}={fmt(v)}" for k, v in
+                                           (params or {}).items()) + ")"
+                     for name, params in effects.items())
+
+
 @dataclass
 class Runner:
     """Runs a model for many effect sets on an executor, through the store."""
@@ -130,6 +143,9 @@ class Runner:
         self.ran.update(todo)
         if todo:
             t0 = time.perf_counter()
+            if self.log:  # a pile run takes minutes: say what is being waited for
+                self.log(f"  running {len(todo)} model run(s): "
+                         + "; ".join(_describe(eff) for eff in todo.values()))
             futures, raw = {}, {}
             threads = self.threads_per_task(len(todo) * len(getattr(self.model, "seeds", [0])))
             for key, eff in todo.items():
