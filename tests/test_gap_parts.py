@@ -1,6 +1,7 @@
 """The field gap split by part (pipeline.discrepancy.parts): every pile effect belongs to
 a part, a part's share is its best candidate's alone (a named effect's from its fit), and
-the record's is the χ² share of the segment holding condition a's 2 m peak."""
+the record's is the χ² share of the segment holding condition a's 2 m peak, the site's the
+share of the diagonal-noise χ² that the model's own site scatter takes out."""
 import pytest
 
 from jackdem.pipeline.discrepancy.parts import gap_by_part, part_sentence
@@ -50,7 +51,7 @@ def pile_doc():
 
 def test_each_part_reports_its_best_candidate_alone_and_a_named_one_by_its_fit():
     parts = {p["part"]: p for p in gap_by_part(pile_doc())}
-    assert list(parts) == [*PARTS, "record"]
+    assert list(parts) == [*PARTS, "site", "record"]
     assert parts["geometry"]["best"]["name"] == "shaft_factor_3d"
     assert parts["geometry"]["closes_excess"] == pytest.approx(0.37)
     # the tube's plug made things worse: listed, but a part's share is never negative
@@ -83,3 +84,19 @@ def test_a_lab_diagnosis_has_no_parts():
     doc = pile_doc()
     doc["model"] = "lab"
     assert gap_by_part(doc) is None
+
+
+def test_the_sites_share_is_what_its_scatter_takes_out_of_the_diagonal_chi2():
+    doc = pile_doc()
+    site = next(p for p in gap_by_part(doc) if p["part"] == "site")
+    assert site["chi2_share"] is None and part_sentence(site).startswith("not in the noise")
+    doc["noise_model"] = {"correlated": True,
+                          "specimen_scatter": {"seeds": [1000, 1001, 1002], "scale": 4 / 3}}
+    site = next(p for p in gap_by_part(doc) if p["part"] == "site")
+    assert "not recorded" in part_sentence(site)  # a diagnosis from before the record
+    doc["gap_before_without_scatter"] = {"chi2": 4120.0, "points": 30, "rms_z": 11.72}
+    site = next(p for p in gap_by_part(doc) if p["part"] == "site")
+    assert site["chi2_share"] == pytest.approx(0.75)  # 1 - 1030 / 4120
+    assert part_sentence(site) == ("3 site seeds of the model's own in the noise take 75 % "
+                                   "of the χ² of the diagonal noise alone (gap 11.72 "
+                                   "without them)")

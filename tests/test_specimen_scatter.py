@@ -56,6 +56,10 @@ def test_other_specimen_raises_a_false_alarm_only_without_the_models_scatter():
         alarms_without += not without["verdict"].startswith("no missing effect")
         alarms_with += not with_["verdict"].startswith("no missing effect")
         assert with_["noise_model"]["correlated"]
+        # the gap the diagonal noise alone gives is recorded beside it: the other run's
+        assert with_["gap_before_without_scatter"]["chi2"] == pytest.approx(
+            without["gap_before"]["chi2"])
+        assert "gap_before_without_scatter" not in without
     assert alarms_without >= 4  # the offset alone is "significant" on most
     assert alarms_with == 0
     from jackdem.pipeline.discrepancy.section import render_section

@@ -8,7 +8,9 @@ of its best candidate *alone* (the fraction of the χ² beyond the noise it clos
 check run where one was made, else by the linear estimate from its probe), so the shares
 of two parts do not add up: each says how far that part by itself gets. The record is the
 fifth part. It has no effect to fit; its share is the part of the χ² that the segment
-holding condition a's 2 m peak carries (:func:`.section.segment_shares`).
+holding condition a's 2 m peak carries (:func:`.section.segment_shares`). The site is the
+sixth: the model's own site-to-site scatter (``--scatter-seeds``), whose share is the part
+of the χ² with the diagonal noise alone that it takes out when it joins the noise.
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ def gap_by_part(result: dict) -> list[dict] | None:
                       "best": candidates[0] if candidates else None,
                       "closes_excess": max(0.0, candidates[0]["closes_excess"] or 0.0)
                       if candidates else None, "ruled_out": not_run})
+    parts.append(site_part(result))
     peak = segment_shares(result)["without_peak"]
     parts.append({"part": "record", "label": "the record itself", "candidates": [],
                   "best": None, "ruled_out": {},
@@ -82,6 +85,20 @@ def gap_by_part(result: dict) -> list[dict] | None:
                   "segments": peak["segments"] if peak else [],
                   "rms_z_without": peak["rms_z"] if peak else None})
     return parts
+
+
+def site_part(result: dict) -> dict:
+    """The model's own site scatter: the share of the diagonal-noise χ² it takes out of the
+    gap once in the noise (None: the diagnosis was made without it)."""
+    scatter = (result.get("noise_model") or {}).get("specimen_scatter")
+    diagonal = result.get("gap_before_without_scatter")
+    share = None
+    if scatter and diagonal and diagonal["chi2"] > 0:
+        share = max(0.0, 1.0 - result["gap_before"]["chi2"] / diagonal["chi2"])
+    return {"part": "site", "label": "the model's own site-to-site scatter",
+            "candidates": [], "best": None, "ruled_out": {}, "closes_excess": None,
+            "chi2_share": share, "seeds": (scatter or {}).get("seeds") or [],
+            "in_noise": bool(scatter), "gap_without": (diagonal or {}).get("rms_z")}
 
 
 def part_sentence(part: dict, others: bool = False) -> str:
@@ -95,6 +112,15 @@ def part_sentence(part: dict, others: bool = False) -> str:
         return (f"the segment holding the 2 m peak ({'; '.join(part['segments'])}) carries "
                 f"{100 * part['chi2_share']:.0f} % of the χ²; without it the gap is "
                 f"{part['rms_z_without']:.2f}")
+    if part["part"] == "site":
+        if not part["in_noise"]:
+            return "not in the noise (--scatter-seeds 0)"
+        if part["chi2_share"] is None:
+            return (f"in the noise ({len(part['seeds'])} site seeds); its share was not "
+                    "recorded (a diagnosis made before it was)")
+        return (f"{len(part['seeds'])} site seeds of the model's own in the noise take "
+                f"{100 * part['chi2_share']:.0f} % of the χ² of the diagonal noise alone "
+                f"(gap {part['gap_without']:.2f} without them)")
     best = part["best"]
     if best is None:
         why = "; ".join(f"{n}: {w}" for n, w in part["ruled_out"].items())

@@ -155,7 +155,7 @@ significant from the value below; nearer "off" it passes as noise (linearised fr
 the χ² beyond the noise; shares of two parts do not add up):</p>
 <table><tr><th>part</th><th>best candidate</th><th>closes</th><th>others in the part</th></tr>
 {% for p in parts %}<tr><td>{{ p.label }}</td><td>{{ p | part_sentence }}</td>
-<td>{% if p.closes_excess is not none %}{{ '%.0f' % (100 * p.closes_excess) }} %{% elif p.chi2_share is defined and p.chi2_share is not none %}{{ '%.0f' % (100 * p.chi2_share) }} % of χ²{% else %}—{% endif %}</td>
+<td>{% if p.closes_excess is not none %}{{ '%.0f' % (100 * p.closes_excess) }} %{% elif p.chi2_share is defined and p.chi2_share is not none %}{{ '%.0f' % (100 * p.chi2_share) }} % of {{ 'the diagonal-noise ' if p.part == 'site' else '' }}χ²{% else %}—{% endif %}</td>
 <td>{{ p | others_text }}</td></tr>{% endfor %}</table>{% endif %}
 <p><b>What to do next.</b> {{ next_step }}</p>
 <figure><img src="{{ curves }}" alt="curves {{ slug }}"><figcaption class="small">The measured

@@ -607,6 +607,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     noise = noise_model(measured, meas_sd, model_scatter(sim0), specimens,
                         len(getattr(model, "seeds", (0,))))
     res0 = residual(measured, sim0, noise)
+    # what the model's own scatter takes out of the gap: the same start without it
+    res0_diagonal = None if specimens is None else residual(
+        measured, sim0, noise_model(measured, meas_sd, model_scatter(sim0), None,
+                                    len(getattr(model, "seeds", (0,)))))
     segs0 = segments(measured, res0, model.label, alpha)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
@@ -731,6 +735,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "found": bool(named), "effects": current,
         "gap_before": {"rms_z": res0.rms, "chi2": res0.chi2, "points": res0.n,
                        "p_value": res0.p_value()},
+        **({"gap_before_without_scatter": {
+            "rms_z": res0_diagonal.rms, "chi2": res0_diagonal.chi2, "points": res0_diagonal.n,
+            "p_value": res0_diagonal.p_value()}} if res0_diagonal is not None else {}),
         "gap_after": {"rms_z": res_now.rms, "chi2": res_now.chi2, "points": res_now.n,
                       "p_value": res_now.p_value()},
         "gap_shrink": 1.0 - res_now.rms / res0.rms if res0.rms else 0.0,

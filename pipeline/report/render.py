@@ -493,7 +493,8 @@ def markdown_summary(ctx: dict) -> str:
     if parts:
         lines += ["", "## The field gap, part by part", "",
                   "Each part's best candidate alone, as a share of the χ² beyond the noise "
-                  "(shares of two parts do not add up).", "",
+                  "(shares of two parts do not add up); the site row: the share of the "
+                  "diagonal-noise χ² that the model's own site scatter takes out.", "",
                   "| part | " + " | ".join(parts["columns"]) + " |",
                   "|---|" + "---|" * len(parts["columns"])]
         for row in parts["rows"]:
