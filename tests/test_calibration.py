@@ -450,6 +450,31 @@ def test_new_site_targets_use_the_shipped_evaluations_as_prior(tmp_path):
     assert densities == [2362.0, 2424.1]  # medium and coarse sand (Table 1 unit weights)
 
 
+def test_a_new_sites_bonded_layer_is_searched_from_the_bonded_layers_evaluations(tmp_path):
+    """A bonded layer with a new key: its specimen can be built before the search sets its
+    bonds (it once failed at start: 'bonded soils need both > 0'), each point's cb_tens
+    sets cb_shears too, and the bonded layers' histories are its prior."""
+    from jackdem.calib.prior import load_prior
+    from jackdem.pipeline.calibration.layers import LayerCalibration
+    from jackdem.pipeline.cli.calibrate import shipped_histories
+
+    path = tmp_path / "site.csv"
+    path.write_text(NEW_SITE)
+    job = LayerCalibration(layer="stiff_clay", targets_file=str(path))
+    config = job.config()
+    assert [t.output for t in config.targets] == ["c_kPa", "phi_deg", "es_MPa"]
+    assert [d.name for d in config.space.dimensions] == ["fric", "cb_tens", "kratio", "emod"]
+    sample = job.evaluator().sample
+    assert sample.bonded
+    point = config.space.from_unit(np.full(config.space.ndim, 0.5))
+    material = sample.with_params(**point).material
+    assert material.cb_tens == material.cb_shears == pytest.approx(point["cb_tens"])
+    assert material.cb_tens != 1e5  # the placeholder is gone once a point is set
+    used = {s["name"]: s["used"] for s in load_prior(shipped_histories(), config).sources}
+    assert used["medium_sand"] == used["coarse_sand"] == 0
+    assert min(used["artificial_fill"], used["filling_sand"], used["silty_clay"]) > 20
+
+
 @pytest.mark.parametrize("text, words", [
     (NEW_SITE.replace("linear_contact_bond", "mohr"), ["row 3", "contact_model", "mohr"]),
     (NEW_SITE.replace(",29,", ",abc,"), ["row 2", "phi_deg", "abc"]),

@@ -27,6 +27,10 @@ from ..soils import DEFAULT_POROSITY, table2_parameters
 #: them); the others are what paper Table 2 gives a layer of that contact model
 NEW_LAYER_PARAMETERS = {"fric": 0.5, "kratio": 2.0, "emod": 5e7, "cb_tens": 0.0,
                         "cb_shears": 0.0, "rr_fric": 0.0}
+#: a new bonded layer's bond strengths before the search sets them (Pa): a bonded
+#: specimen must have bonds to be built at all; every evaluation replaces cb_tens, and
+#: cb_shears with it (tied, as in Table 2), so the value only has to be a valid one
+NEW_BONDED_PLACEHOLDER = {"cb_tens": 1e5, "cb_shears": 1e5}
 KEY_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
@@ -50,7 +54,7 @@ class SiteLayer:
         """Micro-parameters before the search sets its own (SI)."""
         if self.key in LAYER_KEYS:
             return table2_parameters(self.key)
-        return dict(NEW_LAYER_PARAMETERS)
+        return {**NEW_LAYER_PARAMETERS, **(NEW_BONDED_PLACEHOLDER if self.bonded else {})}
 
     def sample(self, params: dict, n: int) -> SoilSample:
         material = Material(name=self.key, density=self.density, **params)
