@@ -40,7 +40,7 @@ from jackdem.dem.journal import Journal
 
 from .fit import (CENTRE_FRACTION, CONFIDENCE, CONTEXT_RANGES, SearchSpace, Target,
                   context_unit, estimate, fit_outputs, initial_design, next_batch)
-from .prior import Prior
+from .prior import Prior, same_prior
 
 #: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index (above every seed of
 #: the prior, when there is one); verification seeds are the user's (default 101-108) plus
@@ -277,7 +277,7 @@ class Calibration:
                 raise CalibrationError(f"{self.history.path} was made with other settings "
                                        f"({', '.join(diff)} differ); resume with the same "
                                        "options or use another --out")
-            if records[0].get("prior", Prior().summary()) != header["prior"]:
+            if not same_prior(records[0].get("prior", Prior().summary()), header["prior"]):
                 raise CalibrationError(f"{self.history.path} was started from another prior "
                                        f"({records[0].get('prior')}); resume with the same "
                                        "--prior-history files or use another --out")

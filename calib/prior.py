@@ -40,6 +40,18 @@ class Prior:
                             for s in self.sources]}
 
 
+def same_prior(a: dict, b: dict) -> bool:
+    """Whether two prior summaries name the same prior. A source's file is recorded
+    relative to the calibration's folder, so a folder moved elsewhere (shipped results,
+    another machine) records other paths for the same files: sources match by file name,
+    layer and what was used and skipped, not by path."""
+    def key(summary):
+        return (summary.get("evaluations"),
+                [(Path(str(s.get("file"))).name, s.get("name"), s.get("used"), s.get("skipped"))
+                 for s in summary.get("sources", [])])
+    return key(a) == key(b)
+
+
 def protocol(evaluator: dict, searched) -> dict:
     """The parts of an evaluator description that decide the micro→macro map: everything
     but the material's name and density, the specimen size and the searched values."""

@@ -3,6 +3,7 @@ known answer through noise, a killed run resumes without losing or re-running an
 the Dask path gives the same evaluations, a tiny real calibration improves on its design,
 and bad input gets a clear error."""
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -526,3 +527,40 @@ def test_size_bias_is_measured_at_the_answer_of_each_layer(tmp_path):
         near = [r for r in large if r["batch"] != verdict["batch"] and np.linalg.norm(
             SPACE.to_unit(r["point"]) - SPACE.to_unit(point)) <= 0.03]
         assert len(near) >= 2, (point, len(bias), len(large))
+
+
+def test_a_moved_calibration_folder_resumes_with_the_same_prior(tmp_path):
+    """A prior's files are recorded relative to the calibration's folder, so a folder moved
+    elsewhere (a shipped result, another machine) names the same files by other paths: it
+    resumes. A prior that used other evaluations is still refused."""
+    import shutil
+
+    from jackdem.calib.prior import load_prior, same_prior
+
+    ev = StandInEvaluator()
+    a = standin_config(seed=0, budget=12, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "prior" / "a.jsonl", SerialExecutor()).run()
+    b = standin_config(name="B", targets=TARGETS_B, seed=1, budget=16, evaluator=ev.describe())
+    prior_file = tmp_path / "prior" / "a.jsonl"
+
+    def prior_from(folder):
+        return load_prior([prior_file], b, label=lambda p: os.path.relpath(p, folder))
+
+    first = tmp_path / "run"
+    done = Calibration(b, ev, first / "b.jsonl", SerialExecutor(),
+                       prior=prior_from(first)).run()
+    moved = tmp_path / "shipped" / "results" / "run"
+    shutil.copytree(first, moved)
+    again = Calibration(b, ev, moved / "b.jsonl", SerialExecutor(),
+                        prior=prior_from(moved)).run(resume=True)
+    assert again.point == done.point and again.evaluations == done.evaluations
+    # the same file name, but a history with fewer evaluations: another prior
+    lines = prior_file.read_text().splitlines()
+    evaluations = [i for i, line in enumerate(lines) if '"type": "evaluation"' in line]
+    (tmp_path / "other").mkdir()
+    short = tmp_path / "other" / "a.jsonl"
+    short.write_text("\n".join(lines[:evaluations[3]]) + "\n")
+    fewer = load_prior([short], b)
+    assert not same_prior(fewer.summary(), prior_from(moved).summary())
+    with pytest.raises(CalibrationError, match="another prior"):
+        Calibration(b, ev, moved / "b.jsonl", SerialExecutor(), prior=fewer).run(resume=True)
