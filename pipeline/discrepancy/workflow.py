@@ -604,13 +604,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     sim0 = runner.outputs([current])[0]
     scatter = scatter_runner(model, measured, executor, out, log)
     specimens = specimen_scatter(scatter, measured, current, log)
-    noise = noise_model(measured, meas_sd, model_scatter(sim0), specimens,
-                        len(getattr(model, "seeds", (0,))))
+    jitter, model_specimens = model_scatter(sim0), len(getattr(model, "seeds", (0,)))
+    noise = noise_model(measured, meas_sd, jitter, specimens, model_specimens)
     res0 = residual(measured, sim0, noise)
     # what the model's own scatter takes out of the gap: the same start without it
     res0_diagonal = None if specimens is None else residual(
-        measured, sim0, noise_model(measured, meas_sd, model_scatter(sim0), None,
-                                    len(getattr(model, "seeds", (0,)))))
+        measured, sim0, noise_model(measured, meas_sd, jitter, None, model_specimens))
     segs0 = segments(measured, res0, model.label, alpha)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
@@ -733,13 +732,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "model": model.kind, "measured": measured.source, "model_setup": model.describe(),
         "named_effects": named, "verdict": verdict,
         "found": bool(named), "effects": current,
-        "gap_before": {"rms_z": res0.rms, "chi2": res0.chi2, "points": res0.n,
-                       "p_value": res0.p_value()},
-        **({"gap_before_without_scatter": {
-            "rms_z": res0_diagonal.rms, "chi2": res0_diagonal.chi2, "points": res0_diagonal.n,
-            "p_value": res0_diagonal.p_value()}} if res0_diagonal is not None else {}),
-        "gap_after": {"rms_z": res_now.rms, "chi2": res_now.chi2, "points": res_now.n,
-                      "p_value": res_now.p_value()},
+        "gap_before": _gap(res0),
+        **({"gap_before_without_scatter": _gap(res0_diagonal)}
+           if res0_diagonal is not None else {}),
+        "gap_after": _gap(res_now),
         "gap_shrink": 1.0 - res_now.rms / res0.rms if res0.rms else 0.0,
         "gap_definition": "RMS of the residual standardised by measurement noise and model "
                           "scatter (1 = within the noise)",
@@ -757,6 +753,11 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "seconds": time.perf_counter() - t0,
     }
     return Diagnosis(json_ready(result), sims)
+
+
+def _gap(res: Residual) -> dict:
+    """A residual's gap as the document records it."""
+    return {"rms_z": res.rms, "chi2": res.chi2, "points": res.n, "p_value": res.p_value()}
 
 
 def _names(named: list[dict]) -> str:
