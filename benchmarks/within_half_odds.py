@@ -9,7 +9,19 @@ fraction f of every tolerance with probability Π_k P(|N(0, √(s_post² + SD²/
 if the posterior is unbiased. Printed per layer for n = 8 (the default), 16 and 32 seeds,
 and over the five layers the expected number within half and the chance of at least four.
 
-    python benchmarks/within_half_odds.py [FOLDER] [--json FILE]
+Two floors follow, which no calibrator can beat with these specimens:
+- a *perfect answer* (posterior SD 0: the truth exactly on every target) still verifies
+  within half only as often as the verification's own sampling error allows; printed per
+  n, with the smallest n at which at least four of five layers land within half with
+  probability 0.9. Here the outputs of one specimen are drawn jointly, with the
+  verification specimens' covariance (c and φ of one specimen are anticorrelated), by
+  Monte Carlo with a fixed seed;
+- per layer, how far its posterior SD must shrink for P(within half) ≥ 0.9 at 32 seeds, and
+  the factor of evaluations near the answer that implies (≈ 1/shrink²).
+``--cost FILE`` (from ``benchmarks/verification_cost.py``) prices the n verification
+specimens of all layers in wall minutes on that file's workers.
+
+    python benchmarks/within_half_odds.py [FOLDER] [--cost FILE] [--json FILE]
 
 FOLDER defaults to field_data/calibration. Reads only; nothing is run.
 """
@@ -24,6 +36,55 @@ from scipy.stats import norm
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (8, 16, 32)
+CONFIDENCE = 0.9
+DRAWS = 200_000
+
+
+def specimen_covariance(calibrated: dict) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """Target outputs, their tolerances and the verification specimens' covariance."""
+    outputs = list(calibrated["targets"])
+    values = np.array([calibrated["verified"][o]["values"] for o in outputs], float)
+    tolerances = np.array([calibrated["targets"][o]["tolerance"] for o in outputs], float)
+    return outputs, tolerances, np.atleast_2d(np.cov(values))
+
+
+def joint_odds(calibrated: dict, fraction: float, n: int, posterior_scale: float = 1.0,
+               seed: int = 0) -> float:
+    """P(every output's verified mean within ``fraction`` of its tolerance), the outputs of
+    one specimen drawn jointly; the posterior SDs scaled by ``posterior_scale`` (0: a
+    perfect answer) and taken as independent between outputs."""
+    outputs, tolerances, cov = specimen_covariance(calibrated)
+    posterior = np.array([calibrated["posterior"]["sd"][o] for o in outputs], float)
+    total = cov / n + np.diag((posterior_scale * posterior) ** 2)
+    draws = np.random.default_rng(seed).multivariate_normal(
+        np.zeros(len(outputs)), total, size=DRAWS, method="cholesky")
+    return float(np.mean(np.all(np.abs(draws) <= fraction * tolerances, axis=1)))
+
+
+def seeds_needed(layers: list[dict], k: int, limit: int = 512) -> int | None:
+    """The smallest n at which a perfect answer on every layer puts at least ``k`` layers
+    within half with probability ``CONFIDENCE`` (None: not below ``limit``)."""
+    n = 8
+    while n <= limit:
+        if at_least([joint_odds(c, 0.5, n, 0.0) for c in layers], k) >= CONFIDENCE:
+            return n
+        n += 4
+    return None
+
+
+def posterior_shrink(calibrated: dict, n: int) -> float:
+    """The factor (≤ 1) the posterior SDs must be scaled by for P(within half) ≥
+    ``CONFIDENCE`` with ``n`` seeds; 0 when even a perfect answer falls short."""
+    if joint_odds(calibrated, 0.5, n, 0.0) < CONFIDENCE:
+        return 0.0
+    if joint_odds(calibrated, 0.5, n, 1.0) >= CONFIDENCE:
+        return 1.0
+    low, high = 0.0, 1.0
+    for _ in range(14):
+        middle = 0.5 * (low + high)
+        low, high = ((middle, high) if joint_odds(calibrated, 0.5, n, middle) >= CONFIDENCE
+                     else (low, middle))
+    return low
 
 
 def layer_odds(calibrated: dict, fraction: float, n: int) -> float:
@@ -52,14 +113,17 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", nargs="?", default=str(ROOT / "field_data" / "calibration"))
+    parser.add_argument("--cost", default=None,
+                        help="benchmarks/verification_cost.py's JSON: price the verification")
     parser.add_argument("--json", default=None, help="write the figures here too")
     args = parser.parse_args(argv)
     files = sorted(Path(args.folder).glob("calibrated_*.json"))
     if not files:
         parser.error(f"{args.folder}: no calibrated_<layer>.json files")
-    rows, half = [], {n: [] for n in SEEDS}
+    rows, half, docs = [], {n: [] for n in SEEDS}, []
     for path in files:
         calibrated = json.loads(path.read_text())
+        docs.append(calibrated)
         row = {"layer": calibrated.get("layer", path.stem[len("calibrated_"):]),
                "stopped": calibrated.get("stopped"), "outputs": {}}
         for output, target in calibrated["targets"].items():
@@ -91,11 +155,62 @@ def main(argv=None) -> int:
                                           f"p_at_least_{k}_within_half": at_least(half[n], k)}
         print(f"{n} seeds: {sum(half[n]):.2f} of {len(half[n])} layers expected within half; "
               f"P(at least {k}) = {at_least(half[n], k):.2f}")
+    summary["floor"] = floor(docs, rows, args.cost)
     if args.json:
         from jackdem.dem.provenance import provenance
         from jackdem.pipeline.io import write_json
         write_json(args.json, {**summary, **provenance()})
     return 0
+
+
+def floor(docs: list[dict], rows: list[dict], cost_file: str | None) -> dict:
+    """What a perfect answer would verify at, the seeds that would take, what each layer's
+    posterior would need, and (with ``cost_file``) the verification's price."""
+    k = min(4, len(docs))
+    needed = seeds_needed(docs, k)
+    counts = sorted({*SEEDS, *([needed] if needed else [])})
+    out = {"confidence": CONFIDENCE, "at_least": k, "seeds_needed": needed, "per_n": {}}
+    print("A perfect answer (posterior SD 0), outputs drawn jointly:")
+    for n in counts:
+        perfect = [joint_odds(c, 0.5, n, 0.0) for c in docs]
+        out["per_n"][str(n)] = {"perfect_within_half": dict(zip((r["layer"] for r in rows),
+                                                                perfect)),
+                                f"p_at_least_{k}": at_least(perfect, k)}
+        print(f"  {n} seeds: within half " + " ".join(f"{p:.2f}" for p in perfect)
+              + f"; P(at least {k} of {len(docs)}) = {at_least(perfect, k):.2f}")
+    print(f"  seeds needed for P(at least {k}) >= {CONFIDENCE}: {needed or 'more than 512'}")
+    # a layer needs about 0.9 on its own for four of five at 0.9 (p⁵ + 5p⁴(1 − p) = 0.92
+    # at p = 0.9); at 32 seeds every perfect answer has that, so ask each posterior there
+    n = max(SEEDS)
+    out["posterior_shrink_at_n"] = n
+    out["layers"] = {}
+    for row, calibrated in zip(rows, docs):
+        shrink = posterior_shrink(calibrated, n)
+        factor = (1.0 / shrink ** 2) if shrink > 0 else None
+        out["layers"][row["layer"]] = {"posterior_shrink": shrink,
+                                       "evaluations_factor": factor}
+        print(f"  {row['layer']:<16} with {n} seeds its posterior SDs must shrink to "
+              f"{shrink:.2f}× ({'about %.1f× the evaluations near the answer' % factor if factor else 'unreachable'})")
+    if cost_file:
+        cost = json.loads(Path(cost_file).read_text())
+        workers = int(cost.get("workers", 2))
+        seconds = {layer: c["1600"] for layer, c in cost["core_seconds"].items()}
+        missing = [r["layer"] for r in rows if r["layer"] not in seconds]
+        if missing:
+            raise SystemExit(f"--cost {cost_file}: no 1600-disc timing for {missing}")
+        one_seed = sum(seconds[r["layer"]] for r in rows)
+        out["verification_wall_min"] = {str(m): m * one_seed / workers / 60.0
+                                        for m in counts}
+        out["cost_file"] = Path(cost_file).name
+        out["reference_bench_m_particle_steps_s"] = cost.get(
+            "reference_bench_m_particle_steps_s")
+        bench = out["reference_bench_m_particle_steps_s"] or []
+        print(f"  verification of all {len(rows)} layers on {workers} workers "
+              f"(1600-disc core-seconds from {Path(cost_file).name}, reference bench "
+              f"{'–'.join(f'{b:.1f}' for b in bench)} M particle-steps/s): "
+              + ", ".join(f"{m} seeds {v:.1f} min" for m, v in
+                          out["verification_wall_min"].items()))
+    return out
 
 
 if __name__ == "__main__":
