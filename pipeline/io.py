@@ -48,21 +48,25 @@ def file_png(path: Path) -> str | None:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def writable_folder(folder) -> Path:
+def writable_folder(folder, option: str = "--out") -> Path:
     """``folder``, made if missing and checked writable now, before any long work: an
     output folder that is a file or read-only is reported at the start, not after an
-    hour of computing (the OSError names the path)."""
+    hour of computing (the OSError names the option and the path)."""
     import os
     import tempfile
 
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
-        raise NotADirectoryError(f"--out {folder}: is a file, not a folder")
+        raise NotADirectoryError(f"{option} {folder}: is a file, not a folder")
+    blocking = next((p for p in folder.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise NotADirectoryError(f"{option} {folder}: {blocking} is a file, so no folder "
+                                 "can be made under it")
     folder.mkdir(parents=True, exist_ok=True)
     try:
         fd, probe = tempfile.mkstemp(dir=folder, prefix=".jackdem-write-test-")
     except PermissionError:
-        raise PermissionError(f"--out {folder}: not writable (permission denied)") from None
+        raise PermissionError(f"{option} {folder}: not writable (permission denied)") from None
     os.close(fd)
     os.unlink(probe)
     return folder

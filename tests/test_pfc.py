@@ -51,3 +51,13 @@ def test_rolling_resistance_becomes_rrlinear_and_bad_files_are_refused(tmp_path)
     with pytest.raises(ValueError, match="single-layer.*'layers' table"):
         pfc_snippet(single)
     assert main(["table2", "--params", str(params)]) == 2  # --params needs --pfc
+
+
+def test_a_snippet_path_under_a_file_is_refused_naming_both(tmp_path, capsys):
+    blocker = tmp_path / "g"
+    blocker.write_text("x")
+    for target in (blocker / "t.py", blocker / "deeper" / "t.py"):
+        assert main(["table2", "--params", "shipped", "--pfc", str(target)]) == 2
+        err = capsys.readouterr().err
+        assert "--pfc" in err and "is a file" in err and str(blocker) in err, err
+        assert "Errno" not in err

@@ -135,6 +135,7 @@ def _write_pfc(args, params_file) -> None:
     except ValueError:
         source = portable_path(params_file, Path(args.pfc).parent)
     text = pfc_snippet(params_file, source=source)
+    writable_folder(Path(args.pfc).parent, option=f"--pfc {args.pfc}: its folder")
     write_text(Path(args.pfc), text)
     LOG.info(f"PFC2D snippet written to {args.pfc}")
 
@@ -148,7 +149,7 @@ def cmd_table2(args) -> int:
         _write_pfc(args, shipped if args.params == "shipped" else Path(args.params))
         return 0
     if args.pfc:  # fail on an unwritable path now, not after the calibration
-        Path(args.pfc).parent.mkdir(parents=True, exist_ok=True)
+        writable_folder(Path(args.pfc).parent, option=f"--pfc {args.pfc}: its folder")
     out = writable_folder(args.out or DEFAULT_OUT)
     t0 = time.perf_counter()
     if args.targets:
