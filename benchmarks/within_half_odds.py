@@ -4,18 +4,19 @@ a folder, the answer's posterior SD per output and the seed-to-seed SD of its ow
 verification specimens.
 
 A verified mean differs from the target by the answer's own error (posterior SD s_post)
-plus the verification's sampling error (specimen SD / √n); so a layer verifies within a
-fraction f of every tolerance with probability Π_k P(|N(0, √(s_post² + SD²/n))| ≤ f·tol_k),
-if the posterior is unbiased. Printed per layer for n = 8 (the default), 16 and 32 seeds,
-and over the five layers the expected number within half and the chance of at least four.
+plus the verification's sampling error (the specimens' covariance / n). A layer's odds of
+landing within a fraction f of every tolerance are computed by ``calib.odds`` (the same
+figures table2.md and the report give): a specimen's outputs drawn jointly with the
+verification specimens' covariance (c and φ of one specimen are anticorrelated), Monte
+Carlo with a fixed seed, the posterior taken as unbiased. Printed per layer for n = 8 (the
+default), 16 and 32 seeds, and over the five layers the expected number within half and
+the chance of at least four.
 
 Two floors follow, which no calibrator can beat with these specimens:
 - a *perfect answer* (posterior SD 0: the truth exactly on every target) still verifies
   within half only as often as the verification's own sampling error allows; printed per
   n, with the smallest n at which at least four of five layers land within half with
-  probability 0.9. Here the outputs of one specimen are drawn jointly, with the
-  verification specimens' covariance (c and φ of one specimen are anticorrelated), by
-  Monte Carlo with a fixed seed;
+  probability 0.9;
 - per layer, how far its posterior SD must shrink for P(within half) ≥ 0.9 at 32 seeds, and
   the factor of evaluations near the answer that implies (≈ 1/shrink²).
 ``--cost FILE`` (from ``benchmarks/verification_cost.py``) prices the n verification
@@ -32,33 +33,12 @@ from itertools import product
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import norm
+
+from jackdem.calib.odds import verification_odds
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (8, 16, 32)
 CONFIDENCE = 0.9
-DRAWS = 200_000
-
-
-def specimen_covariance(calibrated: dict) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """Target outputs, their tolerances and the verification specimens' covariance."""
-    outputs = list(calibrated["targets"])
-    values = np.array([calibrated["verified"][o]["values"] for o in outputs], float)
-    tolerances = np.array([calibrated["targets"][o]["tolerance"] for o in outputs], float)
-    return outputs, tolerances, np.atleast_2d(np.cov(values))
-
-
-def joint_odds(calibrated: dict, fraction: float, n: int, posterior_scale: float = 1.0,
-               seed: int = 0) -> float:
-    """P(every output's verified mean within ``fraction`` of its tolerance), the outputs of
-    one specimen drawn jointly; the posterior SDs scaled by ``posterior_scale`` (0: a
-    perfect answer) and taken as independent between outputs."""
-    outputs, tolerances, cov = specimen_covariance(calibrated)
-    posterior = np.array([calibrated["posterior"]["sd"][o] for o in outputs], float)
-    total = cov / n + np.diag((posterior_scale * posterior) ** 2)
-    draws = np.random.default_rng(seed).multivariate_normal(
-        np.zeros(len(outputs)), total, size=DRAWS, method="cholesky")
-    return float(np.mean(np.all(np.abs(draws) <= fraction * tolerances, axis=1)))
 
 
 def seeds_needed(layers: list[dict], k: int, limit: int = 512) -> int | None:
@@ -66,7 +46,7 @@ def seeds_needed(layers: list[dict], k: int, limit: int = 512) -> int | None:
     within half with probability ``CONFIDENCE`` (None: not below ``limit``)."""
     n = 8
     while n <= limit:
-        if at_least([joint_odds(c, 0.5, n, 0.0) for c in layers], k) >= CONFIDENCE:
+        if at_least([layer_odds(c, 0.5, n, 0.0) for c in layers], k) >= CONFIDENCE:
             return n
         n += 4
     return None
@@ -75,29 +55,26 @@ def seeds_needed(layers: list[dict], k: int, limit: int = 512) -> int | None:
 def posterior_shrink(calibrated: dict, n: int) -> float:
     """The factor (≤ 1) the posterior SDs must be scaled by for P(within half) ≥
     ``CONFIDENCE`` with ``n`` seeds; 0 when even a perfect answer falls short."""
-    if joint_odds(calibrated, 0.5, n, 0.0) < CONFIDENCE:
+    if layer_odds(calibrated, 0.5, n, 0.0) < CONFIDENCE:
         return 0.0
-    if joint_odds(calibrated, 0.5, n, 1.0) >= CONFIDENCE:
+    if layer_odds(calibrated, 0.5, n, 1.0) >= CONFIDENCE:
         return 1.0
     low, high = 0.0, 1.0
     for _ in range(14):
         middle = 0.5 * (low + high)
-        low, high = ((middle, high) if joint_odds(calibrated, 0.5, n, middle) >= CONFIDENCE
+        low, high = ((middle, high) if layer_odds(calibrated, 0.5, n, middle) >= CONFIDENCE
                      else (low, middle))
     return low
 
 
-def layer_odds(calibrated: dict, fraction: float, n: int) -> float:
+def layer_odds(calibrated: dict, fraction: float, n: int, posterior_scale: float = 1.0) -> float:
     """P(every target output's verified mean within ``fraction`` of its tolerance) with
-    ``n`` verification seeds."""
-    p = 1.0
-    for output, target in calibrated["targets"].items():
-        values = calibrated["verified"][output]["values"]
-        spread = float(np.std(values, ddof=1)) / np.sqrt(n)
-        s = float(np.hypot(spread, calibrated["posterior"]["sd"][output]))
-        half_width = fraction * target["tolerance"]
-        p *= float(norm.cdf(half_width / s) - norm.cdf(-half_width / s))
-    return p
+    ``n`` verification seeds (calib.odds: a specimen's outputs drawn jointly); the posterior
+    SDs scaled by ``posterior_scale`` (0: a perfect answer)."""
+    targets = calibrated["targets"]
+    return verification_odds({o: t["tolerance"] for o, t in targets.items()},
+                             {o: calibrated["verified"][o]["values"] for o in targets},
+                             calibrated["posterior"]["sd"], fraction, n, posterior_scale)
 
 
 def at_least(probabilities, k: int) -> float:
@@ -172,7 +149,7 @@ def floor(docs: list[dict], rows: list[dict], cost_file: str | None) -> dict:
     out = {"confidence": CONFIDENCE, "at_least": k, "seeds_needed": needed, "per_n": {}}
     print("A perfect answer (posterior SD 0), outputs drawn jointly:")
     for n in counts:
-        perfect = [joint_odds(c, 0.5, n, 0.0) for c in docs]
+        perfect = [layer_odds(c, 0.5, n, 0.0) for c in docs]
         out["per_n"][str(n)] = {"perfect_within_half": dict(zip((r["layer"] for r in rows),
                                                                 perfect)),
                                 f"p_at_least_{k}": at_least(perfect, k)}

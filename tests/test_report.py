@@ -225,3 +225,30 @@ def test_a_named_effect_on_its_range_bound_is_said_so_in_the_section():
     assert "rr_fric at the top of its range (0.5): the fit would have gone further" in html
     doc["named_effects"][0]["at_bound"] = []
     assert "would have gone further" not in render_section(doc, "", "", "t", "x")
+
+
+def test_the_odds_of_within_half_are_given_beside_the_calibration(tmp_path):
+    """A layer whose document holds its verification specimens and posterior gets the
+    odds that its verification lands within half (calib.odds), in the HTML and the md."""
+    from jackdem.pipeline.calibration.table2 import within_half_odds
+
+    write_outputs(tmp_path)
+    path = tmp_path / "calibration" / "calibrated_medium_sand.json"
+    doc = json.loads(path.read_text())
+    values = {"phi_c0_deg": [29.1, 30.9, 30.2, 29.6, 31.0, 29.8, 30.4, 30.6],
+              "es_MPa": [24.1, 25.2, 24.6, 25.5, 24.8, 25.0, 24.4, 25.6]}
+    doc["targets"] = {o: {"value": doc["verified"][o]["target"],
+                          "tolerance": doc["verified"][o]["tolerance"]} for o in values}
+    for o, v in values.items():
+        doc["verified"][o]["values"] = v
+    doc["posterior"] = {"mean": {"phi_c0_deg": 30.0, "es_MPa": 25.0},
+                        "sd": {"phi_c0_deg": 0.3, "es_MPa": 0.3}}
+    path.write_text(json.dumps(doc))
+    odds = within_half_odds(doc)
+    assert 0.0 < odds["answer"] < odds["perfect"] < 1.0 and odds["n"] == 8
+    html, _ = built_report(tmp_path)
+    md = (tmp_path / "report.md").read_text()
+    for text in (html, md):
+        assert "How likely" in text and f"medium sand {odds['answer']:.2f} " \
+            f"({odds['perfect']:.2f})" in text
+        assert "coarse sand 0." not in text  # its document has no specimen values

@@ -8,6 +8,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from jackdem.calib.calibrate import CalibrationError
+from jackdem.calib.odds import verification_odds
 from jackdem.dem.provenance import provenance
 
 from ..field import LAYER_KEYS
@@ -44,6 +45,24 @@ def calibrated_summary(doc: dict) -> str:
     return "\n".join(lines)
 
 
+def within_half_odds(doc: dict) -> dict | None:
+    """How likely this layer's verification was to land within half of every tolerance
+    (calib.odds): ``answer`` with the posterior SD at the answer, ``perfect`` for an answer
+    exactly on the targets (only the n specimens' scatter left). None when the document
+    lacks the specimen values or the posterior (a calibration without a verification)."""
+    targets = doc.get("targets") or {}
+    verified = doc.get("verified") or {}
+    sd = (doc.get("posterior") or {}).get("sd") or {}
+    values = {o: (verified.get(o) or {}).get("values") for o in targets}
+    if not targets or any(not v or len(v) < 2 for v in values.values()) or \
+            any(sd.get(o) is None for o in targets):
+        return None
+    tolerances = {o: t["tolerance"] for o, t in targets.items()}
+    return {"answer": verification_odds(tolerances, values, sd, 0.5),
+            "perfect": verification_odds(tolerances, values, sd, 0.5, posterior_scale=0.0),
+            "n": len(next(iter(values.values())))}
+
+
 def table2_rows(docs: dict) -> list[dict]:
     """One row per layer: calibrated parameters (paper units) beside Table 2, and the
     achieved c, φ, Es (verified mean ± SE) beside Table 1."""
@@ -73,6 +92,9 @@ def table2_rows(docs: dict) -> list[dict]:
             row[f"{prop}_ok"] = entry.get("ok")
             row[f"{prop}_n"] = entry.get("n")
         row["phi_definition"] = "free fit" if bonded else "fit with c = 0"
+        odds = within_half_odds(doc)
+        row["within_half_odds"] = odds["answer"] if odds else None
+        row["within_half_odds_perfect"] = odds["perfect"] if odds else None
         row["ok"] = doc["ok"]
         row["first_verification_ok"] = doc.get("first_verification_ok", doc["ok"])
         row["verifications"] = len(doc.get("verifications", [])) or None
@@ -108,6 +130,13 @@ def within_half(row: dict) -> bool:
     return bool(checks) and all(checks)
 
 
+def _odds_text(row: dict) -> str:
+    if row.get("within_half_odds") is None:
+        return ""
+    return (f" ({row['within_half_odds']:.2f}; perfect "
+            f"{row['within_half_odds_perfect']:.2f})")
+
+
 def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
     lines = ["# Calibrated Table 2", "",
              "Micro-parameters (paper units: emod and bond strengths in kPa) found by "
@@ -128,7 +157,11 @@ def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
     lines += ["", "Achieved macro properties (the verification: mean ± SE over n unseen "
               "specimens at the verification size, one verification per answer) beside the "
               "targets (paper Table 1). φ of a layer without c ('/' in Table 1) is the fit "
-              "with c = 0. 'within half': every target within half its tolerance. Search "
+              "with c = 0. 'within half': every target within half its tolerance; in "
+              "brackets how likely that was on these n seeds, for this answer (its posterior "
+              "SD and the specimens' scatter) and for a perfect one (the scatter alone: "
+              "calib.odds): a 'no' beside high odds hints at a biased answer, beside low "
+              "odds it was to be expected. Search "
               "evaluations are this layer's own; 'from prior': evaluations of other layers "
               "with the same contact model that its surrogates started from.", "",
               "| layer | c kPa: target | ours | φ °: target | ours | Es MPa: target | ours "
@@ -141,7 +174,7 @@ def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
             f"{r['phi_deg_table1']:g} | {_fmt(r['phi_deg_mean'], r['phi_deg_se'], 2)} | "
             f"{r['es_MPa_table1']:g} | {_fmt(r['es_MPa_mean'], r['es_MPa_se'], 2)} | "
             f"{r['phi_deg_n'] or '—'} | {'yes' if r['ok'] else 'no'} | "
-            f"{'yes' if within_half(r) else 'no'} | {r['verifications'] or '—'} | "
+            f"{'yes' if within_half(r) else 'no'}{_odds_text(r)} | {r['verifications'] or '—'} | "
             f"{r['evaluations']} | {r['prior_evaluations']} | {r['wall_s']:.0f} |")
     if paper_through_engine:
         lines += ["", "The paper's own Table 2 in this engine (see README, `jackdem lab "

@@ -28,6 +28,7 @@ from .compare import CompareError, compare_condition, load_run, plug_stages
 from .compare import PAPER_PLUG_STAGES
 from .mechanism import scorecard
 from .plausibility import plausibility
+from ..calibration.table2 import within_half_odds
 from ..discrepancy.section import parameter_text
 from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers
 from ..io import file_png, write_text
@@ -301,6 +302,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
                          "stopped": doc.get("stopped"),
                          "verifications": len(doc.get("verifications") or []) or None})
         doc["paper_table2"] = paper
+        doc["within_half_odds"] = within_half_odds(doc)
     conditions = []
     for condition, dirs in sorted(runs.items()):
         frames = [load_run(d)[0] for d in dirs]
@@ -433,6 +435,13 @@ def markdown_summary(ctx: dict) -> str:
                      f"{r['tolerance']:.2g} | {fmt(r['mean'], 2)} ± {fmt(r['se'], 2)} | "
                      f"{r['n'] or '—'} | {'yes' if r['ok'] else 'no'} | "
                      f"{'yes' if r['within_half'] else 'no'} |")
+    odds = {k: d["within_half_odds"] for k, d in ctx["calibrations"].items()
+            if d.get("within_half_odds")}
+    if odds:
+        lines += ["", "How likely \"within half\" was on each layer's verification seeds "
+                  "(calib.odds; a perfect answer in brackets): " + "; ".join(
+                      f"{k.replace('_', ' ')} {o['answer']:.2f} ({o['perfect']:.2f})"
+                      for k, o in odds.items()) + "."]
     lines += ["", "## Our Table 2 beside the paper's", "",
               "| layer | fric (paper) | kratio (paper) | emod kPa (paper) | cb_tens kPa (paper) |",
               "|---|---|---|---|---|"]
