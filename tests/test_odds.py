@@ -62,8 +62,8 @@ def test_more_seeds_and_a_better_answer_raise_the_odds_and_bad_input_is_named():
 def test_table2_md_gives_each_layers_odds_beside_within_half():
     import json
 
-    from jackdem.pipeline.calibration.table2 import (table2_markdown, table2_rows,
-                                                     within_half_odds)
+    from jackdem.pipeline.calibration.table2 import (calibrated_summary, table2_markdown,
+                                                     table2_rows, within_half_odds)
     from jackdem.pipeline.field import FIELD_DATA
 
     docs = {p.stem[len("calibrated_"):]: json.loads(p.read_text())
@@ -77,6 +77,8 @@ def test_table2_md_gives_each_layers_odds_beside_within_half():
         line = next(row for row in md.splitlines() if row.startswith(f"| {key} | ")
                     and "±" in row)
         assert f"({odds['answer']:.2f}; perfect {odds['perfect']:.2f})" in line, line
+        assert (f"on these {odds['n']} seeds: {odds['answer']:.2f} for this answer"
+                in calibrated_summary(doc))
     # a document without its specimens' values gives no odds rather than a wrong number
     bare = json.loads(json.dumps(docs["medium_sand"]))
     for entry in bare["verified"].values():

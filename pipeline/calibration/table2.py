@@ -42,6 +42,11 @@ def calibrated_summary(doc: dict) -> str:
             line += (f"   target {entry['target']:g} ± {entry['tolerance']:.3g}  "
                      f"{'ok' if entry.get('ok') else 'MISS'}")
         lines.append(line)
+    odds = within_half_odds(doc)
+    if odds:
+        lines.append(f"  odds of landing within half on these {odds['n']} seeds: "
+                     f"{odds['answer']:.2f} for this answer, {odds['perfect']:.2f} for a "
+                     "perfect one (calib.odds)")
     return "\n".join(lines)
 
 
