@@ -1,8 +1,9 @@
 """The models the discrepancy workflow runs: the lab tests of one layer and a pile run.
 
-A model submits picklable tasks (one per site/specimen seed) for an effect set, maps
-their raw curves onto the measurement's grid, and tells the workflow which effects and
-parameters can act on it, and what it knows at a place (labels).
+A model submits picklable tasks for an effect set (a pile model one per site seed, a lab
+model one per test of each specimen seed), maps their raw curves onto the measurement's
+grid, and tells the workflow which effects and parameters can act on it, and what it knows
+at a place (labels).
 """
 from __future__ import annotations
 
@@ -62,6 +63,32 @@ def lab_task(sample: SoilSample, settings: LoadingSettings, sigma3, stages, seed
     return out
 
 
+def lab_test_task(sample: SoilSample, settings: LoadingSettings, test: str, level, seed: int,
+                  effects: dict, layer: str | None = None) -> dict:
+    """One test of a lab evaluation with effects, its raw curves {channel: (x, y)} (one
+    thread): ``test`` "biaxial" at confining stress ``level`` (kPa) or "oedometer" at the
+    stages ``level``. The specimen is generated here from the seed, as
+    :func:`calib.evaluate.evaluate` generates the one it copies to every test (the same
+    discs, bit for bit), so the tests of one evaluation can run on different cores."""
+    from jackdem.calib.biaxial import run_biaxial
+    from jackdem.calib.oedometer import run_oedometer
+    from jackdem.calib.specimen import make_specimen
+
+    sample, settings = apply_lab(sample, settings, effects, layer)
+    specimen = make_specimen(sample, seed, threads=1)
+    if test == "biaxial":
+        b = run_biaxial(sample, float(level), settings, specimen=specimen, threads=1)
+        x = b.curve["axial_strain"].to_numpy()
+        return {lab_channel_name("biaxial", b.sigma3_kPa, "q_kPa"): (x, b.curve["q_kPa"].to_numpy()),
+                lab_channel_name("biaxial", b.sigma3_kPa, "volumetric_strain"):
+                    (x, b.curve["volumetric_strain"].to_numpy())}
+    if test == "oedometer":
+        c = run_oedometer(sample, tuple(level), settings, specimen=specimen, threads=1).curve
+        return {lab_channel_name("oedometer", None, "strain"): (c["stress_kPa"].to_numpy(),
+                                                                c["strain"].to_numpy())}
+    raise ValueError(f"lab test {test!r}: allowed 'biaxial' or 'oedometer'")
+
+
 @dataclass
 class LabModel:
     """Biaxial tests at the measured confining stresses and the oedometer at the measured
@@ -94,13 +121,27 @@ class LabModel:
         return cls(layer, sample, tuple(s3), tuple(stages), tuple(seeds), settings,
                    scatter_seeds=tuple(scatter_seeds))
 
+    def tests(self) -> list[tuple]:
+        """The tests of one evaluation, (kind, level), in the order of submit's tasks."""
+        return ([("biaxial", s) for s in self.sigma3_kPa]
+                + ([("oedometer", tuple(self.stages_kPa))] if self.stages_kPa else []))
+
     def submit(self, executor, effects: dict, threads: int = 1) -> list:
-        # a lab evaluation is seconds: its tests share the cores as processes instead
-        return [executor.submit(lab_task, self.sample, self.settings, self.sigma3_kPa,
-                                self.stages_kPa, seed, effects, self.layer)
-                for seed in self.seeds]
+        # a lab test takes seconds on one thread: each test of each seed is a task of its
+        # own, so a lone check run (the fit's steps come one after another) still uses
+        # every worker instead of one
+        return [executor.submit(lab_test_task, self.sample, self.settings, test, level, seed,
+                                effects, self.layer)
+                for seed in self.seeds for test, level in self.tests()]
 
     def on_grid(self, raws: list[dict], measured: Measured) -> dict:
+        """``raws``: submit's results in its order (the tests of each seed in turn)."""
+        per_seed = len(self.tests())
+        if len(raws) % per_seed:
+            raise ValueError(f"{len(raws)} lab test results are not whole evaluations of "
+                             f"{per_seed} tests each")
+        raws = [{k: v for raw in raws[i:i + per_seed] for k, v in raw.items()}
+                for i in range(0, len(raws), per_seed)]
         out = {}
         for c in measured.channels:
             if c.name not in raws[0]:
