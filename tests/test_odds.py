@@ -84,3 +84,10 @@ def test_table2_md_gives_each_layers_odds_beside_within_half():
     for entry in bare["verified"].values():
         entry.pop("values", None)
     assert within_half_odds(bare) is None
+    ragged = json.loads(json.dumps(docs["medium_sand"]))
+    first = next(iter(ragged["targets"]))
+    ragged["verified"][first]["values"] = ragged["verified"][first]["values"][:-1]
+    assert within_half_odds(ragged) is None
+    ragged["verified"][first]["values"] = [float("nan")] * len(
+        docs["medium_sand"]["verified"][first]["values"])
+    assert within_half_odds(ragged) is None

@@ -60,12 +60,16 @@ def within_half_odds(doc: dict) -> dict | None:
     sd = (doc.get("posterior") or {}).get("sd") or {}
     values = {o: (verified.get(o) or {}).get("values") for o in targets}
     if not targets or any(not v or len(v) < 2 for v in values.values()) or \
+            len({len(v) for v in values.values()}) != 1 or \
             any(sd.get(o) is None for o in targets):
         return None
     tolerances = {o: t["tolerance"] for o, t in targets.items()}
-    return {"answer": verification_odds(tolerances, values, sd, 0.5),
-            "perfect": verification_odds(tolerances, values, sd, 0.5, posterior_scale=0.0),
-            "n": len(next(iter(values.values())))}
+    try:
+        return {"answer": verification_odds(tolerances, values, sd, 0.5),
+                "perfect": verification_odds(tolerances, values, sd, 0.5, posterior_scale=0.0),
+                "n": len(next(iter(values.values())))}
+    except (ValueError, TypeError):  # a NaN specimen value: no odds rather than no report
+        return None
 
 
 def table2_rows(docs: dict) -> list[dict]:
