@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jackdem.calib.odds import verification_odds
+from jackdem.pipeline.calibration.table2 import verification_odds_of
 
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (8, 16, 32)
@@ -69,12 +69,13 @@ def posterior_shrink(calibrated: dict, n: int) -> float:
 
 def layer_odds(calibrated: dict, fraction: float, n: int, posterior_scale: float = 1.0) -> float:
     """P(every target output's verified mean within ``fraction`` of its tolerance) with
-    ``n`` verification seeds (calib.odds: a specimen's outputs drawn jointly); the posterior
-    SDs scaled by ``posterior_scale`` (0: a perfect answer)."""
-    targets = calibrated["targets"]
-    return verification_odds({o: t["tolerance"] for o, t in targets.items()},
-                             {o: calibrated["verified"][o]["values"] for o in targets},
-                             calibrated["posterior"]["sd"], fraction, n, posterior_scale)
+    ``n`` verification seeds (calib.odds through the report's own reading of a calibrated
+    file); the posterior SDs scaled by ``posterior_scale`` (0: a perfect answer)."""
+    odds = verification_odds_of(calibrated, fraction, n, posterior_scale)
+    if odds is None:
+        raise SystemExit(f"{calibrated.get('layer')}: no verification specimens or posterior "
+                         "to take odds from")
+    return odds
 
 
 def at_least(probabilities, k: int) -> float:

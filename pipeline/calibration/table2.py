@@ -50,11 +50,12 @@ def calibrated_summary(doc: dict) -> str:
     return "\n".join(lines)
 
 
-def within_half_odds(doc: dict) -> dict | None:
-    """How likely this layer's verification was to land within half of every tolerance
-    (calib.odds): ``answer`` with the posterior SD at the answer, ``perfect`` for an answer
-    exactly on the targets (only the n specimens' scatter left). None when the document
-    lacks the specimen values or the posterior (a calibration without a verification)."""
+def verification_odds_of(doc: dict, fraction: float = 0.5, n: int | None = None,
+                         posterior_scale: float = 1.0) -> float | None:
+    """:func:`calib.odds.verification_odds` of a calibrated document: its targets'
+    tolerances, its verification specimens' values and its posterior SDs at the answer.
+    None when the document lacks them, or its outputs' specimen counts differ or hold a
+    NaN (a calibration without a full verification): no odds rather than no report."""
     targets = doc.get("targets") or {}
     verified = doc.get("verified") or {}
     sd = (doc.get("posterior") or {}).get("sd") or {}
@@ -65,11 +66,21 @@ def within_half_odds(doc: dict) -> dict | None:
         return None
     tolerances = {o: t["tolerance"] for o, t in targets.items()}
     try:
-        return {"answer": verification_odds(tolerances, values, sd, 0.5),
-                "perfect": verification_odds(tolerances, values, sd, 0.5, posterior_scale=0.0),
-                "n": len(next(iter(values.values())))}
-    except (ValueError, TypeError):  # a NaN specimen value: no odds rather than no report
+        return verification_odds(tolerances, values, sd, fraction, n, posterior_scale)
+    except (ValueError, TypeError):
         return None
+
+
+def within_half_odds(doc: dict) -> dict | None:
+    """How likely this layer's verification was to land within half of every tolerance
+    on its own seeds: ``answer`` with the posterior SD at the answer, ``perfect`` for an
+    answer exactly on the targets (only the n specimens' scatter left); None as
+    :func:`verification_odds_of`."""
+    answer = verification_odds_of(doc)
+    if answer is None:
+        return None
+    return {"answer": answer, "perfect": verification_odds_of(doc, posterior_scale=0.0),
+            "n": len(next(iter(doc["verified"][o]["values"] for o in doc["targets"])))}
 
 
 def table2_rows(docs: dict) -> list[dict]:

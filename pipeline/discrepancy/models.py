@@ -41,6 +41,21 @@ def smooth_on(x_raw, y_raw, x_grid) -> np.ndarray:
     return out
 
 
+def _biaxial_curves(b) -> dict:
+    """A biaxial test's raw channels {name: (axial strain, y)}."""
+    x = b.curve["axial_strain"].to_numpy()
+    return {lab_channel_name("biaxial", b.sigma3_kPa, "q_kPa"): (x, b.curve["q_kPa"].to_numpy()),
+            lab_channel_name("biaxial", b.sigma3_kPa, "volumetric_strain"):
+                (x, b.curve["volumetric_strain"].to_numpy())}
+
+
+def _oedometer_curves(o) -> dict:
+    """An oedometer test's raw channel {name: (stress, strain)}."""
+    c = o.curve
+    return {lab_channel_name("oedometer", None, "strain"): (c["stress_kPa"].to_numpy(),
+                                                            c["strain"].to_numpy())}
+
+
 def lab_task(sample: SoilSample, settings: LoadingSettings, sigma3, stages, seed: int,
              effects: dict, layer: str | None = None) -> dict:
     """One lab evaluation with effects: raw curves {channel: (x, y)} (one thread);
@@ -52,14 +67,9 @@ def lab_task(sample: SoilSample, settings: LoadingSettings, sigma3, stages, seed
                  oedometer=bool(stages), oedometer_stages_kPa=tuple(stages) or (100.0, 200.0))
     out = {}
     for b in r.biaxial:
-        x = b.curve["axial_strain"].to_numpy()
-        out[lab_channel_name("biaxial", b.sigma3_kPa, "q_kPa")] = (x, b.curve["q_kPa"].to_numpy())
-        out[lab_channel_name("biaxial", b.sigma3_kPa, "volumetric_strain")] = (
-            x, b.curve["volumetric_strain"].to_numpy())
+        out.update(_biaxial_curves(b))
     if r.oedometer is not None:
-        c = r.oedometer.curve
-        out[lab_channel_name("oedometer", None, "strain")] = (c["stress_kPa"].to_numpy(),
-                                                              c["strain"].to_numpy())
+        out.update(_oedometer_curves(r.oedometer))
     return out
 
 
@@ -74,19 +84,15 @@ def lab_test_task(sample: SoilSample, settings: LoadingSettings, test: str, leve
     from jackdem.calib.oedometer import run_oedometer
     from jackdem.calib.specimen import make_specimen
 
+    if test not in ("biaxial", "oedometer"):
+        raise ValueError(f"lab test {test!r}: allowed 'biaxial' or 'oedometer'")
     sample, settings = apply_lab(sample, settings, effects, layer)
     specimen = make_specimen(sample, seed, threads=1)
     if test == "biaxial":
-        b = run_biaxial(sample, float(level), settings, specimen=specimen, threads=1)
-        x = b.curve["axial_strain"].to_numpy()
-        return {lab_channel_name("biaxial", b.sigma3_kPa, "q_kPa"): (x, b.curve["q_kPa"].to_numpy()),
-                lab_channel_name("biaxial", b.sigma3_kPa, "volumetric_strain"):
-                    (x, b.curve["volumetric_strain"].to_numpy())}
-    if test == "oedometer":
-        c = run_oedometer(sample, tuple(level), settings, specimen=specimen, threads=1).curve
-        return {lab_channel_name("oedometer", None, "strain"): (c["stress_kPa"].to_numpy(),
-                                                                c["strain"].to_numpy())}
-    raise ValueError(f"lab test {test!r}: allowed 'biaxial' or 'oedometer'")
+        return _biaxial_curves(run_biaxial(sample, float(level), settings, specimen=specimen,
+                                           threads=1))
+    return _oedometer_curves(run_oedometer(sample, tuple(level), settings, specimen=specimen,
+                                           threads=1))
 
 
 @dataclass
