@@ -141,14 +141,14 @@ def ship(variant: str, results: dict) -> Path:
     layer's parameters, its pile_fric table and effects, what it changes, and its
     scorecard targets from the study."""
     from jackdem.dem.provenance import provenance
-    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.io import write_json
     from jackdem.pipeline.soils import layer_parameters, read_pile_friction
 
     params, effects, description = VARIANTS[variant]
     path = str(ROOT / params) if params else None
     doc = {"units": "SI",
-           "layers": {k: layer_parameters(k, path)[0] for k in LAYER_KEYS},
+           "layers": {k: layer_parameters(k, path)[0] for k in layer_keys()},
            "pile_fric": read_pile_friction(path), "effects": effects,
            "variant": variant, "changes": description,
            "made_from": params or "field_data/paper_table2.csv",

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from .field import LAYER_KEYS
 
 LAB, PILE = "lab", "pile"
 
@@ -71,9 +70,20 @@ class Effect:
     name: str
     summary: str
     models: tuple[str, ...]
-    parameters: tuple[EffectParameter, ...]
+    #: the effect's parameters; a per-layer effect has none of its own but
+    #: ``per_layer``, one parameter per layer of the current site
+    fixed: tuple[EffectParameter, ...]
     #: which part of a field gap it stands for (a key of :data:`PARTS`)
     part: str
+    per_layer: EffectParameter | None = None
+
+    @property
+    def parameters(self) -> tuple[EffectParameter, ...]:
+        if self.per_layer is None:
+            return self.fixed
+        from .field import layer_keys
+        p = self.per_layer
+        return tuple(replace(p, name=key, doc=f"{p.doc} in {key}") for key in layer_keys())
 
     def parameter(self, name: str) -> EffectParameter:
         for p in self.parameters:
@@ -94,10 +104,9 @@ class Effect:
                                for p in self.parameters]}
 
 
-def _per_layer(doc: str, low: float = 0.1, high: float = 3.0, **limits
-               ) -> tuple[EffectParameter, ...]:
-    return tuple(EffectParameter(key, "-", 1.0, low, high, log=True, doc=f"{doc} in {key}",
-                                 **limits) for key in LAYER_KEYS)
+def _per_layer(doc: str, low: float = 0.1, high: float = 3.0, **limits) -> EffectParameter:
+    """The template of a per-layer parameter: named after each layer of the site."""
+    return EffectParameter("layer", "-", 1.0, low, high, log=True, doc=doc, **limits)
 
 
 EFFECTS: dict[str, Effect] = {e.name: e for e in (
@@ -127,13 +136,12 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            part="construction"),
     Effect("interface_friction",
            "pile-soil friction a multiple of the soil-soil friction, per layer",
-           (PILE,), _per_layer("pile-soil fric / soil fric"),
-           part="soil"),
+           (PILE,), (), part="soil", per_layer=_per_layer("pile-soil fric / soil fric")),
     Effect("layer_strength",
            "in-situ strength unlike the lab's: a layer's soil-soil friction and contact-bond "
            "strengths scaled together (the diagnosis can then say 'the filling sand would "
            "need N x its Table 1 strength')",
-           (LAB, PILE), _per_layer(
+           (LAB, PILE), (), per_layer=_per_layer(
                "fric, cb_tens and cb_shears factor", 0.5, 10.0, limit_low=0.25,
                limit_high=25.0,
                limit_why="a judgement, not a law: at 25 x, the fill's calibrated particle "
@@ -143,7 +151,7 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
                          "its friction"),
            part="soil"),
     Effect("layer_boundary_offset",
-           "layer boundaries deeper (+) or shallower (-) than profiles.json (Table 1 "
+           "layer boundaries deeper (+) or shallower (-) than the site's profile (Table 1 "
            "thicknesses vary strongly across the site)",
            (PILE,),
            tuple(EffectParameter(f"boundary_{k}_m", "m", 0.0, -0.6, 0.6,

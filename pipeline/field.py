@@ -1,75 +1,66 @@
-"""Load and validate ``field_data/``: site layers (paper Table 1), the paper's calibration
-(Table 2), the test set-up, the soil profiles of conditions a and b, and the six test piles.
+"""Read the tables of a site folder (:mod:`.sites`): layers (paper Table 1 for Xi'an),
+published micro-parameters (Table 2), the pile set-up, the conditions' layer profiles and
+the field records.
 
 Every loader checks columns, units and order and raises :class:`FieldDataError` naming
-the file, the row and what is wrong. Paths default to the shipped ``field_data/``, found as
-the package data ``jackdem.field_data`` (so a wheel works in any folder; in a source
-checkout it is the repository's ``field_data/``), or to the folder named by the
-environment variable ``JACKDEM_FIELD_DATA``.
+the file, the row and what is wrong. ``site`` is a :class:`~.sites.Site`, a folder, or
+None for the site this command works on (``--site``, ``$JACKDEM_FIELD_DATA``, else the
+shipped ``field_data/``: :func:`.sites.current_site`).
 """
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-#: environment variable naming another field-data folder (same layout as the shipped one)
-FIELD_DATA_ENV = "JACKDEM_FIELD_DATA"
+from . import sites
+from .sites import CONTACT_MODELS, LAYER_COLUMNS, SiteError  # noqa: F401 (re-exported)
 
+#: environment variable naming another site folder (the default site of a shell)
+FIELD_DATA_ENV = sites.SITE_ENV
 
-class FieldDataError(ValueError):
-    """A field-data file is missing, malformed or inconsistent."""
+FieldDataError = SiteError
 
 
 def field_data_root() -> Path:
-    """The field-data folder: ``$JACKDEM_FIELD_DATA`` if set, else the installed package
-    data ``jackdem.field_data``, else (a source tree that is not installed) the folder
-    beside the packages."""
-    override = os.environ.get(FIELD_DATA_ENV)
-    if override:
-        root = Path(override).expanduser()
-        if not (root / "soil_layers.csv").is_file():
-            raise FieldDataError(f"{FIELD_DATA_ENV} = {override!r}: not a field-data folder "
-                                 "(it has no soil_layers.csv); unset it to use the shipped "
-                                 "field data")
-        return root.resolve()
-    spec = importlib.util.find_spec("jackdem.field_data")
-    for location in (spec.submodule_search_locations or []) if spec else []:
-        if (Path(location) / "soil_layers.csv").is_file():
-            return Path(location).resolve()
-    return Path(__file__).resolve().parent.parent / "field_data"
+    """The folder of the site this command works on."""
+    return sites.site_root()
 
 
-FIELD_DATA = field_data_root()
+#: the shipped Xi'an site (the package data); the site a command works on is
+#: :func:`field_data_root`
+FIELD_DATA = sites.shipped_root()
 
-LAYER_KEYS = ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand")
-CONTACT_MODELS = ("linear", "linear_contact_bond")
-PROVENANCE = ("reported", "described", "interpolated")
-
-LAYER_COLUMNS = ("id", "key", "name", "thickness_min_m", "thickness_max_m",
-                 "bearing_capacity_kPa", "unit_weight_kN_m3", "c_kPa", "phi_deg", "es_MPa",
-                 "contact_model")
+#: synthetic: a point of a record made by the model (an example site's, labelled so)
+PROVENANCE = ("reported", "described", "interpolated", "synthetic")
 TABLE2_COLUMNS = ("id", "key", "fric", "cb_tens_kPa", "cb_shears_kPa", "kratio", "emod_kPa")
 KEY_POINT_COLUMNS = ("pile", "condition", "event", "depth_m", "value", "unit", "quote")
 CURVE_COLUMNS = ("pile", "condition", "depth_m", "total_kN", "provenance")
 
 
-def layer_key(name_or_id) -> str:
-    """Layer key from a key or its paper number 1–5 (① … ⑤)."""
-    if isinstance(name_or_id, str) and name_or_id in LAYER_KEYS:
-        return name_or_id
-    try:
-        number = int(name_or_id)
-    except (TypeError, ValueError):
-        number = 0
-    if 1 <= number <= 5:
-        return LAYER_KEYS[number - 1]
-    raise ValueError(f"layer = {name_or_id!r} is unknown: allowed {', '.join(LAYER_KEYS)} "
-                     "or 1-5")
+def site_of(site=None) -> "sites.Site":
+    """``site`` as a :class:`~.sites.Site` (a folder is read; None: the current site)."""
+    if site is None:
+        return sites.current_site()
+    if isinstance(site, sites.Site):
+        return site
+    return sites.load_site(site)
+
+
+def layer_keys(site=None) -> tuple[str, ...]:
+    """The site's layer keys, in the order of its layer table."""
+    return site_of(site).layer_keys
+
+
+def condition_names(site=None) -> tuple[str, ...]:
+    return site_of(site).condition_names
+
+
+def layer_key(name_or_id, site=None) -> str:
+    """Layer key from a key or its number in the site's layer table (Xi'an: 1–5, ① … ⑤)."""
+    return site_of(site).layer_key(name_or_id)
 
 
 def read_table(path: Path, columns) -> pd.DataFrame:
@@ -100,48 +91,54 @@ def _numeric(df: pd.DataFrame, path: Path, column: str, allow_empty=False, low=N
     df[column] = values
 
 
-def load_layers(root: Path = FIELD_DATA) -> pd.DataFrame:
-    """Paper Table 1 with the contact model of Section 4.1.2, indexed by layer key."""
-    path = Path(root) / "soil_layers.csv"
+def load_layers(site=None) -> pd.DataFrame:
+    """The site's layer table (paper Table 1 with the contact model of Section 4.1.2 for
+    Xi'an), indexed by layer key; validated when the site is read."""
+    site = site_of(site)
+    path = site.file("layers")
     df = read_table(path, LAYER_COLUMNS)
     for col in ("id", "thickness_min_m", "thickness_max_m", "bearing_capacity_kPa",
                 "unit_weight_kN_m3", "phi_deg", "es_MPa"):
         _numeric(df, path, col, low=0)
     _numeric(df, path, "c_kPa", allow_empty=True, low=0)
-    if sorted(df["key"]) != sorted(LAYER_KEYS):
-        raise FieldDataError(f"{path}: layer keys {list(df['key'])} must be exactly "
-                             f"{list(LAYER_KEYS)}")
-    bad = ~df["contact_model"].isin(CONTACT_MODELS)
-    if bad.any():
-        row = int(np.flatnonzero(bad.to_numpy())[0])
-        raise FieldDataError(f"{path}: row {row + 2}, contact_model "
-                             f"{df['contact_model'].iloc[row]!r}: allowed {CONTACT_MODELS}")
-    if (df["thickness_min_m"] > df["thickness_max_m"]).any():
-        raise FieldDataError(f"{path}: thickness_min_m exceeds thickness_max_m")
     return df.set_index("key")
 
 
-def load_table2(root: Path = FIELD_DATA) -> pd.DataFrame:
-    """Paper Table 2 converted to kPa (cb: ×10², emod: ×10⁴), indexed by layer key."""
-    path = Path(root) / "paper_table2.csv"
+def load_table2(site=None) -> pd.DataFrame:
+    """The site's published micro-parameters (paper Table 2 for Xi'an) converted to kPa
+    (cb: ×10², emod: ×10⁴), indexed by layer key."""
+    site = site_of(site)
+    path = site.file("published_parameters")
+    if path is None:
+        raise FieldDataError(f"{site.root / sites.SITE_FILE}: files.published_parameters: "
+                             "the site publishes no micro-parameters (calibrate its layers "
+                             "with `jackdem table2 --site DIR`, or give --params)")
     df = read_table(path, TABLE2_COLUMNS)
     for col in ("id", "fric", "kratio", "emod_kPa"):
         _numeric(df, path, col, low=0)
     for col in ("cb_tens_kPa", "cb_shears_kPa"):
         _numeric(df, path, col, allow_empty=True, low=0)
-    if sorted(df["key"]) != sorted(LAYER_KEYS):
-        raise FieldDataError(f"{path}: layer keys must be exactly {list(LAYER_KEYS)}")
+    if sorted(df["key"]) != sorted(site.layer_keys):
+        raise FieldDataError(f"{path}: column 'key': layer keys {list(df['key'])} must be "
+                             f"exactly the site's {list(site.layer_keys)}")
     return df.set_index("key")
 
 
-def load_setup(root: Path = FIELD_DATA) -> dict:
-    path = Path(root) / "test_setup.json"
-    data = _read_json(path)
-    pile = data.get("pile", {})
-    for key in ("outer_diameter_m", "wall_thickness_m"):
-        if not isinstance(pile.get(key), (int, float)) or pile[key] <= 0:
-            raise FieldDataError(f"{path}: pile.{key} must be a positive number in metres")
-    return data
+def has_table2(site=None) -> bool:
+    return site_of(site).file("published_parameters") is not None
+
+
+def load_setup(site=None) -> dict:
+    """The pile and its jacking, as ``{"pile": {...}, "jacking": {...}}``."""
+    site = site_of(site)
+    pile = site.pile
+    return {"pile": {"material": pile.material, "outer_diameter_m": pile.outer_diameter_m,
+                     "wall_thickness_m": pile.wall_thickness_m,
+                     "inner_diameter_m": pile.inner_diameter_m,
+                     "section_length_m": pile.section_length_m, "quote": pile.quote},
+            "jacking": {"speed_m_per_s": pile.field_speed_m_per_s,
+                        "recording_interval_m": pile.recording_interval_m},
+            "piles_per_condition": site.piles_per_condition}
 
 
 def _read_json(path: Path) -> dict:
@@ -153,29 +150,22 @@ def _read_json(path: Path) -> dict:
         raise FieldDataError(f"{path}: invalid JSON ({exc})") from None
 
 
-def load_profiles(root: Path = FIELD_DATA) -> dict[str, list[dict]]:
+def load_profiles(site=None) -> dict[str, list[dict]]:
     """Layer sequence per condition: ``{"a": [{"key", "top_m", "bottom_m", ...}], ...}``."""
-    path = Path(root) / "profiles.json"
-    data = _read_json(path)
-    out = {}
-    for cond, spec in data.get("conditions", {}).items():
-        layers = spec.get("layers", [])
-        validate_profile(layers, f"{path}: condition {cond}")
-        out[cond] = layers
-    if set(out) != {"a", "b"}:
-        raise FieldDataError(f"{path}: conditions {sorted(out)} must be exactly ['a', 'b']")
-    return out
+    return {name: [dict(layer) for layer in c.layers]
+            for name, c in site_of(site).conditions.items()}
 
 
-def validate_profile(layers: list[dict], where: str = "profile") -> None:
-    """Layers must be known, start at 0 m, be contiguous and go downwards."""
+def validate_profile(layers: list[dict], where: str = "profile", site=None) -> None:
+    """Layers must be the site's, start at 0 m, be contiguous and go downwards."""
+    known = site_of(site).layer_keys
     if not layers:
         raise FieldDataError(f"{where}: no layers")
     depth = 0.0
     for k, layer in enumerate(layers):
-        if layer.get("key") not in LAYER_KEYS:
+        if layer.get("key") not in known:
             raise FieldDataError(f"{where}: layer {k} key {layer.get('key')!r} is unknown; "
-                                 f"allowed {LAYER_KEYS}")
+                                 f"allowed {known}")
         top, bottom = layer.get("top_m"), layer.get("bottom_m")
         if not all(isinstance(v, (int, float)) for v in (top, bottom)):
             raise FieldDataError(f"{where}: layer {k} needs numeric top_m and bottom_m (m)")
@@ -188,9 +178,14 @@ def validate_profile(layers: list[dict], where: str = "profile") -> None:
         depth = bottom
 
 
-def load_key_points(root: Path = FIELD_DATA) -> pd.DataFrame:
-    """One row per reported fact about the six test piles (with the quoted sentence)."""
-    path = Path(root) / "piles" / "key_points.csv"
+def load_key_points(site=None) -> pd.DataFrame:
+    """One row per reported fact about the field piles (with the quoted sentence); an
+    empty table for a site without any."""
+    path = site_of(site).file("key_points")
+    if path is None:
+        return pd.DataFrame({c: pd.Series(dtype=object if c in ("pile", "condition", "event",
+                                                                 "unit", "quote") else float)
+                             for c in KEY_POINT_COLUMNS})
     df = read_table(path, KEY_POINT_COLUMNS)
     _numeric(df, path, "depth_m", allow_empty=True, low=0)
     _numeric(df, path, "value", allow_empty=True, low=0)
@@ -207,10 +202,18 @@ def load_key_points(root: Path = FIELD_DATA) -> pd.DataFrame:
     return df
 
 
-def load_curves(root: Path = FIELD_DATA) -> pd.DataFrame:
-    """Resistance-versus-depth curve per pile (0–6 m, 0.2 m) with provenance per point."""
-    path = Path(root) / "piles" / "curves.csv"
+def load_curves(site=None) -> pd.DataFrame:
+    """Resistance-versus-depth curve per field pile with provenance per point; an empty
+    table for a site without records."""
+    path = site_of(site).file("records")
+    if path is None:
+        return pd.DataFrame({"pile": pd.Series(dtype=object),
+                             "condition": pd.Series(dtype=object),
+                             "depth_m": pd.Series(dtype=float),
+                             "total_kN": pd.Series(dtype=float),
+                             "provenance": pd.Series(dtype=object)})
     df = read_table(path, CURVE_COLUMNS)
+    df["condition"] = df["condition"].astype(str)
     _numeric(df, path, "depth_m", low=0)
     _numeric(df, path, "total_kN", low=0)
     bad = ~df["provenance"].isin(PROVENANCE)
@@ -220,5 +223,6 @@ def load_curves(root: Path = FIELD_DATA) -> pd.DataFrame:
                              f": allowed {PROVENANCE}")
     for pile, group in df.groupby("pile"):
         if not (np.diff(group["depth_m"].to_numpy()) > 0).all():
-            raise FieldDataError(f"{path}: pile {pile}: depth_m is not strictly increasing")
+            raise FieldDataError(f"{path}: pile {pile}: column 'depth_m' is not strictly "
+                                 "increasing")
     return df

@@ -1,12 +1,12 @@
 """`jackdem run`: from nothing to the report, resuming wherever it was interrupted.
 
-1. Calibrate all five layers (``OUT/calibration``; finished ones reused, unfinished ones
-   resumed from their history).
-2. Run both site conditions with the calibrated parameters (``OUT/calibration/
+1. Calibrate every layer of the site (``OUT/calibration``; finished ones reused,
+   unfinished ones resumed from their history).
+2. Run every condition of the site with the calibrated parameters (``OUT/calibration/
    table2.json``), on ``--seeds`` site seeds each, as tasks on the same executor as the
    calibration (``OUT/jack/<condition>-<preset>-seed<k>``; finished runs are skipped,
    interrupted ones resume from their last checkpoint).
-3. Compare with the six test piles and write ``OUT/report.html`` and ``OUT/report.md``.
+3. Compare with the site's field piles (Xi'an: the six test piles) and write ``OUT/report.html`` and ``OUT/report.md``.
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from jackdem.calib.biaxial import QUASI_STATIC
 
 from .calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
                                  VERIFY_PARTICLES, LayerCalibration)
-from .field import LAYER_KEYS
+from .field import layer_keys
 from .pile.jacking import JackingConfig, finished_meta, run_or_reuse
 
 
@@ -61,6 +61,8 @@ class RunConfig:
     cache_dir: str | None = None
     diagnose_rounds: int = 0
     batch: int = 4
+    #: the site folder (None: the site this command works on)
+    site: str | None = None
 
     def __post_init__(self):
         if self.preset not in RUN_PRESETS:
@@ -93,14 +95,19 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=None) -> dic
     ``config.diagnose_rounds`` > 0 the discrepancy workflow also runs on the field curves
     of both conditions with this run's calibration, into OUT/discrepancy/field-a and
     field-b. Returns the report's summary with the stages' timings."""
-    from jackdem.dem.log import progress_bar
+    from .sites import using_site
 
+    with using_site(config.site):
+        return _run_all(config, executor, progress, log)
+
+
+def _run_all(config: RunConfig, executor, progress: bool, log) -> dict:
     from jackdem.calib.calibrate import completed
+    from jackdem.dem.log import LOG, progress_bar
 
     from .calibration.table2 import calibrate_layers, write_table2
+    from .field import FIELD_DATA, condition_names, site_of
     from .report.render import build_report
-
-    from jackdem.dem.log import LOG
 
     log = log or LOG.info
     spec = config.spec
@@ -109,21 +116,26 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=None) -> dic
     cal_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     batch = getattr(executor, "workers", None) or config.batch
+    # a new site's layers start from the engine's shipped evaluations (Xi'an's histories)
+    from .calibration.targets import shipped_histories
+    prior = () if site_of(None).root == FIELD_DATA else tuple(
+        str(p) for p in shipped_histories())
     jobs = [LayerCalibration(layer=key, budget=spec.budget, batch=batch,
                              search_particles=spec.search_particles,
                              verify_particles=spec.verify_particles,
-                             verify_seeds=spec.verify_seeds, settings=QUASI_STATIC)
-            for key in LAYER_KEYS]
+                             verify_seeds=spec.verify_seeds, settings=QUASI_STATIC,
+                             prior_histories=prior)
+            for key in layer_keys()]
     docs = calibrate_layers(jobs, cal_dir, executor, progress=progress,
                             log=log)
     write_table2(cal_dir, docs, time.perf_counter() - t0)
     t_cal = time.perf_counter() - t0
     params = str((cal_dir / "table2.json").resolve())
     tasks = []
-    for condition in ("a", "b"):
+    for condition in condition_names():
         for seed in range(config.seeds):
             jack = JackingConfig(condition=condition, preset=spec.pile_preset,
-                                 params_file=params, seed=seed, threads=1)
+                                 params_file=params, seed=seed, threads=1, site=config.site)
             run_dir = out / "jack" / f"{condition}-{spec.pile_preset}-seed{seed}"
             if _finished(run_dir, jack):
                 log(f"{run_dir}: finished, reused")
@@ -142,7 +154,7 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=None) -> dic
     t2 = time.perf_counter()
     if config.diagnose_rounds > 0:
         from .discrepancy.run import DiagnosisConfig, run_diagnosis
-        for condition in ("a", "b"):
+        for condition in condition_names():
             log(f"field diagnosis, condition {condition} (resumable: every finished pile "
                 "run is kept)")
             run_diagnosis(DiagnosisConfig.field(condition, spec.pile_preset, params,

@@ -1,13 +1,14 @@
 """Soil layers as DEM soils: Table 1 + contact parameters → :class:`calib.SoilSample`.
 
-Contact parameters come from a parameter file (what calibration writes) or from the paper's
-Table 2 (``field_data/paper_table2.csv``, the default until a layer is calibrated). The
-particle density follows from the layer's unit weight (Table 1) and the packing porosity;
-the contact model (bonded or not) from Section 4.1.2 as recorded in ``soil_layers.csv``.
+Contact parameters come from a parameter file (what calibration writes) or from the site's
+published micro-parameters (Xi'an: the paper's Table 2, ``field_data/paper_table2.csv``,
+the default until a layer is calibrated). The particle density follows from the layer's
+unit weight (Table 1) and the packing porosity; the contact model (bonded or not) from the
+site's layer table (Xi'an: Section 4.1.2, as recorded in ``soil_layers.csv``).
 
 Parameter files are JSON with SI units and PFC names::
 
-    {"units": "SI", "layers": {"medium_sand": {"fric": 1.32, "kratio": 1.71,
+    {"units": "SI", "layers": {"my_sand": {"fric": 1.32, "kratio": 1.71,
                                                "emod": 1.534e8}}}
 
 ``emod``, ``cb_tens`` and ``cb_shears`` in Pa. A file may also hold a single layer's
@@ -22,7 +23,7 @@ from pathlib import Path
 from jackdem.calib.specimen import SoilSample, density_for_unit_weight
 from jackdem.dem import Material
 
-from .field import FIELD_DATA, layer_key, load_layers, load_table2
+from .field import has_table2, layer_key, load_table2, site_of
 
 MICRO_PARAMETERS = ("fric", "kratio", "emod", "cb_tens", "cb_shears", "rr_fric", "damp")
 #: allowed ranges (SI) for parameter files: wide, but they catch unit mistakes (kPa vs Pa)
@@ -39,10 +40,11 @@ class ParameterFileError(ValueError):
     """A parameter file is missing, malformed or out of range."""
 
 
-def table2_parameters(layer, root: Path = FIELD_DATA) -> dict:
-    """Paper Table 2 micro-parameters of ``layer`` in SI (Pa)."""
-    key = layer_key(layer)
-    row = load_table2(root).loc[key]
+def table2_parameters(layer, site=None) -> dict:
+    """The site's published micro-parameters of ``layer`` in SI (Pa) (Xi'an: paper
+    Table 2)."""
+    key = layer_key(layer, site)
+    row = load_table2(site).loc[key]
     cb_t = 0.0 if math.isnan(row["cb_tens_kPa"]) else float(row["cb_tens_kPa"]) * 1e3
     cb_s = 0.0 if math.isnan(row["cb_shears_kPa"]) else float(row["cb_shears_kPa"]) * 1e3
     return {"fric": float(row["fric"]), "kratio": float(row["kratio"]),
@@ -171,41 +173,66 @@ def read_effects(path, model: str | None = None) -> dict:
         raise ParameterFileError(str(exc)) from None
 
 
-def layer_parameters(layer, params_file=None, root: Path = FIELD_DATA) -> tuple[dict, str]:
-    """(parameters, source) for ``layer``: the file's values over Table 2's."""
-    key = layer_key(layer)
-    base = table2_parameters(key, root)
+def layer_parameters(layer, params_file=None, site=None) -> tuple[dict, str]:
+    """(parameters, source) for ``layer``: the file's values over the site's published
+    ones (paper Table 2 for Xi'an); a site without published values needs every
+    parameter of a bonded layer's law in the file (the unsearched ones default to 0)."""
+    site = site_of(site)
+    key = layer_key(layer, site)
+    published = has_table2(site)
+    base = table2_parameters(key, site) if published else dict(UNPUBLISHED_DEFAULTS)
     if params_file is None:
-        return base, "paper Table 2 (field_data/paper_table2.csv)"
+        if not published:
+            raise ParameterFileError(
+                f"layer {key!r}: site {site.name!r} publishes no micro-parameters: give a "
+                "parameter file (--params), e.g. the table2.json that `jackdem table2 "
+                "--site DIR` writes")
+        return base, site.cite("published_parameters")
     table = read_parameter_file(params_file)
     chosen = table.get(key, table.get("*"))
     if chosen is None:
         raise ParameterFileError(f"{params_file}: no parameters for layer {key!r} (has "
                                  f"{', '.join(sorted(table))})")
-    return {**base, **chosen}, f"{Path(params_file).name} (missing values from paper Table 2)"
+    missing = f"missing values from {site.label('published_parameters')}" if published \
+        else "unsearched parameters 0"
+    return {**base, **chosen}, f"{Path(params_file).name} ({missing})"
+
+
+#: a layer of a site without published micro-parameters: what calibration does not search
+UNPUBLISHED_DEFAULTS = {"cb_tens": 0.0, "cb_shears": 0.0, "rr_fric": 0.0}
 
 
 def soil_sample(layer, params: dict | None = None, n: int = 800,
-                porosity: float = DEFAULT_POROSITY, rmin: float = 0.010, rmax: float = 0.018,
-                root: Path = FIELD_DATA) -> SoilSample:
-    """The lab soil of ``layer`` with micro-parameters ``params`` (default Table 2).
+                porosity: float = DEFAULT_POROSITY, rmin: float | None = None,
+                rmax: float | None = None, site=None) -> SoilSample:
+    """The lab soil of ``layer`` with micro-parameters ``params`` (default: the site's
+    published ones).
 
-    Density ρ = γ/(g(1 − n)) from Table 1's unit weight; bonded when Section 4.1.2 gives the
-    layer the linear contact bond model. The default radii (10–18 mm) are the particle
-    scale of the paper's pile model: 35,000 discs fill its 2.8 m × 10 m container at this
-    porosity.
+    Density ρ = γ/(g(1 − n)) from Table 1's unit weight; bonded when the site's layer
+    table gives the layer the linear contact bond model. The radii default to the
+    layer's lab radii (:attr:`.sites.LayerSpec.lab_radii`: 10–18 mm unless the site
+    says otherwise, the particle scale of the paper's pile model: 35,000 discs fill its
+    2.8 m × 10 m container at this porosity).
     """
-    key = layer_key(layer)
-    row = load_layers(root).loc[key]
-    params = table2_parameters(key, root) if params is None else params
-    material = Material(name=key, density=density_for_unit_weight(
-        float(row["unit_weight_kN_m3"]), porosity), **params)
-    bonded = row["contact_model"] == "linear_contact_bond"
-    return SoilSample(material, bonded=bonded, rmin=rmin, rmax=rmax, porosity=porosity, n=n)
+    site = site_of(site)
+    spec = site.layers[layer_key(layer, site)]
+    params = table2_parameters(spec.key, site) if params is None else params
+    return spec_sample(spec, params, n, porosity, rmin, rmax)
 
 
-def site_targets(layer, root: Path = FIELD_DATA) -> dict:
+def spec_sample(spec, params: dict, n: int, porosity: float = DEFAULT_POROSITY,
+                rmin: float | None = None, rmax: float | None = None) -> SoilSample:
+    """The one recipe from a layer (:class:`.sites.LayerSpec` or anything with key,
+    unit weight, ``bonded`` and ``lab_radii``) to a lab soil sample."""
+    lo, hi = spec.lab_radii
+    material = Material(name=spec.key, density=density_for_unit_weight(
+        float(spec.unit_weight_kN_m3), porosity), **params)
+    return SoilSample(material, bonded=spec.bonded, rmin=lo if rmin is None else rmin,
+                      rmax=hi if rmax is None else rmax, porosity=porosity, n=n)
+
+
+def site_targets(layer, site=None) -> dict:
     """Table 1 targets of ``layer``: c (kPa, 0 where not reported), φ (°), Es (MPa)."""
-    row = load_layers(root).loc[layer_key(layer)]
-    c = 0.0 if math.isnan(row["c_kPa"]) else float(row["c_kPa"])
-    return {"c_kPa": c, "phi_deg": float(row["phi_deg"]), "es_MPa": float(row["es_MPa"])}
+    site = site_of(site)
+    spec = site.layers[layer_key(layer, site)]
+    return {"c_kPa": spec.c_kPa or 0.0, "phi_deg": spec.phi_deg, "es_MPa": spec.es_MPa}

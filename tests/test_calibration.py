@@ -266,14 +266,14 @@ def test_shipped_calibration_is_a_parameter_file_within_tolerance():
     """field_data/calibration/table2.json (jackdem table2 output) reads as a --params file
     for every layer, and each layer's verification met every Table 1 tolerance."""
     from jackdem.pipeline.calibration.layers import layer_targets
-    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.soils import layer_parameters, read_parameter_file
 
     path = ROOT / "field_data" / "calibration" / "table2.json"
     table = read_parameter_file(path)
-    assert set(table) == set(LAYER_KEYS)
+    assert set(table) == set(layer_keys())
     doc = json.loads(path.read_text())
-    for key in LAYER_KEYS:
+    for key in layer_keys():
         params, source = layer_parameters(key, path)
         assert path.name in source and params["emod"] == table[key]["emod"]
         verified = doc["calibrations"][key]["verified"]

@@ -120,13 +120,13 @@ def test_the_shipped_mechanism_variant_is_a_params_file_of_what_it_says():
     the calibrated interface's pile friction, readable as a jacking --params file."""
     from pathlib import Path
 
-    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.soils import layer_parameters, read_effects, read_pile_friction
 
     root = Path(__file__).resolve().parents[1] / "field_data"
     variant = root / "mechanism" / "calibrated_interface.json"
     assert (root / "mechanism" / "README.md").is_file()
-    for key in LAYER_KEYS:
+    for key in layer_keys():
         assert layer_parameters(key, variant)[0] == layer_parameters(
             key, root / "calibration" / "table2.json")[0]
     assert read_pile_friction(variant) == read_pile_friction(

@@ -219,13 +219,13 @@ def test_a_run_records_its_parameter_file_relative_to_itself(tmp_path, cache, fu
     """run.json names the parameter file relative to the run folder and holds no path of
     this machine, so a copied or cloned run still finds and matches its parameters (the
     shipped test data are read on other machines)."""
-    from jackdem.pipeline.field import LAYER_KEYS
+    from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.pile.jacking import finished_meta
 
     made = tmp_path / "made"
     params = made / "calibration" / "table2.json"
     params.parent.mkdir(parents=True)
-    params.write_text(json.dumps({"units": "SI", "layers": {k: {} for k in LAYER_KEYS}}))
+    params.write_text(json.dumps({"units": "SI", "layers": {k: {} for k in layer_keys()}}))
     cfg = JackingConfig(condition="a", preset="test", depth=0.06, snapshot_depths=(),
                         params_file=str(params))
     meta = run_jacking(cfg, made / "jack" / "a", cache_dir=cache, progress=False)

@@ -6,14 +6,17 @@ import math
 
 import pytest
 
-from jackdem.pipeline.report.plausibility import (A_FULL, TYPICAL_QC_MPA, _layer_lookup,
-                                                  area_ratio, plausibility, uniform_qc_for,
+from jackdem.pipeline.report.plausibility import (_layer_lookup, area_ratio, full_area,
+                                                  plausibility, typical_qc, uniform_qc_for,
                                                   uwa05_capacity)
+
+A_FULL = math.pi * 0.18 ** 2 / 4  # the 180 mm pipe of paper Sec. 2.3
 
 
 def test_uwa05_base_is_its_published_ratio_of_the_cone_resistance():
     layer_at = _layer_lookup("a")
     # plugged: A_r,eff = 1 and q_b = 0.6 q_c; coring: A_r,eff = 1 − (164/180)² = 0.170
+    assert full_area() == pytest.approx(A_FULL)
     assert area_ratio(0.0) == 1.0
     assert area_ratio(1.0) == pytest.approx(1 - (0.164 / 0.18) ** 2)
     plugged = uwa05_capacity(1.0, layer_at, lambda row: 10.0, ifr=0.0)
@@ -44,7 +47,7 @@ def test_the_field_record_against_the_band():
     assert 32.5 < peak["q_full_base_MPa"] < 33.5
     assert peak["q_annulus_MPa"] > 5 * peak["q_full_base_MPa"]
     assert peak["above_band"] and 2.0 in a["beyond_any_soil_at_m"]
-    assert peak["implied_uniform_qc_MPa"] > max(hi for _, hi in TYPICAL_QC_MPA.values())
+    assert peak["implied_uniform_qc_MPa"] > max(hi for _, hi in typical_qc().values())
     assert "beyond any Table 1 soil" in a["statement"]
     b = plausibility("b")
     assert not any(r["above_band"] for r in b["rows"] if r["depth_m"] <= 5)

@@ -28,7 +28,7 @@ from jackdem.dem.provenance import portable_path, provenance
 
 from jackdem.calib.prior import load_prior
 
-from ..field import LAYER_KEYS, layer_key
+from ..field import has_table2, layer_key, layer_keys, site_of
 from ..io import save_figure, write_json
 from ..soils import PARAMETER_RANGES, layer_parameters, read_json_object, soil_sample
 from .targets import site_layer
@@ -255,7 +255,9 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
         "budget": job.budget, "batch": job.batch,
         "history": f"history_{key}.jsonl", "convergence_plot": f"convergence_{key}.png",
         "parameter_source": "jackdem calibrate (Bayesian optimisation, calib.fit); values "
-                            "not searched from paper Table 2" if key in LAYER_KEYS else
+                            f"not searched from {site_of(None).label('published_parameters')}"
+                            if key in layer_keys()
+                            and has_table2() else
                             "jackdem calibrate (Bayesian optimisation, calib.fit); values not "
                             "searched: zero (calibration.targets.NEW_LAYER_PARAMETERS)",
         **provenance(),

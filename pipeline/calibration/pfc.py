@@ -23,7 +23,7 @@ import re
 
 from jackdem.dem.provenance import version_line
 
-from ..field import LAYER_KEYS, load_layers
+from ..field import layer_keys, load_layers
 from ..soils import DEFAULT_POROSITY, read_parameter_file, soil_sample
 
 #: PFC2D contact model of each jackdem contact model (rolling resistance: rrlinear)
@@ -42,7 +42,7 @@ def pfc_snippet(params_file, source: str | None = None) -> str:
         raise ValueError(f"{params_file}: a single-layer parameter file has no layer names; "
                          "the PFC snippet needs a 'layers' table (e.g. table2.json)")
     table1 = load_layers()
-    order = [key for key in LAYER_KEYS if key in layers]
+    order = [key for key in layer_keys() if key in layers]
     lines = [
         "# PFC2D 6.0 / 7.0 Python snippet: jackdem's calibrated contact models, by PFC's own",
         "# keywords. Run it after creating the balls (each in the group named after its layer)",

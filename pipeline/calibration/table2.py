@@ -11,7 +11,7 @@ from jackdem.calib.calibrate import CalibrationError
 from jackdem.calib.odds import verification_odds
 from jackdem.dem.provenance import provenance
 
-from ..field import LAYER_KEYS
+from ..field import has_table2, layer_keys, site_of
 from ..io import write_csv, write_json, write_text
 from ..soils import table2_parameters
 from .layers import calibrate_layer
@@ -90,7 +90,7 @@ def table2_rows(docs: dict) -> list[dict]:
     for key, doc in docs.items():
         ours = doc["parameters_paper_units"]
         # a new site's layer (--targets) has no paper Table 2 row
-        paper = table2_parameters(key) if key in LAYER_KEYS else None
+        paper = table2_parameters(key) if key in layer_keys() and has_table2() else None
         targets = doc["targets"]
         v = doc["verified"]
         bonded = "c_kPa" in targets
@@ -205,15 +205,12 @@ def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
     return "\n".join(lines) + "\n"
 
 
-#: paper Table 2 through this engine's lab tests (README "Paper Table 2 through these
-#: tests": jackdem lab table2 --seeds 3, 800 discs, 0.02 m/s), quoted in table2.md
-PAPER_TABLE2_IN_ENGINE = {
-    "artificial_fill": {"c_kPa": 72.5, "phi_deg": 19.0, "es_MPa": 14.8},
-    "filling_sand": {"c_kPa": 40.0, "phi_deg": 22.7, "es_MPa": 46.2},
-    "medium_sand": {"c_kPa": -5.6, "phi_deg": 31.9, "es_MPa": 57.4},
-    "silty_clay": {"c_kPa": 294.0, "phi_deg": 34.8, "es_MPa": 21.1},
-    "coarse_sand": {"c_kPa": -3.0, "phi_deg": 31.9, "es_MPa": 82.1},
-}
+def published_in_engine(site=None) -> dict:
+    """The site's published micro-parameters through this engine's lab tests, per layer
+    (``published_in_engine`` in site.toml; Xi'an: README "Paper Table 2 through these
+    tests", jackdem lab table2 --seeds 3, 800 discs, 0.02 m/s), quoted in table2.md."""
+    return {s.key: s.published_in_engine for s in site_of(site).layers.values()
+            if s.published_in_engine}
 
 
 def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> dict:
@@ -252,7 +249,7 @@ def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
     import pandas as pd
     rows = table2_rows(docs)
     write_csv(out / "table2.csv", pd.DataFrame(rows))
-    write_text(out / "table2.md", table2_markdown(rows, PAPER_TABLE2_IN_ENGINE))
+    write_text(out / "table2.md", table2_markdown(rows, published_in_engine()))
     table = {"units": "SI", "layers": {k: d["layers"][k] for k, d in docs.items()},
              "calibrations": {k: {n: d.get(n) for n in (
                  "verified", "ok", "first_verification_ok", "verifications", "posterior",

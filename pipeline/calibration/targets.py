@@ -17,11 +17,11 @@ from pathlib import Path
 import pandas as pd
 
 from jackdem.calib.specimen import SoilSample, density_for_unit_weight
-from jackdem.dem import Material
 
-from ..field import (CONTACT_MODELS, FIELD_DATA, LAYER_COLUMNS, LAYER_KEYS, FieldDataError,
-                     layer_key, load_layers, read_table)
-from ..soils import DEFAULT_POROSITY, table2_parameters
+from ..field import (CONTACT_MODELS, LAYER_COLUMNS, FieldDataError, has_table2, layer_keys,
+                     read_table, site_of)
+from ..sites import LAB_RMAX, LAB_RMIN
+from ..soils import DEFAULT_POROSITY, spec_sample, table2_parameters
 
 #: the searched parameters of a new site's layer start from these (the point overrides
 #: them); the others are what paper Table 2 gives a layer of that contact model
@@ -45,6 +45,7 @@ class SiteLayer:
     es_MPa: float
     unit_weight_kN_m3: float
     source: str
+    lab_radii: tuple[float, float] = (LAB_RMIN, LAB_RMAX)
 
     @property
     def bonded(self) -> bool:
@@ -52,18 +53,23 @@ class SiteLayer:
 
     def base_parameters(self) -> dict:
         """Micro-parameters before the search sets its own (SI)."""
-        if self.key in LAYER_KEYS:
+        if self.key in layer_keys() and has_table2():
             return table2_parameters(self.key)
         return {**NEW_LAYER_PARAMETERS, **(NEW_BONDED_PLACEHOLDER if self.bonded else {})}
 
     def sample(self, params: dict, n: int) -> SoilSample:
-        material = Material(name=self.key, density=self.density, **params)
-        return SoilSample(material, bonded=self.bonded, rmin=0.010, rmax=0.018,
-                          porosity=DEFAULT_POROSITY, n=n)
+        return spec_sample(self, params, n, DEFAULT_POROSITY)
 
     @property
     def density(self) -> float:
         return density_for_unit_weight(self.unit_weight_kN_m3, DEFAULT_POROSITY)
+
+
+def shipped_histories() -> list[Path]:
+    """The evaluations behind the shipped Table 2 (field_data/calibration): the prior of a
+    new site's layers."""
+    from ..field import FIELD_DATA
+    return sorted((FIELD_DATA / "calibration").glob("history_*.jsonl"))
 
 
 def _row_layer(key: str, row, source: str) -> SiteLayer:
@@ -112,9 +118,13 @@ def read_targets(path) -> dict[str, SiteLayer]:
 def site_layer(layer, targets_file=None) -> SiteLayer:
     """The layer ``layer`` of the targets file, or of paper Table 1 when none is given."""
     if targets_file is None:
-        key = layer_key(layer)
-        return _row_layer(key, load_layers(FIELD_DATA).loc[key],
-                          "paper Table 1 (field_data/soil_layers.csv)")
+        site = site_of(None)
+        spec = site.layers[site.layer_key(layer)]
+        return SiteLayer(key=spec.key, contact_model=spec.contact_model, c_kPa=spec.c_kPa,
+                         phi_deg=spec.phi_deg, es_MPa=spec.es_MPa,
+                         unit_weight_kN_m3=spec.unit_weight_kN_m3,
+                         source=site.cite("layers"),
+                         lab_radii=spec.lab_radii)
     layers = read_targets(targets_file)
     if layer not in layers:
         raise ValueError(f"layer = {layer!r} is not in --targets {targets_file} (has "

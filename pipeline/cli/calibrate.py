@@ -16,7 +16,7 @@ from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 from ..calibration.interface import DEFAULT_SEEDS as INTERFACE_SEEDS
 from ..calibration.table2 import calibrate_layers, calibrated_summary, write_table2
 from ..calibration.targets import read_targets, site_layer
-from ..field import FIELD_DATA, LAYER_KEYS, layer_key
+from ..field import FIELD_DATA, layer_key, layer_keys, site_of
 from ..io import writable_folder
 from .common import DefaultsFormatter, positive_int, specimen_discs
 
@@ -39,9 +39,7 @@ def _seeds(text: str, least: int = 2, option: str = "--seeds") -> tuple[int, ...
     return seeds
 
 
-def shipped_histories() -> list[Path]:
-    """The evaluations behind the shipped Table 2 (field_data/calibration)."""
-    return sorted((FIELD_DATA / "calibration").glob("history_*.jsonl"))
+from ..calibration.targets import shipped_histories  # noqa: E402 (kept importable here)
 
 
 def _workers(args) -> int:
@@ -60,7 +58,8 @@ def _prior(args) -> tuple[str, ...]:
             if not Path(path).is_file():
                 raise ValueError(f"--prior-history {path}: file not found")
         return tuple(args.prior_history)
-    if args.targets:
+    if args.targets or site_of(None).root != FIELD_DATA:
+        # a new site's layers start from the engine's shipped evaluations
         return tuple(str(p) for p in shipped_histories())
     return ()
 
@@ -145,7 +144,7 @@ def cmd_table2(args) -> int:
         if not args.pfc:
             raise ValueError("--params FILE exports an existing parameter file and needs "
                              "--pfc FILE (without --params, table2 calibrates)")
-        shipped = FIELD_DATA / "calibration" / "table2.json"
+        shipped = site_of(None).file("calibration") or FIELD_DATA / "calibration" / "table2.json"
         _write_pfc(args, shipped if args.params == "shipped" else Path(args.params))
         return 0
     if args.pfc:  # fail on an unwritable path now, not after the calibration
@@ -157,7 +156,7 @@ def cmd_table2(args) -> int:
         layers = [v.strip() for v in args.layers.split(",")] if args.layers else list(site)
     else:
         layers = ([layer_key(v) for v in args.layers.split(",")] if args.layers
-                  else list(LAYER_KEYS))
+                  else list(layer_keys()))
     for key in layers:
         _job(args, key)  # bad options are reported before any cluster starts
     log = None if args.json else LOG.info
@@ -181,7 +180,7 @@ def cmd_interface(args) -> int:
 
     out = writable_folder(args.out or "jackdem-out/interface")
     layers = ([layer_key(v) for v in args.layers.split(",")] if args.layers
-              else list(LAYER_KEYS))
+              else list(layer_keys()))
     if not 0.1 <= args.ratio <= 1.0:
         raise ValueError(f"--ratio = {args.ratio!r}: allowed 0.1..1 (δ/φ)")
     seeds = _seeds(args.seeds)
@@ -252,7 +251,7 @@ def _search_options(p) -> None:
 
 def add_calibration_parsers(sub) -> None:
     fmt = dict(formatter_class=DefaultsFormatter)
-    keys = ", ".join(LAYER_KEYS)
+    keys = ", ".join(layer_keys())
     cal = sub.add_parser(
         "calibrate", help="Bayesian calibration of one layer to paper Table 1",
         description="Find contact micro-parameters whose lab-test c, φ and Es match paper "

@@ -31,7 +31,7 @@ def add_parsers(sub) -> None:
                      help="NAME=VALUE or NAME.PARAM=VALUE, comma-separated (empty: none, a "
                           "null case)")
     syn.add_argument("--layer", help="lab: layer key or number (1-5)")
-    syn.add_argument("--condition", choices=("a", "b"), help="pile: site condition")
+    syn.add_argument("--condition", help="pile: a condition of the site (Xi'an: a or b)")
     syn.add_argument("--preset", default="test",
                      help="pile preset of the synthetic piles (recorded beside the CSV; "
                           "'jackdem discrepancy' then uses it by default)")
@@ -63,8 +63,8 @@ def add_parsers(sub) -> None:
                      help="the model the data are compared with: lab (one layer's biaxial "
                           "and oedometer tests) or pile (jacking runs of one condition)")
     dis.add_argument("--layer", help="lab: layer key or number (1-5)")
-    dis.add_argument("--condition", choices=("a", "b"),
-                     help="pile: condition (default: the file's)")
+    dis.add_argument("--condition",
+                     help="pile: a condition of the site (default: the file's)")
     dis.add_argument("--params", default=None,
                      help="calibrated parameter file (default: paper Table 2)")
     dis.add_argument("--candidates", default="all", help="all, or NAME,NAME,...")

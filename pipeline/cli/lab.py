@@ -16,7 +16,7 @@ from jackdem.calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
 from jackdem.calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
 from jackdem.dem.provenance import provenance
 
-from ..field import LAYER_KEYS, layer_key
+from ..field import layer_keys, layer_key
 from ..io import save_figure, writable_folder, write_csv, write_json
 from ..soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
 from .common import DefaultsFormatter, porosity_value, positive_int, specimen_discs
@@ -196,7 +196,7 @@ def cmd_table2(args) -> dict:
     rows, details = [], {}
     t0 = time.perf_counter()
     with make_executor(args.workers) as pool:
-        for key in progress_bar(LAYER_KEYS, desc="Table 2 layers", disable=args.json):
+        for key in progress_bar(layer_keys(), desc="Table 2 layers", disable=args.json):
             sample = soil_sample(key, table2_parameters(key), n=args.particles,
                                  porosity=args.porosity)
             fits = [evaluate(sample, settings=settings, seed=seed, executor=pool)
@@ -249,7 +249,8 @@ def add_lab_parser(sub) -> None:
             p.set_defaults(func=func, lab_command=name)
             continue
         p.add_argument("--layer", required=True,
-                       help=f"soil layer: {', '.join(LAYER_KEYS)} or 1-5")
+                       help="a layer of the site: its key or its number in the layer table "
+                            "(Xi'an: 1-5)")
         src = p.add_mutually_exclusive_group()
         src.add_argument("--params", metavar="FILE", default=None,
                          help="JSON parameter file (SI; see pipeline/soils.py); "

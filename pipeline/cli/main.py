@@ -61,6 +61,62 @@ def _add_verbosity_everywhere(sub) -> None:
                 _add_verbosity_everywhere(action)
 
 
+SITE_HELP = ("site folder (site.toml with its CSVs; `jackdem site new DIR` writes one); "
+             "default: $JACKDEM_FIELD_DATA, else the shipped Xi'an site (field_data/)")
+#: commands that read no site
+SITELESS = {"bench", "site"}
+
+
+def _add_site_everywhere(sub) -> None:
+    """``--site DIR`` on every command that reads a site (before or after its own
+    sub-command, as -q and -v)."""
+    for name, parser in sub.choices.items():
+        if name in SITELESS:
+            continue
+        parser.add_argument("--site", metavar="DIR", default=argparse.SUPPRESS,
+                            help=SITE_HELP)
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                _add_site_everywhere(action)
+
+
+def _add_site_parser(sub) -> None:
+    site = sub.add_parser(
+        "site", help="check a site folder, or write a template of one",
+        description="A site is a folder: site.toml (format jackdem.site/1: layers' extras, "
+                    "conditions with their layer profiles, the pile, expectations) with "
+                    "CSV tables beside it (the layer table in paper Table 1's columns; "
+                    "optional field records). docs/site-format.md is the reference.",
+        formatter_class=DefaultsFormatter)
+    kinds = site.add_subparsers(dest="site_command", metavar="ACTION", required=True)
+    check = kinds.add_parser("check", help="validate a site folder and summarise it",
+                             formatter_class=DefaultsFormatter)
+    check.add_argument("dir", metavar="DIR", help="the site folder")
+    check.set_defaults(func=_cmd_site_check)
+    new = kinds.add_parser("new", help="write a template site folder to edit",
+                           description="Write DIR/site.toml and DIR/soil_layers.csv: a "
+                                       "three-layer, one-condition example that passes "
+                                       "`jackdem site check`; edit both, then run "
+                                       "`jackdem run --site DIR --preset test`.",
+                           formatter_class=DefaultsFormatter)
+    new.add_argument("dir", metavar="DIR", help="a new (or empty) folder")
+    new.set_defaults(func=_cmd_site_new)
+
+
+def _cmd_site_check(args) -> int:
+    from ..sites import check_folder
+    print("\n".join(check_folder(args.dir)))
+    return 0
+
+
+def _cmd_site_new(args) -> int:
+    from ..sitetemplate import write_template
+    folder = write_template(args.dir)
+    print(f"wrote a template site to {folder}/ (site.toml, soil_layers.csv); check it with "
+          f"`jackdem site check {folder}`")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="jackdem",
@@ -143,6 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="folder with calibration/, jack/ (a 'jackdem run' output); default: "
                           "the newest jackdem-out/run-* folder")
     rep.set_defaults(func=_cmd_report)
+    _add_site_parser(sub)
+    _add_site_everywhere(sub)
+    parser.add_argument("--site", metavar="DIR", default=None, help=SITE_HELP)
     _add_verbosity_everywhere(sub)
     return parser
 
@@ -152,8 +211,9 @@ def _add_jack_parser(sub) -> None:
     presets = "; ".join(f"{name}: {p.note}, {p.penetration_m:g} m at {p.speed:g} m/s, density "
                         f"scale {p.density_scale:g}" for name, p in PRESETS.items())
     jack = sub.add_parser(
-        "jack", help="push the 180 mm pipe pile into the layered site (paper Sec. 4)",
-        description="Pile-jacking simulation for site condition a or b: a settled, layered "
+        "jack", help="push the site's pipe pile into its layered ground (paper Sec. 4)",
+        description="Pile-jacking simulation for one condition of the site (Xi'an: a or "
+                    "b): a settled, layered "
                     "container (cached), the two-wall open-ended pile pushed at constant "
                     "speed. Writes jacking.csv, run.json, resistance.png, plug.png and "
                     f"particle snapshots. Presets — {presets}.",
@@ -162,8 +222,9 @@ def _add_jack_parser(sub) -> None:
                       help="re-run a configuration: an earlier run.json or a JSON object of "
                            "JackingConfig fields (other options are then ignored, except "
                            "--out, --cache, --resume, --threads, --json)")
-    jack.add_argument("--condition", choices=["a", "b"], default="a",
-                      help="site condition (field_data/profiles.json)")
+    jack.add_argument("--condition", default=None,
+                      help="a condition of the site (its site.toml; default: the first, "
+                           "Xi'an: a)")
     jack.add_argument("--preset", choices=list(PRESETS), default="quick",
                       help="container size and particle scale")
     jack.add_argument("--params", metavar="FILE", default=None,
@@ -179,7 +240,7 @@ def _add_jack_parser(sub) -> None:
     jack.add_argument("--snapshots", default=None,
                       help="comma-separated tip depths (m) for particle pictures")
     jack.add_argument("--layer-radii", default=None, metavar="KEY=RMIN:RMAX,...",
-                      help="per-layer disc radii in m, e.g. coarse_sand=0.022:0.036 "
+                      help="per-layer disc radii in m, e.g. my_sand=0.022:0.036 "
                            "(default: the preset's radii for every layer)")
     jack.add_argument("--seed", type=int, default=0, help="generation seed")
     jack.add_argument("--threads", type=positive_int, default=None,
@@ -207,7 +268,7 @@ def _layer_radii(text: str):
             rmin, rmax = (float(v) for v in span.split(":"))
         except ValueError:
             raise ValueError(f"--layer-radii item {item!r}: expected KEY=RMIN:RMAX in m, "
-                             "e.g. coarse_sand=0.022:0.036") from None
+                             "e.g. my_sand=0.022:0.036") from None
         out.append((key.strip(), rmin, rmax))
     return tuple(out)
 
@@ -227,7 +288,10 @@ def _cmd_jack(args) -> int:
         from dataclasses import replace
         cfg = replace(JackingConfig.from_file(args.config), threads=args.threads)
     else:
-        cfg = JackingConfig(condition=args.condition, preset=args.preset, layer_radii=radii,
+        from ..field import condition_names
+        condition = args.condition or condition_names()[0]
+        cfg = JackingConfig(condition=condition, preset=args.preset, layer_radii=radii,
+                            site=_site_arg(args),
                             params_file=args.params, pile_fric=args.pile_fric,
                             speed=args.speed, density_scale=args.density_scale,
                             depth=args.depth, seed=args.seed, snapshot_depths=snaps,
@@ -244,6 +308,16 @@ def _cmd_jack(args) -> int:
     return 0
 
 
+def _site_arg(args) -> str | None:
+    """The --site folder as a config records it (None: the default site)."""
+    from ..sites import load_site, shipped_root
+    site = getattr(args, "site", None)
+    if site is None:
+        return None
+    root = load_site(site).root
+    return None if root == shipped_root() else str(root)
+
+
 def _cmd_run(args) -> int:
     from jackdem.calib.executor import default_workers, make_executor
 
@@ -251,7 +325,7 @@ def _cmd_run(args) -> int:
     workers = args.workers or default_workers()
     config = RunConfig(preset=args.preset, seeds=args.seeds,
                        out=args.out or f"jackdem-out/run-{args.preset}", cache_dir=args.cache,
-                       diagnose_rounds=args.diagnose, batch=workers)
+                       diagnose_rounds=args.diagnose, batch=workers, site=_site_arg(args))
     with make_executor(workers, args.scheduler) as pool:
         report = run_all(config, pool, progress=not args.json)
     if args.json:
@@ -295,11 +369,11 @@ def _cmd_compare(args) -> int:
         print(f"condition {condition} ({m['runs']} run(s), depth "
               f"{m['depth_range_m'][0]}-{m['depth_range_m'][1]} m): RMSE {m['rmse_kN']:.1f} kN, "
               f"NRMSE {m['nrmse']:.2f}, inside the pile band {100 * m['band_fraction']:.0f} %")
-        if condition == "a" and m.get("peak_kN") is not None:
+        if m.get("peak_kN") is not None:
             print(f"  peak {m['peak_kN']:.0f} kN at {m['peak_depth_m']:.1f} m (field "
                   f"{m['field_peak_kN']:.0f} kN at {m['field_peak_depth_m']:.1f} m), drop "
                   f"{m['drop_ratio'] or 0:.2f} (field {m['field_drop_ratio']:.2f})")
-        if condition == "b" and m.get("final_kN") is not None:
+        if m.get("final_kN") is not None:
             print(f"  final {m['final_kN']:.0f} kN (field {m['field_final_kN']:.0f}), mutation "
                   f"{m['mutation'] or 0:.3f} (field {m['field_mutation']:.3f})")
         for k in m["key_points"]:
@@ -383,6 +457,9 @@ def main(argv=None) -> int:
     configure(QUIET if args.quiet else VERBOSE if args.verbose else NORMAL)
     command = " ".join(filter(None, (args.command, getattr(args, "lab_command", None))))
     try:
+        if getattr(args, "site", None) is not None:
+            from ..sites import use_site
+            use_site(args.site)
         with sigterm_as_interrupt():
             return _cmd_lab(args) if args.command == "lab" else args.func(args)
     except (ValueError, SimulationError, RuntimeError, OSError) as exc:

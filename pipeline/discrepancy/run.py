@@ -13,11 +13,22 @@ from pathlib import Path
 
 from jackdem.dem.provenance import provenance
 
-from ..field import FIELD_DATA, layer_key, load_setup
+from ..field import FIELD_DATA, layer_key, site_of
 from ..io import file_png, save_figure, write_json, write_text
 
 #: the six test piles' curves (paper Fig. 8), the measurement of a field diagnosis
+#: the shipped site's field curves (the site a command works on: :func:`field_curves`)
 FIELD_CURVES = FIELD_DATA / "piles" / "curves.csv"
+
+
+def field_curves() -> Path:
+    """The field records of the site this command works on."""
+    site = site_of(None)
+    path = site.file("records")
+    if path is None:
+        raise ValueError(f"site {site.name!r} has no field records (files.records in its "
+                         "site.toml): nothing to diagnose against")
+    return path
 
 
 #: scatter seeds when none are given: a lab run takes seconds, a pile run minutes
@@ -95,7 +106,7 @@ class DiagnosisConfig:
               rounds: int = 1) -> "DiagnosisConfig":
         """A field diagnosis as ``jackdem run --diagnose`` makes it: the six test piles'
         curves of one condition, every candidate, site seed 0."""
-        return cls(measured=str(FIELD_CURVES), model="pile", condition=condition,
+        return cls(measured=str(field_curves()), model="pile", condition=condition,
                    params=params, preset=preset, rounds=rounds, out=str(out),
                    cache=str(cache) if cache else None)
 
@@ -132,8 +143,10 @@ def measured_speed(option, measured_path) -> float | None:
     if text == "unknown":
         return None
     if text == "auto":
-        if Path(measured_path).resolve() == FIELD_CURVES.resolve():
-            return float(load_setup()["jacking"]["speed_m_per_s"])
+        site = site_of(None)
+        records = site.file("records")
+        if records is not None and Path(measured_path).resolve() == records.resolve():
+            return site.pile.field_speed_m_per_s
         return None
     try:
         speed = float(text)

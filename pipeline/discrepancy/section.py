@@ -185,8 +185,16 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
                                            parts=gap_by_part(result))
 
 
-#: the depth of condition a's field peak (paper Sec. 3: 805-935 kN at 2 m)
-PEAK_DEPTH_M = 2.0
+def _peak_depth(condition) -> float | None:
+    """The depth of the peak a condition's record shows: the top of the layer its site
+    expects a drop after (Xi'an a: the medium sand at 2 m), None for none."""
+    from ..field import site_of
+    site = site_of(None)
+    if condition not in site.conditions:
+        return None
+    cond = site.conditions[condition]
+    layer = cond.expect.drop_layer
+    return None if layer is None else cond.layer_top(layer)
 
 
 def segment_shares(result: dict) -> dict:
@@ -199,8 +207,9 @@ def segment_shares(result: dict) -> dict:
              "direction": s.get("direction", ""), "significant": s.get("significant")}
             for s in segs]
     condition = (result.get("model_setup") or {}).get("condition")
-    peak = [s for s in segs if result.get("model") == "pile" and condition == "a"
-            and s["x_from"] - 1e-9 <= PEAK_DEPTH_M <= s["x_to"] + 1e-9]
+    peak_depth = _peak_depth(condition) if result.get("model") == "pile" else None
+    peak = [s for s in segs if peak_depth is not None
+            and s["x_from"] - 1e-9 <= peak_depth <= s["x_to"] + 1e-9]
     without = None
     if peak:
         chi2 = total - sum(s["chi2"] for s in peak)

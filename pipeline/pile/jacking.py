@@ -28,7 +28,8 @@ from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
 
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
-from ..field import load_setup
+from ..field import site_of
+from ..sites import using_site
 from ..io import save_figure, write_csv, write_json
 from .geometry import INNER, Pile, PileGeometry, add_pile, pile_material
 from ..soils import read_effects, read_pile_friction
@@ -45,7 +46,7 @@ PROGRESS_FORMAT = "jackdem.jacking.progress/1"
 class JackingConfig:
     """Everything that defines a pile run (written to run.json).
 
-    condition: site condition ``a`` or ``b`` (field_data/profiles.json).
+    condition: a condition of the site (Xi'an: ``a`` or ``b``, field_data/site.toml).
     preset: a name of :data:`jackdem.pipeline.pile.site.PRESETS` (container, particle scale, zones,
         defaults).
     params_file: JSON parameter file per layer (None: paper Table 2).
@@ -60,6 +61,9 @@ class JackingConfig:
     snapshot_depths: tip depths at which particle pictures are drawn (None: preset's).
     effects: physical effects switched on, ``{name: {parameter: value}}`` (see
         :mod:`jackdem.pipeline.effects`); merged over the parameter file's ``effects``.
+    site: the site folder (None: the site this command works on,
+        :func:`jackdem.pipeline.sites.current_site`; run.json records a folder relative
+        to the run).
     """
 
     condition: str = "a"
@@ -76,10 +80,24 @@ class JackingConfig:
     layer_radii: tuple[tuple[str, float, float], ...] = ()
     effects: dict = field(default_factory=dict)
     threads: int | None = None
+    site: str | None = None
 
     def __post_init__(self):
-        if self.condition not in ("a", "b"):
-            raise ValueError(f"condition = {self.condition!r} is unknown: allowed a, b")
+        if self.site is not None:
+            object.__setattr__(self, "site", str(self.site))
+        with using_site(self.site):
+            self._validate()
+
+    @property
+    def site_data(self):
+        """The site as a validated object (:class:`jackdem.pipeline.sites.Site`)."""
+        return site_of(self.site)
+
+    def _validate(self):
+        names = self.site_data.condition_names
+        if self.condition not in names:
+            raise ValueError(f"condition = {self.condition!r} is unknown: allowed "
+                             f"{', '.join(names)}")
         object.__setattr__(self, "effects", check_effects(self.effects, PILE,
                                                           "JackingConfig.effects"))
         preset(self.preset).with_layer_radii(self.layer_radii)  # validates the radii
@@ -132,6 +150,7 @@ class JackingConfig:
             data["snapshot_depths"] = tuple(data["snapshot_depths"])
         data["layer_radii"] = tuple(tuple(r) for r in data.get("layer_radii", ()))
         data["params_file"] = resolve_recorded(data.get("params_file"), path.parent)
+        data["site"] = resolve_recorded(data.get("site"), path.parent)
         return cls(**data)
 
     @property
@@ -147,8 +166,9 @@ class JackingConfig:
 
     @property
     def spec(self) -> Preset:
-        """The preset, with this run's per-layer radii."""
-        return PRESETS[self.preset].with_layer_radii(self.layer_radii)
+        """The preset sized for the site's pile, with this run's per-layer radii."""
+        return PRESETS[self.preset].for_site(self.site_data).with_layer_radii(
+            self.layer_radii, self.site_data)
 
     def resolved(self) -> "JackingConfig":
         """Preset defaults filled in and the parameter file's effects merged under this
@@ -300,7 +320,8 @@ class JackingRun:
         self.vtk = vtk
         self.ckpt_dir = self.out / "checkpoint"
         self.progress_file = self.ckpt_dir / "progress.json"
-        self.geometry = PileGeometry()
+        pile = self.cfg.site_data.pile
+        self.geometry = PileGeometry(pile.outer_diameter_m, pile.wall_thickness_m)
         self.factors = self.geometry.factors()
         self.n_rows = int(round(self.cfg.depth / self.cfg.record_m))
         self.rows_goal = self.n_rows  # the push stops at this row (a joint, or the end)
@@ -416,7 +437,7 @@ class JackingRun:
         final depth."""
         if effect_value(self.cfg.effects, "section_joints", "pause_s") <= 0:
             return []
-        section = float(load_setup()["pile"]["section_length_m"])
+        section = self.cfg.site_data.pile.section_length_m
         rows_per_section = int(round(section / self.cfg.record_m))
         return list(range(rows_per_section, self.n_rows, rows_per_section))
 
@@ -532,7 +553,7 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
     from jackdem.dem.lock import folder_lock
     from jackdem.dem.provenance import portable_command
 
-    with folder_lock(out, portable_command()):
+    with folder_lock(out, portable_command()), using_site(config.site):
         run = JackingRun(config, out, cache_dir, progress, stop_after_rows, vtk)
         run.set_up(resume)
         run.push()
@@ -580,6 +601,10 @@ def _config_dict(cfg: JackingConfig, run_dir) -> dict:
     d["snapshot_depths"] = list(d["snapshot_depths"] or [])
     d["layer_radii"] = [list(r) for r in d["layer_radii"]]
     d.pop("threads")  # results do not depend on the thread count
+    if d["site"] is None:
+        d.pop("site")  # the default site: recorded as before sites were folders
+    else:
+        d["site"] = portable_path(d["site"], run_dir)
     return d
 
 

@@ -7,8 +7,17 @@ from matplotlib.collections import EllipseCollection
 
 from jackdem.calib.plots import subplots
 
-LAYER_COLOURS = {"artificial_fill": "#8e6e53", "filling_sand": "#f4d03f",
-                 "medium_sand": "#e67e22", "silty_clay": "#7f8c8d", "coarse_sand": "#c0392b"}
+#: colours of layers whose site gives none, in the order of the site's layer table
+FALLBACK_COLOURS = ("#8e6e53", "#f4d03f", "#e67e22", "#7f8c8d", "#c0392b", "#2e86c1",
+                    "#27ae60", "#8e44ad")
+
+
+def layer_colours(site=None) -> dict[str, str]:
+    """{layer key: colour}: the site's own, else one of :data:`FALLBACK_COLOURS`."""
+    from ..field import site_of
+    layers = site_of(site).layers.values()
+    return {s.key: s.colour or FALLBACK_COLOURS[k % len(FALLBACK_COLOURS)]
+            for k, s in enumerate(layers)}
 
 
 def _boundaries(ax, layers):
@@ -31,7 +40,7 @@ def resistance_figure(frame, layers, cfg):
     ax.plot(frame["inner_kN"], d, label="inner friction (plug)")
     ax.plot(frame["tip_kN"], d, label="tip (annulus)")
     try:
-        curves = load_curves()
+        curves = load_curves(cfg.site_data)
         deepest = d.max() if len(d) else 0.0
         mine = curves[(curves["condition"] == cfg.condition) & (curves["depth_m"] <= deepest)]
         for pile, group in mine.groupby("pile"):
@@ -40,7 +49,8 @@ def resistance_figure(frame, layers, cfg):
     except Exception:  # the figure is still useful without the field curves
         pass
     ax.set_ylim(max(d.max() if len(d) else 1.0, 0.1) * 1.02, 0)
-    ax.set(xlabel="resistance (kN, mapped to the 180 mm pipe)", ylabel="tip depth (m)",
+    d_mm = 1000 * cfg.site_data.pile.outer_diameter_m
+    ax.set(xlabel=f"resistance (kN, mapped to the {d_mm:g} mm pipe)", ylabel="tip depth (m)",
            title=f"condition {cfg.condition}, preset {cfg.preset}: resistance")
     _boundaries(ax, [lay for lay in layers if lay["top_m"] < ax.get_ylim()[0]])
     ax.legend(fontsize=7, loc="lower left")
@@ -71,7 +81,8 @@ def plug_figure(frame, layers, cfg):
 def snapshot_figure(sim, site, pile, depth, cfg):
     p = sim.particles
     keys = [layer["key"] for layer in site.layers]
-    colours = np.array([LAYER_COLOURS.get(k, "#999999") for k in keys] + ["#999999"] * 4)
+    palette = layer_colours(cfg.site_data)
+    colours = np.array([palette.get(k, "#999999") for k in keys] + ["#999999"] * 4)
     fig, (ax_full, ax_zoom) = subplots(1, 2, figsize=(11, 7),
                                            gridspec_kw={"width_ratios": [1, 1.3]})
     for ax in (ax_full, ax_zoom):

@@ -1,7 +1,7 @@
 """The site model of paper Sec. 4.1.1: a layered soil container, settled, bonded, cached.
 
 The container is three rigid, frictionless walls (bottom and two sides). Each soil layer of
-the chosen condition's profile (``field_data/profiles.json``) is a horizontal band with its
+the chosen condition's profile (the site's ``site.toml``) is a horizontal band with its
 own disc sizes, density (from Table 1's unit weight) and contact parameters (Table 2 or a
 parameter file); a preset with a :class:`Zone` fills each band with fine discs near the
 pile's path and coarse ones farther out (:func:`site_regions`). All bands are generated together by radius expansion, settled under
@@ -113,12 +113,32 @@ class Preset:
                 return rmin, rmax
         return self.rmin, self.rmax
 
-    def with_layer_radii(self, layer_radii) -> "Preset":
-        """A copy with per-layer radii; checks keys and values."""
+    def for_site(self, site) -> "Preset":
+        """The preset for ``site``'s pile: container width and zone widths scaled by its
+        diameter over the reference pile's (the presets are drawn for paper Sec. 2.3's
+        180 mm pipe; the same preset at Xi'an is unchanged), the site's container width
+        where it gives one, and the fine radii of layers whose site data name them."""
+        scale = site.pile.scale
+        width = site.container_width_m or self.width_m * scale
+        zone = self.zone
+        if zone is not None and scale != 1.0:
+            zone = replace(zone, width_m=zone.width_m * scale,
+                           transition_m=zone.transition_m * scale,
+                           bore_width_m=zone.bore_width_m * scale)
+        radii = tuple((s.key, *s.radii) for s in site.layers.values() if s.radii)
+        if width == self.width_m and zone is self.zone and not radii:
+            return self
+        return replace(self, width_m=width, zone=zone, layer_radii=radii)
+
+    def with_layer_radii(self, layer_radii, site=None) -> "Preset":
+        """A copy with per-layer radii (over the preset's own); checks keys and values."""
         from ..field import layer_key
-        checked = []
+        if not layer_radii:
+            return self
+        checked = [r for r in self.layer_radii
+                   if r[0] not in {layer_key(n, site) for n, _, _ in layer_radii}]
         for name, rmin, rmax in layer_radii:
-            key = layer_key(name)
+            key = layer_key(name, site)
             if not (0 < rmin <= rmax <= 0.2):
                 raise ValueError(f"layer radii for {key}: rmin = {rmin!r}, rmax = {rmax!r}; "
                                  "allowed 0 < rmin <= rmax <= 0.2 m")

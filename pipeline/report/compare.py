@@ -22,10 +22,12 @@ import pandas as pd
 
 from jackdem.dem.jsonsafe import json_ready
 
-from ..field import load_curves, load_key_points, load_profiles
+from ..field import load_curves, load_key_points, site_of
 
 GRID_STEP_M = 0.2
 PROVENANCE_WEIGHTS = {"reported": 1.0, "described": 0.5, "interpolated": 0.25}
+#: a model-made record's points (an example site's) weigh as reported ones
+SYNTHETIC_WEIGHT = {"synthetic": 1.0}
 #: change points sought in each gradient curve (the paper describes two to three sudden
 #: slope changes per condition over 0-6 m, Sec. 3)
 CHANGE_POINTS = 3
@@ -142,13 +144,6 @@ def mutation(depths, values, z_entry: float, step_m: float = GRID_STEP_M) -> flo
     return r1 / r0 - 1.0 if r0 and math.isfinite(r0) and math.isfinite(r1) else math.nan
 
 
-def _layer_top(condition: str, key: str) -> float | None:
-    for item in load_profiles()[condition]:
-        if item["key"] == key:
-            return float(item["top_m"])
-    return None
-
-
 def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     """Metrics of one condition: simulated runs (one per site seed; their mean is compared,
     their spread reported) against the condition's field piles."""
@@ -162,10 +157,13 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     wide = piles.pivot(index="depth_m", columns="pile", values="total_kN").reindex(depths)
     prov = piles.pivot(index="depth_m", columns="pile", values="provenance").reindex(depths)
     field_mean = wide.mean(axis=1).to_numpy()
+    weights = dict(PROVENANCE_WEIGHTS)
+    if (piles["provenance"] == "synthetic").any():
+        weights.update(SYNTHETIC_WEIGHT)
     out = {"condition": condition, "runs": len(runs), "grid_step_m": GRID_STEP_M,
-           "weights": PROVENANCE_WEIGHTS,
+           "weights": weights,
            "weighting": "RMSE weighs each field point by its provenance: " + ", ".join(
-               f"{k} {w:g}" for k, w in PROVENANCE_WEIGHTS.items()),
+               f"{k} {w:g}" for k, w in weights.items()),
            "depth_range_m": [float(np.nanmin(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
                              else None,
                              float(np.nanmax(depths[np.isfinite(sim)])) if np.isfinite(sim).any()
@@ -176,11 +174,11 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
     reached = np.isfinite(sim)
     for pile in wide.columns:
         f = wide[pile].to_numpy()
-        w = prov[pile].map(PROVENANCE_WEIGHTS).to_numpy(float)
+        w = prov[pile].map(weights).to_numpy(float)
         rmse = weighted_rmse(sim, f, w)
         peak = float(np.nanmax(f[reached])) if reached.any() else math.nan
         out["piles"][pile] = {"rmse_kN": rmse, "nrmse": rmse / peak if peak else math.nan}
-    w_mean = prov.apply(lambda col: col.map(PROVENANCE_WEIGHTS)).mean(axis=1).to_numpy(float)
+    w_mean = prov.apply(lambda col: col.map(weights)).mean(axis=1).to_numpy(float)
     out["rmse_kN"] = weighted_rmse(sim, field_mean, w_mean)
     peak_reached = float(np.nanmax(field_mean[reached])) if reached.any() else math.nan
     out["nrmse"] = out["rmse_kN"] / peak_reached if peak_reached else math.nan
@@ -200,7 +198,8 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
                             "matched": match_change_points(cp_field, cp_sim),
                             "method": f"ruptures Binseg (l2) on dR/dz, {CHANGE_POINTS} "
                                       "breaks; field: mean of the three piles"}
-    if condition == "a":
+    expect = site_of(None).condition(condition).expect
+    if expect.drop_layer is not None:
         f = peak_and_drop(depths, field_mean)
         s = peak_and_drop(depths, sim)
         # a run that stops above the field peak (plus the drop window) has no peak to compare
@@ -213,14 +212,15 @@ def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
         out.update({"peak_kN": s["peak_kN"], "peak_depth_m": s["peak_depth_m"],
                     "drop_ratio": s["drop_ratio"], "field_peak_kN": f["peak_kN"],
                     "field_peak_depth_m": f["peak_depth_m"], "field_drop_ratio": f["drop_ratio"],
-                    "drop_definition": "1 − min(R within 1 m after the peak) / peak; the paper "
-                                       "reports 'about 50 %' (Sec. 3)"})
-    if condition == "b":
-        z4 = _layer_top("b", "coarse_sand")
+                    "drop_definition": "1 − min(R within 1 m after the peak) / peak"
+                                       + _noted(expect.drop_note)})
+    if expect.jump_layer is not None:
+        z4 = site_of(None).condition(condition).layer_top(expect.jump_layer)
         out.update({"mutation": mutation(depths, sim, z4), "field_mutation": mutation(
             depths, field_mean, z4), "mutation_depth_m": z4,
-            "mutation_definition": "R(z + 0.2 m)/R(z) − 1 as the tip enters the coarse sand; "
-                                   "field 7.4-13.7 % (Sec. 3)",
+            "mutation_definition": "R(z + 0.2 m)/R(z) − 1 as the tip enters the "
+                                   f"{expect.jump_layer.replace('_', ' ')}"
+                                   + _noted(expect.jump_note),
             "final_kN": _at(depths, sim, float(depths.max())),
             "field_final_kN": _at(depths, field_mean, float(depths.max()))})
     if spread is not None:
@@ -299,8 +299,15 @@ def plug_stages(frame: pd.DataFrame, n_stages: int = 3) -> list[dict]:
     return json_ready(stages)
 
 
-#: paper Sec. 4.3.1: stages of the simulated plug length
-PAPER_PLUG_STAGES = {"a": [(0, 1), (1, 2), (2, 4), (4, 6)], "b": [(0, 2), (2, 4), (4, 6)]}
+def _noted(note: str) -> str:
+    return f"; {note}" if note else ""
+
+
+def expected_plug_stages(condition: str) -> list[tuple[float, float]]:
+    """The depths of the plug stages the site expects of ``condition`` (Xi'an: paper
+    Sec. 4.3.1's stages of the simulated plug length)."""
+    stages = site_of(None).condition(condition).expect.plug_stages
+    return [(a, b) for _, a, b in stages]
 
 
 def compare_runs(run_dirs) -> dict:
@@ -319,11 +326,11 @@ def compare_runs(run_dirs) -> dict:
         by_condition.setdefault(condition, []).append(frame)
         if "plug_length_m" in frame:
             stages.setdefault(condition, {})[str(run_dir)] = plug_stages(
-                frame, len(PAPER_PLUG_STAGES[condition]))
+                frame, max(2, len(expected_plug_stages(condition))))
         mechanism.setdefault(condition, {})[str(run_dir)] = scorecard(frame, condition)
     out = {c: compare_condition(frames, c) for c, frames in sorted(by_condition.items())}
     for c in out:
         out[c]["mechanism"] = mechanism.get(c, {})
         out[c]["plug_stages"] = stages.get(c, {})
-        out[c]["paper_plug_stages_m"] = PAPER_PLUG_STAGES[c]
+        out[c]["paper_plug_stages_m"] = expected_plug_stages(c)
     return out

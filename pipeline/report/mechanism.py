@@ -21,44 +21,32 @@ import pandas as pd
 
 from jackdem.dem.jsonsafe import json_ready
 
-from ..field import load_profiles
+from ..field import site_of
 
 STALL_IFR = 0.3
 MIN_STAGE_M = 0.4
 IFR_WINDOW_M = 0.2
 DEPTH_TOLERANCE_M = 0.3
-#: the drop after the soft→hard interface of condition a that counts as the paper's
-#: "plummeted" (the field shows about 50 %, Sec. 3; issue 23 asks for at least 30 %)
-DROP_AT_LEAST = 0.30
-#: the coarse-sand jump of condition b (field 7.4-13.7 %, Sec. 3; issue 23: 5-20 %)
-JUMP_RANGE = (0.05, 0.20)
 
-#: Sec. 4.3.1, the stages of the simulated plug length, with the sentences they rest on
-PAPER_STAGES = {
-    "a": {"stages": [("growth", 0.0, 1.0), ("stall", 1.0, 2.0), ("growth", 2.0, 4.0),
-                     ("stall", 4.0, 6.0)],
-          "quote": "the development curve for soil plug length with penetration depth can "
-                   "be divided into four stages: 0-1 m, 1-2 m, 2-4 m, and 4-6 m ... When "
-                   "the penetration depth is 1-2 m, the soil plug length almost remains "
-                   "unchanged ... in the last 4-6 m stage, there is another stable stage "
-                   "(Sec. 4.3.1)"},
-    "b": {"stages": [("growth", 0.0, 2.0), ("stall", 2.0, 4.0), ("growth", 4.0, 6.0)],
-          "quote": "the development curve of soil plug length with penetration depth can be "
-                   "divided into three stages: 0-2 m, 2-4 m, and 4-6 m ... the length of the "
-                   "soil plug no longer changes within the 2-4 m stage (Sec. 4.3.1)"},
-}
+#: the generic checks' sentences (the site's expectations bring their own quotes)
 QUOTES = {
-    "drop": "the pile tip entered the middle sand layer from the filling sand layer ... the "
-            "soil arch temporarily failed ... Therefore, the pile penetration resistance "
-            "plummeted (Sec. 4.3.1); field: about 50 % (Sec. 3)",
-    "jump": "when the pile penetration depth reached 4 m, the pile touched the coarse sand "
-            "layer (Sec. 4.3.1); field jump 7.4-13.7 % (Sec. 3)",
     "inner": "the variation trend of the total frictional resistance is basically dominated "
              "by the inner frictional resistance (Sec. 4.3.2)",
     "stall_inner": "When the soil plug length is stable, the soil-plugging effect is obvious, "
                    "and the inner frictional resistance is large ... when the soil plug "
                    "length increases ... the friction is low (Sec. 4.3.2)",
 }
+
+
+def expectations(condition: str, site=None):
+    """The site's expectations of ``condition`` (:class:`jackdem.pipeline.sites.
+    Expectations`): for Xi'an the plug stages of paper Sec. 4.3.1, the drop after the
+    filling sand (a) and the coarse-sand jump (b), each with its sentence."""
+    return site_of(site).condition(condition).expect
+
+
+def paper_stages(condition: str, site=None) -> list[tuple[str, float, float]]:
+    return list(expectations(condition, site).plug_stages)
 
 
 def _grid(frame: pd.DataFrame, column: str, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -118,8 +106,8 @@ def _check(cid: str, statement: str, quote: str, measured, expected: str, met, b
 def _boundary_checks(condition: str, segments: list[dict], deepest: float) -> list[dict]:
     """Each boundary of the paper's stages: a detected boundary with the same change of
     kind within ± DEPTH_TOLERANCE_M."""
-    paper = PAPER_STAGES[condition]
-    stages = paper["stages"]
+    expect = expectations(condition)
+    stages, quote = expect.plug_stages, expect.plug_stages_quote
     found = [(segments[i]["kind"], segments[i + 1]["kind"], segments[i]["to_m"])
              for i in range(len(segments) - 1)]
     checks = []
@@ -128,7 +116,7 @@ def _boundary_checks(condition: str, segments: list[dict], deepest: float) -> li
         label = f"{before[0]} → {after[0]} at {z:g} m"
         if deepest < z + DEPTH_TOLERANCE_M - 1e-9:
             checks.append(_check(f"stage_{before[0]}_to_{after[0]}_{z:g}m",
-                                 f"plug: {label}", paper["quote"], None,
+                                 f"plug: {label}", quote, None,
                                  f"{z - DEPTH_TOLERANCE_M:g}-{z + DEPTH_TOLERANCE_M:g} m",
                                  None, "not reached", "m"))
             continue
@@ -136,7 +124,7 @@ def _boundary_checks(condition: str, segments: list[dict], deepest: float) -> li
         nearest = min(same, key=lambda d: abs(d - z)) if same else None
         miss = None if nearest is None else abs(nearest - z)
         checks.append(_check(
-            f"stage_{before[0]}_to_{after[0]}_{z:g}m", f"plug: {label}", paper["quote"],
+            f"stage_{before[0]}_to_{after[0]}_{z:g}m", f"plug: {label}", quote,
             nearest, f"{z - DEPTH_TOLERANCE_M:g}-{z + DEPTH_TOLERANCE_M:g} m",
             nearest is not None and miss <= DEPTH_TOLERANCE_M + 1e-9,
             "no such change" if nearest is None else f"{nearest - z:+.2f} m", "m"))
@@ -146,13 +134,6 @@ def _boundary_checks(condition: str, segments: list[dict], deepest: float) -> li
 def _window(z, v, lo, hi):
     sel = (z >= lo - 1e-9) & (z <= hi + 1e-9) & np.isfinite(v)
     return v[sel]
-
-
-def _interface(condition: str, key: str) -> float | None:
-    for layer in load_profiles()[condition]:
-        if layer["key"] == key:
-            return float(layer["top_m"])
-    return None
 
 
 def running_mean(z: np.ndarray, v: np.ndarray, width: float) -> np.ndarray:
@@ -165,7 +146,8 @@ def running_mean(z: np.ndarray, v: np.ndarray, width: float) -> np.ndarray:
     return out
 
 
-def drop_check(frame: pd.DataFrame, z_interface: float) -> dict:
+def drop_check(frame: pd.DataFrame, z_interface: float, at_least: float = 0.30,
+               quote: str = "") -> dict:
     """1 − (least resistance in the 1 m below the interface) / (peak in the 1 m above), on
     the resistance averaged over IFR_WINDOW_M: a DEM record row by row fluctuates by a
     third between neighbouring 0.02 m rows (a stiff packing's force chains build and
@@ -178,31 +160,33 @@ def drop_check(frame: pd.DataFrame, z_interface: float) -> dict:
     deepest = float(np.nanmax(z)) if z.size else 0.0
     if not above.size or deepest < z_interface + 1.0 - 1e-9:
         return _check("drop_after_interface", f"resistance drops after the soft→hard "
-                      f"interface at {z_interface:g} m", QUOTES["drop"], None,
-                      f"≥ {DROP_AT_LEAST:.0%}", None, "not reached")
+                      f"interface at {z_interface:g} m", quote, None,
+                      f"≥ {at_least:.0%}", None, "not reached")
     drop = 1.0 - float(below.min()) / float(above.max()) if above.max() > 0 else math.nan
     return _check("drop_after_interface", f"resistance drops after the soft→hard interface "
                   f"at {z_interface:g} m (peak in the 1 m above vs least in the 1 m below, "
                   f"{IFR_WINDOW_M:g} m means)",
-                  QUOTES["drop"], drop, f"≥ {DROP_AT_LEAST:.0%}", drop >= DROP_AT_LEAST,
-                  f"{drop - DROP_AT_LEAST:+.0%}", "fraction")
+                  quote, drop, f"≥ {at_least:.0%}", drop >= at_least,
+                  f"{drop - at_least:+.0%}", "fraction")
 
 
-def jump_check(frame: pd.DataFrame, z_interface: float, step: float = 0.2) -> dict:
-    """R(z + 0.2 m)/R(z) − 1 as the tip enters the coarse sand (the comparison's
-    ``mutation``)."""
+def jump_check(frame: pd.DataFrame, z_interface: float, step: float = 0.2,
+               layer: str = "layer", jump_range: tuple[float, float] = (0.05, 0.20),
+               quote: str = "") -> dict:
+    """R(z + 0.2 m)/R(z) − 1 as the tip enters ``layer`` (the comparison's
+    ``mutation``); the check is called ``<layer>_jump``."""
     z, r = _grid(frame, "total_kN", 0.02)
     deepest = float(z.max()) if z.size else 0.0
+    name, lo, hi = layer.replace("_", " "), *jump_range
     if deepest < z_interface + step - 1e-9:
-        return _check("coarse_sand_jump", f"resistance jumps as the tip enters the coarse "
-                      f"sand at {z_interface:g} m", QUOTES["jump"], None,
-                      f"{JUMP_RANGE[0]:.0%}-{JUMP_RANGE[1]:.0%}", None, "not reached")
+        return _check(f"{layer}_jump", f"resistance jumps as the tip enters the {name} "
+                      f"at {z_interface:g} m", quote, None,
+                      f"{lo:.0%}-{hi:.0%}", None, "not reached")
     r0, r1 = np.interp(z_interface, z, r), np.interp(z_interface + step, z, r)
     jump = r1 / r0 - 1.0 if r0 > 0 else math.nan
-    lo, hi = JUMP_RANGE
     by = 0.0 if lo <= jump <= hi else (jump - lo if jump < lo else jump - hi)
-    return _check("coarse_sand_jump", f"resistance jumps as the tip enters the coarse sand "
-                  f"at {z_interface:g} m: R(z + 0.2 m)/R(z) − 1", QUOTES["jump"], jump,
+    return _check(f"{layer}_jump", f"resistance jumps as the tip enters the {name} "
+                  f"at {z_interface:g} m: R(z + 0.2 m)/R(z) − 1", quote, jump,
                   f"{lo:.0%}-{hi:.0%}", lo <= jump <= hi, f"{by:+.0%}", "fraction")
 
 
@@ -248,22 +232,27 @@ def _share(inner, outer, z, segment) -> float | None:
 
 
 def scorecard(frame: pd.DataFrame, condition: str) -> dict:
-    """The mechanism checks of one run of ``condition`` ('a' or 'b')."""
-    if condition not in PAPER_STAGES:
-        raise ValueError(f"condition = {condition!r}: allowed a, b")
+    """The mechanism checks of one run of ``condition``: the site's expectations of it
+    (plug stages, a drop, a jump) and the generic friction checks."""
+    site = site_of(None)
+    cond = site.condition(condition)
+    expect = cond.expect
     deepest = float(frame["depth_m"].max()) if len(frame) else 0.0
     segments = plug_segments(frame) if "plug_length_m" in frame else []
     checks = _boundary_checks(condition, segments, deepest) if segments else []
-    if condition == "a":
-        checks.append(drop_check(frame, _interface("a", "medium_sand") or 2.0))
-    else:
-        checks.append(jump_check(frame, _interface("b", "coarse_sand") or 4.0))
+    if expect.drop_layer is not None:
+        checks.append(drop_check(frame, cond.layer_top(expect.drop_layer),
+                                 expect.drop_at_least, expect.drop_quote))
+    if expect.jump_layer is not None:
+        checks.append(jump_check(frame, cond.layer_top(expect.jump_layer),
+                                 layer=expect.jump_layer, jump_range=expect.jump_range,
+                                 quote=expect.jump_quote))
     checks += friction_checks(frame, segments)
     judged = [c for c in checks if c["met"] is not None]
     return json_ready({
         "condition": condition, "deepest_m": deepest, "stages": segments,
         "paper_stages": [{"kind": k, "from_m": a, "to_m": b}
-                         for k, a, b in PAPER_STAGES[condition]["stages"]],
+                         for k, a, b in expect.plug_stages],
         "checks": checks, "met": sum(c["met"] for c in judged), "judged": len(judged),
         "definition": f"stall: IFR ≤ {STALL_IFR} over ≥ {MIN_STAGE_M} m (IFR over "
                       f"{IFR_WINDOW_M} m windows); stage depths within ± "

@@ -18,7 +18,7 @@ also API RP 2GEO 2011, Commentary C.8.1.4) for open-ended piles in compression:
   above the tip, f/f_c = 1 (compression).
 
 The cone resistances are not measured at the site (the paper reports none):
-:data:`TYPICAL_QC_MPA` gives a typical range per Table 1 soil, an assumption stated in
+:func:`typical_qc` gives a typical range per Table 1 soil, an assumption stated in
 every result. The band's low edge takes the low q_c and a coring pile, its high edge the
 high q_c and a plugged pile.
 """
@@ -28,40 +28,53 @@ import math
 
 import numpy as np
 
-from ..field import load_curves, load_layers, load_profiles
+from ..field import load_curves, load_layers, load_profiles, site_of
 from .baseline import layer_at as profile_layer
 
-D_OUT, D_IN = 0.18, 0.164  # m (paper Sec. 2.3)
 D_CPT = 0.0357  # m, a 10 cm² cone
 DELTA_F_DEG = 29.0  # UWA-05's interface friction angle
-A_FULL = math.pi * D_OUT ** 2 / 4
-A_ANNULUS = math.pi * (D_OUT ** 2 - D_IN ** 2) / 4
 
-#: typical cone resistance q_c (MPa) of each Table 1 soil at a few metres' depth, for its
-#: description and bearing capacity (Table 1): ranges of the soil types in Lunne,
-#: Robertson & Powell (1997, "Cone Penetration Testing in Geotechnical Practice") and
-#: Robertson & Cabal (2015, "Guide to Cone Penetration Testing"). An assumption, not a
-#: measurement at the site.
-TYPICAL_QC_MPA = {
-    "artificial_fill": (0.5, 3.0),   # plain fill, loose (bearing capacity 85 kPa)
-    "filling_sand": (2.0, 8.0),      # loose to medium sand fill (150 kPa)
-    "medium_sand": (5.0, 15.0),      # medium dense medium sand (200 kPa)
-    "silty_clay": (1.0, 3.0),        # firm to stiff silty clay (160 kPa)
-    "coarse_sand": (10.0, 25.0),     # medium dense to dense coarse sand (250 kPa)
-}
-QC_SOURCE = ("typical q_c of each soil type (Lunne et al. 1997; Robertson & Cabal 2015), "
-             "assumed for Table 1's descriptions and bearing capacities: no CPT at the site")
+
+def pipe(site=None) -> tuple[float, float]:
+    """(outer, inner) diameter of the site's pile (m; Xi'an: paper Sec. 2.3)."""
+    spec = site_of(site).pile
+    return spec.outer_diameter_m, spec.inner_diameter_m
+
+
+def full_area(site=None) -> float:
+    return math.pi * pipe(site)[0] ** 2 / 4
+
+
+def annulus_area(site=None) -> float:
+    d, di = pipe(site)
+    return math.pi * (d ** 2 - di ** 2) / 4
+
+
+def typical_qc(site=None) -> dict[str, tuple[float, float]]:
+    """Typical cone resistance q_c (MPa) of each layer of the site at a few metres' depth
+    (``typical_qc_MPa`` in its site.toml; Xi'an: ranges of the Table 1 soil types in
+    Lunne, Robertson & Powell 1997 and Robertson & Cabal 2015, an assumption, not a
+    measurement at the site). Layers without one are left out."""
+    return {s.key: s.typical_qc_MPa for s in site_of(site).layers.values()
+            if s.typical_qc_MPa is not None}
+
+
+QC_SOURCE = ("typical q_c of each soil type (the site's typical_qc_MPa; for Xi'an Lunne et al. "
+             "1997 and Robertson & Cabal 2015), assumed for Table 1's descriptions and bearing "
+             "capacities: no CPT at the site")
 
 
 def area_ratio(ifr: float) -> float:
-    """UWA-05's effective area ratio of the 180 mm pipe at incremental filling ratio IFR."""
-    return 1.0 - ifr * (D_IN / D_OUT) ** 2
+    """UWA-05's effective area ratio of the site's pipe at incremental filling ratio IFR."""
+    d_out, d_in = pipe()
+    return 1.0 - ifr * (d_in / d_out) ** 2
 
 
 def uwa05_capacity(depth_m: float, layer_at, qc_of, ifr: float, step_m: float = 0.02) -> dict:
     """UWA-05 base and shaft capacity (kN) at tip depth ``depth_m``: ``layer_at(z)`` gives
     the soil at depth z, ``qc_of(row)`` its cone resistance (MPa)."""
     ar = area_ratio(ifr)
+    D_OUT = pipe()[0]  # noqa: N806 (the formula's symbol)
     # UWA-05 takes q_c averaged over 1.5 D above and below the tip
     window = np.linspace(max(depth_m - 1.5 * D_OUT, 0.0), depth_m + 1.5 * D_OUT, 13)
     q_b = (0.15 + 0.45 * ar) * float(np.mean([qc_of(layer_at(z)) for z in window])) * 1e3
@@ -76,7 +89,8 @@ def uwa05_capacity(depth_m: float, layer_at, qc_of, ifr: float, step_m: float = 
         sigma_rd = qc / 10.0 * (qc / max(sigma_v, 1.0)) ** -0.33 * (D_CPT / D_OUT)
         shaft += (sigma_rc + sigma_rd) * math.tan(math.radians(DELTA_F_DEG)) * math.pi * D_OUT * dz
         z += dz
-    return {"base_kN": q_b * A_FULL, "shaft_kN": shaft, "total_kN": q_b * A_FULL + shaft}
+    base = q_b * full_area()
+    return {"base_kN": base, "shaft_kN": shaft, "total_kN": base + shaft}
 
 
 def _layer_lookup(condition: str):
@@ -103,6 +117,18 @@ def plausibility(condition: str, depths_m=(1, 2, 3, 4, 5, 6)) -> dict:
     curves = load_curves()
     mine = curves[curves["condition"] == condition]
     layer_at = _layer_lookup(condition)
+    qc = typical_qc()
+    in_profile = {layer["key"] for layer in site_of(None).condition(condition).layers}
+    method = ("UWA-05 (Lehane, Schneider & Xu 2005; API RP 2GEO 2011 C.8.1.4), open-ended "
+              "pipe in compression; band: low q_c and coring (IFR 1) to high q_c and "
+              "plugged (IFR 0)")
+    if not in_profile <= set(qc):
+        missing = sorted(in_profile - set(qc))
+        return {"condition": condition, "rows": [], "above_band_at_m": [],
+                "beyond_any_soil_at_m": [], "method": method, "qc_source": QC_SOURCE,
+                "statement": "Not judged: the site gives no typical_qc_MPa for "
+                             + ", ".join(missing) + "."}
+    d_out = pipe()[0]
     rows = []
     for z in depths_m:
         at = mine[np.isclose(mine["depth_m"], z)]
@@ -110,21 +136,22 @@ def plausibility(condition: str, depths_m=(1, 2, 3, 4, 5, 6)) -> dict:
             continue
         values = at["total_kN"].to_numpy(float)
         mean = float(values.mean())
-        low = uwa05_capacity(z, layer_at, lambda r: TYPICAL_QC_MPA[r.name][0], ifr=1.0)
-        high = uwa05_capacity(z, layer_at, lambda r: TYPICAL_QC_MPA[r.name][1], ifr=0.0)
+        low = uwa05_capacity(z, layer_at, lambda r: qc[r.name][0], ifr=1.0)
+        high = uwa05_capacity(z, layer_at, lambda r: qc[r.name][1], ifr=0.0)
         tip = layer_at(max(z - 1e-6, 0.0))  # as the baseline: the layer the tip is in
         rows.append({
             "depth_m": float(z), "tip_layer": tip.name, "field_kN": mean,
             "field_range_kN": [float(values.min()), float(values.max())],
-            "q_full_base_MPa": mean / A_FULL / 1e3,
-            "q_annulus_MPa": mean / A_ANNULUS / 1e3,
-            "mean_unit_shaft_kPa": mean / (math.pi * D_OUT * z),
+            "q_full_base_MPa": mean / full_area() / 1e3,
+            "q_annulus_MPa": mean / annulus_area() / 1e3,
+            "mean_unit_shaft_kPa": mean / (math.pi * d_out * z),
             "band_kN": [low["total_kN"], high["total_kN"]],
-            "tip_qc_range_MPa": list(TYPICAL_QC_MPA[tip.name]),
+            "tip_qc_range_MPa": list(qc[tip.name]),
             "implied_uniform_qc_MPa": uniform_qc_for(mean, z, condition),
             "above_band": mean > high["total_kN"], "below_band": mean < low["total_kN"]})
     outside = [r for r in rows if r["above_band"]]
-    highest = max(hi for _, hi in TYPICAL_QC_MPA.values())
+    stiffest = max((k for k in qc if k in in_profile), key=lambda k: qc[k][1])
+    highest = qc[stiffest][1]
     beyond_any = [r for r in outside if r["implied_uniform_qc_MPa"] > highest]
     if outside:
         statement = ("Above UWA-05's band for the Table 1 soils at " + "; ".join(
@@ -134,7 +161,8 @@ def plausibility(condition: str, depths_m=(1, 2, 3, 4, 5, 6)) -> dict:
             for r in outside) + ".")
         if beyond_any:
             statement += (" At " + ", ".join(f"{r['depth_m']:g} m" for r in beyond_any)
-                          + f" that is beyond any Table 1 soil (the stiffest, the coarse sand, "
+                          + f" that is beyond any Table 1 soil (the stiffest, the "
+                          f"{stiffest.replace('_', ' ')}, "
                           f"is typically at most {highest:g} MPa): the soil there is much "
                           "stronger in situ than Table 1 says, or the record holds something "
                           "else (a section joint, an obstruction, the reading).")
@@ -144,6 +172,4 @@ def plausibility(condition: str, depths_m=(1, 2, 3, 4, 5, 6)) -> dict:
         "condition": condition, "rows": rows,
         "above_band_at_m": [r["depth_m"] for r in outside],
         "beyond_any_soil_at_m": [r["depth_m"] for r in beyond_any],
-        "method": "UWA-05 (Lehane, Schneider & Xu 2005; API RP 2GEO 2011 C.8.1.4), open-ended "
-                  "pipe in compression; band: low q_c and coring (IFR 1) to high q_c and "
-                  "plugged (IFR 0)", "qc_source": QC_SOURCE, "statement": statement}
+        "method": method, "qc_source": QC_SOURCE, "statement": statement}

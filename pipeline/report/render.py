@@ -24,13 +24,14 @@ from jackdem.calib.plots import property_label, subplots
 from jackdem.dem.provenance import portable_path
 
 from .baseline import BaselineInputs, static_capacity
-from .compare import CompareError, compare_condition, load_run, plug_stages
-from .compare import PAPER_PLUG_STAGES
+from .compare import CompareError, compare_condition, expected_plug_stages, load_run
+from .compare import plug_stages
 from .mechanism import scorecard
 from .plausibility import plausibility
 from ..calibration.table2 import within_half_odds
 from ..discrepancy.section import parameter_text
-from ..field import LAYER_KEYS, load_curves, load_key_points, load_layers
+from ..field import has_table2, site_of, layer_keys, load_curves, load_key_points, load_layers
+from ..field import FIELD_DATA
 from ..io import file_png, write_text
 from ..soils import table2_parameters
 
@@ -142,13 +143,13 @@ def plug_plot(condition, frames, seeds=None):
                      label=label)
     for a, name in zip(axes, ("plug length (m)", "PLR = L/z", "IFR (5-row mean)")):
         a.set(xlabel=name)
-        for top, _ in PAPER_PLUG_STAGES[condition][1:]:
+        for top, _ in expected_plug_stages(condition)[1:]:
             a.axhline(top, color="grey", ls=":", lw=0.8)
     axes[0].set(ylabel="tip depth (m)")
     axes[0].set_ylim(max(float(f["depth_m"].max()) for f in frames), 0)
     axes[0].legend(fontsize=7)
     deepest = max(float(f["depth_m"].max()) for f in frames)
-    tops = [top for top, _ in PAPER_PLUG_STAGES[condition][1:]]
+    tops = [top for top, _ in expected_plug_stages(condition)[1:]]
     off = [f"{t:g}" for t in tops if t > deepest]
     fig.suptitle(f"condition {condition}: soil plug (dotted: the paper's stage boundaries, "
                  "Sec. 4.3.1" + (f"; at {', '.join(off)} m, deeper than these runs"
@@ -244,16 +245,20 @@ def verdict(condition: str, m: dict) -> str:
                      "of the depths.")
     if m.get("peak_note"):
         parts.append(m["peak_note"][0].upper() + m["peak_note"][1:] + ".")
-    if condition == "a" and m.get("peak_kN") is not None:
+    if m.get("peak_kN") is not None:
         ratio = m["peak_kN"] / m["field_peak_kN"]
         parts.append(f"Its peak is {m['peak_kN']:.0f} kN at {m['peak_depth_m']:.1f} m against "
                      f"{m['field_peak_kN']:.0f} kN at {m['field_peak_depth_m']:.1f} m "
                      f"({100 * ratio:.0f} % of the field); the post-peak drop is "
-                     f"{100 * (m['drop_ratio'] or 0):.0f} % against about 50 %.")
-    if condition == "b" and m.get("final_kN") is not None:
+                     f"{100 * (m['drop_ratio'] or 0):.0f} % against the field's "
+                     f"{100 * (m.get('field_drop_ratio') or 0):.0f} %.")
+    if m.get("final_kN") is not None:
+        expect = site_of(None).condition(condition).expect
         parts.append(f"The final value is {m['final_kN']:.0f} kN against "
-                     f"{m['field_final_kN']:.0f} kN; the jump entering the coarse sand is "
-                     f"{100 * (m['mutation'] or 0):.1f} % against 7.4-13.7 %.")
+                     f"{m['field_final_kN']:.0f} kN; the jump entering the "
+                     f"{(expect.jump_layer or 'next layer').replace('_', ' ')} is "
+                     f"{100 * (m['mutation'] or 0):.1f} % against the field's "
+                     f"{100 * (m.get('field_mutation') or 0):.1f} %.")
     matched = [c for c in m.get("change_points", {}).get("matched", []) if c["offset_m"]
                is not None]
     if matched:
@@ -262,8 +267,32 @@ def verdict(condition: str, m: dict) -> str:
     return " ".join(parts)
 
 
+def runs_site(out) -> str | None:
+    """The site folder the runs under OUT were made on (run.json's config.site, relative
+    to the run), None for runs of the default site."""
+    from jackdem.dem.provenance import resolve_recorded
+
+    for dirs in find_runs(Path(out)).values():
+        for d in dirs:
+            try:
+                config = json.loads((Path(d) / "run.json").read_text()).get("config") or {}
+            except (OSError, ValueError):
+                continue
+            if config.get("site"):
+                return resolve_recorded(config["site"], Path(d))
+    return None
+
+
 def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
-    """Write OUT/report.html and OUT/report.md; return what went in (paths, metrics)."""
+    """Write OUT/report.html and OUT/report.md; return what went in (paths, metrics). The
+    report is of the site the runs were made on (:func:`runs_site`)."""
+    from ..sites import using_site
+
+    with using_site(runs_site(out)):
+        return _build_report(out, title)
+
+
+def _build_report(out, title: str) -> dict:
     from jinja2 import Environment, FileSystemLoader, select_autoescape
 
     out = Path(out)
@@ -273,7 +302,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
         raise CompareError(f"{cal_dir}: no table2.json (run 'jackdem table2 --out "
                            f"{cal_dir}' or 'jackdem run' first)")
     calibrations = {}
-    for key in LAYER_KEYS:
+    for key in layer_keys():
         f = cal_dir / f"calibrated_{key}.json"
         if f.is_file():
             calibrations[key] = json.loads(f.read_text())
@@ -284,7 +313,7 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
     rows = []
     for key, doc in calibrations.items():
         v = doc["verified"]
-        paper = table2_parameters(key)
+        paper = table2_parameters(key) if has_table2() else None
         for name, entry in v.items():
             if "target" not in entry:
                 continue
@@ -319,12 +348,12 @@ def build_report(out, title: str = "jackdem: simulated vs field") -> dict:
             "next_step": condition_next_step(metrics),
             "baseline_verdict": verdict(condition, baseline_metrics),
             # a segment shorter than a grid step is a breakpoint's artefact, not a stage
-            "stages": [[s for s in plug_stages(f, len(PAPER_PLUG_STAGES[condition]))
+            "stages": [[s for s in plug_stages(f, max(2, len(expected_plug_stages(condition))))
                         if s["to_m"] - s["from_m"] >= MIN_STAGE_SHOWN_M] for f in frames],
             "baseline_table": baseline_table(condition, base, metrics),
             "plausibility": plausibility(condition),
             "mechanism": [scorecard(f, condition) for f in frames],
-            "paper_stages": PAPER_PLUG_STAGES[condition],
+            "paper_stages": expected_plug_stages(condition),
             "images": {"resistance": _png(resistance_plot(condition, frames, base)),
                        "plug": _png(plug_plot(condition, frames,
                                               [load_run(d)[1]["config"].get("seed")
@@ -371,11 +400,11 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
     """Every diagnosis in OUT/discrepancy/*/, then the shipped field diagnoses that the
     run has none of its own for: its document and its HTML section (figures embedded)."""
     from ..discrepancy.section import render_section
-    from ..field import FIELD_DATA
 
     own = sorted((out / "discrepancy").glob("*/discrepancy.json"))
     names = {f.parent.name for f in own}
-    shipped_dir = (shipped_root or FIELD_DATA) / SHIPPED_DIAGNOSES
+    site = site_of(None)
+    shipped_dir = (shipped_root or site.root) / SHIPPED_DIAGNOSES
     shipped = [f for f in sorted(shipped_dir.glob("*/discrepancy.json"))
                if f.parent.name not in names]
     found = []
@@ -384,9 +413,10 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
         note = ""
         if doc_file in shipped:
             doc = {**doc, "shipped": True}
-            note = (f"Shipped with jackdem (field_data/{SHIPPED_DIAGNOSES}/"
+            where = site.root.name if site.root != FIELD_DATA else "field_data"
+            note = (f"Shipped with the site ({where}/{SHIPPED_DIAGNOSES}/"
                     f"{doc_file.parent.name}/), made with the shipped calibration "
-                    "(field_data/calibration/table2.json), not this run's: "
+                    f"({where}/calibration/table2.json), not this run's: "
                     "<code>jackdem run --diagnose 1</code> makes this run's own.")
         html = render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
                               file_png(doc_file.with_name("gaps.png")) or "",
