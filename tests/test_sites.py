@@ -2,6 +2,7 @@
 the template, every bad input with one clear error, and no Xi'an key in library code."""
 from __future__ import annotations
 
+import json
 import re
 import shutil
 from pathlib import Path
@@ -193,3 +194,30 @@ def test_site_commands(tmp_path, capsys):
     assert "site.toml: format: 3 is not a known site format" in err
     assert main(["jack", "--site", str(tmp_path / "nowhere"), "--preset", "test"]) == 2
     assert "no such folder" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_the_example_site_runs_to_a_report_of_its_own(tmp_path, monkeypatch):
+    """`jackdem run --site field_data/example_site --preset test` to a report that names the
+    site's own layers and condition (its shipped test-sized calibration is reused, so the
+    run jacks and reports: README 'Your own site')."""
+    from jackdem.pipeline.cli.main import main
+
+    example = ROOT / "field_data" / "example_site"
+    out = tmp_path / "run"
+    shutil.copytree(example / "calibration", out / "calibration")
+    monkeypatch.setenv("JACKDEM_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv(sites.SITE_ENV, raising=False)
+    try:
+        assert main(["-q", "run", "--site", str(example), "--preset", "test", "--seeds", "1",
+                     "--workers", "2", "--out", str(out)]) == 0
+    finally:
+        sites.use_site(None)
+    run_json = json.loads((out / "jack" / "dunes-test-seed0" / "run.json").read_text())
+    assert run_json["config"]["site"].endswith("example_site")
+    assert [x["key"] for x in run_json["layers"]] == ["dune_sand", "stiff_clay"]
+    assert run_json["geometric_factors"]["values"]["outer_m"] == pytest.approx(
+        3.141592653589793 * 0.14 / 2)  # the site's 140 mm pipe, not the paper's
+    report = (out / "report.md").read_text()
+    assert "dune sand" in report and "stiff clay" in report and "dunes" in report
+    assert not any(key.replace("_", " ") in report or key in report for key in XIAN_KEYS)

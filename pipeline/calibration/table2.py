@@ -158,9 +158,12 @@ def _odds_text(row: dict) -> str:
 
 
 def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
+    site = site_of(None)
+    beside = (f"beside {site.cite('published_parameters')}" if has_table2(site) else
+              f"(site {site.name!r} publishes no micro-parameters to set beside them)")
     lines = ["# Calibrated Table 2", "",
              "Micro-parameters (paper units: emod and bond strengths in kPa) found by "
-             "`jackdem table2`, beside the paper's Table 2 (field_data/paper_table2.csv). "
+             f"`jackdem table2`, {beside}. "
              "The inverse problem is not unique: the parameters need not match the paper's, "
              "the macro errors must be small.", "",
              "| layer | model | fric (paper) | kratio (paper) | emod kPa (paper) | "
@@ -176,7 +179,8 @@ def table2_markdown(rows: list[dict], paper_through_engine: dict | None) -> str:
                      f"({paper(r['emod_kPa_paper'], '.4g')}) | {bond} |")
     lines += ["", "Achieved macro properties (the verification: mean ± SE over n unseen "
               "specimens at the verification size, one verification per answer) beside the "
-              "targets (paper Table 1). φ of a layer without c ('/' in Table 1) is the fit "
+              f"targets ({site.label('layers')}). φ of a layer without c ('/' in Table 1) is "
+              "the fit "
               "with c = 0. 'within half': every target within half its tolerance; in "
               "brackets how likely that was on these n seeds, for this answer (its posterior "
               "SD and the specimens' scatter) and for a perfect one (the scatter alone: "

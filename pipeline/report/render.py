@@ -313,7 +313,9 @@ def _build_report(out, title: str) -> dict:
     rows = []
     for key, doc in calibrations.items():
         v = doc["verified"]
-        paper = table2_parameters(key) if has_table2() else None
+        # a site without published micro-parameters: nothing beside ours ("nan" prints "—")
+        paper = table2_parameters(key) if has_table2() else dict.fromkeys(
+            ("fric", "kratio", "emod", "cb_tens", "cb_shears", "rr_fric"), math.nan)
         for name, entry in v.items():
             if "target" not in entry:
                 continue
