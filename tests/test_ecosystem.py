@@ -60,7 +60,7 @@ def test_field_data_are_package_data_with_an_override(tmp_path, monkeypatch):
     monkeypatch.setenv(field.FIELD_DATA_ENV, str(other))
     assert field.field_data_root() == other.resolve()
     monkeypatch.setenv(field.FIELD_DATA_ENV, str(tmp_path / "nothing"))
-    with pytest.raises(field.FieldDataError, match="JACKDEM_FIELD_DATA.*soil_layers.csv"):
+    with pytest.raises(field.FieldDataError, match="JACKDEM_FIELD_DATA.*no site.toml"):
         field.field_data_root()
 
 
