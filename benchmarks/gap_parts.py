@@ -76,7 +76,7 @@ def diagnose_new_candidates(work: Path, out: Path, workers: int, conditions: str
     import shutil
 
     from jackdem.calib.executor import make_executor
-    from jackdem.dem.provenance import portable_path
+    from jackdem.dem.kit.provenance import portable_path
     from jackdem.pipeline.discrepancy.run import DiagnosisConfig, run_diagnosis
     from jackdem.pipeline.discrepancy.store import effects_key
     from jackdem.pipeline.effects import EFFECTS, check_effects
@@ -166,7 +166,7 @@ def main(argv=None) -> int:
                                                  / base["at"][d]["total_kN"] for d in row["at"]},
                         "field_over_model": {d: field[d] / row["at"][d]["total_kN"]
                                              for d in row["at"]}, "field_kN": field})
-    from jackdem.dem.provenance import provenance
+    from jackdem.dem.kit.provenance import provenance
     from jackdem.pipeline.io import write_json
     write_json(Path(args.out), {"params": "field_data/calibration/table2.json",
                                 "preset": "quick", "variants": VARIANTS, "runs": summary,

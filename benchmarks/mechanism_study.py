@@ -140,7 +140,7 @@ def ship(variant: str, results: dict) -> Path:
     """Write the variant as a --params file, ``field_data/mechanism/<variant>.json``: every
     layer's parameters, its pile_fric table and effects, what it changes, and its
     scorecard targets from the study."""
-    from jackdem.dem.provenance import provenance
+    from jackdem.dem.kit.provenance import provenance
     from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.io import write_json
     from jackdem.pipeline.soils import layer_parameters, read_pile_friction
@@ -225,7 +225,7 @@ def main(argv=None) -> int:
     cache = str(work / "cache")
     jobs = [(v, c, s) for s in seeds for v in variants for c in conditions]
 
-    from jackdem.dem.provenance import provenance
+    from jackdem.dem.kit.provenance import provenance
     from jackdem.pipeline.io import write_json
 
     out = Path(args.out)

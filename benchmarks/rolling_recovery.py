@@ -31,7 +31,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, versions  # noqa: E402
 from jackdem.calib.oedometer import DEFAULT_STAGES_KPA  # noqa: E402
-from jackdem.dem.atomic import atomic_open  # noqa: E402
+from jackdem.dem.kit.atomic import atomic_open  # noqa: E402
 from jackdem.pipeline.discrepancy.models import (LAB_CURVE_SETTINGS,  # noqa: E402
                                                  LAB_STRAIN_GRID, lab_task, smooth_on)
 from jackdem.pipeline.discrepancy.noise import (NoiseModel, finite_mask,  # noqa: E402

@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     print(f"reference bench: {bench_before:.1f} M particle-steps/s before, "
           f"{bench_after:.1f} after")
     if args.json:
-        from jackdem.dem.provenance import provenance
+        from jackdem.dem.kit.provenance import provenance
         from jackdem.pipeline.io import write_json
         write_json(args.json, {"core_seconds": medians, "evaluations": rows,
                                "workers": args.workers,

@@ -135,7 +135,7 @@ def main(argv=None) -> int:
               f"P(at least {k}) = {at_least(half[n], k):.2f}")
     summary["floor"] = floor(docs, rows, args.cost)
     if args.json:
-        from jackdem.dem.provenance import provenance
+        from jackdem.dem.kit.provenance import provenance
         from jackdem.pipeline.io import write_json
         write_json(args.json, {**summary, **provenance()})
     return 0

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from jackdem.dem.journal import Journal
+from jackdem.dem.kit.journal import Journal
 
 from .fit import (CENTRE_FRACTION, CONFIDENCE, CONTEXT_RANGES, SearchSpace, Target,
                   context_unit, estimate, fit_outputs, initial_design, next_batch)

@@ -148,7 +148,7 @@ def fit_macro(tests: list[BiaxialResult], oedo: OedometerResult | None = None) -
 
 def versions() -> dict:
     """The result-bearing library versions (:func:`dem.provenance.versions`)."""
-    from jackdem.dem.provenance import versions as library_versions
+    from jackdem.dem.kit.provenance import versions as library_versions
     return library_versions()
 
 

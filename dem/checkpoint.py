@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_open
+from .kit.atomic import atomic_open
 
 FORMAT = "jackdem.dem.checkpoint/1"
 

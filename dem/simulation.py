@@ -13,7 +13,7 @@ import numpy as np
 
 from . import checkpoint
 from . import kernels as K
-from .compile_note import announce_compilation
+from .kit.compile_note import announce_compilation
 from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY, WALL_TOUCHING
 from .errors import SimulationError
 from .materials import Materials

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .atomic import atomic_open
-from .log import LOG
+from .kit.atomic import atomic_open
+from .kit.log import LOG
 
 
 def contact_force_magnitude(sim) -> np.ndarray:

@@ -6,8 +6,8 @@ import base64
 import json
 from pathlib import Path
 
-from jackdem.dem.atomic import atomic_open
-from jackdem.dem.jsonsafe import json_default
+from jackdem.dem.kit.atomic import atomic_open
+from jackdem.dem.kit.jsonsafe import json_default
 
 
 def write_text(path, text: str) -> Path:

@@ -103,7 +103,7 @@ def run_all(config: RunConfig, executor, progress: bool = True, log=None) -> dic
 
 def _run_all(config: RunConfig, executor, progress: bool, log) -> dict:
     from jackdem.calib.calibrate import completed
-    from jackdem.dem.log import LOG, progress_bar
+    from jackdem.dem.kit.log import LOG, progress_bar
 
     from .calibration.table2 import calibrate_layers, write_table2
     from .field import FIELD_DATA, condition_names, site_of

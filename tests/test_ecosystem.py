@@ -67,7 +67,7 @@ def test_field_data_are_package_data_with_an_override(tmp_path, monkeypatch):
 def test_quiet_and_verbose_set_the_jackdem_logger(tmp_path, capsys):
     import logging
 
-    from jackdem.dem.log import LOG, configure
+    from jackdem.dem.kit.log import LOG, configure
 
     target = tmp_path / "t.py"
     try:

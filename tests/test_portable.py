@@ -4,7 +4,7 @@ import json
 import os
 from pathlib import Path
 
-from jackdem.dem.provenance import RESULT_LIBRARIES, portable_command, portable_path, provenance
+from jackdem.dem.kit.provenance import RESULT_LIBRARIES, portable_command, portable_path, provenance
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -28,7 +28,7 @@ import numpy as np
 from jackdem.calib.biaxial import QUASI_STATIC
 from jackdem.calib.calibrate import completed
 from jackdem.calib.interface import DEFAULT_SIGMA_N_KPA, InterfaceEvaluator
-from jackdem.dem.provenance import portable_path, provenance
+from jackdem.dem.kit.provenance import portable_path, provenance
 
 from ..field import layer_key
 from ..soils import layer_parameters, read_parameter_file, soil_sample

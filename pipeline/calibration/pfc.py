@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import re
 
-from jackdem.dem.provenance import version_line
+from jackdem.dem.kit.provenance import version_line
 
 from ..field import layer_keys, load_layers
 from ..soils import DEFAULT_POROSITY, read_parameter_file, soil_sample

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from jackdem.calib.calibrate import CalibrationError
 from jackdem.calib.odds import verification_odds
-from jackdem.dem.provenance import provenance
+from jackdem.dem.kit.provenance import provenance
 
 from ..field import has_table2, layer_keys, site_of
 from ..io import write_csv, write_json, write_text

@@ -5,8 +5,8 @@ import json
 import time
 from pathlib import Path
 
-from jackdem.dem.log import LOG
-from jackdem.dem.provenance import provenance
+from jackdem.dem.kit.log import LOG
+from jackdem.dem.kit.provenance import provenance
 
 from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
 from ..effects import EFFECTS, help_text

@@ -6,7 +6,7 @@ from __future__ import annotations
 import signal
 from contextlib import contextmanager
 
-from jackdem.dem.provenance import portable_command
+from jackdem.dem.kit.provenance import portable_command
 
 
 class Terminated(KeyboardInterrupt):

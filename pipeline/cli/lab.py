@@ -14,7 +14,7 @@ from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate
 from jackdem.calib.executor import make_executor
 from jackdem.calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
 from jackdem.calib.rate import DEFAULT_DENSITY_SCALES, DEFAULT_RATES, rate_study
-from jackdem.dem.provenance import provenance
+from jackdem.dem.kit.provenance import provenance
 
 from ..field import layer_keys, layer_key
 from ..io import save_figure, writable_folder, write_csv, write_json
@@ -50,7 +50,7 @@ def _warn_if_not_the_calibration_protocol(args, settings) -> None:
     """A calibrated parameter file records the size and rate its properties were judged
     at; tests at another size or rate give other values (size bias, rate effect), which
     reads as a failed calibration unless said."""
-    from jackdem.dem.log import LOG
+    from jackdem.dem.kit.log import LOG
 
     from ..soils import read_json_object
     if args.params is None:
@@ -130,7 +130,7 @@ def cmd_oedometer(args) -> dict:
 
 def cmd_rate_study(args) -> dict:
     key, sample, settings, out, meta = _setup(args)
-    from jackdem.dem.log import progress_bar
+    from jackdem.dem.kit.log import progress_bar
     rates = _floats(args.rates, "rates")
     scales = _floats(args.density_scales, "density-scales")
     seeds = list(range(args.seed, args.seed + args.seeds))
@@ -187,7 +187,7 @@ def _add_common(p, name: str) -> None:
 def cmd_table2(args) -> dict:
     """Every layer's Table 2 parameters through our lab tests, beside Table 1."""
     import pandas as pd
-    from jackdem.dem.log import progress_bar
+    from jackdem.dem.kit.log import progress_bar
 
     from ..field import load_layers
     from ..soils import table2_parameters

@@ -38,7 +38,7 @@ class _VersionAction(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from jackdem.dem.provenance import version_line
+        from jackdem.dem.kit.provenance import version_line
         print(version_line())
         parser.exit()
 
@@ -348,7 +348,7 @@ def _newest_run_folder() -> str:
 
 
 def _cmd_report(args) -> int:
-    from jackdem.dem.log import LOG
+    from jackdem.dem.kit.log import LOG
 
     from ..report.render import build_report
     out = args.out
@@ -451,7 +451,7 @@ def main(argv=None) -> int:
     # files, bounds, schedulers, run folders) end with a message and exit code 2, not a
     # traceback
     from jackdem.dem.errors import SimulationError
-    from jackdem.dem.log import NORMAL, QUIET, VERBOSE, configure
+    from jackdem.dem.kit.log import NORMAL, QUIET, VERBOSE, configure
 
     from .interrupt import exit_status, kept_and_next, sigterm_as_interrupt
     configure(QUIET if args.quiet else VERBOSE if args.verbose else NORMAL)

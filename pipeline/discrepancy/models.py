@@ -309,7 +309,7 @@ class PileModel:
     def describe(self) -> dict:
         from pathlib import Path
 
-        from jackdem.dem.provenance import portable_path
+        from jackdem.dem.kit.provenance import portable_path
         # the diagnosis folder is the work folder's parent; its record stays true when
         # the folder is copied (the shipped field diagnoses are)
         params = (portable_path(self.params_file, Path(self.work_dir).parent)

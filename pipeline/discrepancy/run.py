@@ -11,7 +11,7 @@ import contextlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from jackdem.dem.provenance import provenance
+from jackdem.dem.kit.provenance import provenance
 
 from ..field import FIELD_DATA, layer_key, site_of
 from ..io import file_png, save_figure, write_json, write_text
@@ -192,8 +192,8 @@ def run_diagnosis(config: DiagnosisConfig, log=None, executor=None) -> dict:
     model = build_model(config, measured)
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    from jackdem.dem.lock import folder_lock
-    from jackdem.dem.provenance import portable_command
+    from jackdem.dem.kit.lock import folder_lock
+    from jackdem.dem.kit.provenance import portable_command
     with folder_lock(out, portable_command()):  # one diagnosis appends to its store
         return _diagnose_into(config, measured, model, out, log, executor)
 
@@ -234,7 +234,7 @@ def recorded_measurement(path, out: Path) -> str:
     """The measurement file as a diagnosis records it, never a path of this machine: a
     file of jackdem's field data by its name there (``field_data/piles/curves.csv``),
     any other relative to the diagnosis folder."""
-    from jackdem.dem.provenance import portable_path
+    from jackdem.dem.kit.provenance import portable_path
     path = Path(path).resolve()
     try:
         return "field_data/" + path.relative_to(FIELD_DATA.resolve()).as_posix()

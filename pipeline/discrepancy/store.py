@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jackdem.dem.journal import Journal
+from jackdem.dem.kit.journal import Journal
 
 from .measured import Measured
 
@@ -129,7 +129,7 @@ class Runner:
         return max(1, (os.cpu_count() or 1) // max(1, tasks))
 
     def outputs(self, effect_sets: list[dict]) -> list[dict]:
-        from jackdem.dem.log import progress_bar
+        from jackdem.dem.kit.log import progress_bar
 
         from jackdem.calib.calibrate import completed
 

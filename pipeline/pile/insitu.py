@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from jackdem.dem.log import LOG
+from jackdem.dem.kit.log import LOG
 
 from ..field import load_layers
 

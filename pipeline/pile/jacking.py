@@ -23,8 +23,8 @@ import numpy as np
 import pandas as pd
 
 from jackdem.dem import Simulation
-from jackdem.dem.log import LOG
-from jackdem.dem.provenance import portable_path, provenance, resolve_recorded
+from jackdem.dem.kit.log import LOG
+from jackdem.dem.kit.provenance import portable_path, provenance, resolve_recorded
 
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
@@ -402,7 +402,7 @@ class JackingRun:
     def push(self) -> None:
         cfg, state, sim = self.cfg, self.state, self.sim
         if self.progress:
-            from jackdem.dem.log import progress_bar
+            from jackdem.dem.kit.log import progress_bar
             self.bar = progress_bar(total=self.n_rows, initial=max(0, len(self.rows)), unit="row",
                             desc=f"jacking {cfg.condition}/{cfg.preset}", file=sys.stderr,
                             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} rows [{elapsed}<"
@@ -550,8 +550,8 @@ def run_jacking(config: JackingConfig, out, resume: bool = False, cache_dir=None
                 vtk: bool = False) -> dict:
     """Run (or resume) one pile-jacking simulation, writing outputs into ``out``; returns
     the run metadata (also in run.json). See :class:`JackingRun`."""
-    from jackdem.dem.lock import folder_lock
-    from jackdem.dem.provenance import portable_command
+    from jackdem.dem.kit.lock import folder_lock
+    from jackdem.dem.kit.provenance import portable_command
 
     with folder_lock(out, portable_command()), using_site(config.site):
         run = JackingRun(config, out, cache_dir, progress, stop_after_rows, vtk)

@@ -23,7 +23,7 @@ from pathlib import Path
 from jackdem.dem import Material, Materials, Simulation, Walls
 from jackdem.dem.constants import BOND_GAP_FACTOR, STANDARD_GRAVITY
 from jackdem.dem.generate import Region, SizeDistribution, fill_regions
-from jackdem.dem.log import LOG
+from jackdem.dem.kit.log import LOG
 
 from ..effects import soil_params_with_effects
 from ..effects import value as effect_value

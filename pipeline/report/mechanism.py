@@ -19,7 +19,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from jackdem.dem.jsonsafe import json_ready
+from jackdem.dem.kit.jsonsafe import json_ready
 
 from ..field import site_of
 
