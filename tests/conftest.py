@@ -1,9 +1,15 @@
 import os
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from jackdem.dem import Material, Materials, Particles, Simulation
+
+# the tests are laid out like the packages (tests/dem, tests/calib, tests/pipeline); the
+# helpers they share (analytic_lab, conftest's pair_sim) live here
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
 def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gravity=(0, 0)):

@@ -13,7 +13,7 @@ import pytest
 from jackdem.calib.calibrate import Calibration
 from jackdem.calib.executor import SerialExecutor
 from jackdem.calib.standin import StandInEvaluator
-from jackdem.dem.lock import LOCK_NAME, FolderBusy, folder_lock
+from jackdem.dem.kit.lock import LOCK_NAME, FolderBusy, folder_lock
 from jackdem.pipeline.cli.main import main
 from jackdem.pipeline.report.compare import CompareError, load_run
 from test_calibration import standin_config
@@ -48,6 +48,7 @@ def test_a_folder_holds_one_run_and_a_dead_holder_is_taken_over(tmp_path):
         assert json.loads(lock.read_text())["command"] == "jackdem jack new"
 
 
+@pytest.mark.slow
 def test_a_second_jack_into_a_busy_folder_stops_at_once(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["jack", "--preset", "test", "--condition", "b", "--depth", "0.4", "--out",
@@ -114,6 +115,7 @@ def test_bond_strengths_written_in_kpa_are_refused_with_a_hint(tmp_path):
         read_parameter_file(path)
 
 
+@pytest.mark.slow
 def test_damaged_state_files_are_named_and_a_damaged_cache_is_rebuilt(tmp_path, capsys):
     from jackdem.dem.checkpoint import CheckpointError, read
 
@@ -175,7 +177,7 @@ def test_an_output_folder_that_is_a_file_is_refused_at_the_start(argv, tmp_path,
 
 
 def test_a_history_line_that_parses_but_is_damaged_is_kept_aside(tmp_path):
-    from jackdem.dem.journal import JournalWarning
+    from jackdem.dem.kit.journal import JournalWarning
 
     path = tmp_path / "h.jsonl"
     first = Calibration(standin_config(budget=12), StandInEvaluator(), path,

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 PROBE = textwrap.dedent("""
     import json, sys
     from pathlib import Path
-    from jackdem.dem.provenance import version_line
+    from jackdem.dem.kit.provenance import version_line
     from jackdem.pipeline import field
     from jackdem.pipeline.soils import layer_parameters
     from jackdem.pipeline.report.render import TEMPLATE
@@ -62,6 +62,7 @@ def installed(tmp_path_factory):
     return python, site, work
 
 
+@pytest.mark.slow
 def test_a_wheel_install_reads_its_own_field_data_in_any_folder(installed):
     import json
 

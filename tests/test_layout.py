@@ -9,7 +9,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: pipeline's layers, bottom up; a module may import its own layer and those below
 LAYERS = [
-    {"field", "soils", "effects", "io"},
+    {"field", "soils", "effects", "io", "sites", "sitetemplate", "tables"},
     {"pile", "calibration"},
     {"discrepancy"},
     {"report"},
@@ -100,4 +100,45 @@ def test_readme_gives_the_two_commands_and_ci_runs_its_test_command():
     assert commands[0].endswith("&& jackdem run")
     ci = (root / ".ci" / "run").read_text().splitlines()
     assert ci[-1].strip() == commands[1]  # exactly the README's test command
-    assert len(readme) <= 250  # a user's README; the studies live in benchmarks/README.md
+    assert len(readme) <= 250  # a user's README; the studies live in docs/studies/
+
+
+def test_benchmarks_readme_is_an_index_of_short_study_pages():
+    """benchmarks/README.md lists the scripts and links every page of docs/studies/; each
+    page holds one study in at most 300 lines (issue 42)."""
+    import re
+
+    index = (ROOT / "benchmarks" / "README.md").read_text()
+    links = re.findall(r"\(\.\./docs/studies/([\w-]+\.md)\)", index)
+    pages = sorted(p.name for p in (ROOT / "docs" / "studies").glob("*.md"))
+    assert links and sorted(links) == pages
+    for name in pages:
+        assert len((ROOT / "docs" / "studies" / name).read_text().splitlines()) <= 300, name
+    assert len(index.splitlines()) <= 100
+
+
+def test_no_module_imports_itself_round_a_circle():
+    """No import circle between jackdem's modules, counting imports inside functions
+    (issue 42: detection <-> workflow and parts <-> section were dodged that way)."""
+    modules = {tuple(_module(p)): p for folder in ("dem", "calib", "pipeline")
+               for p in _files(folder)}
+    # `from . import checkpoint` names the package; a package importing its submodules is
+    # not a circle with them
+    graph = {m: {tuple(t) for t in _imports(p) if tuple(t) in modules and tuple(t) != m
+                 and tuple(t) != m[:len(t)]}
+             for m, p in modules.items()}
+    state: dict = {}
+
+    def visit(m, path):
+        state[m] = "open"
+        for n in sorted(graph[m]):
+            if state.get(n) == "open":
+                raise AssertionError("import circle: " + " -> ".join(
+                    ".".join(x) for x in path[path.index(n):] + [n]))
+            if n not in state:
+                visit(n, path + [n])
+        state[m] = "done"
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])

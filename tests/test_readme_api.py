@@ -8,6 +8,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parent.parent / "README.md"
 
 
@@ -17,6 +19,7 @@ def api_blocks() -> list[str]:
     return re.findall(r"```python\n(.*?)```", section, flags=re.S)
 
 
+@pytest.mark.slow
 def test_the_readme_api_section_runs(tmp_path):
     blocks = api_blocks()
     assert len(blocks) >= 4  # lab, calibrate, jack + compare, diagnose

@@ -48,6 +48,7 @@ def run(measured, scatter_seeds=()):
 SCATTER = tuple(range(1000, 1012))
 
 
+@pytest.mark.slow
 def test_other_specimen_raises_a_false_alarm_only_without_the_models_scatter():
     alarms_without, alarms_with = 0, 0
     for data_seed in range(11, 17):  # six specimens that are not the model's
@@ -68,6 +69,7 @@ def test_other_specimen_raises_a_false_alarm_only_without_the_models_scatter():
         "&#39;", "'")
 
 
+@pytest.mark.slow
 def test_a_hidden_effect_in_another_specimen_is_still_named_and_recovered():
     truth = {"rolling_resistance": {"rr_fric": 0.1}}
     for data_seed in (12, 13):

@@ -22,7 +22,7 @@ from jackdem.pipeline.discrepancy.measured import Channel, Measured, difference_
 from jackdem.pipeline.report.render import SHIPPED_DIAGNOSES
 from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
-PARAMS = str(Path(__file__).resolve().parents[1] / "field_data" / "calibration" / "table2.json")
+PARAMS = str(Path(__file__).resolve().parents[2] / "field_data" / "calibration" / "table2.json")
 
 
 # ---- registry and options -------------------------------------------------------------
@@ -300,6 +300,7 @@ def synth_and_diagnose(tmp_path, effect, capsys, name="case"):
 
 @pytest.mark.parametrize("effect, name, param, truth", LAB_CASES,
                          ids=[c[1] or "null" for c in LAB_CASES])
+@pytest.mark.slow
 def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, param, truth):
     r, data, argv = synth_and_diagnose(tmp_path, effect, capsys)
     if name is None:
@@ -320,7 +321,7 @@ def test_lab_hidden_effect_is_found_or_none_is(tmp_path, capsys, effect, name, p
         assert again["runs_reused"] == r["runs"]  # every run of the first, none twice
         # and the main report takes the diagnosis in, figures embedded
         run = tmp_path / "run"
-        shutil.copytree(Path(__file__).with_name("data") / "run_test_preset", run)
+        shutil.copytree(Path(__file__).resolve().parents[1].joinpath("data") / "run_test_preset", run)
         shutil.copytree(out, run / "discrepancy" / "lab-filling-sand")
         assert main(["report", "--out", str(run)]) == 0
         html = (run / "report.html").read_text()

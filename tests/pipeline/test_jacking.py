@@ -249,13 +249,20 @@ def test_section_joints_stop_the_pile_and_a_resumed_run_pauses_once(tmp_path, ca
     """section_joints: the pile stands at every section joint (sections shortened to
     0.1 m here, so the 0.3 m push meets two), keeps its row depths, relaxes while it
     stands, and a run interrupted between the joints resumes to the same rows."""
-    from jackdem.pipeline.pile import jacking
+    import shutil
 
-    setup = jacking.load_setup()
-    setup["pile"]["section_length_m"] = 0.1
-    monkeypatch.setattr(jacking, "load_setup", lambda: setup)
+    from jackdem.pipeline.field import FIELD_DATA
+
+    # the Xi'an site with 0.1 m sections: a site is data
+    site = tmp_path / "site"
+    shutil.copytree(FIELD_DATA, site, ignore=shutil.ignore_patterns("diagnosis"))
+    toml = (site / "site.toml").read_text()
+    assert "section_length_m = 2.0" in toml
+    (site / "site.toml").write_text(toml.replace("section_length_m = 2.0",
+                                                 "section_length_m = 0.1"))
     cfg = JackingConfig(condition="b", preset="test", depth=0.3, snapshot_depths=(),
-                        checkpoint_m=0.1, effects={"section_joints": {"pause_s": 0.3}})
+                        checkpoint_m=0.1, effects={"section_joints": {"pause_s": 0.3}},
+                        site=str(site))
     whole = tmp_path / "whole"
     meta = run_jacking(cfg, whole, cache_dir=cache, progress=False)
     pauses = meta["pauses"]

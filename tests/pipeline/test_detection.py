@@ -80,6 +80,7 @@ def _diagnose(measured):
                     candidates=["rolling_resistance"], fit_calls=3).document
 
 
+@pytest.mark.slow
 def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
     null = _diagnose(_measured(0.0, 0))
     assert null["verdict"].startswith("no missing effect")

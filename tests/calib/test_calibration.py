@@ -20,7 +20,7 @@ from jackdem.calib.fit import Dimension, SearchSpace, Target
 from jackdem.calib.standin import StandInEvaluator
 from jackdem.pipeline.cli.main import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SPACE = SearchSpace((Dimension("fric", 0.05, 3.0, log=True), Dimension("kratio", 1.0, 5.0),
                      Dimension("emod", 1e6, 1e9, log=True)))
 TARGETS = (Target("phi_c0_deg", 30.0, 1.0), Target("es_MPa", 25.7, 2.57, log=True))
@@ -113,10 +113,11 @@ class CountingEvaluator(StandInEvaluator):
         return super().__call__(point, seed, particles)
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_keeps_every_finished_evaluation(tmp_path):
     path = tmp_path / "h.jsonl"
     script = tmp_path / "run.py"
-    script.write_text(KILL_SCRIPT.format(root=str(ROOT), tests=str(ROOT / "tests"),
+    script.write_text(KILL_SCRIPT.format(root=str(ROOT), tests=str(Path(__file__).parent),
                                          delay=0.25, path=str(path)))
     proc = subprocess.Popen([sys.executable, str(script)])
     k, deadline = 0, time.time() + 120
@@ -159,6 +160,7 @@ def test_dask_local_cluster_gives_the_same_evaluations(tmp_path):
     assert serial.point == dask.point
 
 
+@pytest.mark.slow
 def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     """Coarse sand on 150-disc specimens: the verified answer's misfit beats the median
     single-evaluation misfit of the space-filling design, and the history is complete."""
@@ -312,6 +314,7 @@ def test_stop_rule_lands_within_a_quarter_of_the_tolerance(tmp_path, seed):
     assert all(abs(e) <= 0.5 for e in truth.values()), truth
 
 
+@pytest.mark.slow
 def test_pooling_reduces_evaluations_on_the_standin(tmp_path):
     """Layer B from layer A's evaluations (same map, other targets) needs fewer of its own
     than B from nothing, skips the design, and still lands on its truth."""
@@ -350,6 +353,7 @@ class UnluckyFirstVerification(StandInEvaluator):
         return out
 
 
+@pytest.mark.slow
 def test_failed_verification_continues_the_search(tmp_path):
     ev = UnluckyFirstVerification()
     cfg = standin_config(seed=2, budget=64)  # a seed whose search stops on target early
@@ -494,6 +498,7 @@ def test_bad_targets_file_gets_a_clear_error(tmp_path, capsys, text, words):
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_size_bias_is_measured_at_the_answer_of_each_layer(tmp_path):
     """A size bias that changes over the space (1.5° per unit of kratio): layer B, pooled
     from layer A, cannot borrow A's bias; it measures its own at its answer (bias

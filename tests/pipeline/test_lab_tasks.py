@@ -37,6 +37,7 @@ def test_tests_as_tasks_equal_one_evaluation_bit_for_bit(layer, effects):
         lab_test_task(sample, LAB_CURVE_SETTINGS, "triaxial", 50.0, 3, effects, layer)
 
 
+@pytest.mark.slow
 def test_a_models_tasks_are_put_back_together_seed_by_seed():
     params, _ = layer_parameters("medium_sand")
     sample = soil_sample("medium_sand", params, n=120)

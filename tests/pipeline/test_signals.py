@@ -68,6 +68,7 @@ def _start_calibration(tmp_path):
     return proc, out / "history_medium_sand.jsonl"
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_path):
     proc, history = _start_calibration(tmp_path)
 
@@ -99,6 +100,7 @@ def test_ctrl_c_during_calibration_keeps_the_evaluations_and_stops_the_pool(tmp_
 
 @pytest.mark.parametrize("signum, status, word", [(signal.SIGINT, 130, "interrupted"),
                                                   (signal.SIGTERM, 143, "terminated")])
+@pytest.mark.slow
 def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_path, signum,
                                                                          status, word):
     out = tmp_path / "jack"
@@ -127,6 +129,7 @@ def test_a_signal_during_a_push_keeps_the_checkpoint_and_resume_finishes(tmp_pat
     assert meta["complete"] and meta["rows"] == 30 and meta["resumed_from_row"] == kept
 
 
+@pytest.mark.slow
 def test_pool_workers_end_themselves_when_the_command_is_killed(tmp_path):
     """SIGKILL (the OOM killer, a crash) gives the command no chance to stop its pool:
     the workers notice their parent is gone and end within seconds."""

@@ -123,7 +123,7 @@ def test_the_shipped_mechanism_variant_is_a_params_file_of_what_it_says():
     from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.soils import layer_parameters, read_effects, read_pile_friction
 
-    root = Path(__file__).resolve().parents[1] / "field_data"
+    root = Path(__file__).resolve().parents[2] / "field_data"
     variant = root / "mechanism" / "calibrated_interface.json"
     assert (root / "mechanism" / "README.md").is_file()
     for key in layer_keys():

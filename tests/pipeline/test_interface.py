@@ -59,6 +59,7 @@ def test_bad_input_names_the_field():
         run_interface_shear(sample, 0.0, 0.3, QUASI_STATIC, specimen=sim)
 
 
+@pytest.mark.slow
 def test_interface_command_writes_a_params_file_the_pile_reads(tmp_path):
     """jackdem interface on one layer (small specimens): a pile_fric table whose steady δ
     is near 2/3 φ, in a file that reads as a --params file with its pile_fric table."""
@@ -68,7 +69,7 @@ def test_interface_command_writes_a_params_file_the_pile_reads(tmp_path):
     from jackdem.pipeline.soils import read_parameter_file, read_pile_friction
 
     out = tmp_path / "itf"
-    table2 = Path(__file__).resolve().parents[1] / "field_data/calibration/table2.json"
+    table2 = Path(__file__).resolve().parents[2] / "field_data/calibration/table2.json"
     assert main(["interface", "--params", str(table2), "--layers", "medium_sand",
                  "--particles", "200", "--seeds", "1,2", "--workers", "2",
                  "--out", str(out)]) == 0
@@ -98,7 +99,7 @@ def test_a_target_above_the_rolling_plateau_stops_at_the_least_friction_on_it(mo
     not reachable and keeps the least friction on the plateau."""
     from jackdem.pipeline.calibration import interface as itf
 
-    table2 = Path(__file__).resolve().parents[1] / "field_data/calibration/table2.json"
+    table2 = Path(__file__).resolve().parents[2] / "field_data/calibration/table2.json"
     monkeypatch.setattr(itf, "_measure", _fake_measure(15.0))
     d = itf.calibrate_interface("medium_sand", table2, executor=None)
     target = 28 * 2 / 3  # 18.7°, above the 15° cap

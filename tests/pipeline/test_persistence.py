@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from jackdem.calib.calibrate import History
-from jackdem.dem.atomic import atomic_open
-from jackdem.dem.journal import Journal, JournalWarning
-from jackdem.dem.jsonsafe import json_ready
+from jackdem.dem.kit.atomic import atomic_open
+from jackdem.dem.kit.journal import Journal, JournalWarning
+from jackdem.dem.kit.jsonsafe import json_ready
 from jackdem.pipeline.io import write_csv, write_json
 
 

@@ -12,7 +12,7 @@ import pytest
 from jackdem.pipeline import field, sites
 from jackdem.pipeline.sitetemplate import write_template
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 XIAN_KEYS = ("artificial_fill", "filling_sand", "medium_sand", "silty_clay", "coarse_sand")
 
 
@@ -193,19 +193,16 @@ def test_site_commands(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "site.toml: format: 3 is not a known site format" in err
     assert main(["jack", "--site", str(tmp_path / "nowhere"), "--preset", "test"]) == 2
-    assert "no such folder" in capsys.readouterr().err
+    assert "nowhere: no such site folder" in capsys.readouterr().err
 
 
-@pytest.mark.slow
-def test_the_example_site_runs_to_a_report_of_its_own(tmp_path, monkeypatch):
-    """`jackdem run --site field_data/example_site --preset test` to a report that names the
-    site's own layers and condition (its shipped test-sized calibration is reused, so the
-    run jacks and reports: README 'Your own site')."""
+def _run_example(example: Path, tmp_path, monkeypatch) -> Path:
+    """`jackdem run --site EXAMPLE --preset test` with the example's shipped test-sized
+    calibration reused (so the run jacks and reports)."""
     from jackdem.pipeline.cli.main import main
 
-    example = ROOT / "field_data" / "example_site"
     out = tmp_path / "run"
-    shutil.copytree(example / "calibration", out / "calibration")
+    shutil.copytree(ROOT / "field_data" / "example_site" / "calibration", out / "calibration")
     monkeypatch.setenv("JACKDEM_CACHE", str(tmp_path / "cache"))
     monkeypatch.delenv(sites.SITE_ENV, raising=False)
     try:
@@ -213,6 +210,15 @@ def test_the_example_site_runs_to_a_report_of_its_own(tmp_path, monkeypatch):
                      "--workers", "2", "--out", str(out)]) == 0
     finally:
         sites.use_site(None)
+    return out
+
+
+@pytest.mark.slow
+def test_the_example_site_runs_to_a_report_of_its_own(tmp_path, monkeypatch):
+    """`jackdem run --site field_data/example_site --preset test` to a report that names the
+    site's own layers and condition (README 'Your own site')."""
+    example = ROOT / "field_data" / "example_site"
+    out = _run_example(example, tmp_path, monkeypatch)
     run_json = json.loads((out / "jack" / "dunes-test-seed0" / "run.json").read_text())
     assert run_json["config"]["site"].endswith("example_site")
     assert [x["key"] for x in run_json["layers"]] == ["dune_sand", "stiff_clay"]
@@ -221,3 +227,56 @@ def test_the_example_site_runs_to_a_report_of_its_own(tmp_path, monkeypatch):
     report = (out / "report.md").read_text()
     assert "dune sand" in report and "stiff clay" in report and "dunes" in report
     assert not any(key.replace("_", " ") in report or key in report for key in XIAN_KEYS)
+
+
+@pytest.mark.slow
+def test_a_site_without_records_runs_and_says_there_is_nothing_to_compare(tmp_path,
+                                                                          monkeypatch):
+    example = tmp_path / "site"
+    shutil.copytree(ROOT / "field_data" / "example_site", example)
+    toml = (example / "site.toml").read_text()
+    (example / "site.toml").write_text(toml.replace('records = "piles/curves.csv"', ""))
+    shutil.rmtree(example / "piles")
+    out = _run_example(example, tmp_path, monkeypatch)
+    report = (out / "report.md").read_text()
+    assert "no field records of condition dunes: there is nothing to compare against" in report
+    html = (out / "report.html").read_text()
+    assert "field piles: none (nothing to compare against)" in html
+
+
+def test_a_pile_runs_inputs_are_parsed_once(tmp_path, monkeypatch):
+    """Parse once (issue 42): a pile run's set-up asks for the parameter file 2 + L + 3
+    times and for the layer table per layer; each file is parsed once per version."""
+    from jackdem.pipeline import soils, tables
+    from jackdem.pipeline.pile.jacking import JackingConfig
+    from jackdem.pipeline.pile.site import profile_in_container, site_materials
+
+    params = tmp_path / "table2.json"
+    shutil.copy(field.FIELD_DATA / "calibration" / "table2.json", params)
+    site = tmp_path / "site"
+    write_template(site)
+    counts = {"json": 0, "csv": 0}
+    real_json, real_csv = soils.read_json_object, tables.pd.read_csv
+
+    def json_counted(*a, **k):
+        counts["json"] += 1
+        return real_json(*a, **k)
+
+    def csv_counted(*a, **k):
+        counts["csv"] += 1
+        return real_csv(*a, **k)
+
+    monkeypatch.setattr(soils, "read_json_object", json_counted)
+    monkeypatch.setattr(tables.pd, "read_csv", csv_counted)
+    cfg = JackingConfig(condition="a", preset="test", params_file=str(params)).resolved()
+    layers = profile_in_container("a", cfg.spec.depth_m, cfg.effects)
+    site_materials(layers, cfg.params_file, effects=cfg.effects)
+    soils.read_pile_friction(cfg.params_file)
+    soils.parameter_digest(cfg.params_file)
+    assert counts["json"] == 1
+    counts["csv"] = 0
+    with sites.using_site(site):
+        for key in field.layer_keys():
+            field.load_layers()
+            sites.current_site().layers[key]
+    assert counts["csv"] == 1  # the template's layer table, once

@@ -44,9 +44,9 @@ def test_setup_and_profiles():
     assert setup["pile"]["inner_diameter_m"] == pytest.approx(0.18 - 2 * 0.008)
     assert setup["jacking"]["recording_interval_m"] == 0.2
     profiles = field.load_profiles()
-    assert [l["key"] for l in profiles["a"]][:3] == ["filling_sand", "medium_sand", "silty_clay"]
-    assert [l["key"] for l in profiles["b"]] == ["artificial_fill", "medium_sand", "coarse_sand"]
-    assert all(l["evidence"] for c in profiles.values() for l in c)
+    assert [x["key"] for x in profiles["a"]][:3] == ["filling_sand", "medium_sand", "silty_clay"]
+    assert [x["key"] for x in profiles["b"]] == ["artificial_fill", "medium_sand", "coarse_sand"]
+    assert all(x["evidence"] for c in profiles.values() for x in c)
 
 
 def test_reported_values_present_exactly_once_per_pile():
@@ -88,17 +88,24 @@ def test_curves_regenerate_identically(tmp_path):
 
 
 def test_bad_files_give_clear_errors(tmp_path):
-    root = tmp_path / "fd"
-    shutil.copytree(FIELD_DATA, root)
+    def copy(name):
+        # one damage per copy: a site is validated whole when it is read
+        root = tmp_path / name
+        shutil.copytree(FIELD_DATA, root, ignore=shutil.ignore_patterns("diagnosis"))
+        return root
+
+    root = copy("layers")
     df = pd.read_csv(root / "soil_layers.csv").drop(columns=["phi_deg"])
     df.to_csv(root / "soil_layers.csv", index=False)
     with pytest.raises(FieldDataError, match="missing column.*phi_deg"):
         field.load_layers(root)
+    root = copy("key_points")
     df = pd.read_csv(root / "piles" / "key_points.csv")
     df.loc[3, "unit"] = "MN"
     df.to_csv(root / "piles" / "key_points.csv", index=False)
     with pytest.raises(FieldDataError, match="row 5, unit 'MN'"):
         field.load_key_points(root)
+    root = copy("curves")
     curves = pd.read_csv(root / "piles" / "curves.csv")
     curves.loc[5, "depth_m"] = 0.1
     curves.to_csv(root / "piles" / "curves.csv", index=False)
@@ -107,7 +114,7 @@ def test_bad_files_give_clear_errors(tmp_path):
     with pytest.raises(FieldDataError, match="starts at 1.5 m"):
         field.validate_profile([{"key": "medium_sand", "top_m": 0, "bottom_m": 2},
                                 {"key": "coarse_sand", "top_m": 1.5, "bottom_m": 4}])
-    with pytest.raises(FieldDataError, match="file not found"):
+    with pytest.raises(FieldDataError, match="nowhere: no such site folder"):
         field.load_setup(tmp_path / "nowhere")
     assert field.layer_key(3) == "medium_sand"
     with pytest.raises(ValueError, match="allowed"):

@@ -60,6 +60,7 @@ def test_pairs_measure_the_effects_own_scatter_that_the_baseline_cannot_see():
     assert paired_effect(noise, off[:4], on[:4]) is None  # a pair needs three others
 
 
+@pytest.mark.slow
 def test_the_range_from_another_specimen_covers_the_truth_as_often_as_it_says():
     truth = 0.1
     model = CurveModel(gain_curve, seeds=(0,), scatter_seeds=tuple(range(1000, 1016)),

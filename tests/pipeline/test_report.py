@@ -61,6 +61,7 @@ def built_report(out):
     return html, images
 
 
+@pytest.mark.slow
 def test_report_has_every_section_and_embeds_every_image(tmp_path, capsys):
     write_outputs(tmp_path)
     html, images = built_report(tmp_path)
@@ -109,9 +110,10 @@ def test_shipped_field_diagnoses_are_shown_unless_the_run_has_its_own(tmp_path):
     assert "shipped calibration" not in found[0]["html"] and not found[0]["doc"].get("shipped")
 
 
-TEST_PRESET_RUN = Path(__file__).with_name("data") / "run_test_preset"
+TEST_PRESET_RUN = Path(__file__).resolve().parents[1].joinpath("data") / "run_test_preset"
 
 
+@pytest.mark.slow
 def test_report_from_a_real_test_preset_run(tmp_path, capsys):
     """The report of real 'jackdem run --preset test' outputs (tests/data/run_test_preset):
     every section, the five layers' convergence plots and six figures embedded, the
@@ -191,6 +193,7 @@ def test_run_redoes_a_pile_run_whose_preset_was_redefined(tmp_path):
     assert not _finished(run, config)
 
 
+@pytest.mark.slow
 def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, monkeypatch,
                                                                        capsys):
     """`jackdem run --diagnose N` diagnoses both conditions' field curves with the run's own
@@ -227,6 +230,7 @@ def test_a_named_effect_on_its_range_bound_is_said_so_in_the_section():
     assert "would have gone further" not in render_section(doc, "", "", "t", "x")
 
 
+@pytest.mark.slow
 def test_the_odds_of_within_half_are_given_beside_the_calibration(tmp_path):
     """A layer whose document holds its verification specimens and posterior gets the
     odds that its verification lands within half (calib.odds), in the HTML and the md."""
