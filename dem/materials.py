@@ -18,24 +18,11 @@ Units: ``emod``, ``cb_tens``, ``cb_shears`` in Pa; ``density`` in kg/m³ (2D dis
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-#: Names of the per-pair parameters, in the order of the pair table's first axis.
-PAIR_FIELDS = ("emod", "kratio", "fric", "rr_fric", "cb_tens", "cb_shears", "dp_nratio")
-
-
-def _check(name: str, value: float, low: float, high: float = math.inf,
-           low_open: bool = False, owner: str = "Material") -> float:
-    value = float(value)
-    bad_low = value <= low if low_open else value < low
-    if not math.isfinite(value) or bad_low or value > high:
-        lo = f"> {low}" if low_open else f">= {low}"
-        hi = "" if high == math.inf else f" and <= {high}"
-        raise ValueError(f"{owner}.{name} = {value!r} is out of range: allowed {lo}{hi}")
-    return value
+from .parameters import MICRO_PARAMETERS, PAIR_FIELDS  # noqa: F401 (PAIR_FIELDS re-exported)
 
 
 @dataclass(frozen=True)
@@ -71,15 +58,8 @@ class Material:
 
     def __post_init__(self):
         owner = f"Material[{self.name!r}]"
-        _check("density", self.density, 0.0, low_open=True, owner=owner)
-        _check("emod", self.emod, 0.0, low_open=True, owner=owner)
-        _check("kratio", self.kratio, 0.0, low_open=True, owner=owner)
-        _check("fric", self.fric, 0.0, owner=owner)
-        _check("rr_fric", self.rr_fric, 0.0, owner=owner)
-        _check("cb_tens", self.cb_tens, 0.0, owner=owner)
-        _check("cb_shears", self.cb_shears, 0.0, owner=owner)
-        _check("damp", self.damp, 0.0, 1.0, owner=owner)
-        _check("dp_nratio", self.dp_nratio, 0.0, 0.999, owner=owner)
+        for name, declared in MICRO_PARAMETERS.items():  # one table: dem.parameters
+            declared.check(getattr(self, name), owner)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -116,9 +96,9 @@ class Materials:
             self.check_id(idx, "Materials.set_pair material")
         for key, value in params.items():
             if key not in PAIR_FIELDS:
-                raise ValueError(f"Materials.set_pair: unknown parameter {key!r}; allowed {PAIR_FIELDS}")
-            low_open = key in ("emod", "kratio")
-            _check(key, value, 0.0, low_open=low_open, owner="Materials.set_pair")
+                raise ValueError(f"Materials.set_pair: unknown parameter {key!r}; allowed "
+                                 f"{PAIR_FIELDS}")
+            MICRO_PARAMETERS[key].check(value, "Materials.set_pair")
         key = (min(a, b), max(a, b))
         self.overrides.setdefault(key, {}).update({k: float(v) for k, v in params.items()})
 
@@ -137,15 +117,8 @@ class Materials:
 
     def mixed(self, a: int, b: int) -> dict[str, float]:
         ma, mb = self.items[a], self.items[b]
-        out = {
-            "emod": 2.0 * ma.emod * mb.emod / (ma.emod + mb.emod),
-            "kratio": 0.5 * (ma.kratio + mb.kratio),
-            "fric": min(ma.fric, mb.fric),
-            "rr_fric": min(ma.rr_fric, mb.rr_fric),
-            "cb_tens": min(ma.cb_tens, mb.cb_tens),
-            "cb_shears": min(ma.cb_shears, mb.cb_shears),
-            "dp_nratio": min(ma.dp_nratio, mb.dp_nratio),
-        }
+        out = {name: MICRO_PARAMETERS[name].mix(getattr(ma, name), getattr(mb, name))
+               for name in PAIR_FIELDS}
         out.update(self.overrides.get((min(a, b), max(a, b)), {}))
         return out
 

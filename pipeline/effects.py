@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+from jackdem.dem.parameters import MICRO_PARAMETERS as DECLARED
+
 
 LAB, PILE = "lab", "pile"
 
@@ -114,8 +116,9 @@ EFFECTS: dict[str, Effect] = {e.name: e for e in (
            "particle shape as rolling resistance (PFC rrlinear) in every soil, and at "
            "pile-soil contacts (the minimum mixing rule would switch it off there)",
            (LAB, PILE),
-           (EffectParameter("rr_fric", "-", 0.0, 0.0, 0.5,
-                            doc="rolling-resistance coefficient", limit_high=1.0,
+           (EffectParameter("rr_fric", "-", 0.0, *DECLARED["rr_fric"].search,
+                            doc="rolling-resistance coefficient",
+                            limit_high=DECLARED["rr_fric"].valid[1],
                             limit_why="the rolling moment is limited to rr_fric x the "
                                       "radius x the normal force: above 1 its lever arm "
                                       "would exceed the grain"),),

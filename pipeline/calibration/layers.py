@@ -24,21 +24,23 @@ from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
 from jackdem.calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
 from jackdem.calib.evaluate import LabEvaluator
 from jackdem.calib.fit import Dimension, SearchSpace, Target
-from jackdem.dem.provenance import portable_path, provenance
+from jackdem.dem.kit.provenance import portable_path, provenance
 
 from jackdem.calib.prior import load_prior
 
 from ..field import has_table2, layer_key, layer_keys, site_of
 from ..io import save_figure, write_json
+from jackdem.dem.parameters import MICRO_PARAMETERS as DECLARED
+
 from ..soils import PARAMETER_RANGES, layer_parameters, read_json_object, soil_sample
 from .targets import site_layer
 
 #: default bounds (SI) per searched parameter: wide enough for all five layers (our
 #: answers sit well below Table 2's emod and cb_tens, which come out 2.5-10x too stiff and
 #: cohesive in this engine; see README "Lab tests"), log scale where they span decades
-DEFAULT_BOUNDS = {"fric": (0.05, 3.0, True), "kratio": (1.0, 5.0, False),
-                  "emod": (2e6, 3e8, True), "cb_tens": (1e3, 2e6, True),
-                  "rr_fric": (0.0, 0.5, False)}
+#: (declared once, in jackdem.dem.parameters)
+DEFAULT_BOUNDS = {p.name: (*p.search, p.search_log) for p in DECLARED.values()
+                  if p.search is not None}
 LINEAR_PARAMETERS = ("fric", "kratio", "emod")
 BONDED_PARAMETERS = ("fric", "cb_tens", "kratio", "emod")
 #: specimen sizes: the search runs on 800 discs (the pile model's particle scale, 6-70
@@ -197,7 +199,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
                     progress: bool = True, log=None) -> dict:
     """Run (or resume) one layer's calibration; write calibrated_<layer>.json, the history
     and convergence_<layer>.png in ``out``; return the calibrated file's content."""
-    from jackdem.dem.log import progress_bar
+    from jackdem.dem.kit.log import progress_bar
 
     key = job.key
     out = Path(out)
@@ -211,8 +213,8 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
             + ", ".join(f"{s['name']} ({s['used']})" for s in prior.sources if s["used"]))
     bar = progress_bar(total=config.budget, desc=f"calibrate {key}", unit="eval", disable=not progress,
                file=sys.stderr)
-    from jackdem.dem.lock import folder_lock
-    from jackdem.dem.provenance import portable_command
+    from jackdem.dem.kit.lock import folder_lock
+    from jackdem.dem.kit.provenance import portable_command
 
     calibrated = out / f"calibrated_{key}.json"
     # one calibration of a layer per folder at a time (two would append to one history)

@@ -5,10 +5,11 @@ import json
 import time
 from pathlib import Path
 
-from jackdem.dem.log import LOG
+from jackdem.dem.kit.log import LOG
 from jackdem.calib.executor import default_workers, make_executor
 
-from ..calibration.layers import (DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS, SEARCH_PARTICLES,
+from ..calibration.layers import (DEFAULT_BOUNDS, DEFAULT_BUDGET, DEFAULT_VERIFY_SEEDS,
+                                  SEARCH_PARTICLES,
                                   VERIFY_PARTICLES, LayerCalibration, calibrate_layer,
                                   parse_bounds, verify_parameters)
 from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
@@ -124,7 +125,7 @@ def cmd_verify(args) -> int:
 
 
 def _write_pfc(args, params_file) -> None:
-    from jackdem.dem.provenance import portable_path
+    from jackdem.dem.kit.provenance import portable_path
 
     from ..calibration.pfc import pfc_snippet
     from ..io import write_text
@@ -241,8 +242,9 @@ def _search_options(p) -> None:
     p.add_argument("--no-prior", action="store_true",
                    help="calibrate from nothing, even with --targets")
     p.add_argument("--bounds", default=None, metavar="NAME=LO:HI,...|FILE.json",
-                   help="search bounds in SI overriding the defaults (fric 0.05:3, kratio "
-                        "1:5, emod 2e6:3e8 Pa, cb_tens 1e3:2e6 Pa, rr_fric 0:0.5)")
+                   help="search bounds in SI overriding the defaults ("
+                        + ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi, _) in
+                                    DEFAULT_BOUNDS.items()) + "; emod, cb_tens in Pa)")
     p.add_argument("--rolling", action="store_true",
                    help="search rr_fric (rolling resistance) as well")
     p.add_argument("--seed", type=int, default=0, help="optimiser seed")
