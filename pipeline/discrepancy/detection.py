@@ -4,7 +4,7 @@ limit.
 "Within the noise" is not "no effect": an effect smaller than the noise (for a lab model,
 mostly one specimen's difference from another) leaves the measurement unchanged within
 its scatter. For each candidate the workflow already knows its signature, the model's
-change at a probe value (:func:`.workflow.probe_points`). In whitened coordinates an
+change at a probe value (:func:`probe_points`). In whitened coordinates an
 effect of ``a`` probe steps adds a non-central part ``λ = a²·|s|²`` to χ², so the
 disagreement would have been significant (χ² above its ``1 − α`` quantile for ``N``
 points) with probability ``power`` once ``λ`` reaches the non-centrality
@@ -25,6 +25,33 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from ..effects import merge
+
+PROBE_STEP = 0.5  # probe distance from "off" in the parameter's unit range
+
+
+def _with(current: dict, cand, u) -> dict:
+    return merge(current, {cand.effect: cand.values(u)})
+
+
+def probe_points(cand) -> list[tuple[int, np.ndarray]]:
+    """(parameter index, unit point) of each probe of a candidate's signature."""
+    u0, out = cand.off_unit(), []
+    for j in range(cand.k):
+        # an "off" value inside the range is probed on both sides: the response need
+        # not be symmetric (weaker shear bonds break early; stronger ones hardly
+        # matter), so one side's signature says little about the other
+        for side in (+1.0, -1.0):
+            room = 1.0 - u0[j] if side > 0 else u0[j]
+            if room < 0.05:
+                continue
+            u = u0.copy()
+            u[j] = u0[j] + side * min(PROBE_STEP, room)
+            out.append((j, u))
+    return out
+
+
 
 #: the chance that an effect at the detection limit makes the disagreement significant
 DETECTION_POWER = 0.9
@@ -55,7 +82,6 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     model on the concatenated grid), also where the data lean along that side's
     signature (``lean``, see :func:`lean_along`)."""
     from .noise import apparent_effect, finite_mask, noise_sd_of_effect
-    from .workflow import _with, probe_points
 
     lam = required_noncentrality(points, alpha, power)
     probes = [(cand, j, u) for cand in cands for j, u in probe_points(cand)]

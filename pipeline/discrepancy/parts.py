@@ -8,14 +8,15 @@ of its best candidate *alone* (the fraction of the χ² beyond the noise it clos
 check run where one was made, else by the linear estimate from its probe), so the shares
 of two parts do not add up: each says how far that part by itself gets. The record is the
 fifth part. It has no effect to fit; its share is the part of the χ² that the segment
-holding condition a's 2 m peak carries (:func:`.section.segment_shares`). The site is the
+holding condition a's 2 m peak carries (:func:`segment_shares`). The site is the
 sixth: the model's own site-to-site scatter (``--scatter-seeds``), whose share is the part
 of the χ² with the diagonal noise alone that it takes out when it joins the noise.
 """
 from __future__ import annotations
 
+import math
+
 from ..effects import EFFECTS, PARTS
-from .section import segment_shares
 
 
 def _excess(result: dict) -> float:
@@ -104,7 +105,6 @@ def site_part(result: dict) -> dict:
 def part_sentence(part: dict, others: bool = False) -> str:
     """One line a reader can take away: the best candidate, its value, its bound (and,
     with ``others``, what the part's other candidates close)."""
-    from .section import parameter_text
 
     if part["part"] == "record":
         if part.get("chi2_share") is None:
@@ -141,3 +141,44 @@ def others_text(part: dict) -> str:
     """The part's candidates after its best, each with its share: 'a 3 %, b 0 %'."""
     return ", ".join(f"{c['name']} {100 * max(0.0, c['closes_excess'] or 0.0):.0f} %"
                      for c in part["candidates"][1:])
+
+
+def parameter_text(values: dict) -> str:
+    """Effect parameters as one reads them: ``rr_fric = 0.5, factor = 3``."""
+    # an optimiser's 1e-16 is zero: printing it as such reads as a finding
+    return ", ".join(f"{k} = {0.0 if abs(v) < 1e-9 else v:.3g}" for k, v in values.items())
+
+
+def _peak_depth(condition) -> float | None:
+    """The depth of the peak a condition's record shows: the top of the layer its site
+    expects a drop after (Xi'an a: the medium sand at 2 m), None for none."""
+    from ..field import site_of
+    site = site_of(None)
+    if condition not in site.conditions:
+        return None
+    cond = site.conditions[condition]
+    layer = cond.expect.drop_layer
+    return None if layer is None else cond.layer_top(layer)
+
+
+def segment_shares(result: dict) -> dict:
+    """How much of the χ² before comes from each segment, and the gap of a condition-a
+    pile diagnosis with the segment holding the 2 m peak set aside (reported separately):
+    a gap made by one record feature reads differently from one spread over the curve."""
+    segs = result.get("segments") or []
+    total = sum(s["chi2"] for s in segs) or float("nan")
+    rows = [{"label": s["label"], "points": s["points"], "share": s["chi2"] / total,
+             "direction": s.get("direction", ""), "significant": s.get("significant")}
+            for s in segs]
+    condition = (result.get("model_setup") or {}).get("condition")
+    peak_depth = _peak_depth(condition) if result.get("model") == "pile" else None
+    peak = [s for s in segs if peak_depth is not None
+            and s["x_from"] - 1e-9 <= peak_depth <= s["x_to"] + 1e-9]
+    without = None
+    if peak:
+        chi2 = total - sum(s["chi2"] for s in peak)
+        points = sum(s["points"] for s in segs) - sum(s["points"] for s in peak)
+        without = {"segments": [s["label"] for s in peak],
+                   "share": sum(s["chi2"] for s in peak) / total,
+                   "rms_z": math.sqrt(chi2 / points) if points else None, "points": points}
+    return {"rows": rows, "without_peak": without}

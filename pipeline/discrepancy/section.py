@@ -8,13 +8,8 @@ import numpy as np
 from jackdem.calib.plots import subplots
 
 from .detection import describe_limit
+from .parts import gap_by_part, others_text, parameter_text, part_sentence, segment_shares
 from .measured import Measured, noise_sd
-
-
-def parameter_text(values: dict) -> str:
-    """Effect parameters as one reads them: ``rr_fric = 0.5, factor = 3``."""
-    # an optimiser's 1e-16 is zero: printing it as such reads as a finding
-    return ", ".join(f"{k} = {0.0 if abs(v) < 1e-9 else v:.3g}" for k, v in values.items())
 
 
 _QUANTITIES = {"total_kN": "total resistance", "q_kPa": "deviator stress q",
@@ -172,7 +167,6 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
     """The HTML section; ``note`` (trusted HTML) says where a shipped diagnosis came from."""
     from jinja2 import Environment
 
-    from .parts import gap_by_part, others_text, part_sentence  # parts reads the shares
     env = Environment(autoescape=True)
     env.filters["parameter_text"] = parameter_text
     env.filters["limit_text"] = describe_limit
@@ -183,41 +177,6 @@ def render_section(result: dict, curves_png: str, gaps_png: str, title: str, slu
                                            next_step=next_step(result),
                                            shares=segment_shares(result),
                                            parts=gap_by_part(result))
-
-
-def _peak_depth(condition) -> float | None:
-    """The depth of the peak a condition's record shows: the top of the layer its site
-    expects a drop after (Xi'an a: the medium sand at 2 m), None for none."""
-    from ..field import site_of
-    site = site_of(None)
-    if condition not in site.conditions:
-        return None
-    cond = site.conditions[condition]
-    layer = cond.expect.drop_layer
-    return None if layer is None else cond.layer_top(layer)
-
-
-def segment_shares(result: dict) -> dict:
-    """How much of the χ² before comes from each segment, and the gap of a condition-a
-    pile diagnosis with the segment holding the 2 m peak set aside (reported separately):
-    a gap made by one record feature reads differently from one spread over the curve."""
-    segs = result.get("segments") or []
-    total = sum(s["chi2"] for s in segs) or float("nan")
-    rows = [{"label": s["label"], "points": s["points"], "share": s["chi2"] / total,
-             "direction": s.get("direction", ""), "significant": s.get("significant")}
-            for s in segs]
-    condition = (result.get("model_setup") or {}).get("condition")
-    peak_depth = _peak_depth(condition) if result.get("model") == "pile" else None
-    peak = [s for s in segs if peak_depth is not None
-            and s["x_from"] - 1e-9 <= peak_depth <= s["x_to"] + 1e-9]
-    without = None
-    if peak:
-        chi2 = total - sum(s["chi2"] for s in peak)
-        points = sum(s["points"] for s in segs) - sum(s["points"] for s in peak)
-        without = {"segments": [s["label"] for s in peak],
-                   "share": sum(s["chi2"] for s in peak) / total,
-                   "rms_z": math.sqrt(chi2 / points) if points else None, "points": points}
-    return {"rows": rows, "without_peak": without}
 
 
 def next_step(result: dict) -> str:

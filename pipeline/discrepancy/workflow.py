@@ -46,18 +46,17 @@ from pathlib import Path
 import numpy as np
 
 from jackdem.calib.fit import Dimension
-from jackdem.dem.jsonsafe import json_ready
+from jackdem.dem.kit.jsonsafe import json_ready
 
 from ..effects import EFFECTS, check_effects, merge
 from .measured import Measured, difference_sd, noise_sd
-from .detection import DETECTION_POWER
+from .detection import DETECTION_POWER, _with, detection_limits, probe_points
 from .noise import NoiseModel, SeedScatter, finite_mask, scatter_scale
 from .store import EvaluationStore, Runner
 
 ALPHA = 0.01
 #: ΔBIC above 10 is "very strong" evidence (Kass & Raftery 1995)
 BIC_STRONG = 10.0
-PROBE_STEP = 0.5  # probe distance from "off" in the parameter's unit range
 #: an effect explains a disagreement only if it closes at least this fraction of the χ²
 #: beyond the noise (χ² − N); a shape that trims a corner of it is not the missing effect
 MIN_EXCESS_CLOSED = 0.5
@@ -240,27 +239,6 @@ def candidate_list(model, names, current: dict) -> tuple[list[Candidate], dict]:
         dims = [Dimension(p.name, p.low, p.high, p.log) for p in params]
         cands.append(Candidate(name, dims))
     return cands, skipped
-
-
-def _with(current: dict, cand: Candidate, u) -> dict:
-    return merge(current, {cand.effect: cand.values(u)})
-
-
-def probe_points(cand: Candidate) -> list[tuple[int, np.ndarray]]:
-    """(parameter index, unit point) of each probe of a candidate's signature."""
-    u0, out = cand.off_unit(), []
-    for j in range(cand.k):
-        # an "off" value inside the range is probed on both sides: the response need
-        # not be symmetric (weaker shear bonds break early; stronger ones hardly
-        # matter), so one side's signature says little about the other
-        for side in (+1.0, -1.0):
-            room = 1.0 - u0[j] if side > 0 else u0[j]
-            if room < 0.05:
-                continue
-            u = u0.copy()
-            u[j] = u0[j] + side * min(PROBE_STEP, room)
-            out.append((j, u))
-    return out
 
 
 def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
@@ -718,7 +696,6 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
     if detection is None:
         detection = bool(getattr(model, "check_every_candidate", False))
     if detection and res_now.p_value() >= alpha:
-        from .detection import detection_limits
         left, _ = candidate_list(model, names, current)
         if left:
             if log:
