@@ -17,6 +17,7 @@ import pandas as pd
 
 from . import sites
 from .sites import CONTACT_MODELS, LAYER_COLUMNS, SiteError  # noqa: F401 (re-exported)
+from .tables import CURVE_COLUMNS, PROVENANCE, _numeric, read_curves, read_table  # noqa: F401
 
 #: environment variable naming another site folder (the default site of a shell)
 FIELD_DATA_ENV = sites.SITE_ENV
@@ -33,11 +34,9 @@ def field_data_root() -> Path:
 #: :func:`field_data_root`
 FIELD_DATA = sites.shipped_root()
 
-#: synthetic: a point of a record made by the model (an example site's, labelled so)
-PROVENANCE = ("reported", "described", "interpolated", "synthetic")
+
 TABLE2_COLUMNS = ("id", "key", "fric", "cb_tens_kPa", "cb_shears_kPa", "kratio", "emod_kPa")
 KEY_POINT_COLUMNS = ("pile", "condition", "event", "depth_m", "value", "unit", "quote")
-CURVE_COLUMNS = ("pile", "condition", "depth_m", "total_kN", "provenance")
 
 
 def site_of(site=None) -> "sites.Site":
@@ -61,34 +60,6 @@ def condition_names(site=None) -> tuple[str, ...]:
 def layer_key(name_or_id, site=None) -> str:
     """Layer key from a key or its number in the site's layer table (Xi'an: 1–5, ① … ⑤)."""
     return site_of(site).layer_key(name_or_id)
-
-
-def read_table(path: Path, columns) -> pd.DataFrame:
-    """A CSV with at least ``columns``; a clear error for a missing, unreadable or short file."""
-    if not path.is_file():
-        raise FieldDataError(f"{path}: file not found")
-    try:
-        df = pd.read_csv(path)
-    except Exception as exc:  # pandas raises several parser error types
-        raise FieldDataError(f"{path}: not readable as CSV ({exc})") from None
-    missing = [c for c in columns if c not in df.columns]
-    if missing:
-        raise FieldDataError(f"{path}: missing column(s) {missing}; expected {list(columns)}")
-    return df
-
-
-def _numeric(df: pd.DataFrame, path: Path, column: str, allow_empty=False, low=None):
-    values = pd.to_numeric(df[column], errors="coerce")
-    bad = values.isna() & (~df[column].isna() if allow_empty else True)
-    if bad.any():
-        row = int(np.flatnonzero(bad.to_numpy())[0])
-        raise FieldDataError(f"{path}: row {row + 2}, column {column!r}: "
-                             f"{df[column].iloc[row]!r} is not a number")
-    if low is not None and (values.dropna() < low).any():
-        row = int(np.flatnonzero((values < low).to_numpy())[0])
-        raise FieldDataError(f"{path}: row {row + 2}, column {column!r}: {values.iloc[row]} "
-                             f"is below {low}")
-    df[column] = values
 
 
 def load_layers(site=None) -> pd.DataFrame:
@@ -212,17 +183,4 @@ def load_curves(site=None) -> pd.DataFrame:
                              "depth_m": pd.Series(dtype=float),
                              "total_kN": pd.Series(dtype=float),
                              "provenance": pd.Series(dtype=object)})
-    df = read_table(path, CURVE_COLUMNS)
-    df["condition"] = df["condition"].astype(str)
-    _numeric(df, path, "depth_m", low=0)
-    _numeric(df, path, "total_kN", low=0)
-    bad = ~df["provenance"].isin(PROVENANCE)
-    if bad.any():
-        row = int(np.flatnonzero(bad.to_numpy())[0])
-        raise FieldDataError(f"{path}: row {row + 2}, provenance {df['provenance'].iloc[row]!r}"
-                             f": allowed {PROVENANCE}")
-    for pile, group in df.groupby("pile"):
-        if not (np.diff(group["depth_m"].to_numpy()) > 0).all():
-            raise FieldDataError(f"{path}: pile {pile}: column 'depth_m' is not strictly "
-                                 "increasing")
-    return df
+    return read_curves(path)

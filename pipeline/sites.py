@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .tables import SiteError, read_curves, read_table
+
 SITE_FORMAT = "jackdem.site/1"
 SITE_FILE = "site.toml"
 #: environment variable naming the default site folder (``--site`` sets it for workers)
@@ -55,11 +57,6 @@ REFERENCE_DIAMETER_M = 0.18
 DEFAULT_LABELS = {"layers": "the site's layer table",
                   "published_parameters": "the site's published parameters",
                   "records": "the site's field records"}
-
-
-class SiteError(ValueError):
-    """A site folder is missing, malformed or inconsistent (the message names the file,
-    the field, the value and what is allowed)."""
 
 
 @dataclass(frozen=True)
@@ -294,7 +291,7 @@ def load_site(path) -> Site:
     root = Path(path).expanduser().resolve()
     toml = root / SITE_FILE
     if not root.is_dir():
-        raise SiteError(f"--site {path}: no such folder")
+        raise SiteError(f"{path}: no such site folder")
     if not toml.is_file():
         raise SiteError(f"{root}: not a site folder (it has no {SITE_FILE}); `jackdem site "
                         "new DIR` writes a template")
@@ -426,8 +423,6 @@ def _files(w: _Where, root: Path, table) -> dict[str, Path]:
 
 
 def _layers(w: _Where, csv: Path, extras) -> dict[str, LayerSpec]:
-    from .field import read_table
-
     df = read_table(csv, LAYER_COLUMNS)
     if df.empty:
         raise SiteError(f"{csv}: no layers")
@@ -635,10 +630,8 @@ def _pile(w: _Where, table) -> PileSpec:
 
 def _check_records(site: Site) -> None:
     """The field records name the site's conditions, and each pile's depths rise."""
-    from .field import load_curves
-
-    curves = load_curves(site)
     path = site.file("records")
+    curves = read_curves(path)
     unknown = sorted(set(curves["condition"].astype(str)) - set(site.conditions))
     if unknown:
         raise SiteError(f"{path}: column 'condition': {unknown} are not conditions of the "
@@ -661,8 +654,7 @@ def check_folder(path) -> list[str]:
         profile = ", ".join(f"{x['key']} {x['top_m']:g}-{x['bottom_m']:g} m" for x in c.layers)
         lines.append(f"  condition {c.name}: {profile}")
     if site.has_records:
-        from .field import load_curves
-        curves = load_curves(site)
+        curves = read_curves(site.file("records"))
         lines.append(f"  records: {curves['pile'].nunique()} piles in "
                      f"{site.relative(site.file('records'))}")
     else:

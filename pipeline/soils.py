@@ -16,20 +16,22 @@ parameters at top level (``{"units": "SI", "fric": ..., ...}``).
 """
 from __future__ import annotations
 
+import copy
 import json
 import math
 from pathlib import Path
 
 from jackdem.calib.specimen import SoilSample, density_for_unit_weight
 from jackdem.dem import Material
+from jackdem.dem.parameters import MICRO_PARAMETERS as DECLARED
 
 from .field import has_table2, layer_key, load_table2, site_of
 
+#: what a parameter file may set
 MICRO_PARAMETERS = ("fric", "kratio", "emod", "cb_tens", "cb_shears", "rr_fric", "damp")
-#: allowed ranges (SI) for parameter files: wide, but they catch unit mistakes (kPa vs Pa)
-PARAMETER_RANGES = {"fric": (0.0, 10.0), "kratio": (0.1, 20.0), "emod": (1e5, 1e11),
-                    "cb_tens": (0.0, 1e8), "cb_shears": (0.0, 1e8), "rr_fric": (0.0, 2.0),
-                    "damp": (0.0, 0.99)}
+#: allowed ranges (SI) for parameter files, the declared plausible ones
+#: (jackdem.dem.parameters): wide, but they catch unit mistakes (kPa vs Pa)
+PARAMETER_RANGES = {name: DECLARED[name].plausible for name in MICRO_PARAMETERS}
 DEFAULT_POROSITY = 0.18
 #: the weakest contact bond a parameter file may give (Pa): Table 2's weakest is 152 kPa,
 #: and a value below 1 kPa is almost always one written in kPa
@@ -99,13 +101,31 @@ def read_json_object(path: Path, label: str, what: str) -> dict:
     return data
 
 
+_PARSED: dict[tuple, dict] = {}
+
+
+def parameter_data(path) -> dict:
+    """The JSON object of a parameter file, read and parsed once per file version (path,
+    size and modification time): a pile run asks for its layers, its pile friction, its
+    effects and its digest, and a calibration for its layers again and again. A copy, so
+    no caller can change what the next one reads."""
+    path = Path(path)
+    if not path.is_file():
+        return read_json_object(path, f"{path}", "parameter file")  # the clear error
+    st = path.stat()
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _PARSED:
+        _PARSED[key] = read_json_object(path, f"{path}", "parameter file")
+    return copy.deepcopy(_PARSED[key])
+
+
 def read_parameter_file(path) -> dict[str, dict]:
     """{layer key: parameters} from a JSON parameter file (see the module docstring).
 
     A file without a ``layers`` table gives its parameters under the key ``"*"`` (any
     layer). Keys starting with ``_`` are comments and ignored."""
     path = Path(path)
-    data = read_json_object(path, f"{path}", "parameter file")
+    data = parameter_data(path)
     units = data.get("units", "SI")
     if units != "SI":
         raise ParameterFileError(f"{path}: units = {units!r}; only 'SI' (Pa) is accepted")
@@ -143,7 +163,7 @@ def read_pile_friction(path) -> dict[str, float]:
     if path is None:
         return {}
     path = Path(path)
-    data = read_json_object(path, f"{path}", "parameter file")
+    data = parameter_data(path)
     table = data.get("pile_fric", {})
     if not isinstance(table, dict):
         raise ParameterFileError(f"{path}: 'pile_fric' must map layer keys to friction "
@@ -166,7 +186,7 @@ def read_effects(path, model: str | None = None) -> dict:
     if path is None:
         return {}
     path = Path(path)
-    data = read_json_object(path, f"{path}", "parameter file")
+    data = parameter_data(path)
     try:
         return check_effects(data.get("effects"), model, f"{path}: effects")
     except ValueError as exc:
