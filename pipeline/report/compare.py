@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from jackdem.dem.jsonsafe import json_ready
+from jackdem.dem.kit.jsonsafe import json_ready
 
 from ..field import load_curves, load_key_points, site_of
 
@@ -142,6 +142,27 @@ def mutation(depths, values, z_entry: float, step_m: float = GRID_STEP_M) -> flo
     """Relative jump R(z + Δz)/R(z) − 1 as the tip enters a layer at ``z_entry``."""
     r0, r1 = _at(depths, values, z_entry), _at(depths, values, z_entry + step_m)
     return r1 / r0 - 1.0 if r0 and math.isfinite(r0) and math.isfinite(r1) else math.nan
+
+
+def has_field_piles(condition: str) -> bool:
+    curves = load_curves()
+    return bool((curves["condition"] == condition).any())
+
+
+def unmeasured_condition(runs: list[pd.DataFrame], condition: str) -> dict:
+    """The metrics of a condition the site has no field records for: every comparison
+    None, with the runs' depth range, so a report can show the model's curves alone."""
+    deepest = [float(r["depth_m"].max()) for r in runs if len(r)]
+    return json_ready({
+        "condition": condition, "runs": len(runs), "grid_step_m": GRID_STEP_M,
+        "measured": False, "weights": {}, "weighting": "no field records",
+        "depth_range_m": [0.0, max(deepest)] if deepest else [None, None],
+        "rmse_kN": None, "nrmse": None, "band_fraction": None,
+        "nrmse_definition": "no field records to compare against",
+        "band_definition": "no field records to compare against", "key_points": [],
+        "raw_2d": {"note": RAW_2D_NOTE, "available": False},
+        "change_points": {"field_m": [], "sim_m": [], "matched": [],
+                          "method": "no field records"}})
 
 
 def compare_condition(runs: list[pd.DataFrame], condition: str) -> dict:
@@ -328,7 +349,8 @@ def compare_runs(run_dirs) -> dict:
             stages.setdefault(condition, {})[str(run_dir)] = plug_stages(
                 frame, max(2, len(expected_plug_stages(condition))))
         mechanism.setdefault(condition, {})[str(run_dir)] = scorecard(frame, condition)
-    out = {c: compare_condition(frames, c) for c, frames in sorted(by_condition.items())}
+    out = {c: compare_condition(frames, c) if has_field_piles(c)
+           else unmeasured_condition(frames, c) for c, frames in sorted(by_condition.items())}
     for c in out:
         out[c]["mechanism"] = mechanism.get(c, {})
         out[c]["plug_stages"] = stages.get(c, {})

@@ -122,6 +122,10 @@ def plausibility(condition: str, depths_m=(1, 2, 3, 4, 5, 6)) -> dict:
     method = ("UWA-05 (Lehane, Schneider & Xu 2005; API RP 2GEO 2011 C.8.1.4), open-ended "
               "pipe in compression; band: low q_c and coring (IFR 1) to high q_c and "
               "plugged (IFR 0)")
+    if mine.empty:
+        return {"condition": condition, "rows": [], "above_band_at_m": [],
+                "beyond_any_soil_at_m": [], "method": method, "qc_source": QC_SOURCE,
+                "statement": "Not judged: the site has no field records of this condition."}
     if not in_profile <= set(qc):
         missing = sorted(in_profile - set(qc))
         return {"condition": condition, "rows": [], "above_band_at_m": [],

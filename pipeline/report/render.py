@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 
 from jackdem.calib.plots import property_label, subplots
-from jackdem.dem.provenance import portable_path
+from jackdem.dem.kit.provenance import portable_path
 
 from .baseline import BaselineInputs, static_capacity
-from .compare import CompareError, compare_condition, expected_plug_stages, load_run
-from .compare import plug_stages
+from .compare import (CompareError, compare_condition, expected_plug_stages,
+                      has_field_piles, load_run, plug_stages, unmeasured_condition)
 from .mechanism import scorecard
 from .plausibility import plausibility
 from ..calibration.table2 import within_half_odds
@@ -180,7 +180,7 @@ def convergence_png(cal_dir: Path, key: str) -> str | None:
     """A layer's convergence figure drawn from its history (today's figure for any
     calibration), else the PNG the calibration saved."""
     from jackdem.calib.plots import convergence_from_history
-    from jackdem.dem.journal import Journal
+    from jackdem.dem.kit.journal import Journal
 
     history = cal_dir / f"history_{key}.jsonl"
     if history.is_file():
@@ -197,7 +197,7 @@ def report_header(out: Path, table_file: Path, calibrations: dict, conditions: l
     the pile presets; ``tour`` for test-size specimens (whose calibrations cannot verify)."""
     import time
 
-    from jackdem.dem.provenance import git_commit, versions
+    from jackdem.dem.kit.provenance import git_commit, versions
     from jackdem.pipeline.calibration.layers import SEARCH_PARTICLES
 
     table = json.loads(table_file.read_text())
@@ -213,11 +213,24 @@ def report_header(out: Path, table_file: Path, calibrations: dict, conditions: l
                             if sizes else "sizes not recorded"),
             "verify_particles": sizes,
             "pile_presets": sorted({m["preset"] for c in conditions for m in c["meta"]}),
+            "site": site_header(),
             "tour": bool(sizes) and max(sizes) < SEARCH_PARTICLES}
+
+
+def site_header(site=None) -> dict:
+    """What the report's header says of the site: its name, source, targets and records."""
+    site = site_of(site)
+    return {"name": site.name, "source": site.source or "source not given",
+            "targets": site.cite("layers"),
+            "records": site.cite("records") if site.has_records else "none (nothing to "
+                                                                      "compare against)"}
 
 
 def condition_next_step(m: dict) -> str:
     """What a user would do after a condition's verdict."""
+    if m.get("measured") is False:
+        return ("Add the piles' records to the site (files.records in its site.toml, "
+                "docs/site-format.md) and rebuild the report: `jackdem report`.")
     nrmse = m.get("nrmse")
     if nrmse is None:
         return "Run deeper: the runs stop before the field data start."
@@ -232,6 +245,9 @@ def condition_next_step(m: dict) -> str:
 
 def verdict(condition: str, m: dict) -> str:
     """A plain-language sentence or two on where the model agrees and where not."""
+    if m.get("measured") is False:
+        return (f"The site has no field records of condition {condition}: there is nothing "
+                "to compare against, and the curves below are the model's alone.")
     parts = []
     if m.get("nrmse") is not None:
         quality = ("close to" if m["nrmse"] < 0.15 else "roughly like" if m["nrmse"] < 0.35
@@ -270,7 +286,7 @@ def verdict(condition: str, m: dict) -> str:
 def runs_site(out) -> str | None:
     """The site folder the runs under OUT were made on (run.json's config.site, relative
     to the run), None for runs of the default site."""
-    from jackdem.dem.provenance import resolve_recorded
+    from jackdem.dem.kit.provenance import resolve_recorded
 
     for dirs in find_runs(Path(out)).values():
         for d in dirs:
@@ -337,12 +353,14 @@ def _build_report(out, title: str) -> dict:
     conditions = []
     for condition, dirs in sorted(runs.items()):
         frames = [load_run(d)[0] for d in dirs]
-        metrics = compare_condition(frames, condition)
+        measured = has_field_piles(condition)
+        compare = compare_condition if measured else unmeasured_condition
+        metrics = compare(frames, condition)
         depth = max(float(f["depth_m"].max()) for f in frames)
         base = static_capacity(condition, np.round(np.arange(0.2, depth + 1e-9, 0.2), 6),
                                BaselineInputs())
         base_frame = pd.DataFrame({"depth_m": base["depth_m"], "total_kN": base["total_kN"]})
-        baseline_metrics = compare_condition([base_frame], condition)
+        baseline_metrics = compare([base_frame], condition)
         infos = [load_run(d)[1] for d in dirs]
         conditions.append({
             "name": condition, "runs": [str(d) for d in dirs], "metrics": metrics,
