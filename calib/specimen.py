@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from jackdem.dem import Material, Materials, Simulation, Walls
+from jackdem.dem.contact_laws import linear_law
 from jackdem.dem.constants import STANDARD_GRAVITY
 # wall-group ids of a specimen box are dem.generate's (box_walls order)
 from jackdem.dem.generate import BOTTOM, LEFT, RIGHT, TOP, SizeDistribution, radius_expansion
@@ -36,6 +37,8 @@ class SoilSample:
         ``cb_shears``, ``rr_fric``, ``damp``) and particle ``density`` (kg/m³).
     bonded: install linear contact bonds after consolidation (paper Sec. 4.1.2 uses the
         linear contact bond model for layers ①, ② and ④).
+    rolling: its contacts resist rolling (rr_fric); with ``bonded`` these two name the
+        sample's contact law (:attr:`law`: linear, linearcbond, rrlinear, rrlinearcbond).
     rmin, rmax: disc radii (m), uniform between the two.
     porosity: 2D void fraction the discs are generated at.
     n: number of discs in a specimen.
@@ -49,6 +52,12 @@ class SoilSample:
     porosity: float = 0.18
     n: int = 800
     aspect: float = 2.0
+    rolling: bool = False
+
+    @property
+    def law(self) -> str:
+        """The contact law of the soil's contacts (dem.contact_laws)."""
+        return linear_law(self.bonded, self.rolling)
 
     def __post_init__(self):
         if not isinstance(self.material, Material):
@@ -69,6 +78,10 @@ class SoilSample:
             raise ValueError(f"SoilSample.bonded is set but material cb_tens = "
                              f"{self.material.cb_tens!r} and cb_shears = "
                              f"{self.material.cb_shears!r}: bonded soils need both > 0 (Pa)")
+        if self.material.rr_fric > 0 and not self.rolling:
+            raise ValueError(f"SoilSample: material rr_fric = {self.material.rr_fric!r} but "
+                             "rolling is not set: a rolling-resistance soil says so "
+                             "(SoilSample(..., rolling=True): law rrlinear or rrlinearcbond)")
 
     @property
     def sizes(self) -> SizeDistribution:
@@ -90,8 +103,12 @@ class SoilSample:
         return replace(self, material=replace(self.material, **micro))
 
     def to_dict(self) -> dict:
+        """The sample as records hold it (``rolling`` only when set, so records of
+        samples made before it was a field still compare equal)."""
         d = asdict(self)
-        d["material"] = asdict(self.material)
+        d["material"] = self.material.to_dict()
+        if not self.rolling:
+            d.pop("rolling")
         return d
 
 
@@ -109,7 +126,9 @@ def lab_materials(sample: SoilSample) -> Materials:
     """Soil (id 0) and frictionless, unbonded platen/side-wall material (id 1)."""
     soil = replace(sample.material, name=sample.material.name or "soil")
     wall = replace(soil, name="lab wall", fric=0.0, rr_fric=0.0, cb_tens=0.0, cb_shears=0.0)
-    return Materials([soil, wall])
+    # the walls are linear; where they meet the soil, the linear family's rule gives the
+    # features both have: none (no bonds, no rolling on a platen)
+    return Materials([soil, wall], laws=[sample.law, "linear"])
 
 
 def specimen_walls(box, overhang: float, materials: Materials) -> Walls:

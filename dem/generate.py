@@ -117,14 +117,16 @@ def _check_box(box):
 
 def _frictionless(materials: Materials) -> Materials:
     return Materials([replace(m, fric=0.0, rr_fric=0.0, cb_tens=0.0, cb_shears=0.0, damp=0.7)
-                      for m in materials.items])
+                      for m in materials.items], laws=list(materials.laws),
+                     law_overrides=dict(materials.law_overrides))
 
 
 def _lightly_damped(materials: Materials, damp: float) -> Materials:
     # local damping scales gravity down to (1 - damp)·g for a falling disc, so heavy
     # damping makes deposition crawl; settle lightly damped, then relax with the real one
     return Materials([replace(m, damp=min(m.damp, damp)) for m in materials.items],
-                     dict(materials.overrides))
+                     dict(materials.overrides), laws=list(materials.laws),
+                     law_overrides=dict(materials.law_overrides))
 
 
 def radius_expansion(box, porosity: float, sizes: SizeDistribution, material: int,

@@ -31,14 +31,15 @@ import numpy as np
 from numba import njit, prange
 
 from .constants import WALL_APART, WALL_BONDED, WALL_TOUCHING
-from .laws import linear_bond_rolling, pair_kn, pair_rbar, wall_kn
+from .contact_laws import HERTZ, LINEARCBOND, RRLINEAR, RRLINEARCBOND
+from .laws import hertz, linear_bond_rolling, pair_kn, pair_rbar, wall_kn
 
 # status codes returned by run_steps
 OK, NEEDS_REBUILD, ERR_NAN, ERR_SPEED, ERR_ESCAPE = 0, 1, 2, 3, 4
-# rows of the pair table (see materials.PAIR_FIELDS)
-T_EMOD, T_KRATIO, T_FRIC, T_RR, T_CBT, T_CBS, T_BETA = range(7)
+# rows of the pair table (see parameters.PAIR_FIELDS), then the pair's law id
+T_EMOD, T_KRATIO, T_FRIC, T_RR, T_CBT, T_CBS, T_BETA, T_HZ_SHEAR, T_HZ_POISS, T_LAW = range(10)
 GUARD_EVERY = 10  # steps between blow-up checks
-T_INV_KRATIO = 7  # appended by Simulation: 1/kratio, to save a division per contact
+T_INV_KRATIO = 10  # appended by Simulation: 1/kratio, to save a division per contact
 
 
 # fast-math without the no-NaN/no-inf assumptions, so blow-up checks still see NaNs, and
@@ -46,15 +47,27 @@ T_INV_KRATIO = 7  # appended by Simulation: 1/kratio, to save a division per con
 FAST = {"nsz", "arcp", "contract", "afn"}
 
 
+@njit(inline="always", cache=True)
+def has_bonds(law):
+    return law == LINEARCBOND or law == RRLINEARCBOND
+
+
+@njit(inline="always", cache=True)
+def has_rolling(law):
+    return law == RRLINEAR or law == RRLINEARCBOND
+
+
 @njit(inline="always", cache=True, fastmath=FAST)
 def _pair_law(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, beta, rr,
-              fric, cb_tens, cb_shears, dt, fs, mr, bonded):
+              fric, cb_tens, cb_shears, dt, fs, mr, bonded, law):
     """One particle pair in contact (or bonded): j sits at (dx, dy) from i, d2 = dx² + dy²
-    > 0, and moves at (dvx, dvy) relative to it.
+    > 0, and moves at (dvx, dvy) relative to it; ``law`` is the pair's contact law id
+    (dem.contact_laws), which decides which parts of the update act.
 
-    Contact stiffness from PFC's deformability: kn = A·E*/L with A = 2·min(r) and
-    L = ri + rj. Returns (fn, fs, mr, bonded, fx, fy, ti, tj): the new history, the force
-    (fx, fy) on i (j gets its opposite) and the torques on i and j.
+    Linear family: stiffness from PFC's deformability, kn = A·E*/L with A = 2·min(r) and
+    L = ri + rj; bonds and the rolling moment only where the law has them (a Hertz pair
+    goes to :func:`_hertz_pair`). Returns (fn, fs, mr, bonded, fx, fy, ti, tj): the new
+    history, the force (fx, fy) on i (j gets its opposite) and the torques on i and j.
     """
     rsum = ri + rj
     d = math.sqrt(d2)
@@ -73,11 +86,28 @@ def _pair_law(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, emod, inv_kratio, be
     if beta > 0.0:
         c_visc = 2.0 * beta * math.sqrt(mi * mj / (mi + mj) * kn)
     reff = pair_rbar(ri, rj)
-    kr = ks * reff * reff if rr > 0.0 else 0.0
+    kr = ks * reff * reff if rr > 0.0 and has_rolling(law) else 0.0
     fn, fs, mr, b, _ = linear_bond_rolling(
         overlap, vn, vt, wj - wi, dt, kn, ks, c_visc, fric, kr, rr * reff,
-        cb_tens * area, cb_shears * area, fs, mr, bonded)
+        cb_tens * area, cb_shears * area, fs, mr, bonded and has_bonds(law))
     return fn, fs, mr, b, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs + mr, aj * fs - mr
+
+
+@njit(inline="always", cache=True, fastmath=FAST)
+def _hertz_pair(dx, dy, d2, ri, rj, dvx, dvy, wi, wj, mi, mj, beta, fric, dt, fs, hz_g,
+                hz_nu):
+    """:func:`_pair_law` for a Hertz pair (no bonds, no rolling moment)."""
+    d = math.sqrt(d2)
+    nx = dx / d
+    ny = dy / d
+    overlap = ri + rj - d
+    ai = ri - 0.5 * overlap
+    aj = rj - 0.5 * overlap
+    vn = -(dvx * nx + dvy * ny)
+    vt = -dvx * ny + dvy * nx - (wi * ai + wj * aj)
+    fn, fs, _, _ = hertz(overlap, vn, vt, dt, pair_rbar(ri, rj), hz_g, hz_nu, beta,
+                         mi * mj / (mi + mj), fric, fs)
+    return fn, fs, 0.0, False, -fn * nx - fs * ny, -fn * ny + fs * nx, ai * fs, aj * fs
 
 
 #: particles per row block; a system up to this size is one block (plain scatter)
@@ -162,12 +192,20 @@ def pair_forces_span(c, rows, ovf_start, pos, vel, spin, radius, mass_in, materi
             continue
         a = material[i]
         b = material[j]
-        pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
-            dx, dy, d2, radius[i], radius[j], vel[j, 0] - vel[i, 0], vel[j, 1] - vel[i, 1],
-            spin[i], spin[j], mass_in[i], mass_in[j], table[T_EMOD, a, b],
-            table[T_INV_KRATIO, a, b], table[T_BETA, a, b], table[T_RR, a, b],
-            table[T_FRIC, a, b], table[T_CBT, a, b], table[T_CBS, a, b], dt, pp_fs[k],
-            pp_mr[k], bonded)
+        law = table[T_LAW, a, b]
+        if law == HERTZ:
+            pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _hertz_pair(
+                dx, dy, d2, radius[i], radius[j], vel[j, 0] - vel[i, 0],
+                vel[j, 1] - vel[i, 1], spin[i], spin[j], mass_in[i], mass_in[j],
+                table[T_BETA, a, b], table[T_FRIC, a, b], dt, pp_fs[k],
+                table[T_HZ_SHEAR, a, b], table[T_HZ_POISS, a, b])
+        else:
+            pp_fn[k], pp_fs[k], pp_mr[k], bonded, fx, fy, ti, tj = _pair_law(
+                dx, dy, d2, radius[i], radius[j], vel[j, 0] - vel[i, 0],
+                vel[j, 1] - vel[i, 1], spin[i], spin[j], mass_in[i], mass_in[j],
+                table[T_EMOD, a, b], table[T_INV_KRATIO, a, b], table[T_BETA, a, b],
+                table[T_RR, a, b], table[T_FRIC, a, b], table[T_CBT, a, b],
+                table[T_CBS, a, b], dt, pp_fs[k], pp_mr[k], bonded, law)
         pp_bond[k] = 1 if bonded else 0
         force[i, 0] += fx
         force[i, 1] += fy
@@ -240,8 +278,8 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
     segment of the same group, or exactly as close to one added earlier (lower index), so
     the body feels one contact, not two.
 
-    Wall bonds (PFC's linearcbond on a ball–facet contact): where the pair table gives a
-    particle material and a wall material both bond strengths > 0, a contact is bonded at
+    Wall bonds (PFC's linearcbond on a ball–facet contact): where the pair's law has bonds
+    and the pair table gives it both bond strengths > 0, a contact is bonded at
     the step it forms (``pw_bond``: apart -> bonded). It then carries tension and breaks
     as a particle bond does; a broken one stays unbonded while the disc touches the wall
     (touching) and can bond again only after it has left it (apart). A moving wall (a
@@ -283,16 +321,30 @@ def wall_forces(pos, vel, spin, radius, mass_in, material, table, dt,
         vt = -dvx * ny + dvy * nx - spin[i] * ai
         mati = material[i]
         matw = wmaterial[w]
+        law = table[T_LAW, mati, matw]
+        if law == HERTZ:  # a wall is a body of infinite radius: R* = r
+            fn, fs, _, kn = hertz(overlap, vn, vt, dt, r, table[T_HZ_SHEAR, mati, matw],
+                                  table[T_HZ_POISS, mati, matw], table[T_BETA, mati, matw],
+                                  mass_in[i], table[T_FRIC, mati, matw], pw_fs[k])
+            pw_bond[k] = WALL_TOUCHING if overlap > 0.0 else WALL_APART
+            pw_fn[k] = fn
+            pw_fs[k] = fs
+            pw_mr[k] = 0.0
+            pw_fx[k] = -fn * nx - fs * ny
+            pw_fy[k] = -fn * ny + fs * nx
+            pw_t[k] = ai * fs
+            pw_kn[k] = kn
+            continue
         kn = wall_kn(table[T_EMOD, mati, matw])
         ks = kn * table[T_INV_KRATIO, mati, matw]
         beta = table[T_BETA, mati, matw]
         c_visc = 2.0 * beta * math.sqrt(mass_in[i] * kn) if beta > 0.0 else 0.0
         rr = table[T_RR, mati, matw]
-        kr = ks * r * r if rr > 0.0 else 0.0
+        kr = ks * r * r if rr > 0.0 and has_rolling(law) else 0.0
         cbt = table[T_CBT, mati, matw]
         cbs = table[T_CBS, mati, matw]
         if pw_bond[k] == WALL_APART:  # the contact forms at this step
-            bonded = cbt > 0.0 and cbs > 0.0
+            bonded = has_bonds(law) and cbt > 0.0 and cbs > 0.0
         area = 2.0 * r  # the ball–wall contact section (1 m thick), as for kn
         fn, fs, mr, bonded, _ = linear_bond_rolling(
             overlap, vn, vt, -spin[i], dt, kn, ks, c_visc, table[T_FRIC, mati, matw],

@@ -26,6 +26,8 @@ Laws (Itasca PFC 6 documentation, contact models ``linear``, ``linearcbond``, ``
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -88,3 +90,45 @@ def linear_bond_rolling(overlap, vn, vt, wrel, dt, kn, ks, c_visc, fric, kr, m_l
         mr = 0.0
     fn = fn_lin + c_visc * vn
     return fn, fs, mr, bonded, fn_lin
+
+
+# Hertz–Mindlin without slip (PFC hertz; dem.contact_laws gives the convention): one
+# home of its stiffness formulas, as pair_kn is for the linear law.
+@njit(inline="always", cache=True)
+def hertz_hn(reff, g, nu):
+    """hn of Fn = hn·δ^(3/2): (4/3)·E*·√R*, E* = G/(1 − ν), R* the effective radius."""
+    return 4.0 * g * math.sqrt(reff) / (3.0 * (1.0 - nu))
+
+
+@njit(inline="always", cache=True)
+def hertz_ks(fn, reff, g, nu):
+    """Mindlin's no-slip shear stiffness, PFC's form: 2·(3G²(1 − ν)R̃)^(1/3)/(2 − ν)·Fn^(1/3)
+    with R̃ = 2R*; 0 at no normal force."""
+    if fn <= 0.0:
+        return 0.0
+    return 2.0 * (3.0 * g * g * (1.0 - nu) * 2.0 * reff * fn) ** (1.0 / 3.0) / (2.0 - nu)
+
+
+@njit(inline="always", cache=True)
+def hertz(overlap, vn, vt, dt, reff, g, nu, beta, m_eff, fric, fs):
+    """One Hertz contact update. Returns (fn, fs, fn_elastic, kn_tangent).
+
+    The dashpot (ratio ``beta``) acts with the tangent stiffness 1.5·hn·√δ, as PFC's
+    hertz model does; shear slips at fric·Fn (elastic part)."""
+    if overlap <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0
+    hn = hertz_hn(reff, g, nu)
+    root = math.sqrt(overlap)
+    fn_el = hn * overlap * root
+    ks = hertz_ks(fn_el, reff, g, nu)
+    fs = fs + ks * vt * dt
+    limit = fric * fn_el
+    if fs > limit:
+        fs = limit
+    elif fs < -limit:
+        fs = -limit
+    kn_t = 1.5 * hn * root
+    fn = fn_el
+    if beta > 0.0:
+        fn += 2.0 * beta * math.sqrt(m_eff * kn_t) * vn
+    return fn, fs, fn_el, kn_t

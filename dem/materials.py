@@ -22,7 +22,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .parameters import MICRO_PARAMETERS, PAIR_FIELDS  # noqa: F401 (PAIR_FIELDS re-exported)
+from . import contact_laws
+from .parameters import LATER_PARAMETERS, LAW_ROW, MICRO_PARAMETERS, PAIR_FIELDS
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,10 @@ class Material:
         0 means the material never bonds.
     damp: local (non-viscous) damping coefficient of particles of this material.
     dp_nratio: normal viscous damping ratio β of the contact dashpot (0 <= β < 1).
+    hz_shear, hz_poiss: shear modulus G (Pa) and Poisson's ratio ν of the Hertz law.
+
+    Which contact law a material's contacts follow is said where it joins a
+    :class:`Materials` table (``add(material, law=...)``), not inferred from its values.
     """
 
     name: str = "default"
@@ -55,6 +60,8 @@ class Material:
     cb_shears: float = 0.0
     damp: float = 0.7
     dp_nratio: float = 0.0
+    hz_shear: float = 0.0
+    hz_poiss: float = 0.0
 
     def __post_init__(self):
         owner = f"Material[{self.name!r}]"
@@ -62,21 +69,83 @@ class Material:
             declared.check(getattr(self, name), owner)
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The material as records hold it; the Hertz parameters only when set, so the
+        records of materials made before the Hertz law compare equal."""
+        out = asdict(self)
+        for name in LATER_PARAMETERS:
+            if out[name] == MICRO_PARAMETERS[name].default:
+                out.pop(name)
+        return out
 
 
 @dataclass
 class Materials:
-    """Ordered material table; particles and walls refer to entries by index."""
+    """Ordered material table; particles and walls refer to entries by index.
+
+    ``laws[k]`` is the contact law of material k (:mod:`.contact_laws`; "linear" unless
+    given). A material whose law does not read one of its parameters set away from off
+    is refused (a bond strength on a ``linear`` material would silently do nothing).
+    The law of a contact between two materials follows :func:`.contact_laws.meet`, or
+    ``set_pair(a, b, law=...)``.
+    """
 
     items: list[Material] = field(default_factory=list)
     overrides: dict[tuple[int, int], dict[str, float]] = field(default_factory=dict)
+    laws: list[str] | None = None
+    law_overrides: dict[tuple[int, int], str] = field(default_factory=dict)
 
-    def add(self, material: Material) -> int:
+    def __post_init__(self):
+        if self.laws is None:
+            self.laws = ["linear"] * len(self.items)
+        self.laws = list(self.laws)
+        if len(self.laws) != len(self.items):
+            raise ValueError(f"Materials.laws has {len(self.laws)} entries for "
+                             f"{len(self.items)} materials")
+        for k, (material, name) in enumerate(zip(self.items, self.laws)):
+            self._check_law(material, name, f"Materials material {k}")
+
+    @staticmethod
+    def _check_law(material: Material, name: str, where: str) -> None:
+        contact_laws.law(name)  # a known law
+        defaults = {k: p.default for k, p in MICRO_PARAMETERS.items()
+                    if p.mixing != "particle"}
+        unused = contact_laws.unused_parameters(name, material.to_dict(), defaults)
+        if unused:
+            needs = [n for n, lw in contact_laws.LAWS.items()
+                     if set(unused) <= set(lw.parameters)]
+            raise ValueError(f"{where} ({material.name!r}): law {name!r} does not read "
+                             f"{', '.join(f'{u} = {getattr(material, u)!r}' for u in unused)}"
+                             f": give the material the law that does "
+                             f"({' or '.join(needs) or 'none declared'}), or set "
+                             "them to 0")
+        if name == "hertz" and not (material.hz_shear > 0 and material.hz_poiss >= 0):
+            raise ValueError(f"{where} ({material.name!r}): the hertz law needs hz_shear "
+                             f"> 0 (Pa), got {material.hz_shear!r}")
+
+    def add(self, material: Material, law: str = "linear") -> int:
         if not isinstance(material, Material):
             raise TypeError(f"Materials.add expects a Material, got {type(material).__name__}")
+        self._check_law(material, law, f"Materials.add material {len(self.items)}")
         self.items.append(material)
+        self.laws.append(law)
         return len(self.items) - 1
+
+    def law_of(self, index: int) -> str:
+        return self.laws[index]
+
+    def pair_law(self, a: int, b: int) -> str:
+        """The contact law where materials ``a`` and ``b`` meet: the pair's own, else
+        the rule of :func:`.contact_laws.meet`; an error where there is none."""
+        key = (min(a, b), max(a, b))
+        if key in self.law_overrides:
+            return self.law_overrides[key]
+        found = contact_laws.meet(self.laws[a], self.laws[b])
+        if found is None:
+            raise ValueError(f"materials {a} ({self.items[a].name!r}, {self.laws[a]}) and "
+                             f"{b} ({self.items[b].name!r}, {self.laws[b]}) meet with no "
+                             "rule: name the law of their contacts with "
+                             "Materials.set_pair(a, b, law=...)")
+        return found
 
     def __len__(self) -> int:
         return len(self.items)
@@ -90,10 +159,14 @@ class Materials:
                 return i
         raise ValueError(f"unknown material {name!r}; known: {[m.name for m in self.items]}")
 
-    def set_pair(self, a: int, b: int, **params: float) -> None:
-        """Override mixed parameters for contacts between materials ``a`` and ``b``."""
+    def set_pair(self, a: int, b: int, law: str | None = None, **params: float) -> None:
+        """Override mixed parameters (and, with ``law``, the contact law) for contacts
+        between materials ``a`` and ``b``."""
         for idx in (a, b):
             self.check_id(idx, "Materials.set_pair material")
+        if law is not None:
+            contact_laws.law(law)
+            self.law_overrides[(min(a, b), max(a, b))] = law
         for key, value in params.items():
             if key not in PAIR_FIELDS:
                 raise ValueError(f"Materials.set_pair: unknown parameter {key!r}; allowed "
@@ -123,23 +196,26 @@ class Materials:
         return out
 
     def pair_table(self) -> np.ndarray:
-        """Array of shape (len(PAIR_FIELDS), n, n) with the mixed parameters."""
+        """Array of shape (len(PAIR_FIELDS) + 1, n, n): the mixed parameters, then the
+        pair's law id (row LAW_ROW), which the kernels dispatch on."""
         n = len(self.items)
         if n == 0:
             raise ValueError("Materials is empty: add at least one Material")
-        table = np.zeros((len(PAIR_FIELDS), n, n))
+        table = np.zeros((len(PAIR_FIELDS) + 1, n, n))
         for a in range(n):
             for b in range(n):
                 mix = self.mixed(a, b)
                 for f, name in enumerate(PAIR_FIELDS):
                     table[f, a, b] = mix[name]
+                table[LAW_ROW, a, b] = contact_laws.law(self.pair_law(a, b)).law_id
         return table
 
     def fingerprint(self) -> int:
         """Changes whenever a material or a pair override does (however it was edited), so
         a simulation can tell that its pair table is stale."""
         overrides = tuple(sorted((k, tuple(sorted(v.items()))) for k, v in self.overrides.items()))
-        return hash((tuple(self.items), overrides))
+        return hash((tuple(self.items), overrides, tuple(self.laws),
+                     tuple(sorted(self.law_overrides.items()))))
 
     def damp_array(self) -> np.ndarray:
         return np.array([m.damp for m in self.items], dtype=np.float64)
@@ -148,11 +224,30 @@ class Materials:
         return {
             "items": [m.to_dict() for m in self.items],
             "overrides": [[a, b, p] for (a, b), p in self.overrides.items()],
+            "laws": list(self.laws),
+            "law_overrides": [[a, b, name] for (a, b), name in self.law_overrides.items()],
         }
 
     @classmethod
     def from_json(cls, data: dict) -> "Materials":
-        mats = cls([Material(**d) for d in data["items"]])
+        items = [Material(**d) for d in data["items"]]
+        laws = data.get("laws")
+        if laws is None:
+            # a record from before laws were named: each material follows the law its
+            # values then switched on (bond strengths, rolling friction)
+            laws = [contact_laws.linear_law(m.cb_tens > 0 and m.cb_shears > 0,
+                                            m.rr_fric > 0) for m in items]
+        mats = cls(items, laws=laws)
         for a, b, p in data.get("overrides", []):
             mats.set_pair(int(a), int(b), **p)
+        for a, b, name in data.get("law_overrides", []):
+            mats.set_pair(int(a), int(b), law=name)
+        if data.get("laws") is None:
+            # ... and so did a pair whose own values did (a pile's bonds, its rolling)
+            for a, b in list(mats.overrides):
+                mix = mats.mixed(a, b)
+                then = contact_laws.linear_law(mix["cb_tens"] > 0 and mix["cb_shears"] > 0,
+                                               mix["rr_fric"] > 0)
+                if then != mats.pair_law(a, b):
+                    mats.set_pair(a, b, law=then)
         return mats

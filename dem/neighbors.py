@@ -17,8 +17,12 @@ import numpy as np
 from numba import njit, prange
 
 from .constants import WALL_BONDED
+from .contact_laws import HERTZ, HERTZ_BOUND_OVERLAP
+from .kernels import T_HZ_POISS as HZ_NU
+from .kernels import T_HZ_SHEAR as HZ_G
+from .kernels import T_LAW as LAW_ROW
 from .kernels import segment_distance
-from .laws import wall_kn
+from .laws import hertz_hn, hertz_ks, pair_rbar, wall_kn
 
 
 @njit(cache=True)
@@ -237,6 +241,14 @@ def spatial_order(pos: np.ndarray, radius: np.ndarray, skin: float) -> np.ndarra
 
 
 @njit(cache=True)
+def _hertz_bound(reff, g, nu):
+    """kn_t + 3·ks of a Hertz contact at overlap HERTZ_BOUND_OVERLAP·R*."""
+    overlap = HERTZ_BOUND_OVERLAP * reff
+    fn = hertz_hn(reff, g, nu) * overlap ** 1.5
+    return 1.5 * hertz_hn(reff, g, nu) * math.sqrt(overlap) + 3.0 * hertz_ks(fn, reff, g, nu)
+
+
+@njit(cache=True)
 def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start, pw_w,
                       wmaterial):
     """PFC-style critical timestep min_i sqrt(m_i / Σ(kn + 3·ks)).
@@ -245,6 +257,10 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
     contact before the next rebuild, so the bound stays valid until then. 3·ks covers the
     combined translational and rotational shear mode of a disc (1/m + a²/I = 3/m). A
     particle without neighbours counts as touching one equal disc of its material.
+
+    A Hertz pair's stiffness grows with its overlap: it counts with its tangent stiffness
+    at an overlap of HERTZ_BOUND_OVERLAP × R* (dem.contact_laws; the law's declared
+    bound, valid while overlaps stay below that).
     """
     n = radius.shape[0]
     ksum = np.zeros(n)
@@ -253,6 +269,12 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
         for k in range(pp_start[i], pp_start[i + 1]):
             j = pp_j[k]
             b = material[j]
+            if table[LAW_ROW, a, b] == HERTZ:
+                kk = _hertz_bound(pair_rbar(radius[i], radius[j]), table[HZ_G, a, b],
+                                  table[HZ_NU, a, b])
+                ksum[i] += kk
+                ksum[j] += kk
+                continue
             # kn of pair_kn, written with a division: one ulp of dt sends a chaotic
             # packing elsewhere, and the shipped calibrations were verified with this
             # rounding (the kernels keep pair_kn's multiply-by-reciprocal)
@@ -262,6 +284,9 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
             ksum[j] += kk
         for k in range(pw_start[i], pw_start[i + 1]):
             b = wmaterial[pw_w[k]]
+            if table[LAW_ROW, a, b] == HERTZ:
+                ksum[i] += _hertz_bound(radius[i], table[HZ_G, a, b], table[HZ_NU, a, b])
+                continue
             kn = wall_kn(table[0, a, b])
             ksum[i] += kn + 3.0 * kn / table[1, a, b]
     best = np.inf
@@ -269,6 +294,9 @@ def critical_timestep(radius, mass_in, material, table, pp_start, pp_j, pw_start
         k = ksum[i]
         if k == 0.0:
             a = material[i]
-            k = table[0, a, a] * (1.0 + 3.0 / table[1, a, a])
+            if table[LAW_ROW, a, a] == HERTZ:
+                k = _hertz_bound(0.5 * radius[i], table[HZ_G, a, a], table[HZ_NU, a, a])
+            else:
+                k = table[0, a, a] * (1.0 + 3.0 / table[1, a, a])
         best = min(best, math.sqrt(mass_in[i] / k))
     return best

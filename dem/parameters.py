@@ -80,6 +80,12 @@ MICRO_PARAMETERS: dict[str, MicroParameter] = {p.name: p for p in (
                    "contact-bond shear strength as a stress on A (PFC's cb_shearf)"),
     MicroParameter("dp_nratio", "-", 0.0, (0.0, 0.999), (0.0, 0.999), "min", "dp_nratio",
                    "normal viscous damping ratio β of the contact dashpot"),
+    # the Hertz law's (PFC hertz: hz_shear, hz_poiss); PFC gives them per contact, jackdem
+    # mixes two materials' by their mean (set_pair overrides); 0: not a Hertz material
+    MicroParameter("hz_shear", "Pa", 0.0, (0.0, math.inf), (0.0, 1e12), "mean", "hz_shear",
+                   "shear modulus G of the Hertz law"),
+    MicroParameter("hz_poiss", "-", 0.0, (0.0, 0.4999), (0.0, 0.4999), "mean", "hz_poiss",
+                   "Poisson's ratio ν of the Hertz law (0 <= ν < 0.5)"),
     MicroParameter("damp", "-", 0.7, (0.0, 1.0), (0.0, 0.99), "particle", "damp",
                    "local (non-viscous) damping of a particle (PFC ball property)"),
     MicroParameter("density", "kg/m³", 2650.0, (0.0, math.inf), (100.0, 30000.0),
@@ -87,8 +93,13 @@ MICRO_PARAMETERS: dict[str, MicroParameter] = {p.name: p for p in (
                    low_open=True),
 )}
 
-#: the parameters of the contact pair table, in the order of its first axis
+#: the parameters of the contact pair table, in the order of its first axis (the table
+#: then holds the pair's law id, :data:`LAW_ROW`)
 PAIR_FIELDS = tuple(p.name for p in MICRO_PARAMETERS.values() if p.mixing != "particle")
+LAW_ROW = len(PAIR_FIELDS)
+#: parameters added after records of materials were first written: left out of a
+#: material's record while at their default, so older records still compare equal
+LATER_PARAMETERS = ("hz_shear", "hz_poiss")
 
 
 def parameter(name: str) -> MicroParameter:

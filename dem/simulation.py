@@ -12,6 +12,8 @@ import numba
 import numpy as np
 
 from . import checkpoint
+from .contact_laws import LAWS
+from .parameters import LAW_ROW
 from . import kernels as K
 from .kit.compile_note import announce_compilation
 from .constants import DEFAULT_SERVO_GAIN, STANDARD_GRAVITY, WALL_TOUCHING
@@ -338,7 +340,8 @@ class Simulation:
 
     # ------------------------------------------------------------------ bonds
     def install_bonds(self, gap: float = 0.0, materials=None) -> int:
-        """Bond every touching pair (gap <= ``gap``) whose mixed cb strengths are > 0.
+        """Bond every touching pair (gap <= ``gap``) whose contact law has bonds and whose
+        mixed cb strengths are > 0.
 
         ``materials`` optionally restricts bonding to pairs where both particles have one
         of the given material ids. Returns the number of new bonds.
@@ -351,7 +354,9 @@ class Simulation:
         dist = np.hypot(*(p.pos[pj] - p.pos[pi]).T)
         touching = dist - p.radius[pi] - p.radius[pj] <= gap
         a, b = p.material[pi], p.material[pj]
-        strong = (self._table[4, a, b] > 0) & (self._table[5, a, b] > 0)
+        laws = self._table[LAW_ROW, a, b]
+        bonding = np.isin(laws, [law.law_id for law in LAWS.values() if law.bonds])
+        strong = bonding & (self._table[4, a, b] > 0) & (self._table[5, a, b] > 0)
         ok = touching & strong & (c.pp_bond == 0)
         if materials is not None:
             allowed = np.isin(a, list(materials)) & np.isin(b, list(materials))

@@ -292,7 +292,8 @@ def apply_lab(sample, settings, effects: dict | None, layer: str | None = None):
         sample = sample.with_params(fric=f * m.fric, cb_tens=f * m.cb_tens,
                                     cb_shears=f * m.cb_shears)
     if "rolling_resistance" in effects:
-        sample = sample.with_params(rr_fric=value(effects, "rolling_resistance", "rr_fric"))
+        rr = value(effects, "rolling_resistance", "rr_fric")
+        sample = replace(sample, rolling=rr > 0 or sample.rolling).with_params(rr_fric=rr)
     if "bond_strength_ratio" in effects and sample.bonded:
         ratio = value(effects, "bond_strength_ratio", "shear_to_tension")
         sample = sample.with_params(cb_shears=ratio * sample.material.cb_tens)

@@ -247,8 +247,11 @@ def spec_sample(spec, params: dict, n: int, porosity: float = DEFAULT_POROSITY,
     lo, hi = spec.lab_radii
     material = Material(name=spec.key, density=density_for_unit_weight(
         float(spec.unit_weight_kN_m3), porosity), **params)
+    # the layer's contact law: its site's contact model, with rolling resistance where
+    # its parameters ask for it (a parameter file's rr_fric, the rolling effect)
     return SoilSample(material, bonded=spec.bonded, rmin=lo if rmin is None else rmin,
-                      rmax=hi if rmax is None else rmax, porosity=porosity, n=n)
+                      rmax=hi if rmax is None else rmax, porosity=porosity, n=n,
+                      rolling=params.get("rr_fric", 0.0) > 0)
 
 
 def site_targets(layer, site=None) -> dict:

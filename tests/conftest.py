@@ -12,8 +12,9 @@ from jackdem.dem import Material, Materials, Particles, Simulation
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
-def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gravity=(0, 0)):
-    mats = Materials([material])
+def pair_sim(material: Material, pos, vel, radius=0.01, dt=None, walls=None, gravity=(0, 0),
+             law="linear"):
+    mats = Materials([material], laws=[law])
     particles = Particles.create(np.asarray(pos, float), radius, 0, mats, vel=vel)
     return Simulation(particles, walls, mats, gravity=gravity, dt=dt, sort_every=0)
 

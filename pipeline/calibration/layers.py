@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
@@ -168,8 +168,10 @@ class LayerCalibration:
 
     def evaluator(self) -> LabEvaluator:
         site = self.site
-        return LabEvaluator(site.sample(site.base_parameters(), n=self.search_particles),
-                            self.settings)
+        sample = site.sample(site.base_parameters(), n=self.search_particles)
+        if self.rolling:  # rr_fric is searched: the soil's law is the rolling one
+            sample = replace(sample, rolling=True)
+        return LabEvaluator(sample, self.settings)
 
     def config(self) -> CalibrationConfig:
         site = self.site

@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import re
 
+from jackdem.dem.contact_laws import LAWS, linear_law
 from jackdem.dem.kit.provenance import version_line
 
 from ..field import layer_keys, load_layers
 from ..soils import DEFAULT_POROSITY, read_parameter_file, soil_sample
 
 #: PFC2D contact model of each jackdem contact model (rolling resistance: rrlinear)
-PFC_MODELS = {"linear": "linear", "linear_contact_bond": "linearcbond"}
 
 
 def _number(value: float) -> str:
@@ -61,10 +61,14 @@ def pfc_snippet(params_file, source: str | None = None) -> str:
     for slot, key in enumerate(order, start=1):
         p = layers[key]
         contact_model = table1.loc[key, "contact_model"]
-        model = "rrlinear" if p.get("rr_fric", 0.0) > 0 else PFC_MODELS[contact_model]
-        if contact_model == "linear_contact_bond" and p.get("rr_fric", 0.0) > 0:
+        # the layer's contact law (dem.contact_laws) names its PFC model
+        law = LAWS[linear_law(contact_model == "linear_contact_bond",
+                              p.get("rr_fric", 0.0) > 0)]
+        model = law.pfc_model
+        if model is None:
             raise ValueError(f"{params_file}: layers.{key} has rolling resistance and contact "
-                             "bonds; PFC has no built-in model with both")
+                             f"bonds (jackdem's law {law.name}); PFC has no built-in model "
+                             "with both")
         props = f"fric {_number(p['fric'])}"
         if model == "rrlinear":
             props += f" rr_fric {_number(p['rr_fric'])}"

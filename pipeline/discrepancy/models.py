@@ -176,7 +176,7 @@ class LabModel:
                 **({"per_seed": True} if self.keep_seeds else {}),
                 "sigma3_kPa": list(self.sigma3_kPa), "oedometer_stages_kPa":
                 list(self.stages_kPa), "loading": asdict(self.settings),
-                "material": asdict(self.sample.material), "bonded": self.sample.bonded}
+                "material": self.sample.material.to_dict(), "bonded": self.sample.bonded}
 
 
 def pile_run(condition: str, preset: str, params_file, seed: int, effects: dict, out_dir,

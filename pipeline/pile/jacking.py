@@ -633,11 +633,13 @@ def _install_pile(site, cfg: JackingConfig, geometry: PileGeometry):
         fric *= effect_value(effects, "interface_friction", layer["key"])
         bonds = {"cb_tens": adhesion * mat.cb_tens, "cb_shears": adhesion * mat.cb_shears}
         # rolling resistance at pile-soil contacts only when the effect asks for it (the
-        # minimum mixing rule with the pile's rr_fric = 0 switches it off there)
-        sim.materials.set_pair(k, pile_id, emod=mat.emod, kratio=mat.kratio, fric=fric,
-                               rr_fric=rr_pile, **bonds)
+        # minimum mixing rule with the pile's rr_fric = 0 switches it off there); the
+        # contacts follow the soil's own law there (its bonds: the pile-wall bonds)
+        law = sim.materials.law_of(k)
+        sim.materials.set_pair(k, pile_id, law=law, emod=mat.emod, kratio=mat.kratio,
+                               fric=fric, rr_fric=rr_pile, **bonds)
         if inner_id is not None:
-            sim.materials.set_pair(k, inner_id, emod=mat.emod, kratio=mat.kratio,
+            sim.materials.set_pair(k, inner_id, law=law, emod=mat.emod, kratio=mat.kratio,
                                    fric=fric * tube, rr_fric=rr_pile, **bonds)
     loss = effect_value(effects, "shallow_disturbance", "strength_loss")
     if loss > 0:

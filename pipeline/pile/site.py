@@ -230,18 +230,21 @@ def site_materials(layers: list[dict], params_file=None, porosity: float = DEFAU
     """Materials: one per layer (ids 0..), then the container wall. Returns also each
     layer's parameter source and whether it is bonded. The soil-level effects (rolling
     resistance, bond strength ratio) act here, before the site settles."""
-    items, meta = [], []
+    items, laws, meta = [], [], []
     for layer in layers:
         params, source = layer_parameters(layer["key"], params_file)
         bonded = soil_sample(layer["key"], params, porosity=porosity).bonded
         params = soil_params_with_effects(params, bonded, effects, layer["key"])
         sample = soil_sample(layer["key"], params, porosity=porosity)
         items.append(sample.material)
+        laws.append(sample.law)
         meta.append({"key": layer["key"], "parameters": params, "parameter_source": source,
                      "bonded": sample.bonded, "density": sample.material.density})
     wall = Material("container wall", density=7850.0, emod=max(m.emod for m in items),
                     kratio=1.0, fric=0.0)
-    materials = Materials(items + [wall])
+    # the container wall is linear: where it meets a soil, the linear family's rule gives
+    # the features both have (no bonds, no rolling at a rigid frictionless wall)
+    materials = Materials(items + [wall], laws=laws + ["linear"])
     wall_id = len(items)
     for k, mat in enumerate(items):
         # a rigid wall touching a soil disc: PFC ball–wall stiffness uses the soil's emod

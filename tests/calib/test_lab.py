@@ -5,6 +5,7 @@ Each test checks a physical expectation that a broken lab test would miss: the s
 built from Table 1 has Table 1's unit weight.
 """
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -29,13 +30,14 @@ def sand(**micro):
 
 @pytest.fixture(scope="module")
 def bonded_pair():
-    """The same bonded material with and without bonds installed."""
+    """The same bonded material with and without bonds installed (without them its
+    strengths act nowhere: a linear law's material, strengths 0)."""
     mat = sand(fric=0.6, cb_tens=3e5, cb_shears=3e5)
     settings = LoadingSettings(max_strain=0.04)
     bonded = evaluate(SoilSample(mat, bonded=True, n=SMALL), settings=settings, seed=3,
                       oedometer=False)
-    loose = evaluate(SoilSample(mat, bonded=False, n=SMALL), settings=settings, seed=3,
-                     oedometer=False)
+    loose = evaluate(SoilSample(replace(mat, cb_tens=0.0, cb_shears=0.0), bonded=False,
+                                n=SMALL), settings=settings, seed=3, oedometer=False)
     return bonded, loose
 
 

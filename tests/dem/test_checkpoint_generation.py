@@ -29,7 +29,7 @@ def test_restored_run_continues_bit_identically(tmp_path):
 
 def test_checkpoint_keeps_bonds_and_servo(tmp_path):
     mats = Materials([Material("clay", density=2000, emod=5e7, kratio=2.0, fric=0.5,
-                               cb_tens=1e5, cb_shears=1e5)])
+                               cb_tens=1e5, cb_shears=1e5)], laws=["linearcbond"])
     sim = radius_expansion((0, 0, 0.05, 0.1), 0.18, SizeDistribution.uniform(0.002, 0.003),
                            0, mats, seed=1)
     assert sim.install_bonds(gap=1e-6) > 0

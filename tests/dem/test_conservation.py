@@ -65,7 +65,8 @@ def test_one_and_two_threads_agree_with_bonds_rolling_gravity_and_walls(rng):
     runs = []
     for threads in (1, 2):
         mats = Materials([Material(density=2000.0, emod=1e6, kratio=1.5, fric=0.5, damp=0.7,
-                                   rr_fric=0.2, cb_tens=2e3, cb_shears=2e3)])
+                                   rr_fric=0.2, cb_tens=2e3, cb_shears=2e3)],
+                         laws=["rrlinearcbond"])
         radius = np.random.default_rng(5).uniform(0.004, 0.006, 250)
         pos = _place_without_overlap((0, 0, 0.2, 0.2), radius, seed=9)
         p = Particles.create(pos, radius, 0, mats)

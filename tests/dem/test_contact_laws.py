@@ -55,7 +55,8 @@ def bonded_pair(direction, speed=1e-3):
     cb = 2.0e4  # Pa
     mat = Material(density=RHO, emod=EMOD, kratio=1.5, fric=0.3, damp=0.0,
                    cb_tens=cb, cb_shears=1.5 * cb)
-    sim = pair_sim(mat, [[0, 0], [2 * R, 0]], [[0, 0], [0, 0]], radius=R, dt=1e-5)
+    sim = pair_sim(mat, [[0, 0], [2 * R, 0]], [[0, 0], [0, 0]], radius=R, dt=1e-5,
+                   law="linearcbond")
     sim.particles.fixity[:] = FIX_X | FIX_Y | FIX_SPIN
     assert sim.install_bonds(gap=1e-12) == 1
     sim.particles.vel[1] = np.asarray(direction, float) * speed
@@ -111,7 +112,8 @@ def test_rolling_moment_is_kr_times_relative_rotation_with_kr_ks_rbar_squared():
     kratio, rr = 2.0, 1.0
     mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, rr_fric=rr, damp=0.0)
     overlap = 1e-4
-    sim = pair_sim(mat, [[0, 0], [2 * R - overlap, 0]], [[0, 0], [0, 0]], radius=R, dt=1e-6)
+    sim = pair_sim(mat, [[0, 0], [2 * R - overlap, 0]], [[0, 0], [0, 0]], radius=R, dt=1e-6,
+                   law="rrlinear")
     sim.particles.fixity[:] = FIX_X | FIX_Y | FIX_SPIN
     omega = 1e-3
     sim.particles.spin[1] = omega
@@ -128,7 +130,7 @@ def test_mixing_rules_and_a_pair_override():
     soft = Material("soft", emod=1e6, kratio=1.0, fric=0.6, rr_fric=0.2, cb_tens=5e3,
                     cb_shears=4e3)
     hard = Material("hard", emod=3e6, kratio=3.0, fric=0.2, rr_fric=0.5)
-    mats = Materials([soft, hard])
+    mats = Materials([soft, hard], laws=["rrlinearcbond", "rrlinear"])
     mix = mats.mixed(0, 1)
     assert mix["emod"] == pytest.approx(2 * 1e6 * 3e6 / 4e6)  # two half-springs in series
     assert mix["kratio"] == pytest.approx(2.0)
@@ -158,7 +160,7 @@ def test_wall_rolling_moment_and_its_energy():
 
     kratio, overlap = 2.0, 1e-4
     mat = Material(density=RHO, emod=EMOD, kratio=kratio, fric=0.5, rr_fric=1.0, damp=0.0)
-    mats = Materials([mat])
+    mats = Materials([mat], laws=["rrlinear"])
     walls = Walls.empty()
     walls.add_group([((-1.0, 0.0), (1.0, 0.0))], 0, mats)
     particles = Particles.create(np.array([[0.0, R - overlap]]), R, 0, mats)

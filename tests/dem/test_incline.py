@@ -14,7 +14,8 @@ EMOD = 1.0e7
 def disc_on_slope(theta_deg, fric, rr_fric=0.0, fix_spin=False):
     th = math.radians(theta_deg)
     mats = Materials([Material(density=2000.0, emod=EMOD, kratio=1.5, fric=fric,
-                               rr_fric=rr_fric, damp=0.0)])
+                               rr_fric=rr_fric, damp=0.0)],
+                     laws=["rrlinear" if rr_fric > 0 else "linear"])
     length = 2.0
     walls = Walls.empty()
     walls.add_group([((0.0, 0.0), (length * math.cos(th), -length * math.sin(th)))], 0, mats)

@@ -12,13 +12,17 @@ from jackdem.dem.parameters import MICRO_PARAMETERS, PAIR_FIELDS
 
 def test_the_pair_table_rows_are_the_kernels_rows():
     rows = {"emod": K.T_EMOD, "kratio": K.T_KRATIO, "fric": K.T_FRIC, "rr_fric": K.T_RR,
-            "cb_tens": K.T_CBT, "cb_shears": K.T_CBS, "dp_nratio": K.T_BETA}
+            "cb_tens": K.T_CBT, "cb_shears": K.T_CBS, "dp_nratio": K.T_BETA,
+            "hz_shear": K.T_HZ_SHEAR, "hz_poiss": K.T_HZ_POISS}
     assert {name: PAIR_FIELDS.index(name) for name in PAIR_FIELDS} == rows
+    from jackdem.dem.parameters import LAW_ROW
+    assert K.T_LAW == LAW_ROW and K.T_INV_KRATIO == LAW_ROW + 1
 
 
 def test_mixing_follows_the_declared_rules():
     mats = Materials([Material("a", emod=1e8, kratio=1.0, fric=0.2, rr_fric=0.1),
-                      Material("b", emod=3e8, kratio=3.0, fric=0.6, rr_fric=0.4)])
+                      Material("b", emod=3e8, kratio=3.0, fric=0.6, rr_fric=0.4)],
+                     laws=["rrlinear", "rrlinear"])
     mix = mats.mixed(0, 1)
     assert mix["emod"] == pytest.approx(2 * 1e8 * 3e8 / 4e8)  # two half-springs in series
     assert mix["kratio"] == pytest.approx(2.0) and mix["fric"] == 0.2

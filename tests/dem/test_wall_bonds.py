@@ -22,7 +22,7 @@ def wall_sim(y0, bond=True, vel=(0.0, 0.0), kratio=1.5):
     soil = Material("soil", density=2000.0, emod=EMOD, kratio=kratio, fric=FRIC, damp=0.0)
     mats = Materials([soil, Material("wall", emod=EMOD, kratio=kratio, fric=FRIC)])
     if bond:
-        mats.set_pair(0, 1, cb_tens=CB_TENS, cb_shears=CB_SHEAR)
+        mats.set_pair(0, 1, law="linearcbond", cb_tens=CB_TENS, cb_shears=CB_SHEAR)
     walls = Walls.empty()
     group = walls.add_group([((-1.0, 0.0), (1.0, 0.0))], 1, mats)
     particles = Particles.create(np.array([[0.0, y0]]), R, 0, mats, vel=np.array([vel]))

@@ -280,3 +280,24 @@ def test_a_pile_runs_inputs_are_parsed_once(tmp_path, monkeypatch):
             field.load_layers()
             sites.current_site().layers[key]
     assert counts["csv"] == 1  # the template's layer table, once
+
+
+def test_a_layers_contact_law_comes_from_its_site_and_its_effects():
+    """The law is declared, not inferred in the engine: the site's contact model, and
+    rolling resistance where the effect or a --rolling calibration asks for it."""
+    from jackdem.calib.specimen import lab_materials
+    from jackdem.pipeline.calibration.layers import LayerCalibration
+    from jackdem.pipeline.effects import apply_lab
+    from jackdem.pipeline.soils import soil_sample
+
+    assert soil_sample("filling_sand").law == "linearcbond"  # Sec. 4.1.2
+    assert soil_sample("medium_sand").law == "linear"
+    sample, _ = apply_lab(soil_sample("medium_sand"), __import__(
+        "jackdem.calib.biaxial", fromlist=["QUASI_STATIC"]).QUASI_STATIC,
+        {"rolling_resistance": {"rr_fric": 0.2}})
+    assert sample.law == "rrlinear" and lab_materials(sample).laws == ["rrlinear", "linear"]
+    rolling = LayerCalibration(layer="medium_sand", rolling=True).evaluator().sample
+    assert rolling.law == "rrlinear"
+    assert lab_materials(rolling.with_params(rr_fric=0.3)).pair_law(0, 1) == "linear"
+    with pytest.raises(ValueError, match="rolling is not set"):
+        soil_sample("medium_sand").with_params(rr_fric=0.3)
