@@ -131,6 +131,10 @@ class PileSpec:
     recording_interval_m: float = 0.2
     material: str = "steel pipe"
     quote: str = ""
+    #: the model's pile speed (m/s) and density scale, over every preset's (None: the
+    #: preset's; Xi'an leaves them to the presets, 0.02 m/s and ×100 at quick)
+    model_speed_m_per_s: float | None = None
+    model_density_scale: float | None = None
 
     @property
     def inner_diameter_m(self) -> float:
@@ -609,7 +613,7 @@ def _pile(w: _Where, table) -> PileSpec:
         w.fail("pile", "missing: a [pile] table (outer_diameter_m, wall_thickness_m, ...)")
     bad = sorted(set(table) - {"outer_diameter_m", "wall_thickness_m", "section_length_m",
                                "field_speed_m_per_s", "recording_interval_m", "material",
-                               "quote"})
+                               "quote", "model_speed_m_per_s", "model_density_scale"})
     if bad:
         w.fail("pile", f"unknown key(s) {bad}")
     d = _number(w, table, "outer_diameter_m", "pile", 0.02, 3.0)
@@ -625,7 +629,11 @@ def _pile(w: _Where, table) -> PileSpec:
                     recording_interval_m=_number(w, table, "recording_interval_m", "pile",
                                                  positive=True, default=0.2),
                     material=_text(w, table, "material", "pile", "steel pipe"),
-                    quote=_text(w, table, "quote", "pile"))
+                    quote=_text(w, table, "quote", "pile"),
+                    model_speed_m_per_s=_number(w, table, "model_speed_m_per_s", "pile",
+                                                1e-4, 5.0, required=False),
+                    model_density_scale=_number(w, table, "model_density_scale", "pile",
+                                                1.0, 1e6, required=False))
 
 
 def _check_records(site: Site) -> None:

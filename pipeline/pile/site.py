@@ -117,7 +117,8 @@ class Preset:
         """The preset for ``site``'s pile: container width and zone widths scaled by its
         diameter over the reference pile's (the presets are drawn for paper Sec. 2.3's
         180 mm pipe; the same preset at Xi'an is unchanged), the site's container width
-        where it gives one, and the fine radii of layers whose site data name them."""
+        where it gives one, the fine radii of layers whose site data name them, and the
+        site's model speed and density scale where it gives them."""
         scale = site.pile.scale
         width = site.container_width_m or self.width_m * scale
         zone = self.zone
@@ -126,9 +127,13 @@ class Preset:
                            transition_m=zone.transition_m * scale,
                            bore_width_m=zone.bore_width_m * scale)
         radii = tuple((s.key, *s.radii) for s in site.layers.values() if s.radii)
-        if width == self.width_m and zone is self.zone and not radii:
+        speed = site.pile.model_speed_m_per_s or self.speed
+        scale_m = site.pile.model_density_scale or self.density_scale
+        if (width == self.width_m and zone is self.zone and not radii
+                and speed == self.speed and scale_m == self.density_scale):
             return self
-        return replace(self, width_m=width, zone=zone, layer_radii=radii)
+        return replace(self, width_m=width, zone=zone, layer_radii=radii, speed=speed,
+                       density_scale=scale_m)
 
     def with_layer_radii(self, layer_radii, site=None) -> "Preset":
         """A copy with per-layer radii (over the preset's own); checks keys and values."""

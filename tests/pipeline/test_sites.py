@@ -301,3 +301,17 @@ def test_a_layers_contact_law_comes_from_its_site_and_its_effects():
     assert lab_materials(rolling.with_params(rr_fric=0.3)).pair_law(0, 1) == "linear"
     with pytest.raises(ValueError, match="rolling is not set"):
         soil_sample("medium_sand").with_params(rr_fric=0.3)
+
+
+def test_a_site_may_give_the_models_speed_and_density_scale(tmp_path):
+    from jackdem.pipeline.pile.jacking import JackingConfig
+
+    folder = _site(tmp_path, ("recording_interval_m = 0.2", "recording_interval_m = 0.2\n"
+                              "model_speed_m_per_s = 0.01\nmodel_density_scale = 25"))
+    cfg = JackingConfig(condition="main", preset="test", site=str(folder)).resolved()
+    assert cfg.speed == 0.01 and cfg.density_scale == 25
+    bad = _site(tmp_path / "b", ("recording_interval_m = 0.2",
+                                 "recording_interval_m = 0.2\nmodel_density_scale = 0.5"))
+    with pytest.raises(sites.SiteError, match=r"pile\.model_density_scale: 0\.5 is out of "
+                                              "range"):
+        sites.load_site(bad)
