@@ -25,7 +25,6 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from .tables import SiteError, read_curves, read_table
@@ -637,17 +636,13 @@ def _pile(w: _Where, table) -> PileSpec:
 
 
 def _check_records(site: Site) -> None:
-    """The field records name the site's conditions, and each pile's depths rise."""
+    """The field records name the site's conditions (their own checks: read_curves)."""
     path = site.file("records")
     curves = read_curves(path)
     unknown = sorted(set(curves["condition"].astype(str)) - set(site.conditions))
     if unknown:
         raise SiteError(f"{path}: column 'condition': {unknown} are not conditions of the "
                         f"site: allowed {', '.join(site.conditions)}")
-    for pile, group in curves.groupby("pile"):
-        if not (np.diff(group["depth_m"].to_numpy()) > 0).all():
-            raise SiteError(f"{path}: pile {pile}: column 'depth_m' is not strictly "
-                            "increasing")
 
 
 def check_folder(path) -> list[str]:

@@ -122,7 +122,7 @@ def resistance_plot(condition, frames, baseline: pd.DataFrame):
         ax.plot(g["total_kN"], g["depth_m"], color=colour, lw=1, label=f"{pile} (field)")
         rep = facts[(facts["pile"] == pile) & (facts["unit"] == "kN")]
         ax.plot(rep["value"], rep["depth_m"], "o", color=colour, ms=6, mec="k")
-    ax.plot([], [], "o", color="w", mec="k", label="reported value (paper Sec. 3)")
+    ax.plot([], [], "o", color="w", mec="k", label="reported value (the site's key points)")
     ax.plot(baseline["total_kN"], baseline["depth_m"], "m--", label="design-method baseline")
     ax.set_ylim(max(6.0, float(depths.max())), 0)
     ax.set(xlabel="penetration resistance (kN)", ylabel="tip depth (m)",
@@ -151,8 +151,8 @@ def plug_plot(condition, frames, seeds=None):
     deepest = max(float(f["depth_m"].max()) for f in frames)
     tops = [top for top, _ in expected_plug_stages(condition)[1:]]
     off = [f"{t:g}" for t in tops if t > deepest]
-    fig.suptitle(f"condition {condition}: soil plug (dotted: the paper's stage boundaries, "
-                 "Sec. 4.3.1" + (f"; at {', '.join(off)} m, deeper than these runs"
+    fig.suptitle(f"condition {condition}: soil plug (dotted: the site's expected stage "
+                 "boundaries" + (f"; at {', '.join(off)} m, deeper than these runs"
                                  if off else "") + ")", fontsize=10)
     fig.tight_layout()
     return fig
@@ -492,7 +492,7 @@ def markdown_summary(ctx: dict) -> str:
                   "(calib.odds; a perfect answer in brackets): " + "; ".join(
                       f"{k.replace('_', ' ')} {o['answer']:.2f} ({o['perfect']:.2f})"
                       for k, o in odds.items()) + "."]
-    lines += ["", "## Our Table 2 beside the paper's", "",
+    lines += ["", "## Our Table 2 beside the site's published one (Xi'an: the paper's)", "",
               "| layer | fric (paper) | kratio (paper) | emod kPa (paper) | cb_tens kPa (paper) |",
               "|---|---|---|---|---|"]
     for key, doc in ctx["calibrations"].items():
