@@ -138,14 +138,19 @@ def parse_seeds(text: str) -> tuple[int, ...]:
 
 def measured_speed(option, measured_path) -> float | None:
     """``--push-speed``: a number (m/s), 'unknown', or 'auto' (the field piles' recorded
-    speed for the shipped field curves, unknown for any other file)."""
+    speed for the site's field records, unknown for any other file). The records are
+    recognised by their contents too: an installed jackdem's copy of field_data/ and a
+    checkout's are one record."""
     text = str(option).strip().lower()
     if text == "unknown":
         return None
     if text == "auto":
         site = site_of(None)
         records = site.file("records")
-        if records is not None and Path(measured_path).resolve() == records.resolve():
+        given = Path(measured_path)
+        if records is not None and given.is_file() and (
+                given.resolve() == records.resolve()
+                or given.read_bytes() == records.read_bytes()):
             return site.pile.field_speed_m_per_s
         return None
     try:

@@ -131,8 +131,15 @@ def synth_pile(condition: str, effects: dict, noise: float, seed: int, preset: s
 
 
 def write_synth(path, frame, meta) -> None:
+    """The CSV and its sidecar .json; the parameter file is recorded relative to them,
+    never as a path of this machine (the sidecar ships with data made from it)."""
+    from jackdem.dem.kit.provenance import portable_path
+
     path = Path(path)
     meta = dict(meta, file=path.name, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    params = meta.get("parameters")
+    if isinstance(params, str) and Path(params).exists():
+        meta["parameters"] = portable_path(params, path.parent)
     write_csv(path, frame)
     write_json(path.with_suffix(".json"), meta)
 

@@ -379,6 +379,12 @@ def test_loading_rate_is_ruled_out_for_piles_pushed_more_slowly_than_the_model(t
     field = measured_speed("auto", FIELD_DATA / "piles" / "curves.csv")
     assert field == pytest.approx(0.4 / 60)
     assert measured_speed("auto", tmp_path / "synth.csv") is None  # unknown: a candidate
+    # a copy of the site's records (an installed jackdem's, a checkout's) is the record
+    copy = tmp_path / "curves.csv"
+    copy.write_bytes((FIELD_DATA / "piles" / "curves.csv").read_bytes())
+    assert measured_speed("auto", copy) == pytest.approx(0.4 / 60)
+    copy.write_text(copy.read_text().replace("TP1", "TPX"))
+    assert measured_speed("auto", copy) is None
     assert measured_speed("unknown", FIELD_DATA / "piles" / "curves.csv") is None
 
     def model(speed):

@@ -315,3 +315,22 @@ def test_a_site_may_give_the_models_speed_and_density_scale(tmp_path):
     with pytest.raises(sites.SiteError, match=r"pile\.model_density_scale: 0\.5 is out of "
                                               "range"):
         sites.load_site(bad)
+
+
+def test_a_synthetic_records_sidecar_names_its_parameters_relative_to_itself(tmp_path):
+    import pandas as pd
+
+    from jackdem.pipeline.discrepancy.synth import write_synth
+
+    params = tmp_path / "cal" / "table2.json"
+    params.parent.mkdir()
+    params.write_text("{}")
+    (tmp_path / "piles").mkdir()
+    write_synth(tmp_path / "piles" / "curves.csv", pd.DataFrame({"x": [1]}),
+                {"parameters": str(params)})
+    meta = json.loads((tmp_path / "piles" / "curves.json").read_text())
+    assert meta["parameters"] == "../cal/table2.json"
+    # the example site's records were made that way
+    shipped = json.loads((ROOT / "field_data" / "example_site" / "piles" /
+                          "curves.json").read_text())
+    assert not Path(shipped["parameters"]).is_absolute()
