@@ -67,7 +67,6 @@ LAWS: dict[str, ContactLaw] = {law.name: law for law in (
                ("shear force",),
                doc="Hertz-Mindlin, no slip (PFC hertz), sphere convention for discs"),
 )}
-BY_ID = {law.law_id: law for law in LAWS.values()}
 LINEAR, LINEARCBOND, RRLINEAR, RRLINEARCBOND, HERTZ = (LAWS[n].law_id for n in (
     "linear", "linearcbond", "rrlinear", "rrlinearcbond", "hertz"))
 

@@ -9,7 +9,6 @@ shipped ``field_data/``: :func:`.sites.current_site`).
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -110,15 +109,6 @@ def load_setup(site=None) -> dict:
             "jacking": {"speed_m_per_s": pile.field_speed_m_per_s,
                         "recording_interval_m": pile.recording_interval_m},
             "piles_per_condition": site.piles_per_condition}
-
-
-def _read_json(path: Path) -> dict:
-    if not path.is_file():
-        raise FieldDataError(f"{path}: file not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise FieldDataError(f"{path}: invalid JSON ({exc})") from None
 
 
 def load_profiles(site=None) -> dict[str, list[dict]]:

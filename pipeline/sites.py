@@ -286,7 +286,7 @@ def using_site(path):
             os.environ[SITE_ENV] = env
 
 
-_cache: dict[tuple, Site] = {}
+_cache: dict[str, tuple[tuple, Site]] = {}
 
 
 def load_site(path) -> Site:
@@ -298,14 +298,23 @@ def load_site(path) -> Site:
     if not toml.is_file():
         raise SiteError(f"{root}: not a site folder (it has no {SITE_FILE}); `jackdem site "
                         "new DIR` writes a template")
-    stamp = tuple(_stamp(p) for p in [toml, *sorted(root.glob("*.csv"))])
-    key = (str(root), stamp)
-    if key not in _cache:
-        _cache[key] = _read_site(root)
-    return _cache[key]
+    key = str(root)
+    cached = _cache.get(key)
+    # a site read before is valid while its site.toml and every file it names are as
+    # they were (records in piles/ too, not only the CSVs beside the TOML)
+    if cached is None or cached[0] != _stamps(toml, cached[1]):
+        site = _read_site(root)
+        _cache[key] = (_stamps(toml, site), site)
+    return _cache[key][1]
+
+
+def _stamps(toml: Path, site: "Site") -> tuple:
+    return tuple(_stamp(p) for p in [toml, *sorted(site.files.values())])
 
 
 def _stamp(path: Path) -> tuple:
+    if not path.is_file():
+        return (path.name, None)  # gone: the site is read again, and says so
     st = path.stat()
     return (path.name, st.st_mtime_ns, st.st_size)
 

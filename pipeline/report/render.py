@@ -30,8 +30,8 @@ from .mechanism import scorecard
 from .plausibility import plausibility
 from ..calibration.table2 import within_half_odds
 from ..discrepancy.section import parameter_text
-from ..field import has_table2, site_of, layer_keys, load_curves, load_key_points, load_layers
-from ..field import FIELD_DATA
+from ..field import (FIELD_DATA, has_table2, layer_keys, load_curves, load_key_points,
+                     load_layers, site_of)
 from ..io import file_png, write_text
 from ..soils import table2_parameters
 
