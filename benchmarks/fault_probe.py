@@ -179,7 +179,7 @@ def cases() -> list[Case]:
 
 
 CAL = ["calibrate", "--layer", "3", "--particles", "60", "--search-particles", "60",
-       "--budget", "12", "--workers", "2", "--verify-seeds", "101-108"]
+       "--budget", "12", "--workers", "2", "--verify-seeds", "101-116"]
 
 
 def _calibrated(d: Path) -> Path:

@@ -35,6 +35,11 @@ class LoadingSettings:
     """How a lab test is driven.
 
     rate: platen closing speed (m/s); the paper's 0.02 m/s is the default (Sec. 4.1.3).
+    strain_rate: axial strain rate (1/s) instead of ``rate``: the platens close at
+        strain_rate × the consolidated height, so every specimen size shears at the same
+        strain rate (and inertial number); None keeps the speed in m/s.
+    strain_rate_unbonded: the axial strain rate of a soil without bonds, where the
+        rate study finds a faster rate quasi-static (None: ``strain_rate``).
     rate_reference_kPa: None loads every test at ``rate`` (the paper's protocol). A value
         σ_ref loads a test at σ3 with rate·√(σ3/σ_ref): the inertial number
         I = γ̇·d·√(ρ/p) then starts equal in every test, at the value the σ_ref test has
@@ -43,6 +48,10 @@ class LoadingSettings:
     max_strain: stop the biaxial test at this axial strain.
     post_peak_drop: stop once q has fallen to this fraction of its peak, at least
         ``post_peak_strain`` of axial strain after the peak.
+    plateau_strain, plateau_rise: also stop once q has risen by less than
+        ``plateau_rise`` × its peak over the last ``plateau_strain`` of axial strain (a
+        curve without a peak has then failed at its plateau); None: off (run to the
+        peak rule or ``max_strain``). See :class:`StopRule`.
     record_strain: axial-strain interval between recorded rows.
     consolidation_tol: relative σ3 error allowed at the end of consolidation.
     ratio: unbalanced-force ratio that counts as equilibrium.
@@ -51,6 +60,8 @@ class LoadingSettings:
     """
 
     rate: float = 0.02
+    strain_rate: float | None = None
+    strain_rate_unbonded: float | None = None
     rate_reference_kPa: float | None = None
     density_scale: float = 1.0
     max_strain: float = 0.08
@@ -63,6 +74,8 @@ class LoadingSettings:
     ratio: float = 2e-3
     max_consolidation_steps: int = 200_000
     timestep_safety: float = 0.8
+    plateau_strain: float | None = None
+    plateau_rise: float = 0.01
 
     def __post_init__(self):
         checks = [("rate", self.rate, 1e-5, 5.0), ("density_scale", self.density_scale, 1.0, 1e6),
@@ -73,6 +86,15 @@ class LoadingSettings:
                   ("consolidation_tol", self.consolidation_tol, 1e-4, 0.2),
                   ("ratio", self.ratio, 1e-6, 0.5),
                   ("timestep_safety", self.timestep_safety, 0.05, MAX_SAFETY)]
+        if self.strain_rate is not None:
+            checks.append(("strain_rate", self.strain_rate, 1e-5, 10.0))
+        if self.strain_rate_unbonded is not None:
+            if self.strain_rate is None:
+                raise ValueError("LoadingSettings.strain_rate_unbonded needs strain_rate")
+            checks.append(("strain_rate_unbonded", self.strain_rate_unbonded, 1e-5, 10.0))
+        if self.plateau_strain is not None:
+            checks.append(("plateau_strain", self.plateau_strain, 1e-4, 0.5))
+        checks.append(("plateau_rise", self.plateau_rise, 0.0, 1.0))
         if self.rate_reference_kPa is not None:
             checks.append(("rate_reference_kPa", self.rate_reference_kPa, 1.0, 10_000.0))
         for name, value, lo, hi in checks:
@@ -80,17 +102,45 @@ class LoadingSettings:
                 raise ValueError(f"LoadingSettings.{name} = {value!r} is out of range: "
                                  f"allowed {lo}..{hi}")
 
+    def describe(self) -> dict:
+        """The settings as recorded in outputs and compared by the priors; a field added
+        later (``strain_rate``) is left out at its default, so a record made before it
+        still describes the same protocol."""
+        out = dict(self.__dict__)
+        for name, default in LATER_SETTINGS.items():
+            if out[name] == default:
+                del out[name]
+        return out
+
+    def stop_rule(self) -> "StopRule":
+        return StopRule(past_peak_strain=self.post_peak_strain, drop=self.post_peak_drop,
+                        plateau_strain=self.plateau_strain, plateau_rise=self.plateau_rise,
+                        max_strain=self.max_strain)
+
+    @property
+    def protocol(self) -> str:
+        """The name of the lab protocol these settings are (:data:`PROTOCOLS`), or
+        ``custom``."""
+        return next((name for name, p in PROTOCOLS.items() if p == self), "custom")
+
     def apply_to(self, sim: Simulation, threads: int | None) -> None:
         """Give a specimen this loading's threads, density scale and timestep safety."""
         sim.threads = threads
         sim.density_scale = float(self.density_scale)
         sim.safety = float(self.timestep_safety)
 
-    def platen_speed(self, sigma3_kPa: float) -> float:
-        """Closing speed (m/s) of the biaxial test at confining stress ``sigma3_kPa``."""
+    def platen_speed(self, sigma3_kPa: float, height_m: float = 1.0,
+                     bonded: bool = True) -> float:
+        """Closing speed (m/s) of the biaxial test at confining stress ``sigma3_kPa`` on a
+        specimen ``height_m`` high (used only with ``strain_rate``) of a soil with or
+        without bonds."""
+        rate = self.strain_rate
+        if not bonded and self.strain_rate_unbonded is not None:
+            rate = self.strain_rate_unbonded
+        base = self.rate if rate is None else rate * height_m
         if self.rate_reference_kPa is None:
-            return self.rate
-        return self.rate * math.sqrt(sigma3_kPa / self.rate_reference_kPa)
+            return base
+        return base * math.sqrt(sigma3_kPa / self.rate_reference_kPa)
 
 
 # Loading protocols measured against the slowest rate, 0.005 m/s, on the same specimens
@@ -100,10 +150,86 @@ class LoadingSettings:
 # The paper's 0.02 m/s makes filling sand 3.8 kPa more cohesive. SIGMA3_SCALED: the same
 # speed at 50 kPa, √σ3-scaled above (a quarter less work), but medium sand comes out
 # 1.3 ± 0.5° stronger, so it is only an option.
-QUASI_STATIC = LoadingSettings(rate=0.01)
+LAB_1 = LoadingSettings(rate=0.01)
+QUASI_STATIC = LAB_1
 #: servo gain α of the lab walls, in consolidation and in shearing
 SERVO_GAIN = 0.3
 SIGMA3_SCALED = LoadingSettings(rate=0.01, rate_reference_kPa=50.0)
+
+#: lab-2 (issue 44; docs/studies/calibration-protocol.md): every specimen size shears at
+#: the strain rate lab-1 has on 800 discs (0.01 m/s over 1.11 m); soils without bonds at
+#: twice that (medium sand, 6 paired seeds: φ(c = 0) +0.29 ± 0.08° at 0.018/s against
+#: 0.0045/s, inside half its tolerance); dt at 1.2 × sqrt(m/Σk) instead of 0.8
+LAB_2 = LoadingSettings(rate=0.01, strain_rate=0.009, strain_rate_unbonded=0.018,
+                        timestep_safety=1.2)
+#: named lab protocols; a calibrated file and its history record the protocol's id
+PROTOCOLS = {"lab-1": LAB_1, "lab-2": LAB_2}
+#: the protocol calibration, verification and the lab's default use
+CALIBRATION_PROTOCOL = "lab-1"
+#: the paper's platen speed (Sec. 4.1.3)
+PAPER_RATE_M_S = 0.02
+
+
+#: settings added after records were first written: left out of a record at their default
+LATER_SETTINGS = {"strain_rate": None, "strain_rate_unbonded": None, "plateau_strain": None,
+                  "plateau_rise": 0.01}
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When a biaxial test has failed, judged on its recorded rows (axial strain, q).
+
+    It stops (1) once q lies below ``drop`` × its peak at least ``past_peak_strain``
+    after the peak; (2) with ``plateau_strain``, once q has gained less than
+    ``plateau_rise`` × its peak over the last ``plateau_strain`` of strain (the peak has
+    stood, or a curve without a peak has levelled off); (3) at ``max_strain``. The
+    failure q is the largest q recorded: the peak, or for a curve that never levels off,
+    q at ``max_strain``.
+    """
+
+    past_peak_strain: float = 0.01
+    drop: float = 0.85
+    plateau_strain: float | None = None
+    plateau_rise: float = 0.01
+    max_strain: float = 0.08
+
+    def done(self, ea, q) -> bool:
+        """Whether the test whose rows so far are ``ea``, ``q`` (ascending strain) stops."""
+        k = len(ea) - 1
+        if k < 0:
+            return False
+        if ea[k] >= self.max_strain:
+            return True
+        p = int(np.argmax(q))
+        if ea[k] > ea[p] + self.past_peak_strain and q[k] < self.drop * q[p]:
+            return True
+        if self.plateau_strain is not None and ea[k] >= self.plateau_strain + ea[0]:
+            j = int(np.searchsorted(ea, ea[k] - self.plateau_strain, side="right")) - 1
+            if j >= 0 and q[p] > 0 and max(q[j:]) - q[j] < self.plateau_rise * q[p]:
+                return True
+        return False
+
+    def replay(self, ea, q) -> tuple[int, float]:
+        """(row where the rule stops, failure q) on a full recorded curve."""
+        ea, q = np.asarray(ea, float), np.asarray(q, float)
+        for k in range(len(ea)):
+            if self.done(ea[:k + 1], q[:k + 1]):
+                return k, float(q[:k + 1].max())
+        return len(ea) - 1, float(q.max())
+
+
+def protocol_of_record(doc: dict) -> str | None:
+    """The lab protocol a parameter file or calibrated file was judged with (its
+    ``protocol``, else the name of its ``loading``), None when it records neither."""
+    if isinstance(doc.get("protocol"), str):
+        return doc["protocol"]
+    loading = doc.get("loading")
+    if isinstance(loading, dict):
+        try:
+            return LoadingSettings(**loading).protocol
+        except (TypeError, ValueError):
+            return "custom"
+    return None
 
 
 @dataclass
@@ -202,16 +328,17 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
     lost_before = sim.lost_bonds
 
     width0, height0 = box_size(sim)
-    speed = settings.platen_speed(sigma3_kPa)
+    speed = settings.platen_speed(sigma3_kPa, height0, sample.bonded)
     for g in (RIGHT, LEFT):
         sim.set_servo(g, target_force=sigma3 * height0, direction=_INTO[g], alpha=SERVO_GAIN,
                       vmax=speed * 5)
     half = 0.5 * speed
     steps_start = sim.step
 
-    rows = []
+    rows, curve_ea, curve_q = [], [], []
+    stop = settings.stop_rule()
     state = {"peak": 0.0, "peak_strain": 0.0, "imax": 0.0, "err": 0.0, "sum": np.zeros(3),
-             "bias": 0.0}
+             "bias": 0.0, "peak_step": sim.step}
     rho = sample.material.density * settings.density_scale
     diameter = sample.mean_diameter
     # steps between recorded rows: record_strain of axial strain at the closing rate
@@ -244,15 +371,15 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         ev = 1.0 - (width * height) / (width0 * height0)
         q = axial - lateral
         rows.append((ea, ev, axial / 1e3, lateral / 1e3, q / 1e3))
+        curve_ea.append(ea)
+        curve_q.append(q)
         state["err"] = max(state["err"], abs(lateral - sigma3) / sigma3) if ea > 2e-3 else 0.0
         strain_rate = speed / height
         state["imax"] = max(state["imax"], inertial_number(strain_rate, diameter, rho,
                                                            0.5 * (axial + lateral)))
         if q > state["peak"]:
-            state["peak"], state["peak_strain"] = q, ea
-        past_peak = (ea > state["peak_strain"] + settings.post_peak_strain
-                     and q < settings.post_peak_drop * state["peak"])
-        return ea >= settings.max_strain or past_peak
+            state["peak"], state["peak_strain"], state["peak_step"] = q, ea, s.step
+        return stop.done(curve_ea, curve_q)
 
     state["next"] = steps_start
     max_steps = int(1.5 * settings.max_strain * height0 / speed / sim.dt) + every
@@ -284,4 +411,5 @@ def run_biaxial(sample: SoilSample, sigma3_kPa: float, settings: LoadingSettings
         seconds=time.perf_counter() - t0, steps=sim.step - steps_start,
         info={"dt_s": sim.dt, "density_scale": settings.density_scale,
               "rate_m_s": speed, "height0_m": height0, "width0_m": width0,
+              "steps_to_peak": state["peak_step"] - steps_start,
               "lost_bonds_on_rebuild": sim.lost_bonds - lost_before})

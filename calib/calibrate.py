@@ -40,15 +40,16 @@ from jackdem.dem.kit.journal import Journal
 
 from .fit import (CENTRE_FRACTION, CONFIDENCE, CONTEXT_RANGES, SearchSpace, Target,
                   context_unit, estimate, fit_outputs, initial_design, next_batch)
+from .evaluate import with_protocol
 from .prior import Prior, same_prior
 
 #: specimen seeds of the search are SEARCH_SEED_BASE + evaluation index (above every seed of
-#: the prior, when there is one); verification seeds are the user's (default 101-108) plus
+#: the prior, when there is one); verification seeds are the user's (default 101-116) plus
 #: 1000 per earlier verification, skipping sets that meet a seed of the prior, so no
 #: specimen of the verification was ever seen by the surrogates
 SEARCH_SEED_BASE = 10_000
 #: a verification is one set of at least this many unseen specimens
-MIN_VERIFY_SEEDS = 8
+MIN_VERIFY_SEEDS = 16
 #: at most this many verifications (each at its own point, on its own seeds) per calibration
 MAX_VERIFICATIONS = 3
 #: search batches past the initial design before the posterior may stop the search: a GP
@@ -100,7 +101,7 @@ class CalibrationConfig:
     search_particles: int = 800
     verify_particles: int = 800
     bias_batch: int = 4
-    verify_seeds: tuple[int, ...] = tuple(range(101, 101 + 8))
+    verify_seeds: tuple[int, ...] = tuple(range(101, 101 + MIN_VERIFY_SEEDS))
     seed: int = 0
     replicates: int = 3
     reported: tuple[str, ...] = ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa", "e50_MPa", "nu")
@@ -160,6 +161,14 @@ class CalibrationConfig:
                 "replicates": self.replicates,
                 "reported": list(self.reported), "evaluator": self.evaluator,
                 **({"context": dict(self.context)} if self.context else {})}
+
+
+def _protocol_named(config) -> dict:
+    """A history header's configuration with its evaluator's lab protocol named (a
+    history older than protocol ids names none: it is lab-1)."""
+    if isinstance(config, dict) and isinstance(config.get("evaluator"), dict):
+        return {**config, "evaluator": with_protocol(config["evaluator"])}
+    return config
 
 
 def run_evaluation(evaluator, index: int, point: dict, seed: int, particles: int) -> dict:
@@ -270,10 +279,9 @@ class Calibration:
             records = self.history.load()  # a torn last line is trimmed at the next append
             if not records or records[0].get("type") != "header":
                 raise CalibrationError(f"{self.history.path}: not a calibration history")
-            old = records[0]["config"]
-            if old != header["config"]:
-                diff = sorted(k for k in set(old) | set(header["config"])
-                              if old.get(k) != header["config"].get(k))
+            old, new = (_protocol_named(c) for c in (records[0]["config"], header["config"]))
+            if old != new:
+                diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
                 raise CalibrationError(f"{self.history.path} was made with other settings "
                                        f"({', '.join(diff)} differ); resume with the same "
                                        "options or use another --out")
@@ -707,6 +715,30 @@ class Calibration:
                 "verified": verdict["verified"]}
 
 
+def equivalence_half_width(se: float, n: int) -> float:
+    """Half the two-sided 90 % interval of a mean of ``n`` values with standard error
+    ``se`` (Student t, n − 1 degrees of freedom): inside a tolerance, it passes the two
+    one-sided tests at 5 % each."""
+    from scipy import stats
+    return float(stats.t.ppf(0.95, n - 1) * se)
+
+
+def seeds_for_equivalence(sd: float, tolerance: float, odds: float = 0.8,
+                          least: int = 16, most: int = 64) -> int:
+    """Specimens a verification needs so that a centred answer (true mean on the
+    target) passes :func:`equivalence_half_width`'s test with ``odds``, for a
+    per-specimen scatter ``sd``: the smallest n with (z + t₀.₉₅,ₙ₋₁)·sd/√n ≤ tolerance,
+    z the two-sided ``odds`` quantile of the mean's own scatter; within [least, most]."""
+    from scipy import stats
+    if not (sd > 0 and tolerance > 0):
+        return least
+    z = stats.norm.ppf(0.5 + odds / 2)
+    for n in range(max(least, 2), most + 1):
+        if (z + stats.t.ppf(0.95, n - 1)) * sd / math.sqrt(n) <= tolerance:
+            return n
+    return most
+
+
 def summarise(rows: list[dict], targets, reported) -> dict:
     """Mean ± standard error per output over evaluations, with the verdict per target."""
     by_target = {t.output: t for t in targets}
@@ -724,7 +756,12 @@ def summarise(rows: list[dict], targets, reported) -> dict:
             entry.update({"target": t.value, "tolerance": t.tolerance, "source": t.source})
             if values.size >= 2:
                 entry["error"] = entry["mean"] - t.value
-                entry["ok"] = bool(abs(entry["error"]) <= t.tolerance and entry["se"] < t.tolerance
+                # an equivalence test: the 90 % interval of the mean (Student t) lies
+                # inside the tolerance, so a mean inside it by luck does not pass
+                half = equivalence_half_width(entry["se"], values.size)
+                entry["interval90"] = [entry["mean"] - half, entry["mean"] + half]
+                entry["within"] = bool(abs(entry["error"]) <= t.tolerance)
+                entry["ok"] = bool(abs(entry["error"]) + half <= t.tolerance
                                    and values.size == len(rows))
             else:
                 entry["error"], entry["ok"] = None, False

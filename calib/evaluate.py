@@ -118,7 +118,7 @@ def evaluate(sample: SoilSample, sigma3_kPa=DEFAULT_SIGMA3_KPA,
     result = fit_macro(tests, oedo)
     result.seconds = time.perf_counter() - t0
     result.info.update({"seed": int(seed), "generation_seconds": t_gen,
-                        "particles": int(sample.n), "loading": settings.__dict__.copy(),
+                        "particles": int(sample.n), "loading": settings.describe(),
                         "sample": sample.to_dict(), "versions": versions()})
     return result
 
@@ -175,5 +175,17 @@ class LabEvaluator:
         return {k: float(summary[k]) for k in CALIBRATION_OUTPUTS}
 
     def describe(self) -> dict:
-        return {"sample": self.sample.to_dict(), "loading": self.settings.__dict__.copy(),
-                "sigma3_kPa": list(self.sigma3_kPa)}
+        return {"protocol": self.settings.protocol, "sample": self.sample.to_dict(),
+                "loading": self.settings.describe(), "sigma3_kPa": list(self.sigma3_kPa)}
+
+
+#: the protocol of a record made before protocols were named (0.01 m/s, safety 0.8)
+UNNAMED_PROTOCOL = "lab-1"
+
+
+def with_protocol(description: dict) -> dict:
+    """An evaluator description with its protocol named (a record older than protocol
+    ids is ``lab-1``, the only protocol there was)."""
+    if not isinstance(description, dict) or "protocol" in description:
+        return description
+    return {"protocol": UNNAMED_PROTOCOL, **description}

@@ -21,6 +21,8 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .evaluate import with_protocol
+
 
 @dataclass(frozen=True)
 class Prior:
@@ -55,7 +57,7 @@ def same_prior(a: dict, b: dict) -> bool:
 def protocol(evaluator: dict, searched) -> dict:
     """The parts of an evaluator description that decide the micro→macro map: everything
     but the material's name and density, the specimen size and the searched values."""
-    out = copy.deepcopy(evaluator)
+    out = copy.deepcopy(with_protocol(evaluator))
     sample = out.get("sample")
     if isinstance(sample, dict):
         sample.pop("n", None)
@@ -82,6 +84,10 @@ def why_incompatible(old: dict, config) -> str | None:
         return f"ties {ties} differ from {[list(t) for t in config.space.ties]}"
     if protocol(old.get("evaluator", {}), _searched(config)) != protocol(
             config.evaluator, _searched(config)):
+        theirs = with_protocol(old.get("evaluator", {})).get("protocol")
+        ours = config.evaluator.get("protocol")
+        if theirs != ours:
+            return f"made with lab protocol {theirs}, this calibration uses {ours}"
         return "another contact model, specimen or loading protocol"
     return None
 

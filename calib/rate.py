@@ -47,7 +47,8 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
     executor = executor or SerialExecutor()
     protocols = DEFAULT_PROTOCOLS if protocols is None else protocols
     t0 = time.perf_counter()
-    constant = replace(settings, rate_reference_kPa=None)
+    constant = replace(settings, rate_reference_kPa=None, strain_rate=None,
+                       strain_rate_unbonded=None)
     cases = [("rate", f"{r:g} m/s", replace(constant, rate=float(r), density_scale=1.0))
              for r in sorted(rates)]
     cases += [("density_scale", f"f = {f:g}", replace(constant, rate=float(reference_rate),
@@ -55,7 +56,8 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
               for f in sorted(density_scales)]
     # a protocol brings its rate, rate reference, density scale and timestep; strain limits
     # and the rest come from ``settings``, as for the other rows
-    cases += [("protocol", name, replace(settings, rate=p.rate,
+    cases += [("protocol", name, replace(settings, rate=p.rate, strain_rate=p.strain_rate,
+                                         strain_rate_unbonded=p.strain_rate_unbonded,
                                          rate_reference_kPa=p.rate_reference_kPa,
                                          density_scale=p.density_scale,
                                          timestep_safety=p.timestep_safety))
@@ -96,7 +98,7 @@ def rate_study(sample: SoilSample, rates=DEFAULT_RATES, density_scales=DEFAULT_D
                                                                   phi_tol_deg),
             "density_scale_ok": largest_harmless_density_scale(table, c_tol_kPa, phi_tol_deg),
             "protocols": protocol_checks(table, c_tol_kPa, phi_tol_deg, sigma3_kPa),
-            "protocol_settings": {label: load.__dict__.copy() for series, label, load in cases
+            "protocol_settings": {label: load.describe() for series, label, load in cases
                                   if series == "protocol"},
             "tolerance": {"c_kPa": c_tol_kPa, "phi_deg": phi_tol_deg},
             "reference_rate_m_s": float(reference_rate),

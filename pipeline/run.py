@@ -36,7 +36,7 @@ class RunPreset:
 
 
 RUN_PRESETS = {
-    "test": RunPreset("test", 16, 150, 150, tuple(range(101, 109)),
+    "test": RunPreset("test", 16, 150, 150, tuple(range(101, 117)),
                       "a tour in minutes: 150-disc specimens, 16 evaluations per layer, "
                       "8 verification seeds, the 1 m test pile"),
     "quick": RunPreset("quick", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,

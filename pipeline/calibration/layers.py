@@ -54,8 +54,8 @@ VERIFY_PARTICLES = 1600
 #: search evaluations per layer at most (issue 22: at most 30 on average over Table 2;
 #: layers after the first of their contact model start from its evaluations)
 DEFAULT_BUDGET = 40
-#: one verification of at least 8 unseen seeds (calib.calibrate.MIN_VERIFY_SEEDS)
-DEFAULT_VERIFY_SEEDS = tuple(range(101, 109))
+#: one verification of at least 16 unseen seeds (calib.calibrate.MIN_VERIFY_SEEDS)
+DEFAULT_VERIFY_SEEDS = tuple(range(101, 117))
 PHI_TOL_DEG = 1.0
 ES_REL_TOL = 0.10
 
@@ -255,7 +255,8 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
         "verification_evaluations": int(result.verification_evaluations),
         "wall_s": round(result.wall_s, 1), "seeds": result.seeds,
         "search_space": config.space.to_dict(), "search_particles": job.search_particles,
-        "verify_particles": job.verify_particles, "loading": job.settings.__dict__.copy(),
+        "verify_particles": job.verify_particles, "protocol": job.settings.protocol,
+        "loading": job.settings.describe(),
         "budget": job.budget, "batch": job.batch,
         "history": f"history_{key}.jsonl", "convergence_plot": f"convergence_{key}.png",
         "parameter_source": "jackdem calibrate (Bayesian optimisation, calib.fit); values "
@@ -273,15 +274,46 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
     return doc
 
 
+def verification_settings(params_file, settings: LoadingSettings | None) -> LoadingSettings:
+    """The loading a verification of ``params_file`` uses: its recorded lab protocol
+    (a calibrated file, a table2.json), else the calibration protocol. Verifying with
+    another protocol than the file was calibrated with mixes two micro→macro maps, so it
+    is refused."""
+    from jackdem.calib.biaxial import PROTOCOLS
+
+    from jackdem.calib.biaxial import protocol_of_record
+    recorded = None
+    if params_file is not None:
+        doc = read_json_object(Path(params_file), str(params_file), "parameter file")
+        recorded = protocol_of_record(doc)
+        if isinstance(recorded, list):
+            recorded = "mixed"
+    if settings is None:
+        if recorded in (None, "custom", "mixed"):
+            if recorded in ("custom", "mixed"):
+                raise ValueError(f"{params_file}: calibrated with a {recorded} lab protocol; "
+                                 f"verify it with one of {', '.join(PROTOCOLS)} only after "
+                                 "recalibrating with it")
+            return QUASI_STATIC
+        return PROTOCOLS[recorded] if recorded in PROTOCOLS else QUASI_STATIC
+    if recorded is not None and settings.protocol != recorded:
+        raise ValueError(f"{params_file} was calibrated with lab protocol {recorded}; "
+                         f"verifying it with {settings.protocol} would judge it by another "
+                         f"micro→macro map: verify with {recorded}, or recalibrate")
+    return settings
+
+
 def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICLES,
-                      executor=None, settings: LoadingSettings = QUASI_STATIC) -> dict:
+                      executor=None, settings: LoadingSettings | None = None) -> dict:
     """The independent check: the lab evaluation of ``params_file``'s parameters on
-    ``seeds``, per target: target, mean, se, error, tolerance, ok."""
+    ``seeds``, per target: target, mean, se, error, tolerance, ok. The loading is the
+    file's lab protocol (:func:`verification_settings`)."""
     from jackdem.calib.executor import SerialExecutor
     from jackdem.calib.calibrate import completed
 
     key = layer_key(layer)
     params, source = layer_parameters(key, params_file)
+    settings = verification_settings(params_file, settings)
     evaluator = LabEvaluator(soil_sample(key, params, n=particles), settings)
     executor = executor or SerialExecutor()
     t0 = time.perf_counter()
@@ -307,7 +339,8 @@ def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICL
             props[name]["note"] = entry["note"]
     ok = all(p["ok"] for p in props.values() if p["ok"] is not None) and not failed
     return {"layer": key, "params": portable_path(params_file, Path.cwd()), "parameters": params,
-            "parameter_source": source, "seeds": [int(s) for s in seeds],
+            "parameter_source": source, "protocol": settings.protocol,
+            "seeds": [int(s) for s in seeds],
             "particles": int(particles), "properties": props, "ok": bool(ok),
             "all_outputs": summary, "failed": failed,
             "seconds": round(time.perf_counter() - t0, 1), **provenance()}

@@ -261,5 +261,9 @@ def write_table2(out: Path, docs: dict, wall_s: float) -> dict:
                  "stopped", "targets")}
                               for k, d in docs.items()},
              "wall_s": round(wall_s, 1), **provenance()}
+    from jackdem.calib.biaxial import protocol_of_record
+    from jackdem.calib.evaluate import UNNAMED_PROTOCOL
+    protocols = sorted({protocol_of_record(d) or UNNAMED_PROTOCOL for d in docs.values()})
+    table["protocol"] = protocols[0] if len(protocols) == 1 else protocols
     write_json(out / "table2.json", table)
     return table

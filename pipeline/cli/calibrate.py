@@ -34,7 +34,7 @@ def _seeds(text: str, least: int = 2, option: str = "--seeds") -> tuple[int, ...
             seeds = tuple(int(v) for v in text.split(",") if v.strip())
     except ValueError:
         raise ValueError(f"{option} = {text!r}: expected comma-separated whole numbers or a "
-                         "range such as 101-108") from None
+                         "range such as 101-116") from None
     if len(seeds) < least:
         raise ValueError(f"{option} = {text!r}: give at least {least} seeds")
     return seeds

@@ -9,7 +9,8 @@ import math
 import time
 from pathlib import Path
 
-from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
+from jackdem.calib.biaxial import (CALIBRATION_PROTOCOL, PAPER_RATE_M_S, PROTOCOLS,
+                                   LoadingSettings)
 from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, evaluate
 from jackdem.calib.executor import make_executor
 from jackdem.calib.oedometer import DEFAULT_STAGES_KPA, run_oedometer
@@ -33,25 +34,35 @@ def _floats(text: str, name: str) -> list[float]:
 
 
 def _loading(args) -> LoadingSettings:
-    """The paper's constant 0.02 m/s, or with --quasi-static 0.01 m/s (the fastest rate
-    the rate study found rate-independent); --rate and --rate-reference override either."""
-    # the oedometer has no platen rate or strain limit: its parser lacks those options
-    base = QUASI_STATIC if getattr(args, "quasi_static", False) else LoadingSettings()
-    rate = getattr(args, "rate", None)
-    reference = getattr(args, "rate_reference", None)
-    return LoadingSettings(rate=base.rate if rate is None else rate,
-                           rate_reference_kPa=(base.rate_reference_kPa if reference is None
-                                               else reference),
-                           density_scale=args.density_scale,
-                           max_strain=getattr(args, "max_strain", base.max_strain))
+    """The calibration's lab protocol (or ``--protocol``), with the paper's 0.02 m/s under
+    ``--paper-rate``; --rate, --rate-reference, --density-scale and --max-strain override
+    single settings (the result is then a custom protocol)."""
+    from dataclasses import replace
+
+    from jackdem.calib.biaxial import PROTOCOLS
+
+    base = PROTOCOLS[getattr(args, "protocol", None) or CALIBRATION_PROTOCOL]
+    if getattr(args, "paper_rate", False):
+        base = replace(base, rate=PAPER_RATE_M_S, strain_rate=None, strain_rate_unbonded=None)
+    changes = {}
+    if getattr(args, "rate", None) is not None:  # a speed in m/s replaces a strain rate
+        changes.update(rate=args.rate, strain_rate=None, strain_rate_unbonded=None)
+    if getattr(args, "rate_reference", None) is not None:
+        changes["rate_reference_kPa"] = args.rate_reference
+    if getattr(args, "density_scale", None) is not None:
+        changes["density_scale"] = args.density_scale
+    if getattr(args, "max_strain", None) is not None:
+        changes["max_strain"] = args.max_strain
+    return replace(base, **changes)
 
 
 def _warn_if_not_the_calibration_protocol(args, settings) -> None:
-    """A calibrated parameter file records the size and rate its properties were judged
-    at; tests at another size or rate give other values (size bias, rate effect), which
-    reads as a failed calibration unless said."""
+    """A calibrated parameter file records the size and protocol its properties were
+    judged at; tests at another size or protocol give other values (size bias, rate
+    effect), which reads as a failed calibration unless said."""
     from jackdem.dem.kit.log import LOG
 
+    from jackdem.calib.biaxial import protocol_of_record
     from ..soils import read_json_object
     if args.params is None:
         return
@@ -60,19 +71,19 @@ def _warn_if_not_the_calibration_protocol(args, settings) -> None:
     except ValueError:  # reported when the parameters are read
         return
     particles = record.get("verify_particles") if isinstance(record, dict) else None
-    rate = (record.get("loading") or {}).get("rate") if isinstance(record, dict) else None
-    if particles is None or rate is None:
+    protocol = protocol_of_record(record) if isinstance(record, dict) else None
+    if particles is None or protocol is None:
         return
     differs = []
     if args.particles != particles:
         differs.append(f"{args.particles} discs (calibrated at {particles})")
-    if args.test != "oedometer" and not math.isclose(settings.rate, rate):
-        differs.append(f"{settings.rate:g} m/s (calibrated at {rate:g})")
+    if args.test != "oedometer" and settings.protocol != protocol:
+        differs.append(f"lab protocol {settings.protocol} (calibrated with {protocol})")
     if differs:
         LOG.warning(f"note: {args.params} was calibrated and verified at {particles} discs "
-                    f"and {rate:g} m/s; these tests use {' and '.join(differs)}, so expect "
-                    f"other values. For the calibration's protocol add --particles "
-                    f"{particles}" + (" --quasi-static" if args.test != "oedometer" else ""))
+                    f"with lab protocol {protocol}; these tests use {' and '.join(differs)}, "
+                    f"so expect other values. For the calibration's protocol: --particles "
+                    f"{particles} --protocol {protocol}")
 
 
 def _setup(args):
@@ -83,7 +94,7 @@ def _setup(args):
     _warn_if_not_the_calibration_protocol(args, settings)
     out = writable_folder(args.out or f"jackdem-out/lab/{key}")
     meta = {"layer": key, "parameters": params, "parameter_source": source,
-            "sample": sample.to_dict(), "loading": settings.__dict__.copy(),
+            "sample": sample.to_dict(), "loading": settings.describe(),
             "seed": args.seed, "site_targets_table1": site_targets(key),
             **provenance()}
     return key, sample, settings, out, meta
@@ -157,22 +168,29 @@ def _add_common(p, name: str) -> None:
     p.add_argument("--porosity", type=porosity_value, default=DEFAULT_POROSITY,
                    help="2D porosity the specimen is generated at")
     if name != "oedometer":  # platens moving at a rate, to a strain: biaxial tests only
+        p.add_argument("--protocol", choices=sorted(PROTOCOLS), default=None,
+                       help="lab protocol (rate, time-step safety, stop rule; "
+                            "calib.biaxial.PROTOCOLS); default: the calibration's, "
+                            f"{CALIBRATION_PROTOCOL}")
+        p.add_argument("--paper-rate", action="store_true",
+                       help=f"platens at the paper's {PAPER_RATE_M_S:g} m/s (Sec. 4.1.3) "
+                            "instead of the protocol's rate")
         p.add_argument("--rate", type=float, default=None,
-                       help="platen loading rate (m/s); default 0.02 as in the paper (Sec. "
-                            "4.1.3), or 0.01 with --quasi-static (the calibration's rate)")
+                       help="platen speed (m/s) instead of the protocol's rate")
         p.add_argument("--rate-reference", type=float, default=None, metavar="KPA",
                        help="scale the rate by √(σ3/KPA) so every test starts at the "
                             "inertial number the KPA test has at --rate (default: constant "
                             "rate)")
         p.add_argument("--quasi-static", action="store_true",
-                       help="load at 0.01 m/s, the fastest rate the rate study found "
-                            "rate-independent (within the seeds' noise); the calibration "
-                            "judges at this rate")
-    p.add_argument("--density-scale", type=float, default=1.0,
-                   help="inertial mass factor (1: off); see the rate study")
+                       help="the calibration's protocol (the default; kept for old "
+                            "command lines)")
+    p.add_argument("--density-scale", type=float, default=None,
+                   help="inertial mass factor (default: the protocol's, 1: off); see the "
+                        "rate study")
     if name != "oedometer":
-        p.add_argument("--max-strain", type=float, default=0.08,
-                       help="stop a biaxial test at this axial strain")
+        p.add_argument("--max-strain", type=float, default=None,
+                       help="stop a biaxial test at this axial strain (default: the "
+                            "protocol's, 0.08)")
     p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
     if name != "oedometer":  # one test: nothing to share out
         p.add_argument("--workers", type=positive_int, default=None,
@@ -216,7 +234,7 @@ def cmd_table2(args) -> dict:
     table = pd.DataFrame(rows)
     write_csv(out / "table2_through_lab_tests.csv", table)
     summary = {"rows": rows, "seeds": list(range(args.seed, args.seed + args.seeds)),
-               "loading": settings.__dict__.copy(), "particles": args.particles,
+               "loading": settings.describe(), "particles": args.particles,
                "porosity": args.porosity, "seconds": time.perf_counter() - t0,
                "parameter_source": "paper Table 2 (field_data/paper_table2.csv)",
                "targets": "paper Table 1 (field_data/soil_layers.csv)", "details": details,

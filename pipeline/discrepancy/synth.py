@@ -93,7 +93,7 @@ def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int
     meta = {"kind": "synthetic lab measurement", "layer": key, "hidden_effects": effects,
             "noise_relative": noise, "noise_seed": seed, "model_seed": model_seed,
             "particles": particles, "parameters": params, "parameter_source": source,
-            "loading": LAB_CURVE_SETTINGS.__dict__.copy(), "versions": versions()}
+            "loading": LAB_CURVE_SETTINGS.describe(), "versions": versions()}
     return write_lab(channels), meta
 
 

@@ -205,7 +205,7 @@ def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     (["calibrate", "--layer", "medium_sand", "--scheduler", "127.0.0.1:9"],
      ["--scheduler", "127.0.0.1:9"]),
     (["calibrate", "--layer", "coarse_sand", "--verify-seeds", "1,2"],
-     ["--verify-seeds", "at least 8"]),
+     ["--verify-seeds", "at least 16"]),
     (["calibrate", "--layer", "coarse_sand", "--prior-history", "nope.jsonl"],
      ["--prior-history", "nope.jsonl", "not found"]),
     (["calibrate", "--layer", "coarse_sand", "--prior-history", "empty.jsonl"],
@@ -343,7 +343,7 @@ def test_pooling_reduces_evaluations_on_the_standin(tmp_path):
 
 
 class UnluckyFirstVerification(StandInEvaluator):
-    """The stand-in, with the first verification's specimens (seeds 101-108) 4° too strong:
+    """The stand-in, with the first verification's specimens (seeds 101-116) 4° too strong:
     an unlucky set that must not be redrawn."""
 
     def __call__(self, point, seed, particles):
@@ -359,7 +359,7 @@ def test_failed_verification_continues_the_search(tmp_path):
     cfg = standin_config(seed=2, budget=64)  # a seed whose search stops on target early
     result = Calibration(cfg, ev, tmp_path / "h.jsonl", SerialExecutor()).run()
     first, *later = result.verifications
-    assert not first["ok"] and first["seeds"] == list(range(101, 109))
+    assert not first["ok"] and first["seeds"] == list(range(101, 117))
     assert later, "the search stopped at the failed verification"
     plans = [r for r in result.history if r.get("type") == "plan"]
     verify_batches = [p["batch"] for p in plans if p["phase"] == "verify"]
