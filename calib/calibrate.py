@@ -763,6 +763,10 @@ def summarise(rows: list[dict], targets, reported) -> dict:
                 entry["within"] = bool(abs(entry["error"]) <= t.tolerance)
                 entry["ok"] = bool(abs(entry["error"]) + half <= t.tolerance
                                    and values.size == len(rows))
+                # the specimens this scatter needs for a centred answer to pass with odds
+                # 0.8: what a failed verification would have needed
+                entry["seeds_needed"] = seeds_for_equivalence(
+                    entry["se"] * math.sqrt(values.size), t.tolerance, least=2)
             else:
                 entry["error"], entry["ok"] = None, False
         out[name] = entry

@@ -333,7 +333,8 @@ def verify_parameters(layer, params_file, seeds, particles: int = VERIFY_PARTICL
             entry = {**entry, "target": None, "tolerance": None, "error": None, "ok": None,
                      "note": "not a target of this layer (Table 1 gives '/')"}
         props[name] = {k: entry.get(k) for k in ("target", "mean", "se", "error", "tolerance",
-                                                 "ok", "n")}
+                                                 "ok", "n", "interval90", "within",
+                                                 "seeds_needed")}
         props[name]["output"] = src
         if "note" in entry:
             props[name]["note"] = entry["note"]

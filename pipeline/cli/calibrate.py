@@ -12,6 +12,7 @@ from ..calibration.layers import (DEFAULT_BOUNDS, DEFAULT_BUDGET, DEFAULT_VERIFY
                                   SEARCH_PARTICLES,
                                   VERIFY_PARTICLES, LayerCalibration, calibrate_layer,
                                   parse_bounds, verify_parameters)
+from jackdem.calib.biaxial import PROTOCOLS
 from jackdem.calib.calibrate import MIN_VERIFY_SEEDS
 
 from ..calibration.interface import DEFAULT_SEEDS as INTERFACE_SEEDS
@@ -99,14 +100,16 @@ def cmd_verify(args) -> int:
     workers = min(_workers(args), len(seeds))
     with make_executor(workers, args.scheduler) as pool:
         result = verify_parameters(args.layer, args.params, seeds, particles=args.particles,
-                                   executor=pool)
+                                   executor=pool, settings=PROTOCOLS.get(args.protocol))
     if args.json:
         print(json.dumps(result, indent=2, default=str))
-        return 0
+        return 1 if result.get("failed") and len(result["failed"]) == len(seeds) else 0
     print(f"{result['layer']}: {args.params} on seeds {','.join(map(str, seeds))}, "
-          f"{result['particles']} discs ({result['seconds']:.0f} s)")
+          f"{result['particles']} discs, lab protocol {result['protocol']} "
+          f"({result['seconds']:.0f} s)")
+    print("  a property passes when the 90 % interval of its mean lies inside the tolerance")
     print(f"  {'property':9s} {'target':>8s} {'mean':>9s} {'SE':>7s} {'error':>8s} "
-          f"{'tol':>6s}  ok")
+          f"{'tol':>6s} {'90 % interval':>17s}  ok")
     for name, p in result["properties"].items():
         if p["mean"] is None:
             continue
@@ -114,14 +117,20 @@ def cmd_verify(args) -> int:
         err = "—" if p["error"] is None else f"{p['error']:+.2f}"
         tol = "—" if p["tolerance"] is None else f"{p['tolerance']:.2f}"
         ok = "—" if p["ok"] is None else ("yes" if p["ok"] else "NO")
+        band = "—" if not p.get("interval90") else \
+            f"{p['interval90'][0]:.2f}..{p['interval90'][1]:.2f}"
+        need = ""
+        if p["ok"] is False and p.get("within"):
+            need = f"; the mean is inside, its interval is not: ~{p['seeds_needed']} seeds"
         print(f"  {name:9s} {tgt:>8s} {p['mean']:9.2f} {p['se'] or 0:7.2f} {err:>8s} "
-              f"{tol:>6s}  {ok}   ({p['output']})")
+              f"{tol:>6s} {band:>17s}  {ok}   ({p['output']}{need})")
     for error in result.get("failed") or []:
         print(f"  a specimen failed: {error}")
-    if result.get("failed") and len(result["failed"]) == len(result["seeds"]):
+    nothing = bool(result.get("failed")) and len(result["failed"]) == len(result["seeds"])
+    if nothing:
         print("  every specimen failed: nothing to judge (see the errors above)")
     print(f"  overall: {'ok' if result['ok'] else 'NOT ok'}")
-    return 0
+    return 1 if nothing else 0  # a check that could judge nothing fails
 
 
 def _write_pfc(args, params_file) -> None:
@@ -288,7 +297,12 @@ def add_calibration_parsers(sub) -> None:
     ver.add_argument("--params", required=True, metavar="FILE",
                      help="parameter file, e.g. calibrated_LAYER.json or table2.json")
     ver.add_argument("--seeds", default=",".join(map(str, DEFAULT_VERIFY_SEEDS)),
-                     help="specimen seeds")
+                     help="specimen seeds (at least 16 are needed for an equivalence test "
+                          "to decide on a typical scatter; each property's 'seeds needed' "
+                          "says how many its own scatter asks for)")
+    ver.add_argument("--protocol", choices=sorted(PROTOCOLS), default=None,
+                     help="lab protocol (default: the one the file was calibrated with, "
+                          "else the calibration's; another than the file's is refused)")
     _common(ver, search=False)
     ver.set_defaults(func=cmd_verify)
 

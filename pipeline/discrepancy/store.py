@@ -78,11 +78,16 @@ class EvaluationStore:
         rec = self.items.get(self.key(effects)) or self.near.get(self.near_key(effects))
         return None if rec is None else {k: np.asarray(v, float) for k, v in rec["y"].items()}
 
-    def put(self, effects: dict, outputs: dict, seconds: float) -> None:
+    def put(self, effects: dict, outputs: dict, seconds: float, asked_by: str | None = None
+            ) -> None:
         """Keep one run's outputs; ``seconds`` is the wall time from its batch's start to
-        its end (a pile run's own compute time is in its run.json)."""
+        its end (a pile run's own compute time is in its run.json). ``asked_by`` names the
+        search that proposed the run (a fit's proposals are replayed from it, see
+        :func:`.workflow.stored_proposals`)."""
         rec = {"key": self.key(effects), "effects": effects, "seconds": seconds,
                "y": {k: np.asarray(v, float).tolist() for k, v in outputs.items()}}
+        if asked_by is not None:
+            rec["asked_by"] = asked_by
         self._index(rec)
         if self.journal is not None:
             self.journal.append(rec)
@@ -128,7 +133,7 @@ class Runner:
             return 1
         return max(1, (os.cpu_count() or 1) // max(1, tasks))
 
-    def outputs(self, effect_sets: list[dict]) -> list[dict]:
+    def outputs(self, effect_sets: list[dict], asked_by: str | None = None) -> list[dict]:
         from jackdem.dem.kit.log import progress_bar
 
         from jackdem.calib.calibrate import completed
@@ -167,7 +172,7 @@ class Runner:
                         continue
                     if all(r is not None for r in raw[key]):  # stored once all seeds are in
                         self.store.put(todo[key], self.model.on_grid(raw[key], self.measured),
-                                       time.perf_counter() - t0)
+                                       time.perf_counter() - t0, asked_by)
             if failed:
                 eff, exc = failed[0]
                 raise RuntimeError(

@@ -37,6 +37,7 @@ and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
 """
 from __future__ import annotations
 
+import json
 import math
 import time
 import warnings
@@ -391,6 +392,40 @@ def _cosine(S: np.ndarray, z: np.ndarray) -> float:
     return float(np.nanmax(cos)) if np.isfinite(cos).any() else 0.0
 
 
+def fit_name(cand: Candidate) -> str:
+    """The name a fit's proposals are stored under: the effect and its search range."""
+    return f"fit {cand.effect} " + json.dumps([[d.name, d.low, d.high] for d in cand.dims])
+
+
+def stored_proposals(runner: Runner, cand: Candidate, current: dict) -> list[np.ndarray]:
+    """Unit points of ``cand`` over ``current`` that the store holds but this invocation
+    has not asked for yet: an earlier fit's proposals, to be replayed before asking.
+
+    The GP's proposals depend on the floating-point path (BLAS kernels differ between
+    CPUs), so a diagnosis rebuilt from its store on another machine would propose other
+    points and run them. Runs stored with this fit's name are replayed in the order they
+    were asked; a store older than those names gives every stored run of the candidate
+    in its range (they cost nothing, and include the earlier fit's own)."""
+    seen = runner.ran | runner.reused
+    names = sorted(d.name for d in cand.dims)
+    tagged, untagged = [], []
+    for key, rec in runner.store.items.items():  # the journal's order
+        effects = rec.get("effects")
+        if key in seen or not isinstance(effects, dict) or key != runner.store.key(effects):
+            continue
+        values = effects.get(cand.effect)
+        if not isinstance(values, dict) or sorted(values) != names:
+            continue
+        u = np.array([float(d.to_unit(values[d.name])) for d in cand.dims])
+        if runner.store.near_key(_with(current, cand, u)) != runner.store.near_key(effects):
+            continue  # another base effect set, or outside this fit's range
+        if rec.get("asked_by") == fit_name(cand):
+            tagged.append(u)
+        elif "asked_by" not in rec:
+            untagged.append(u)
+    return tagged or untagged
+
+
 def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel,
                calls: int, batch: int, seed: int) -> tuple[dict, float]:
     """scikit-optimize GP search of the candidate's parameters, started from the runs
@@ -403,11 +438,17 @@ def fit_effect(runner: Runner, cand: Candidate, current: dict, noise: NoiseModel
     opt.tell([list(map(float, u)) for u, _ in cand.tried],
              [math.log(max(c, 1e-9)) for _, c in cand.tried])
     left = calls
-    while left > 0:
-        with warnings.catch_warnings():  # a repeated point is replaced by a random one
-            warnings.filterwarnings("ignore", "The objective has been evaluated")
-            xs = opt.ask(n_points=min(batch, left))
-        outs = runner.outputs([_with(current, cand, np.array(x)) for x in xs])
+    replay = stored_proposals(runner, cand, current)
+    while left > 0 or replay:
+        n = min(batch, max(left, 1))
+        if replay:  # a rebuild follows the stored run's path, whatever this BLAS proposes
+            xs, replay = [list(map(float, u)) for u in replay[:n]], replay[n:]
+        else:
+            with warnings.catch_warnings():  # a repeated point is replaced by a random one
+                warnings.filterwarnings("ignore", "The objective has been evaluated")
+                xs = opt.ask(n_points=n)
+        outs = runner.outputs([_with(current, cand, np.array(x)) for x in xs],
+                              asked_by=fit_name(cand))
         chis = [residual(measured, o, noise).chi2 for o in outs]
         opt.tell(xs, [math.log(max(c, 1e-9)) for c in chis])
         cand.tried += [(np.array(x), c) for x, c in zip(xs, chis)]

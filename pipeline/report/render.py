@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import io
 import json
+import os
 import math
 from pathlib import Path
 
@@ -434,9 +435,12 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
         if doc_file in shipped:
             doc = {**doc, "shipped": True}
             where = site.root.name if site.root != FIELD_DATA else "field_data"
+            made_with = (doc.get("model_setup") or {}).get("params_file")
+            params = (f"{where}/{SHIPPED_DIAGNOSES}/{doc_file.parent.name}/{made_with}"
+                      if made_with else f"{where}/calibration/table2.json")
             note = (f"Shipped with the site ({where}/{SHIPPED_DIAGNOSES}/"
-                    f"{doc_file.parent.name}/), made with the shipped calibration "
-                    f"({where}/calibration/table2.json), not this run's: "
+                    f"{doc_file.parent.name}/), made with the parameters of "
+                    f"{os.path.normpath(params)}, not this run's: "
                     "<code>jackdem run --diagnose 1</code> makes this run's own.")
         html = render_section(doc, file_png(doc_file.with_name("curves.png")) or "",
                               file_png(doc_file.with_name("gaps.png")) or "",

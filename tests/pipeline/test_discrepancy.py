@@ -23,6 +23,8 @@ from jackdem.pipeline.report.render import SHIPPED_DIAGNOSES
 from jackdem.pipeline.discrepancy.synth import hidden_truth, parse_effect_option
 
 PARAMS = str(Path(__file__).resolve().parents[2] / "field_data" / "calibration" / "table2.json")
+#: the parameters the shipped field diagnoses were made with (the calibration of 2026-12-15)
+DIAGNOSIS_PARAMS = str(Path(PARAMS).parents[1] / "diagnosis" / "table2_2026-12-15.json")
 
 
 # ---- registry and options -------------------------------------------------------------
@@ -415,7 +417,7 @@ def test_the_shipped_field_diagnoses_rebuild_from_their_stored_runs():
     for condition in "ab":
         folder = FIELD_DATA / SHIPPED_DIAGNOSES / f"field-{condition}"
         measured = read_measured(FIELD_CURVES, "pile", condition)
-        model = PileModel(condition, "quick", PARAMS, str(folder / "runs"))
+        model = PileModel(condition, "quick", DIAGNOSIS_PARAMS, str(folder / "runs"))
         store = EvaluationStore(folder / "evaluations.jsonl", {
             "model": model.identity(), "grid": [c.x.tolist() for c in measured.channels]})
         doc = json.loads((folder / "discrepancy.json").read_text())
@@ -433,6 +435,33 @@ def test_the_shipped_field_diagnoses_rebuild_from_their_stored_runs():
         doc["layers"][first]["fric"] *= 1.01
         other.write_text(json.dumps(doc))
         assert parameter_digest(other) != parameter_digest(PARAMS)
+
+
+@pytest.mark.parametrize("condition", ["a", "b"])
+def test_a_shipped_field_diagnosis_is_rebuilt_without_a_model_run(tmp_path, monkeypatch,
+                                                                   capsys, condition):
+    """The whole diagnosis reruns from its store on any machine: the GP's proposals depend
+    on the BLAS, so the fits replay the stored runs before asking (workflow.stored_proposals);
+    a model run is refused here, so any run the rebuild wanted would fail the test."""
+    from jackdem.pipeline.discrepancy import models
+
+    folder = tmp_path / f"field-{condition}"
+    shutil.copytree(FIELD_DATA / SHIPPED_DIAGNOSES / f"field-{condition}", folder)
+    doc = json.loads((folder / "discrepancy.json").read_text())
+
+    def refuse(self, *args, **kwargs):
+        raise AssertionError("the rebuild asked for a model run")
+
+    monkeypatch.setattr(models.PileModel, "submit", refuse)
+    argv = doc["command"].split()[1:]  # without the program name
+    argv[argv.index("--out") + 1] = str(folder)
+    argv[argv.index("--params") + 1] = DIAGNOSIS_PARAMS
+    argv[argv.index("--measured") + 1] = str(FIELD_DATA / "piles" / "curves.csv")
+    assert main(argv + ["--json"]) == 0
+    again = json.loads((folder / "discrepancy.json").read_text())
+    assert again["runs"] == 0
+    for key in ("verdict", "effects", "gap_before", "gap_after", "ranking"):
+        assert again[key] == doc[key], key
 
 
 def merge_named(doc: dict, round_doc: dict) -> dict:

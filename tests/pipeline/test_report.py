@@ -106,8 +106,10 @@ def test_shipped_field_diagnoses_are_shown_unless_the_run_has_its_own(tmp_path):
         json.dumps(diagnosis_doc("this run's own")))
     found = discrepancy_sections(out, shipped_root=root)
     assert [d["doc"]["verdict"] for d in found] == ["this run's own", "shipped field-a"]
-    assert "made with the shipped calibration" in found[1]["html"]
-    assert "shipped calibration" not in found[0]["html"] and not found[0]["doc"].get("shipped")
+    # a shipped diagnosis names the parameter file it recorded, else the shipped calibration
+    assert "made with the parameters of field_data/calibration/table2.json" in found[1]["html"]
+    assert "made with the parameters" not in found[0]["html"]
+    assert not found[0]["doc"].get("shipped")
 
 
 TEST_PRESET_RUN = Path(__file__).resolve().parents[1].joinpath("data") / "run_test_preset"
