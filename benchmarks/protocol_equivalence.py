@@ -28,7 +28,7 @@ from scipy import stats
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from jackdem.calib.biaxial import PROTOCOLS  # noqa: E402
+from jackdem.calib.biaxial import PROTOCOLS, REJECTED_PROTOCOLS  # noqa: E402
 from jackdem.calib.evaluate import evaluate  # noqa: E402
 from jackdem.pipeline.calibration.layers import layer_targets  # noqa: E402
 from jackdem.pipeline.soils import soil_sample  # noqa: E402
@@ -40,7 +40,7 @@ POWER_Z = stats.norm.ppf(0.9)  # a centred difference passes with odds 0.8
 def one(layer, params, protocol, seed, particles):
     sample = soil_sample(layer, params, n=particles)
     t0 = time.process_time()
-    r = evaluate(sample, seed=seed, settings=PROTOCOLS[protocol], threads=1).summary()
+    r = evaluate(sample, seed=seed, settings={**PROTOCOLS, **REJECTED_PROTOCOLS}[protocol], threads=1).summary()
     return {"layer": layer, "protocol": protocol, "seed": seed, "particles": particles,
             "core_seconds": time.process_time() - t0,
             **{k: r[k] for k in ("c_kPa", "phi_deg", "phi_c0_deg", "es_MPa", "e50_MPa",

@@ -144,28 +144,43 @@ class LoadingSettings:
 
 
 # Loading protocols measured against the slowest rate, 0.005 m/s, on the same specimens
-# (README "Loading rate"; benchmarks/rate_independence.py). QUASI_STATIC: constant
-# 0.01 m/s (I ≤ 5.5·10⁻⁵); no paired difference is significant on any layer (filling sand,
-# 16 seeds: Δc = −0.2 ± 0.8 kPa, Δφ = +0.4 ± 0.3°): the protocol for calibration.
+# (docs/studies/lab-tests.md "Loading rate"; benchmarks/rate_independence.py). LAB_1:
+# constant 0.01 m/s (I ≤ 5.5·10⁻⁵ on 800 discs); no paired difference is significant on
+# any layer (filling sand, 16 seeds: Δc = −0.2 ± 0.8 kPa, Δφ = +0.4 ± 0.3°): the
+# calibration's protocol until issue 44.
 # The paper's 0.02 m/s makes filling sand 3.8 kPa more cohesive. SIGMA3_SCALED: the same
 # speed at 50 kPa, √σ3-scaled above (a quarter less work), but medium sand comes out
 # 1.3 ± 0.5° stronger, so it is only an option.
 LAB_1 = LoadingSettings(rate=0.01)
-QUASI_STATIC = LAB_1
 #: servo gain α of the lab walls, in consolidation and in shearing
 SERVO_GAIN = 0.3
 SIGMA3_SCALED = LoadingSettings(rate=0.01, rate_reference_kPa=50.0)
 
-#: lab-2 (issue 44; docs/studies/calibration-protocol.md): every specimen size shears at
-#: the strain rate lab-1 has on 800 discs (0.01 m/s over 1.11 m); soils without bonds at
-#: twice that (medium sand, 6 paired seeds: φ(c = 0) +0.29 ± 0.08° at 0.018/s against
-#: 0.0045/s, inside half its tolerance); dt at 1.2 × sqrt(m/Σk) instead of 0.8
-LAB_2 = LoadingSettings(rate=0.01, strain_rate=0.009, strain_rate_unbonded=0.018,
+#: lab-2 (issue 44; docs/studies/calibration-protocol.md): one strain rate at every
+#: specimen size: for bonded soils lab-1's on the 1600-disc verification specimen (0.01 m/s
+#: over 1.571 m; lab-1's 800-disc rate, 0.009 /s, made filling sand 1.1 ± 0.5 kPa more
+#: cohesive there, lab-2r), for soils without bonds 0.009 /s (equivalent to lab-1 on
+#: 12 paired seeds); dt at 1.2 × sqrt(m/Σk) instead of 0.8
+LAB_2 = LoadingSettings(rate=0.01, strain_rate=0.006365, strain_rate_unbonded=0.009,
                         timestep_safety=1.2)
+#: candidates measured and not adopted
+LAB_2A = LoadingSettings(rate=0.01, strain_rate=0.009, strain_rate_unbonded=0.018,
+                         timestep_safety=1.2)
 #: named lab protocols; a calibrated file and its history record the protocol's id
 PROTOCOLS = {"lab-1": LAB_1, "lab-2": LAB_2}
+#: candidates measured and not adopted (benchmarks/protocol_equivalence.py --new NAME):
+#: lab-2a (sands at twice the rate), lab-2b (every soil at 0.009 /s), and lab-2b's two
+#: changes one at a time (lab-2r: the strain rate, lab-2s: the time step)
+REJECTED_PROTOCOLS = {"lab-2a": LAB_2A,
+                      "lab-2b": LoadingSettings(rate=0.01, strain_rate=0.009,
+                                                timestep_safety=1.2),
+                      "lab-2r": LoadingSettings(rate=0.01, strain_rate=0.009),
+                      "lab-2s": LoadingSettings(rate=0.01, timestep_safety=1.2)}
 #: the protocol calibration, verification and the lab's default use
-CALIBRATION_PROTOCOL = "lab-1"
+CALIBRATION_PROTOCOL = "lab-2"
+#: the calibration protocol's settings (calibration, verification, the lab's default, the
+#: discrepancy workflow's lab model)
+QUASI_STATIC = PROTOCOLS[CALIBRATION_PROTOCOL]
 #: the paper's platen speed (Sec. 4.1.3)
 PAPER_RATE_M_S = 0.02
 

@@ -38,7 +38,7 @@ class RunPreset:
 RUN_PRESETS = {
     "test": RunPreset("test", 16, 150, 150, tuple(range(101, 117)),
                       "a tour in minutes: 150-disc specimens, 16 evaluations per layer, "
-                      "8 verification seeds, the 1 m test pile"),
+                      "16 verification seeds, the 1 m test pile"),
     "quick": RunPreset("quick", DEFAULT_BUDGET, SEARCH_PARTICLES, VERIFY_PARTICLES,
                        DEFAULT_VERIFY_SEEDS, "full calibration, the zoned quick pile "
                        "(~9,600 discs, paper resolution near the pile)"),

@@ -205,12 +205,16 @@ def report_header(out: Path, table_file: Path, calibrations: dict, conditions: l
     sizes = sorted({d.get("verify_particles") for d in calibrations.values()
                     if d.get("verify_particles")})
     budgets = sorted({d.get("budget") for d in calibrations.values() if d.get("budget")})
+    from jackdem.calib.biaxial import protocol_of_record
+    from jackdem.calib.evaluate import UNNAMED_PROTOCOL
+    protocols = sorted({protocol_of_record(d) or UNNAMED_PROTOCOL for d in calibrations.values()})
     commit = git_commit()
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "version": versions()["jackdem"],
             "commit": f"commit {commit[:12]}" if commit else "commit not recorded",
             "folder": out.name, "command": table.get("command"),
             "calibration": (f"budget {', '.join(map(str, budgets))} evaluations per layer, "
-                            f"checked at {', '.join(map(str, sizes))} discs"
+                            f"checked at {', '.join(map(str, sizes))} discs, lab protocol "
+                            f"{', '.join(protocols)}"
                             if sizes else "sizes not recorded"),
             "verify_particles": sizes,
             "pile_presets": sorted({m["preset"] for c in conditions for m in c["meta"]}),

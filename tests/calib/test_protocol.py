@@ -8,19 +8,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jackdem.calib.biaxial import (LAB_1, LAB_2, PROTOCOLS, LoadingSettings, StopRule,
-                                   protocol_of_record)
+from jackdem.calib.biaxial import (LAB_1, LAB_2, LAB_2A, PROTOCOLS, LoadingSettings,
+                                   StopRule, protocol_of_record)
 from jackdem.calib.calibrate import equivalence_half_width, seeds_for_equivalence, summarise
 from jackdem.calib.fit import Target
 
 ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = ROOT / "field_data" / "calibration" / "calibrated_silty_clay.json"
+#: a calibrated file written before protocols had names (lab-1, 2026-12-14)
+OLD = ROOT / "tests" / "data" / "run_test_preset" / "calibration" / "calibrated_silty_clay.json"
 
 
 def test_lab_1_describes_itself_as_the_records_made_before_protocols_had_names():
     """A field added later stays out of a record at its default, so a history or
     calibrated file written before protocols were named still names lab-1."""
-    loading = json.loads(SHIPPED.read_text())["loading"]
+    loading = json.loads(OLD.read_text())["loading"]
     assert LAB_1.describe() == loading
     assert LoadingSettings(**loading).protocol == "lab-1"
     assert protocol_of_record({"loading": loading}) == "lab-1"
@@ -32,14 +33,19 @@ def test_lab_1_describes_itself_as_the_records_made_before_protocols_had_names()
 
 def test_a_strain_rate_scales_the_platen_speed_with_the_specimen_height():
     assert LAB_1.platen_speed(100.0, 1.5) == 0.01  # a speed in m/s, whatever the size
-    assert LAB_2.platen_speed(100.0, 1.0) == pytest.approx(0.009)
-    assert LAB_2.platen_speed(100.0, 2.0) == pytest.approx(0.018)
-    assert LAB_2.platen_speed(100.0, 2.0, bonded=False) == pytest.approx(0.036)
-    # lab-2 at 800 discs (1.11 m high) is lab-1's 0.01 m/s within 0.1 %
+    assert LAB_2.platen_speed(100.0, 1.0) == pytest.approx(0.006365)
+    assert LAB_2.platen_speed(100.0, 2.0) == pytest.approx(0.01273)
+    assert LAB_2.platen_speed(100.0, 2.0, bonded=False) == pytest.approx(0.018)
+    assert LAB_2A.platen_speed(100.0, 2.0, bonded=False) == pytest.approx(0.036)
+    assert LAB_2A.protocol == "custom"  # a rejected candidate is no protocol
+    # lab-2 gives a bonded 1600-disc specimen (1.571 m high) lab-1's 0.01 m/s within 0.1 %,
+    # and an 800-disc one the same strain rate, where lab-1 shears it 1.41x faster
     from jackdem.calib.specimen import SoilSample
     from jackdem.dem import Material
-    height = SoilSample(Material(), n=800).box()[3]
-    assert LAB_2.platen_speed(50.0, height) == pytest.approx(0.01, rel=1e-3)
+    h1600, h800 = (SoilSample(Material(), n=n).box()[3] for n in (1600, 800))
+    assert LAB_2.platen_speed(50.0, h1600) == pytest.approx(0.01, rel=1e-3)
+    assert (LAB_1.platen_speed(50.0, h800) / h800) / (LAB_2.platen_speed(50.0, h800) / h800) \
+        == pytest.approx(2 ** 0.5, rel=2e-3)
     with pytest.raises(ValueError, match="strain_rate_unbonded needs strain_rate"):
         LoadingSettings(strain_rate_unbonded=0.01)
     with pytest.raises(ValueError, match="strain_rate"):
@@ -114,9 +120,9 @@ def test_seeds_for_equivalence_follow_the_scatter():
 def test_a_file_calibrated_with_one_protocol_is_not_verified_with_another(tmp_path):
     from jackdem.pipeline.calibration.layers import verification_settings
 
-    assert verification_settings(SHIPPED, None) == LAB_1
+    assert verification_settings(OLD, None) == LAB_1
     with pytest.raises(ValueError, match="lab protocol lab-1.*lab-2"):
-        verification_settings(SHIPPED, LAB_2)
+        verification_settings(OLD, LAB_2)
     mine = tmp_path / "mine.json"
     mine.write_text(json.dumps({"units": "SI", "protocol": "lab-2", "layers": {}}))
     assert verification_settings(mine, None) == LAB_2
