@@ -20,6 +20,22 @@ from .generate import box_walls
 from .state import Particles
 
 
+#: how far (in radii) each box edge moves per step
+EDGE_STEP = 0.003
+#: the largest share of the box's half height the walls may travel in a benchmark: further,
+#: and the squeezed box throws discs out (a small box runs out of room first)
+MAX_TRAVEL = 0.3
+
+
+def max_benchmark_steps(n: int, radius: float = 0.005) -> int:
+    """Warm-up and timed steps together that a benchmark of ``n`` discs can take before
+    its walls have travelled :data:`MAX_TRAVEL` of the box's half height."""
+    ncol = max(4, int(round(math.sqrt(n * math.sqrt(3) / 2))))
+    nrow = max(4, int(math.ceil(n / ncol)))
+    height = ((nrow - 1) * math.sqrt(3) / 2 + 1.0) * 2.0 * radius * 0.97
+    return int(MAX_TRAVEL * 0.5 * height / (EDGE_STEP * radius))
+
+
 def dense_shear_packing(n: int, seed: int = 0, radius: float = 0.005,
                         threads: int | None = None) -> Simulation:
     """Build the benchmark system with about ``n`` discs (rounded to full lattice rows)."""
@@ -44,9 +60,9 @@ def dense_shear_packing(n: int, seed: int = 0, radius: float = 0.005,
     sim = Simulation(particles, walls, mats, gravity=(0.0, 0.0), threads=threads,
                      sort_every=20)
     sim.rebuild()
-    # pure shear: ε̇ chosen so the box edge moves 0.3 % of a radius per step, which
+    # pure shear: ε̇ chosen so the box edge moves EDGE_STEP of a radius per step, which
     # rebuilds the lists every few tens of steps (a fast, dense shear flow)
-    rate = 0.003 * radius / sim.dt / (0.5 * height)
+    rate = EDGE_STEP * radius / sim.dt / (0.5 * height)
     cx, cy = 0.5 * width, 0.5 * height
     particles.vel[:, 0] = rate * (particles.pos[:, 0] - cx)
     particles.vel[:, 1] = -rate * (particles.pos[:, 1] - cy)
@@ -61,6 +77,11 @@ def run_benchmark(particles: int = 20_000, steps: int = 2_000, threads: int | No
     """Time ``steps`` steps (after ``warmup`` steps that include JIT compilation)."""
     if steps < 1:
         raise ValueError(f"bench steps = {steps} is too small: allowed >= 1")
+    room = max_benchmark_steps(particles) - warmup
+    if steps > room:
+        raise ValueError(f"bench steps = {steps} is too many for {particles} particles: the "
+                         f"shearing box would squeeze its discs out; allowed <= {room} (more "
+                         "particles allow more steps)")
     threads = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
     sim = dense_shear_packing(particles, seed=seed, threads=threads)
     sim.cycle(warmup)

@@ -68,3 +68,16 @@ def test_too_large_timestep_is_refused():
     sim = Simulation(p, None, mats, gravity=(0, 0), dt=1.0)
     with pytest.raises(SimulationError, match="timestep too large"):
         sim.cycle(1)
+
+
+def test_a_benchmark_too_long_for_its_box_is_refused_before_it_runs():
+    """The benchmark's walls shear the box at a fixed step; a small box run for many steps
+    would squeeze its discs out and end in a blow-up message about the timestep."""
+    import pytest
+
+    from jackdem.dem.bench import max_benchmark_steps, run_benchmark
+
+    room = max_benchmark_steps(1600)
+    assert 3000 < room < max_benchmark_steps(20000)
+    with pytest.raises(ValueError, match=r"bench steps = 20000 is too many for 1600 particles"):
+        run_benchmark(particles=1600, steps=20_000)
