@@ -151,6 +151,25 @@ class CalibrationConfig:
     def multi_fidelity(self) -> bool:
         return self.search_particles != self.verify_particles
 
+    @classmethod
+    def from_dict(cls, data: dict) -> "CalibrationConfig":
+        """The configuration a history header recorded (:meth:`to_dict`), to analyse its
+        history. A history older than today's verification minimum keeps its seeds and
+        gets the minimum's count filled up (seeds do not enter the surrogates)."""
+        seeds = [int(v) for v in data["verify_seeds"]]
+        seeds += [s for s in range(101, 101 + 2 * MIN_VERIFY_SEEDS) if s not in seeds][
+            :max(0, MIN_VERIFY_SEEDS - len(seeds))]
+        return cls(name=data["name"], space=SearchSpace.from_dict(data["space"]),
+                   targets=tuple(Target(**t) for t in data["targets"]),
+                   budget=int(data["budget"]), initial=int(data["initial"]),
+                   batch=int(data["batch"]), search_particles=int(data["search_particles"]),
+                   verify_particles=int(data["verify_particles"]),
+                   bias_batch=int(data["bias_batch"]),
+                   verify_seeds=tuple(seeds),
+                   seed=int(data["seed"]), replicates=int(data["replicates"]),
+                   reported=tuple(data["reported"]), evaluator=data.get("evaluator", {}),
+                   context=tuple((k, float(v)) for k, v in (data.get("context") or {}).items()))
+
     def to_dict(self) -> dict:
         return {"name": self.name, "space": self.space.to_dict(),
                 "targets": [t.to_dict() for t in self.targets], "budget": self.budget,
@@ -385,6 +404,15 @@ class Calibration:
                if e["particles"] == self.config.verify_particles
                and (e["phase"] == "bias" or (e["phase"] == "verify" and e["batch"] in failed))]
         return self.prior.rows_at(self.config.verify_particles) + own
+
+    def surrogates(self) -> tuple:
+        """(fitted surrogates, their inputs) over this history's evaluations, as the loop
+        fits them: for analysis after a run (calib.ridge). Reads the history without
+        changing it (it may be a shipped, read-only file)."""
+        if not self.history.records:
+            self.history.load(keep_aside=False)
+        model, u, _ = self._model(self.config.seed)
+        return model, u
 
     def _model(self, fit_seed: int):
         """The surrogates. With two specimen sizes, one GP per output over both: the

@@ -230,9 +230,13 @@ def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> 
         done = out / f"calibrated_{key}.json"
         if done.is_file():  # reuse a finished calibration made with the same settings
             docs[key] = json.loads(done.read_text())
+            from jackdem.calib.biaxial import protocol_of_record
+            from jackdem.calib.evaluate import UNNAMED_PROTOCOL
             wanted = {"budget": job.budget, "search_particles": job.search_particles,
-                      "verify_particles": job.verify_particles}
-            differ = {k: docs[key].get(k) for k, v in wanted.items() if docs[key].get(k) != v}
+                      "verify_particles": job.verify_particles,
+                      "protocol": job.settings.protocol}
+            have = {**docs[key], "protocol": protocol_of_record(docs[key]) or UNNAMED_PROTOCOL}
+            differ = {k: have.get(k) for k, v in wanted.items() if have.get(k) != v}
             if differ:
                 raise CalibrationError(
                     f"{done} was made with {', '.join(f'{k}={v}' for k, v in differ.items())}"

@@ -95,6 +95,23 @@ def cmd_calibrate(args) -> int:
     return 0
 
 
+def cmd_draws(args) -> int:
+    from ..calibration.draws import draw_parameter_files
+
+    folder = Path(args.calibration)
+    if not (folder / "table2.json").is_file():
+        raise ValueError(f"--calibration {folder}: no table2.json there (a folder that "
+                         "jackdem table2 or jackdem run wrote)")
+    out = writable_folder(args.out)
+    summary = draw_parameter_files(folder, args.draws, out, seed=args.seed)
+    for key, layer in summary["layers"].items():
+        print(f"{key}: {len(layer['points'])} draws ({layer['consistent']} of "
+              f"{layer['candidates']} descents ended on the ridge); nearest evaluation "
+              + ", ".join(f"{d:.2f}" for d in layer["nearest_evaluation"]))
+    print(f"  written to {out}/draw_0..{summary['draws'] - 1}.json and draws.json")
+    return 0
+
+
 def cmd_verify(args) -> int:
     seeds = _seeds(args.seeds)
     workers = min(_workers(args), len(seeds))
@@ -290,9 +307,10 @@ def add_calibration_parsers(sub) -> None:
     ver = sub.add_parser(
         "verify", help="check a parameter file against Table 1 on given specimen seeds",
         description="The independent check of a calibration: the lab evaluation of the "
-                    "file's parameters on each seed; per target property target, mean, SE, "
-                    "error, tolerance and ok (|Δφ| ≤ 1°, |Δc| ≤ max(2 kPa, 10 %), |ΔEs| ≤ "
-                    "10 %, SE below the tolerance).", **fmt)
+                    "file's parameters on each seed, with the file's lab protocol; per "
+                    "target property target, mean, SE, error, tolerance, the mean's 90 % "
+                    "interval and ok: the interval inside the tolerance (|Δφ| ≤ 1°, |Δc| ≤ "
+                    "max(2 kPa, 10 %), |ΔEs| ≤ 10 %), an equivalence test.", **fmt)
     ver.add_argument("--layer", required=True, help=f"soil layer: {keys} or 1-5")
     ver.add_argument("--params", required=True, metavar="FILE",
                      help="parameter file, e.g. calibrated_LAYER.json or table2.json")
@@ -305,6 +323,26 @@ def add_calibration_parsers(sub) -> None:
                           "else the calibration's; another than the file's is refused)")
     _common(ver, search=False)
     ver.set_defaults(func=cmd_verify)
+
+    drw = sub.add_parser(
+        "draws", help="parameter files drawn from each calibrated layer's ridge",
+        description="A layer's 2-3 Table 1 targets fix 3-4 micro-parameters only up to a "
+                    "ridge of equally good answers. From a calibration folder (table2.json "
+                    "with its calibrated_<layer>.json and histories) this refits each "
+                    "layer's surrogates and draws N parameter sets whose posterior means lie "
+                    "within half of every tolerance, near an evaluation, spread over the "
+                    "ridge (draw 0 is the calibrated answer; calib.ridge). Writes "
+                    "draw_<k>.json (a --params file for jack, compare, run's pile runs) "
+                    "and draws.json. The draws are the surrogates' prediction: verify one "
+                    "before citing it (jackdem verify --params draw_<k>.json).", **fmt)
+    drw.add_argument("--calibration", required=True, metavar="DIR",
+                     help="calibration folder (e.g. field_data/calibration or "
+                          "OUT/calibration of jackdem run)")
+    drw.add_argument("-n", "--draws", type=positive_int, default=4,
+                     help="parameter sets per layer, the answer included (default: 4)")
+    drw.add_argument("--seed", type=int, default=0, help="seed of the ridge search")
+    drw.add_argument("--out", default="jackdem-out/draws", help="output folder")
+    drw.set_defaults(func=cmd_draws)
 
     t2 = sub.add_parser(
         "table2", help="calibrate all five layers → our Table 2 beside the paper's",
