@@ -112,6 +112,16 @@ class LoadingSettings:
                 del out[name]
         return out
 
+    def faster(self, factor: float) -> "LoadingSettings":
+        """These settings loading ``factor`` times faster: the platen speed, or the strain
+        rates where the protocol gives them."""
+        from dataclasses import replace
+        scaled = {"rate": self.rate * factor}
+        for name in ("strain_rate", "strain_rate_unbonded"):
+            if getattr(self, name) is not None:
+                scaled[name] = getattr(self, name) * factor
+        return replace(self, **scaled)
+
     def stop_rule(self) -> "StopRule":
         return StopRule(past_peak_strain=self.post_peak_strain, drop=self.post_peak_drop,
                         plateau_strain=self.plateau_strain, plateau_rise=self.plateau_rise,

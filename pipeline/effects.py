@@ -298,8 +298,7 @@ def apply_lab(sample, settings, effects: dict | None, layer: str | None = None):
         ratio = value(effects, "bond_strength_ratio", "shear_to_tension")
         sample = sample.with_params(cb_shears=ratio * sample.material.cb_tens)
     if "loading_rate" in effects:
-        settings = replace(settings, rate=settings.rate * value(effects, "loading_rate",
-                                                                "factor"))
+        settings = settings.faster(value(effects, "loading_rate", "factor"))
     return sample, settings
 
 

@@ -568,8 +568,9 @@ def markdown_summary(ctx: dict) -> str:
             lines.append(f"| {row['label']} | " + " | ".join(row["cells"]) + " |")
     for d in ctx.get("discrepancy_docs", []):
         lines += ["", f"## Discrepancy: {d.get('title')}"
-                  + (" (shipped, made with the shipped calibration)" if d.get("shipped")
-                     else ""), "", f"{d['verdict']}; gap "
+                  + (" (shipped with the site, made with "
+                     f"{Path((d.get('model_setup') or {}).get('params_file') or 'its own parameters').name}"
+                     ", not this run's)" if d.get("shipped") else ""), "", f"{d['verdict']}; gap "
                   f"{d['gap_before']['rms_z']:.2f} -> {d['gap_after']['rms_z']:.2f} (RMS "
                   "standardised residual)."]
         for e in d["named_effects"]:

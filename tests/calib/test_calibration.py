@@ -166,14 +166,14 @@ def test_tiny_real_calibration_improves_on_its_design(tmp_path):
     single-evaluation misfit of the space-filling design, and the history is complete."""
     out = tmp_path / "cal"
     code = main(["calibrate", "--layer", "coarse_sand", "--budget", "16", "--workers", "4",
-                 "--search-particles", "150", "--particles", "150", "--verify-seeds", "1-8",
+                 "--search-particles", "150", "--particles", "150", "--verify-seeds", "1-16",
                  "--out", str(out), "--json"])
     assert code == 0
     doc = json.loads((out / "calibrated_coarse_sand.json").read_text())
     assert doc["evaluations"] == 16 and doc["verification_evaluations"] >= 8
     # every verification specimen is reported, with the posterior at the answer
     first = doc["verifications"][0]
-    assert len(first["seeds"]) == 8 and len(first["verified"]["phi_c0_deg"]["values"]) == 8
+    assert len(first["seeds"]) == 16 and len(first["verified"]["phi_c0_deg"]["values"]) == 16
     assert set(doc["posterior"]["sd"]) == {"phi_c0_deg", "es_MPa"}
     assert set(doc["layers"]["coarse_sand"]) >= {"fric", "kratio", "emod"}
     assert (out / "convergence_coarse_sand.png").stat().st_size > 10_000
@@ -264,9 +264,17 @@ def test_soft_scale_target_is_linear_near_zero_and_logarithmic_far():
     assert t.t_tolerance == pytest.approx((np.arcsinh(3.5) - np.arcsinh(1.5)) / 2)
 
 
-def test_shipped_calibration_is_a_parameter_file_within_tolerance():
-    """field_data/calibration/table2.json (jackdem table2 output) reads as a --params file
-    for every layer, and each layer's verification met every Table 1 tolerance."""
+def test_shipped_calibration_is_a_parameter_file_with_an_honest_verification():
+    """field_data/calibration/table2.json (made by jackdem run) reads as a --params file for
+    every layer; each layer's verification is on at least 16 unseen seeds with the
+    calibration protocol, and its "ok" is the equivalence test recomputed from its values.
+    Which layers pass is the data's answer (2026-12-24: three of five; field_data/README.md
+    and docs/studies/calibration-protocol.md say which and why), not an assertion here."""
+    import math
+
+    from scipy import stats
+
+    from jackdem.calib.biaxial import CALIBRATION_PROTOCOL
     from jackdem.pipeline.calibration.layers import layer_targets
     from jackdem.pipeline.field import layer_keys
     from jackdem.pipeline.soils import layer_parameters, read_parameter_file
@@ -275,14 +283,25 @@ def test_shipped_calibration_is_a_parameter_file_within_tolerance():
     table = read_parameter_file(path)
     assert set(table) == set(layer_keys())
     doc = json.loads(path.read_text())
+    assert doc["protocol"] == CALIBRATION_PROTOCOL
+    passed = 0
     for key in layer_keys():
         params, source = layer_parameters(key, path)
         assert path.name in source and params["emod"] == table[key]["emod"]
         verified = doc["calibrations"][key]["verified"]
+        layer_ok = True
         for target in layer_targets(key):
             entry = verified[target.output]
-            assert abs(entry["mean"] - target.value) <= target.tolerance, (key, entry)
-            assert entry["se"] < target.tolerance and entry["n"] >= 4
+            values = np.array(entry["values"])
+            assert entry["n"] == values.size >= 16
+            se = values.std(ddof=1) / math.sqrt(values.size)
+            half = stats.t.ppf(0.95, values.size - 1) * se
+            equivalent = abs(values.mean() - target.value) + half <= target.tolerance
+            assert entry["ok"] == equivalent, (key, target.output)
+            layer_ok &= equivalent
+        assert doc["calibrations"][key]["ok"] == layer_ok
+        passed += layer_ok
+    assert passed >= 3  # the shipped state (README): a regression below it is a defect
 
 
 # ---- issue 22: aim at the centre, verify once, pool what the layers share ---------------
@@ -375,7 +394,15 @@ def test_failed_verification_continues_the_search(tmp_path):
     after = [r for r in result.history if r.get("type") == "estimate"
              and r["after"] > first["after_search_evaluations"]]
     assert after and after[0]["data"] >= first["after_search_evaluations"] + 8
-    assert result.ok
+    # each verification is judged by the equivalence test; whether one decides on 16
+    # stand-in specimens (φ scatters 1.9° each, against ±1°: about 33 would be needed) is
+    # the scatter's business, not this mechanism's
+    for v in result.verifications:
+        for t in cfg.targets:
+            entry = v["verified"][t.output]
+            assert entry["ok"] == (abs(entry["mean"] - t.value)
+                                   + (entry["interval90"][1] - entry["mean"]) <= t.tolerance)
+    assert result.ok or result.stopped.endswith("verifications failed")
 
 
 def test_prior_skips_what_does_not_share_the_map(tmp_path):

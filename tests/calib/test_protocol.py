@@ -15,7 +15,7 @@ from jackdem.calib.fit import Target
 
 ROOT = Path(__file__).resolve().parents[2]
 #: a calibrated file written before protocols had names (lab-1, 2026-12-14)
-OLD = ROOT / "tests" / "data" / "run_test_preset" / "calibration" / "calibrated_silty_clay.json"
+OLD = ROOT / "tests" / "data" / "lab1_calibrated_silty_clay.json"
 
 
 def test_lab_1_describes_itself_as_the_records_made_before_protocols_had_names():
@@ -139,3 +139,14 @@ def test_a_prior_of_another_protocol_is_refused_by_name():
     old = {"space": space.to_dict(), "evaluator": {"loading": LAB_1.describe()}}
     assert why_incompatible(old, config) == ("made with lab protocol lab-1, this calibration "
                                              "uses lab-2")
+
+
+def test_loading_faster_scales_whatever_rate_the_protocol_sets():
+    """The loading-rate effect acts through faster(): on a protocol of strain rates it must
+    scale them, not the unused speed in m/s (it did, and the effect did nothing)."""
+    for protocol in (LAB_1, LAB_2, LAB_2A):
+        fast = protocol.faster(2.5)
+        for bonded in (True, False):
+            assert fast.platen_speed(100.0, 1.3, bonded) == pytest.approx(
+                2.5 * protocol.platen_speed(100.0, 1.3, bonded))
+    assert LAB_1.faster(2.0).rate == 0.02

@@ -12,7 +12,8 @@ from jackdem.pipeline.discrepancy.run import DiagnosisConfig, build_model
 from jackdem.pipeline.field import FIELD_DATA
 
 SHIPPED = FIELD_DATA / "diagnosis" / "field-a" / "discrepancy.json"
-PARAMS = str(FIELD_DATA / "calibration" / "table2.json")
+#: the parameters the shipped field diagnoses were made with (the calibration of 2026-12-15)
+PARAMS = str(FIELD_DATA / "diagnosis" / "table2_2026-12-15.json")
 
 
 def field_model(tmp_path, scatter_seeds=None):
