@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -115,7 +115,6 @@ class LoadingSettings:
     def faster(self, factor: float) -> "LoadingSettings":
         """These settings loading ``factor`` times faster: the platen speed, or the strain
         rates where the protocol gives them."""
-        from dataclasses import replace
         scaled = {"rate": self.rate * factor}
         for name in ("strain_rate", "strain_rate_unbonded"):
             if getattr(self, name) is not None:
