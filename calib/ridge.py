@@ -9,7 +9,9 @@ calibration is that ridge, and the draws here sample it:
   the ridge by a local descent of the posterior-mean misfit (the ridge is a curve or a
   surface in the cube: random points almost never land on it), plus the answer;
 * kept: those whose surrogate posterior means (at the verification size, where the answer
-  is judged) lie within ``fraction`` of every target's tolerance — the parameter sets the
+  is judged) lie within ``fraction`` of every target's tolerance (where the answer itself
+  misses a target, within ``fraction`` of every tolerance of the answer's means: the
+  sets as good as the answer) — the parameter sets the
   calibration cannot tell from its answer, and that lie within ``max_distance`` (unit
   cube) of an evaluation: farther out the surrogates extrapolate, and the farthest-point
   choice below would pick exactly those corners;
@@ -52,13 +54,21 @@ class RidgeDraws:
     consistent: int
     candidates: int
     fraction: float
+    #: "targets": within ``fraction`` of each tolerance of the target; "answer": the
+    #: answer itself misses a target, so within it of the answer's predictions
+    reference: str = "targets"
 
     def to_dict(self) -> dict:
         return {"points": self.points, "predicted": self.predicted,
                 "nearest_evaluation": self.nearest, "consistent": self.consistent,
                 "candidates": self.candidates, "fraction": self.fraction,
+                "reference": self.reference,
                 "what": "micro-parameter sets whose surrogate posterior means lie within "
-                        f"{self.fraction:g} of every target's tolerance (calib.ridge)"}
+                        f"{self.fraction:g} of every target's tolerance (calib.ridge)"
+                        if self.reference == "targets" else
+                        "the calibrated answer misses a target: micro-parameter sets whose "
+                        f"posterior means lie within {self.fraction:g} of every tolerance "
+                        "of the answer's own (equally good answers; calib.ridge)"}
 
 
 def ridge_draws(model: OutputModel, space: SearchSpace, answer: dict, n: int,
@@ -74,13 +84,23 @@ def ridge_draws(model: OutputModel, space: SearchSpace, answer: dict, n: int,
     u_answer = np.asarray(space.to_unit(answer), float)
     starts = qmc.Sobol(d, scramble=True, seed=seed).random(candidates)
     bounds = [(0.0, 1.0)] * d
-    moved = [np.clip(minimize(lambda x: float(model.misfit(x[None, :])[0]), x0,
-                              method="L-BFGS-B", bounds=bounds,
+    # a layer whose answer misses a target (its calibration failed) has no ridge on the
+    # targets that the evaluations support: then the draws are the sets that behave like
+    # the answer, within ``fraction`` of each tolerance of the answer's own predictions
+    # (its equally good misses), and the descent aims at those
+    err_answer = model.scaled_errors(model.predict(u_answer[None, :])[0])[0]
+    reference = "targets" if np.all(np.abs(err_answer) <= fraction) else "answer"
+    centre = np.zeros_like(err_answer) if reference == "targets" else err_answer
+
+    def objective(x):
+        e = model.scaled_errors(model.predict(x[None, :])[0])[0]
+        return float(np.sum((e - centre) ** 2))
+    moved = [np.clip(minimize(objective, x0, method="L-BFGS-B", bounds=bounds,
                               options={"maxiter": 80}).x, 0.0, 1.0) for x0 in starts]
     u = np.vstack([u_answer, *moved])
     mean, _ = model.predict(u)
     err = model.scaled_errors(mean)
-    ok = np.all(np.abs(err) <= fraction, axis=1)
+    ok = np.all(np.abs(err - centre) <= fraction, axis=1)
     if evaluated_u is not None and len(evaluated_u):
         ev = np.asarray(evaluated_u, float)[:, :d]
         near = np.array([np.min(np.linalg.norm(ev - x, axis=1)) for x in u])
@@ -104,4 +124,4 @@ def ridge_draws(model: OutputModel, space: SearchSpace, answer: dict, n: int,
         nearest = [float(np.min(np.linalg.norm(ev - pool[k], axis=1))) for k in chosen]
     else:
         nearest = [float("nan")] * len(chosen)
-    return RidgeDraws(points, predicted, nearest, on_ridge, candidates, fraction)
+    return RidgeDraws(points, predicted, nearest, on_ridge, candidates, fraction, reference)

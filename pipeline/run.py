@@ -60,6 +60,8 @@ class RunConfig:
     out: str = "jackdem-out/run-quick"
     cache_dir: str | None = None
     diagnose_rounds: int = 0
+    #: joint calibration draws of the uncertainty band (0: no band; pipeline.band)
+    band_draws: int = 0
     batch: int = 4
     #: the site folder (None: the site this command works on)
     site: str | None = None
@@ -72,6 +74,9 @@ class RunConfig:
         if self.diagnose_rounds < 0:
             raise ValueError(f"--diagnose {self.diagnose_rounds}: allowed 0 (no diagnosis) "
                              "or a number of rounds >= 1")
+        if self.band_draws < 0 or self.band_draws == 1:
+            raise ValueError(f"--band {self.band_draws}: allowed 0 (no band) or a number of "
+                             "draws >= 2")
 
     @property
     def spec(self) -> RunPreset:
@@ -151,6 +156,14 @@ def _run_all(config: RunConfig, executor, progress: bool, log) -> dict:
             future.result()
             bar.update(1)
     t_jack = time.perf_counter() - t1
+    t_band = time.perf_counter()
+    if config.band_draws:
+        from .band import BAND_SEEDS, BandConfig, run_band
+        run_band(BandConfig(calibration=str(cal_dir), out=str(out / "band"),
+                            draws=config.band_draws, seeds=max(BAND_SEEDS, config.seeds),
+                            preset=spec.pile_preset, cache_dir=cache_dir, site=config.site),
+                 executor, progress=progress, log=log)
+    t_band = time.perf_counter() - t_band
     t2 = time.perf_counter()
     if config.diagnose_rounds > 0:
         from .discrepancy.run import DiagnosisConfig, run_diagnosis
@@ -164,6 +177,6 @@ def _run_all(config: RunConfig, executor, progress: bool, log) -> dict:
     t_diag = time.perf_counter() - t2
     report = build_report(out)
     report["timings_s"] = {"calibration": t_cal, "pile_runs": t_jack,
-                           "field_diagnosis": t_diag, "total": time.perf_counter() - t0}
+                           "uncertainty_band": t_band, "field_diagnosis": t_diag, "total": time.perf_counter() - t0}
     report["preset"] = config.preset
     return report

@@ -106,7 +106,10 @@ def cmd_draws(args) -> int:
     summary = draw_parameter_files(folder, args.draws, out, seed=args.seed)
     for key, layer in summary["layers"].items():
         print(f"{key}: {len(layer['points'])} draws ({layer['consistent']} of "
-              f"{layer['candidates']} descents ended on the ridge); nearest evaluation "
+              f"{layer['candidates']} descents ended on the ridge"
+              + ("" if layer.get("reference", "targets") == "targets" else
+                 "; the answer misses a target, so these are the sets as good as it")
+              + "); nearest evaluation "
               + ", ".join(f"{d:.2f}" for d in layer["nearest_evaluation"]))
     print(f"  written to {out}/draw_0..{summary['draws'] - 1}.json and draws.json")
     return 0

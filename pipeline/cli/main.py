@@ -143,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .lab import add_lab_parser
     add_lab_parser(sub)
     _add_jack_parser(sub)
+    _add_band_parser(sub)
     from .calibrate import add_calibration_parsers
     add_calibration_parsers(sub)
     cmp_ = sub.add_parser(
@@ -187,6 +188,13 @@ def build_parser() -> argparse.ArgumentParser:
                           "effects (0: not; at quick about 20-26 pile runs per condition and "
                           "round, ~1.5-2 h on 2 cores; resumable). Without it the report shows "
                           "the diagnoses shipped in field_data/diagnosis/")
+    run.add_argument("--band", type=int, default=0, metavar="DRAWS",
+                     help="also carry the calibration's uncertainty to the pile: DRAWS joint "
+                          "draws of the calibration (jackdem draws) × max(3, --seeds) site "
+                          "seeds × both conditions, plus one chaos rerun each, into OUT/band "
+                          "(0: not; at quick 13 extra runs per condition for DRAWS = 4, "
+                          "about 16 core-minutes each; resumable); the report then splits "
+                          "calibration scatter from site scatter")
     run.add_argument("--json", action="store_true", help="print the metrics as JSON")
     run.set_defaults(func=_cmd_run)
     from .discrepancy import add_parsers as add_discrepancy_parsers
@@ -325,7 +333,8 @@ def _cmd_run(args) -> int:
     workers = args.workers or default_workers()
     config = RunConfig(preset=args.preset, seeds=args.seeds,
                        out=args.out or f"jackdem-out/run-{args.preset}", cache_dir=args.cache,
-                       diagnose_rounds=args.diagnose, batch=workers, site=_site_arg(args))
+                       diagnose_rounds=args.diagnose, band_draws=args.band, batch=workers,
+                       site=_site_arg(args))
     with make_executor(workers, args.scheduler) as pool:
         report = run_all(config, pool, progress=not args.json)
     if args.json:
@@ -334,6 +343,63 @@ def _cmd_run(args) -> int:
         t = report["timings_s"]
         print(f"report: {report['html']} (calibration {t['calibration']:.0f} s, pile runs "
               f"{t['pile_runs']:.0f} s, total {t['total']:.0f} s)")
+    return 0
+
+
+def _add_band_parser(sub) -> None:
+    from ..pile.site import PRESETS
+    band = sub.add_parser(
+        "band", help="the calibration's uncertainty on the pile: calibration vs site scatter",
+        description="Carry a calibration's spread to the pile. Draws --draws joint parameter "
+                    "sets from every layer's ridge (as 'jackdem draws': sets consistent with "
+                    "the layer's Table 1 targets; draw 0 is the calibrated answer), jacks "
+                    "each on its own settled site for --seeds site seeds, plus --chaos "
+                    "reruns of draw 0 on seed 0 with the pile speed changed by 1 ppm (the "
+                    "runs' own chaos), and splits the resistance's variance at every depth "
+                    "into calibration, site and residual parts (a two-way random-effects "
+                    "layout, pooled per 1 m). Writes OUT/band.json, OUT/band_<condition>.png "
+                    "and one jacking folder per run; resumable (finished runs are reused).",
+        formatter_class=DefaultsFormatter)
+    band.add_argument("--calibration", required=True, metavar="DIR",
+                      help="calibration folder (table2.json with calibrated_<layer>.json and "
+                           "histories), e.g. field_data/calibration")
+    band.add_argument("--condition", action="append", default=None,
+                      help="a condition of the site (repeat for several; default: all)")
+    band.add_argument("--draws", type=int, default=4, help="joint draws (>= 2)")
+    band.add_argument("--seeds", type=int, default=3, help="site seeds per draw (>= 2)")
+    band.add_argument("--chaos", type=int, default=1,
+                      help="chaos-control reruns of draw 0 on site seed 0 (>= 1)")
+    band.add_argument("--preset", choices=list(PRESETS), default="quick",
+                      help="pile preset (jackdem jack --preset)")
+    band.add_argument("--depth", type=float, default=None,
+                      help="final tip depth in m (default: the preset's)")
+    band.add_argument("--draw-seed", type=int, default=0, help="seed of the ridge search")
+    add_executor_options(band, "pile runs")
+    band.add_argument("--out", default="jackdem-out/band", help="output folder")
+    band.add_argument("--cache", default=None,
+                      help="settled-container cache folder (default: $JACKDEM_CACHE or "
+                           "jackdem-out/cache)")
+    band.add_argument("--json", action="store_true", help="print band.json to stdout")
+    band.set_defaults(func=_cmd_band)
+
+
+def _cmd_band(args) -> int:
+    from jackdem.calib.executor import default_workers, make_executor
+
+    from ..band import BandConfig, band_text, run_band
+    config = BandConfig(calibration=args.calibration, out=args.out,
+                        conditions=tuple(args.condition or ()), draws=args.draws,
+                        seeds=args.seeds, chaos=args.chaos, preset=args.preset,
+                        depth=args.depth, draw_seed=args.draw_seed, cache_dir=args.cache,
+                        site=_site_arg(args))
+    with make_executor(args.workers or default_workers(), args.scheduler) as pool:
+        summary = run_band(config, pool, progress=not args.json)
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+        return 0
+    for condition in summary["conditions"]:
+        print(f"condition {condition}: {band_text(summary, condition)}")
+    print(f"written to {args.out}/band.json and band_<condition>.png")
     return 0
 
 

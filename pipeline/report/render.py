@@ -393,6 +393,9 @@ def _build_report(out, title: str) -> dict:
                       "k0_text": in_situ_text((i.get("site") or {}).get("in_situ"))}
                      for d, i in zip(dirs, infos)],
         })
+    bands = band_sections(out)
+    for c in conditions:
+        c["band"] = bands.get(c["name"])
     diagnoses = discrepancy_sections(out)
     context = {
         "header": report_header(out, table_file, calibrations, conditions),
@@ -413,6 +416,21 @@ def _build_report(out, title: str) -> dict:
     write_text(out / "report.md", markdown_summary(context))
     return {"html": str(out / "report.html"), "markdown": str(out / "report.md"),
             "conditions": {c["name"]: c["metrics"] for c in conditions}}
+
+
+def band_sections(out: Path) -> dict[str, dict]:
+    """Per condition, the calibration-uncertainty band of OUT/band (``jackdem run --band``
+    or ``jackdem band --out OUT/band``): its sentence, its figure and its 1 m bins."""
+    from ..band import band_text
+    doc_file = out / "band" / "band.json"
+    if not doc_file.is_file():
+        return {}
+    doc = json.loads(doc_file.read_text())
+    return {name: {"text": band_text(doc, name),
+                   "image": file_png(doc_file.with_name(f"band_{name}.png")),
+                   "bins": entry["quantities"]["total_kN"]["bins"],
+                   "what": doc.get("what_is_sampled"), "chaos": doc.get("chaos_control")}
+            for name, entry in doc["conditions"].items()}
 
 
 #: field diagnoses made with the shipped calibration (``jackdem discrepancy --out
@@ -512,7 +530,17 @@ def markdown_summary(ctx: dict) -> str:
     for c in ctx["conditions"]:
         m, b = c["metrics"], c["baseline_metrics"]
         lines += ["", f"## Condition {c['name']}", "", c["verdict"], "",
-                  f"What to do next: {c['next_step']}", "",
+                  f"What to do next: {c['next_step']}", ""]
+        if c.get("band"):
+            lines += ["### Calibration uncertainty on the pile", "", c["band"]["text"], "",
+                      "| depth (m) | mean (kN) | sd calibration | sd site | sd draw × seed "
+                      "+ chaos | sd chaos control |", "|---|---|---|---|---|---|"]
+            lines += [f"| {r['from_m']:.1f}–{r['to_m']:.1f} | {fmt(r['mean'], 1)} | "
+                      f"{fmt(r['sd_cal'], 1)} | {fmt(r['sd_site'], 1)} | "
+                      f"{fmt(r['sd_resid'], 1)} | {fmt(r['sd_chaos'], 1)} |"
+                      for r in c["band"]["bins"]]
+            lines.append("")
+        lines += [
                   "| | DEM | baseline |", "|---|---|---|",
                   f"| RMSE (kN) | {fmt(m['rmse_kN'], 0)} | {fmt(b['rmse_kN'], 0)} |",
                   f"| NRMSE | {fmt(m['nrmse'], 2)} | {fmt(b['nrmse'], 2)} |",

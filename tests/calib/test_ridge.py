@@ -54,3 +54,21 @@ def test_bad_draw_options_are_refused(calibrated):
         ridge_draws(model, SPACE, result.point, n=0)
     with pytest.raises(ValueError, match="fraction"):
         ridge_draws(model, SPACE, result.point, n=2, fraction=0.0)
+
+
+def test_an_answer_that_misses_gets_the_sets_that_behave_like_it(calibrated):
+    # a layer whose calibration failed (artificial fill's phi 8.3 against 10 +- 1) has no
+    # ridge on its targets near the evaluations: its draws are the sets as good as its
+    # answer, predicted within half a tolerance of the answer's own predictions
+    ev, cal, _ = calibrated
+    model, u = cal.surrogates()
+    miss = {"fric": 0.1, "kratio": 4.5, "emod": 2e7}  # far below phi 30
+    draws = ridge_draws(model, SPACE, miss, n=4, evaluated_u=u, seed=1, max_distance=1.0)
+    assert draws.reference == "answer"
+    assert len(draws.points) == 4 and draws.points[0] == pytest.approx(miss)
+    base = draws.predicted[0]
+    assert abs(base["phi_c0_deg"] - 30.0) > 1.0  # it really misses
+    for predicted in draws.predicted[1:]:
+        assert abs(predicted["phi_c0_deg"] - base["phi_c0_deg"]) <= 0.5 + 1e-9
+        assert abs(np.log(predicted["es_MPa"] / base["es_MPa"])) <= 0.5 * np.log(1.1) + 1e-9
+    assert "answer" in draws.to_dict()["what"]
