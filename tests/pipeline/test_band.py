@@ -1,6 +1,8 @@
 """The calibration-uncertainty band (issue 44): the variance split against known
 answers, and one small band end to end."""
 import json
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -46,12 +48,16 @@ def test_band_config_refuses_what_cannot_split(tmp_path):
 
 @pytest.mark.slow
 def test_small_band_end_to_end(tmp_path):
-    config = BandConfig(calibration=str(FIELD_DATA / "calibration"), out=str(tmp_path / "band"),
+    run = tmp_path / "run"  # a jackdem run folder whose band sits in run/band
+    preset_run = Path(__file__).parents[1] / "data" / "run_test_preset"
+    for part in ("calibration", "jack"):
+        shutil.copytree(preset_run / part, run / part)
+    config = BandConfig(calibration=str(FIELD_DATA / "calibration"), out=str(run / "band"),
                         conditions=("a",), draws=2, seeds=2, chaos=1, preset="test",
                         depth=0.2, cache_dir=str(tmp_path / "cache"))
     with make_executor(2, None) as pool:
         summary = run_band(config, pool, progress=False)
-    out = tmp_path / "band"
+    out = run / "band"
     assert (out / "band_a.png").is_file()
     doc = json.loads((out / "band.json").read_text())
     assert doc["config"]["calibration"].endswith("calibration/table2.json") or \
@@ -71,6 +77,11 @@ def test_small_band_end_to_end(tmp_path):
     # the chaos rerun really differs from its twin (a 1 ppm speed change is not a copy)
     assert total["whole"]["sd_chaos"] is not None and total["whole"]["sd_chaos"] > 0
     assert "calibration" in band_text(summary, "a")
+    # the report shows the split beside the condition's curves
+    from jackdem.pipeline.report.render import build_report
+    build_report(run)
+    for name in ("report.html", "report.md"):
+        assert "Calibration uncertainty on the pile" in (run / name).read_text()
     # resumable: a second call reruns nothing
     again = run_band(config, make_executor(1, None), progress=False)
     assert again["timings_s"]["runs_done"] == 0
