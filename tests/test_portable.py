@@ -9,13 +9,14 @@ from jackdem.dem.kit.provenance import RESULT_LIBRARIES, portable_command, porta
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _strings(value):
+def _strings(value, skip=frozenset()):
     if isinstance(value, dict):
-        for v in value.values():
-            yield from _strings(v)
+        for k, v in value.items():
+            if k not in skip:
+                yield from _strings(v, skip)
     elif isinstance(value, list):
         for v in value:
-            yield from _strings(v)
+            yield from _strings(v, skip)
     elif isinstance(value, str):
         yield value
 
@@ -33,6 +34,43 @@ def test_shipped_json_holds_no_absolute_path():
             for text in _strings(json.loads(path.read_text())):
                 found += [f"{path.relative_to(ROOT)}: {w}" for w in _absolute_words(text)]
     assert found == []
+
+
+def _climbing_words(text: str, folder: Path) -> list[str]:
+    """Relative paths that climb from the file's folder to nothing in the project: a path
+    of the machine that made the file, written relatively."""
+    words = [w for w in text.replace("=", " ").split() if w.startswith("../")]
+    return [w for w in words if not ((folder / w).exists()
+                                     and (folder / w).resolve().is_relative_to(ROOT))]
+
+
+def test_shipped_records_climb_out_of_no_project():
+    found = []
+    for root in (ROOT / "field_data", ROOT / "tests" / "data"):
+        for path in [*root.rglob("*.json"), *root.rglob("*.jsonl")]:
+            lines = path.read_text().splitlines() if path.suffix == ".jsonl" else [
+                path.read_text()]
+            for line in lines:
+                try:
+                    doc = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                # a recorded command says how it was typed, in the folder it was typed in
+                # (not a path to read back); every other path must lead somewhere here
+                found += [f"{path.relative_to(ROOT)}: {w}" for text in _strings(doc, skip={"command"})
+                          for w in _climbing_words(text, path.parent)]
+    assert found == []
+
+
+def test_a_shipped_prior_is_named_from_the_project_outside_it(tmp_path):
+    from jackdem.pipeline.calibration.layers import history_label
+    from jackdem.pipeline.field import FIELD_DATA
+    shipped = FIELD_DATA / "calibration" / "history_coarse_sand.jsonl"
+    assert history_label(shipped, tmp_path / "cal") == "field_data/calibration/" \
+        "history_coarse_sand.jsonl"
+    assert history_label(shipped, FIELD_DATA / "example_site" / "calibration") == \
+        "../../calibration/history_coarse_sand.jsonl"
+    assert history_label(tmp_path / "h.jsonl", tmp_path / "cal") == "../h.jsonl"
 
 
 def test_the_recorded_command_names_no_path_of_this_machine(tmp_path, monkeypatch):

@@ -197,6 +197,19 @@ def paper_units(params: dict) -> dict:
     return out
 
 
+def history_label(path, out) -> str:
+    """How a calibration records a prior history: relative to its own folder, except a
+    history shipped with jackdem read from a folder outside the shipped data, which is
+    named from the project (``field_data/calibration/…``): a relative path from a
+    temporary folder would climb through this machine's tree."""
+    from ..field import FIELD_DATA
+    path, out = Path(path).resolve(), Path(out).resolve()
+    root = FIELD_DATA.resolve()
+    if path.is_relative_to(root) and not out.is_relative_to(root):
+        return (Path("field_data") / path.relative_to(root)).as_posix()
+    return portable_path(path, out)
+
+
 def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
                     progress: bool = True, log=None) -> dict:
     """Run (or resume) one layer's calibration; write calibrated_<layer>.json, the history
@@ -209,7 +222,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
     config = job.config()
     history = out / f"history_{key}.jsonl"
     prior = load_prior([p for p in job.prior_histories if Path(p).resolve() != history.resolve()],
-                       config, label=lambda p: portable_path(p, out))
+                       config, label=lambda p: history_label(p, out))
     if log and prior.rows:
         log(f"{key}: starting from {len(prior.rows)} evaluations of "
             + ", ".join(f"{s['name']} ({s['used']})" for s in prior.sources if s["used"]))
