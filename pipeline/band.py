@@ -26,7 +26,6 @@ scatter too much to read), clipped at zero after pooling.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -37,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from jackdem.dem.kit.provenance import portable_path, provenance
+from jackdem.dem.kit.read import read_json
 
 from .io import save_figure, write_json
 from .pile.jacking import JackingConfig, finished_meta
@@ -124,7 +124,7 @@ def _draw_files(config: BandConfig, out: Path, log) -> Path:
     folder = out / "draws"
     summary = folder / "draws.json"
     if summary.is_file():
-        doc = json.loads(summary.read_text())
+        doc = read_json(summary, "a draws record (draws.json)")
         if doc.get("requested") == config.draws and doc.get("seed") == config.draw_seed \
                 and doc.get("draws") == config.draws:
             return folder

@@ -36,6 +36,9 @@ DEFAULT_POROSITY = 0.18
 #: the weakest contact bond a parameter file may give (Pa): Table 2's weakest is 152 kPa,
 #: and a value below 1 kPa is almost always one written in kPa
 MIN_BOND_STRENGTH_PA = 1e3
+#: the softest contact modulus a parameter file may give (Pa): paper Table 2's softest is
+#: 24.2 MPa and the calibration searches from 2 MPa; a value below 1 MPa is one in kPa
+MIN_EMOD_PA = 1e6
 
 
 class ParameterFileError(ValueError):
@@ -76,6 +79,11 @@ def check_parameters(params: dict, where: str) -> dict:
         if not _number_in(value, lo, hi):
             raise ParameterFileError(f"{where}: {name} = {value!r} is out of range: allowed "
                                      f"{lo:g}..{hi:g} (SI units: emod, cb_* in Pa)")
+        if name == "emod" and value < MIN_EMOD_PA:
+            raise ParameterFileError(
+                f"{where}: emod = {value!r} Pa is implausibly small for a contact modulus in "
+                f"SI units (below {MIN_EMOD_PA:g} Pa = 1 MPa; paper Table 2's smallest is "
+                f"24.2 MPa): was it written in kPa? {value:g} kPa is {value * 1e3:g} Pa")
         if name in ("cb_tens", "cb_shears") and 0 < value < MIN_BOND_STRENGTH_PA:
             raise ParameterFileError(
                 f"{where}: {name} = {value!r} Pa is implausibly small for a bond strength in "
@@ -87,18 +95,13 @@ def check_parameters(params: dict, where: str) -> dict:
 
 def read_json_object(path: Path, label: str, what: str) -> dict:
     """The JSON object in ``path``; errors start with ``label`` and name ``what`` it is."""
-    if not path.is_file():
-        raise ParameterFileError(f"{label}: {what} not found")
+    from jackdem.dem.kit.read import InputFileError, read_json
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ParameterFileError(f"{label}: not UTF-8 text (byte {exc.start}); save it as "
-                                 "UTF-8 JSON") from None
-    except json.JSONDecodeError as exc:
-        raise ParameterFileError(f"{label}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise ParameterFileError(f"{label}: top level must be a JSON object")
-    return data
+        return read_json(path, f"a {what} (a JSON object)")
+    except InputFileError as exc:
+        # the reader names the path; a label (an option) is said first where it is not it
+        text = str(exc)
+        raise ParameterFileError(text if label == str(path) else f"{label}: {text}") from None
 
 
 _PARSED: dict[tuple, dict] = {}

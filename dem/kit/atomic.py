@@ -40,8 +40,13 @@ def fsync_folder(folder) -> None:
 def atomic_open(path, mode: str = "w"):
     """Open a temporary file next to ``path``; on success it replaces ``path``."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    except OSError as exc:
+        # name the file asked for, not the temporary file beside it
+        raise OSError(exc.errno, f"{path}: cannot write it ({exc.strerror} in "
+                                 f"{path.parent})") from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, mode) as fh:
@@ -50,6 +55,12 @@ def atomic_open(path, mode: str = "w"):
             os.fsync(fh.fileno())
         os.replace(tmp, path)
         fsync_folder(path.parent)
+    except OSError as exc:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        if exc.filename is None or str(exc.filename) != tmp:
+            raise
+        raise OSError(exc.errno, f"{path}: cannot write it ({exc.strerror})") from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
 
 LOG = logging.getLogger("jackdem")
 LOG.addHandler(logging.NullHandler())
@@ -38,6 +39,16 @@ def configure(verbosity: int = NORMAL, stream=None) -> None:
     LOG.setLevel(logging.DEBUG if verbosity >= VERBOSE else
                  logging.WARNING if verbosity <= QUIET else logging.INFO)
     LOG.propagate = False  # one line per message, not again through the root logger
+    # Python's warnings print the library's source line and install path on two lines;
+    # on the command line a warning is one line in the log's format
+    warnings.showwarning = _warning_line
+
+
+def _warning_line(message, category, filename, lineno, file=None, line=None) -> None:
+    text = " ".join(str(message).split())
+    kind = getattr(category, "__name__", "Warning")
+    LOG.warning(f"warning: {text}" if kind in ("UserWarning", "Warning") else
+                f"warning ({kind}): {text}")
 
 
 class _CurrentStderr(logging.StreamHandler):

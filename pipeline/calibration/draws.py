@@ -11,13 +11,13 @@ from. Layers are drawn independently: a pile run with ``draw_<k>.json`` is one j
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from jackdem.calib.calibrate import Calibration, CalibrationConfig, History
 from jackdem.calib.prior import load_prior
 from jackdem.calib.ridge import RIDGE_FRACTION, ridge_draws
 from jackdem.dem.kit.provenance import portable_path, provenance
+from jackdem.dem.kit.read import read_json
 
 from ..io import write_json
 
@@ -26,12 +26,12 @@ def draw_parameter_files(calibration: Path, n: int, out: Path, seed: int = 0,
                          fraction: float = RIDGE_FRACTION) -> dict:
     """Write ``draw_0.json`` … ``draw_<n-1>.json`` and ``draws.json`` into ``out``."""
     calibration = Path(calibration)
-    table = json.loads((calibration / "table2.json").read_text())
+    table = read_json(calibration / "table2.json", "a calibration table (table2.json)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     layers, files = {}, []
     for key in table["layers"]:
-        doc = json.loads((calibration / f"calibrated_{key}.json").read_text())
+        doc = read_json(calibration / f"calibrated_{key}.json", "a calibrated layer file")
         history = calibration / doc["history"]
         header = History(history).load(keep_aside=False)[0]
         config = CalibrationConfig.from_dict(header["config"])

@@ -20,7 +20,7 @@ from ..calibration.table2 import calibrate_layers, calibrated_summary, write_tab
 from ..calibration.targets import read_targets, site_layer
 from ..field import FIELD_DATA, layer_key, layer_keys, site_of
 from ..io import writable_folder
-from .common import DefaultsFormatter, positive_int, specimen_discs
+from .common import DefaultsFormatter, positive_int, seed_int, specimen_discs
 
 DEFAULT_OUT = "jackdem-out/calibration"
 
@@ -276,7 +276,7 @@ def _search_options(p) -> None:
                                     DEFAULT_BOUNDS.items()) + "; emod, cb_tens in Pa)")
     p.add_argument("--rolling", action="store_true",
                    help="search rr_fric (rolling resistance) as well")
-    p.add_argument("--seed", type=int, default=0, help="optimiser seed")
+    p.add_argument("--seed", type=seed_int, default=0, help="optimiser seed")
     p.add_argument("--out", default=None, help=f"output folder (default: {DEFAULT_OUT})")
 
 
@@ -343,7 +343,7 @@ def add_calibration_parsers(sub) -> None:
                           "OUT/calibration of jackdem run)")
     drw.add_argument("-n", "--draws", type=positive_int, default=4,
                      help="parameter sets per layer, the answer included (default: 4)")
-    drw.add_argument("--seed", type=int, default=0, help="seed of the ridge search")
+    drw.add_argument("--seed", type=seed_int, default=0, help="seed of the ridge search")
     drw.add_argument("--out", default="jackdem-out/draws", help="output folder")
     drw.set_defaults(func=cmd_draws)
 

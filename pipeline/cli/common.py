@@ -26,6 +26,28 @@ def positive_int(text: str) -> int:
     return value
 
 
+def seed_int(text: str) -> int:
+    """A random seed: a whole number >= 0 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (a seed), got {value}")
+    return value
+
+
+def count_int(text: str) -> int:
+    """A count that may be 0 (off): a whole number >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {value}")
+    return value
+
+
 #: lab specimen sizes the command line accepts: 50 discs is the smallest that gives a
 #: Mohr-Coulomb fit at all, and above 20,000 one evaluation takes hours on 2 cores
 SPECIMEN_DISCS = (50, 20_000)

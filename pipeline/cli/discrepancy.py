@@ -10,7 +10,8 @@ from jackdem.dem.kit.provenance import provenance
 
 from ..discrepancy.run import DiagnosisConfig, parse_seeds, run_diagnosis
 from ..effects import EFFECTS, help_text
-from .common import DefaultsFormatter, add_executor_options, positive_int, specimen_discs
+from .common import (DefaultsFormatter, add_executor_options, positive_int, seed_int,
+                     specimen_discs)
 
 
 def add_parsers(sub) -> None:
@@ -40,8 +41,8 @@ def add_parsers(sub) -> None:
                      help="parameter file (default: paper Table 2)")
     syn.add_argument("--noise", type=float, required=True,
                      help="noise SD relative to each curve's RMS (e.g. 0.02)")
-    syn.add_argument("--seed", type=int, required=True, help="noise seed")
-    syn.add_argument("--model-seed", type=int, default=0,
+    syn.add_argument("--seed", type=seed_int, required=True, help="noise seed")
+    syn.add_argument("--model-seed", type=seed_int, default=0,
                      help="specimen or site seed of the data (the diagnosis uses 0)")
     syn.add_argument("--cache", default=None, help="settled-container cache (pile)")
     syn.add_argument("--out", required=True, help="CSV file to write")

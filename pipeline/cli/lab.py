@@ -20,7 +20,7 @@ from jackdem.dem.kit.provenance import provenance
 from ..field import layer_keys, layer_key
 from ..io import save_figure, writable_folder, write_csv, write_json
 from ..soils import DEFAULT_POROSITY, layer_parameters, site_targets, soil_sample
-from .common import DefaultsFormatter, porosity_value, positive_int, specimen_discs
+from .common import DefaultsFormatter, porosity_value, positive_int, seed_int, specimen_discs
 
 
 def _floats(text: str, name: str) -> list[float]:
@@ -191,7 +191,7 @@ def _add_common(p, name: str) -> None:
         p.add_argument("--max-strain", type=float, default=None,
                        help="stop a biaxial test at this axial strain (default: the "
                             "protocol's, 0.08)")
-    p.add_argument("--seed", type=int, default=0, help="specimen generation seed")
+    p.add_argument("--seed", type=seed_int, default=0, help="specimen generation seed")
     if name != "oedometer":  # one test: nothing to share out
         p.add_argument("--workers", type=positive_int, default=None,
                        help="parallel processes (default: all cores, at least 4 so an "

@@ -8,7 +8,7 @@ import argparse
 import json
 import sys
 
-from .common import DefaultsFormatter, add_executor_options, positive_int
+from .common import DefaultsFormatter, add_executor_options, count_int, positive_int, seed_int
 
 
 def _cmd_bench(args) -> int:
@@ -137,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--steps", type=positive_int, default=2_000, help="timed steps")
     bench.add_argument("--threads", type=positive_int, default=None,
                        help="numba threads (default: all cores)")
-    bench.add_argument("--seed", type=int, default=0, help="random seed for the radii")
+    bench.add_argument("--seed", type=seed_int, default=0, help="random seed for the radii")
     bench.add_argument("--json", action="store_true", help="print the result as JSON")
     bench.set_defaults(func=_cmd_bench)
     from .lab import add_lab_parser
@@ -182,13 +182,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--cache", default=None,
                      help="settled-container cache folder (default: $JACKDEM_CACHE or "
                           "jackdem-out/cache)")
-    run.add_argument("--diagnose", type=int, default=0, metavar="ROUNDS",
+    run.add_argument("--diagnose", type=count_int, default=0, metavar="ROUNDS",
                      help="also run the discrepancy workflow on the field curves of both "
                           "conditions with this run's calibration, adding up to ROUNDS "
                           "effects (0: not; at quick about 20-26 pile runs per condition and "
                           "round, ~1.5-2 h on 2 cores; resumable). Without it the report shows "
                           "the diagnoses shipped in field_data/diagnosis/")
-    run.add_argument("--band", type=int, default=0, metavar="DRAWS",
+    run.add_argument("--band", type=count_int, default=0, metavar="DRAWS",
                      help="also carry the calibration's uncertainty to the pile: DRAWS joint "
                           "draws of the calibration (jackdem draws) × max(3, --seeds) site "
                           "seeds × both conditions, plus one chaos rerun each, into OUT/band "
@@ -250,7 +250,7 @@ def _add_jack_parser(sub) -> None:
     jack.add_argument("--layer-radii", default=None, metavar="KEY=RMIN:RMAX,...",
                       help="per-layer disc radii in m, e.g. my_sand=0.022:0.036 "
                            "(default: the preset's radii for every layer)")
-    jack.add_argument("--seed", type=int, default=0, help="generation seed")
+    jack.add_argument("--seed", type=seed_int, default=0, help="generation seed")
     jack.add_argument("--threads", type=positive_int, default=None,
                       help="numba threads (default: all cores)")
     jack.add_argument("--resume", action="store_true",
@@ -365,15 +365,15 @@ def _add_band_parser(sub) -> None:
                            "histories), e.g. field_data/calibration")
     band.add_argument("--condition", action="append", default=None,
                       help="a condition of the site (repeat for several; default: all)")
-    band.add_argument("--draws", type=int, default=4, help="joint draws (>= 2)")
-    band.add_argument("--seeds", type=int, default=3, help="site seeds per draw (>= 2)")
-    band.add_argument("--chaos", type=int, default=1,
+    band.add_argument("--draws", type=positive_int, default=4, help="joint draws (>= 2)")
+    band.add_argument("--seeds", type=positive_int, default=3, help="site seeds per draw (>= 2)")
+    band.add_argument("--chaos", type=positive_int, default=1,
                       help="chaos-control reruns of draw 0 on site seed 0 (>= 1)")
     band.add_argument("--preset", choices=list(PRESETS), default="quick",
                       help="pile preset (jackdem jack --preset)")
     band.add_argument("--depth", type=float, default=None,
                       help="final tip depth in m (default: the preset's)")
-    band.add_argument("--draw-seed", type=int, default=0, help="seed of the ridge search")
+    band.add_argument("--draw-seed", type=seed_int, default=0, help="seed of the ridge search")
     add_executor_options(band, "pile runs")
     band.add_argument("--out", default="jackdem-out/band", help="output folder")
     band.add_argument("--cache", default=None,

@@ -25,6 +25,7 @@ import pandas as pd
 from jackdem.dem import Simulation
 from jackdem.dem.kit.log import LOG
 from jackdem.dem.kit.provenance import portable_path, provenance, resolve_recorded
+from jackdem.dem.kit.read import read_json
 
 from ..effects import PILE, check_effects, merge
 from ..effects import value as effect_value
@@ -94,6 +95,17 @@ class JackingConfig:
         return site_of(self.site)
 
     def _validate(self):
+        for name in ("condition", "preset"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"JackingConfig.{name} = {getattr(self, name)!r}: expected "
+                                 "a name (a string)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"JackingConfig.seed = {self.seed!r}: allowed a whole number "
+                             ">= 0 (--seed)")
+        if self.threads is not None and (isinstance(self.threads, bool) or not isinstance(
+                self.threads, int) or self.threads < 1):
+            raise ValueError(f"JackingConfig.threads = {self.threads!r}: allowed a whole "
+                             "number >= 1, or null for all cores (--threads)")
         names = self.site_data.condition_names
         if self.condition not in names:
             raise ValueError(f"condition = {self.condition!r} is unknown: allowed "
@@ -109,7 +121,10 @@ class JackingConfig:
         for name, value, lo, hi in checks:
             if value is None:
                 continue
-            if isinstance(value, bool) or not (math.isfinite(value) and lo <= value <= hi):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"JackingConfig.{name} = {value!r}: expected a number in "
+                                 f"{lo:g}..{hi:g}")
+            if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"JackingConfig.{name} = {value!r} is out of range: allowed "
                                  f"{lo:g}..{hi:g}")
         for depth in self.snapshot_depths or ():
@@ -133,11 +148,9 @@ class JackingConfig:
         relative ``params_file`` is taken from the file's folder (run.json records it
         relative to the run)."""
         path = Path(path)
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"{path}: cannot read a jacking config ({exc})") from None
-        data = data.get("config", data) if isinstance(data, dict) else data
+        data = read_json(path, "a jacking config (a run.json or an object of JackingConfig "
+                               "fields)")
+        data = data.get("config", data)
         if not isinstance(data, dict):
             raise ValueError(f"{path}: a jacking config must be a JSON object")
         known = {f.name for f in fields(cls)}
@@ -146,12 +159,27 @@ class JackingConfig:
             raise ValueError(f"{path}: unknown config field(s) {unknown}; allowed "
                              f"{sorted(known)}")
         data = dict(data)
-        if data.get("snapshot_depths") is not None:
-            data["snapshot_depths"] = tuple(data["snapshot_depths"])
-        data["layer_radii"] = tuple(tuple(r) for r in data.get("layer_radii", ()))
+        snaps = data.get("snapshot_depths")
+        if snaps is not None:
+            if not isinstance(snaps, list):
+                raise ValueError(f"{path}: snapshot_depths = {snaps!r}: expected a list of tip "
+                                 "depths in m, e.g. [1.0, 2.0]")
+            data["snapshot_depths"] = tuple(snaps)
+        radii = data.get("layer_radii") or []
+        if not (isinstance(radii, list) and all(isinstance(r, list) and len(r) == 3
+                                                 for r in radii)):
+            raise ValueError(f"{path}: layer_radii = {radii!r}: expected a list of [layer, "
+                             "rmin_m, rmax_m], e.g. [[\"my_sand\", 0.02, 0.03]]")
+        data["layer_radii"] = tuple(tuple(r) for r in radii)
+        for key in ("params_file", "site"):
+            if data.get(key) is not None and not isinstance(data[key], str):
+                raise ValueError(f"{path}: {key} = {data[key]!r}: expected a path (a string)")
         data["params_file"] = resolve_recorded(data.get("params_file"), path.parent)
         data["site"] = resolve_recorded(data.get("site"), path.parent)
-        return cls(**data)
+        try:
+            return cls(**data)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from None
 
     @property
     def pile_speed(self) -> float:

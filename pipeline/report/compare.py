@@ -12,7 +12,6 @@ mean field curve, and each field change point is matched to the nearest simulate
 """
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from jackdem.dem.kit.jsonsafe import json_ready
+from jackdem.dem.kit.read import drop_incomplete, read_csv, read_json
 
 from ..field import load_curves, load_key_points, site_of
 
@@ -31,6 +31,10 @@ SYNTHETIC_WEIGHT = {"synthetic": 1.0}
 #: change points sought in each gradient curve (the paper describes two to three sudden
 #: slope changes per condition over 0-6 m, Sec. 3)
 CHANGE_POINTS = 3
+
+
+#: jacking.csv columns that must hold numbers where they are given
+RUN_NUMBERS = ("depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN", "plug_length_m")
 
 
 class CompareError(ValueError):
@@ -44,11 +48,10 @@ def load_run(run_dir) -> tuple[pd.DataFrame, dict]:
     if not csv.is_file():
         raise CompareError(f"{run_dir}: no jacking.csv (is this a 'jackdem jack' output "
                            "folder?)")
-    frame = pd.read_csv(csv)
-    for column in ("depth_m", "total_kN"):
-        if column not in frame:
-            raise CompareError(f"{csv}: column {column!r} missing")
-    info = json.loads(meta.read_text()) if meta.is_file() else {}
+    frame = read_csv(csv, "a jacking record (jackdem jack's jacking.csv)",
+                     required=("depth_m", "total_kN"),
+                     numeric=RUN_NUMBERS)
+    info = read_json(meta, "a run record (run.json)") if meta.is_file() else {}
     # run.json is written last, for a finished push: without it, or with other rows, the
     # CSV is a checkpoint's partial record, not a result
     if not info:
@@ -62,7 +65,8 @@ def load_run(run_dir) -> tuple[pd.DataFrame, dict]:
     if info.get("complete") is False:
         raise CompareError(f"{run_dir}: run.json says the run stopped early at "
                            f"{len(frame)} rows; continue it with 'jackdem jack --resume'")
-    return frame, info
+    # a damaged row (NaN, inf) is dropped with a warning that names it, not in silence
+    return drop_incomplete(frame, ("depth_m", "total_kN"), csv), info
 
 
 def field_piles(condition: str) -> pd.DataFrame:

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import base64
 import io
-import json
 import os
 import math
 from pathlib import Path
@@ -22,7 +21,9 @@ import numpy as np
 import pandas as pd
 
 from jackdem.calib.plots import property_label, subplots
+from jackdem.dem.kit.log import LOG
 from jackdem.dem.kit.provenance import portable_path
+from jackdem.dem.kit.read import read_json
 
 from .baseline import BaselineInputs, static_capacity
 from .compare import (CompareError, compare_condition, expected_plug_stages,
@@ -88,13 +89,43 @@ def baseline_table(condition: str, base: dict, metrics: dict) -> list[dict]:
     return rows
 
 
+def unfinished_runs(out: Path) -> list[dict]:
+    """Folders under OUT/jack that hold a pile run's start but no finished record (killed
+    or still running): each with what is there, so that a report says it left them out."""
+    found = []
+    for run_dir in sorted((out / "jack").glob("*")):
+        if not run_dir.is_dir() or (run_dir / "run.json").is_file():
+            continue
+        progress = run_dir / "checkpoint" / "progress.json"
+        depth = None
+        if progress.is_file():
+            try:
+                rows = read_json(progress, "a checkpoint record").get("rows") or []
+                last = rows[-1] if rows else None
+                depth = float(last[0] if isinstance(last, (list, tuple)) else
+                              last["depth_m"]) if last is not None else None
+            except (ValueError, KeyError, TypeError, IndexError):
+                depth = None  # a damaged record: the folder is still named
+        if progress.is_file() or (run_dir / "jacking.csv").is_file():
+            found.append({"run": portable_path(run_dir, out), "checkpoint_depth_m": depth})
+    return found
+
+
 def find_runs(out: Path) -> dict[str, list[Path]]:
-    """Jacking run folders under OUT/jack, grouped by condition (from run.json)."""
+    """Finished jacking run folders under OUT/jack, grouped by condition (from run.json);
+    unfinished ones are left out with a warning (:func:`unfinished_runs`)."""
     runs: dict[str, list[Path]] = {}
+    for left in unfinished_runs(out):
+        LOG.warning(f"{out / left['run']}: an unfinished pile run (no run.json), left out "
+                    "of the report; continue it with 'jackdem jack --resume' (or rerun "
+                    "'jackdem run')")
     for run_dir in sorted((out / "jack").glob("*")):
         meta = run_dir / "run.json"
         if (run_dir / "jacking.csv").is_file() and meta.is_file():
-            condition = json.loads(meta.read_text())["config"]["condition"]
+            condition = (read_json(meta, "a run record (run.json)").get("config")
+                         or {}).get("condition")
+            if condition is None:
+                raise CompareError(f"{meta}: no config.condition (not a jackdem jack record)")
             runs.setdefault(condition, []).append(run_dir)
     return runs
 
@@ -201,7 +232,7 @@ def report_header(out: Path, table_file: Path, calibrations: dict, conditions: l
     from jackdem.dem.kit.provenance import git_commit, versions
     from jackdem.pipeline.calibration.layers import SEARCH_PARTICLES
 
-    table = json.loads(table_file.read_text())
+    table = read_json(table_file, "a calibration table (table2.json)")
     sizes = sorted({d.get("verify_particles") for d in calibrations.values()
                     if d.get("verify_particles")})
     budgets = sorted({d.get("budget") for d in calibrations.values() if d.get("budget")})
@@ -219,6 +250,7 @@ def report_header(out: Path, table_file: Path, calibrations: dict, conditions: l
             "verify_particles": sizes,
             "pile_presets": sorted({m["preset"] for c in conditions for m in c["meta"]}),
             "site": site_header(),
+            "unfinished": unfinished_runs(out),
             "tour": bool(sizes) and max(sizes) < SEARCH_PARTICLES}
 
 
@@ -296,7 +328,8 @@ def runs_site(out) -> str | None:
     for dirs in find_runs(Path(out)).values():
         for d in dirs:
             try:
-                config = json.loads((Path(d) / "run.json").read_text()).get("config") or {}
+                config = read_json(Path(d) / "run.json", "a run record (run.json)").get(
+                    "config") or {}
             except (OSError, ValueError):
                 continue
             if config.get("site"):
@@ -326,7 +359,7 @@ def _build_report(out, title: str) -> dict:
     for key in layer_keys():
         f = cal_dir / f"calibrated_{key}.json"
         if f.is_file():
-            calibrations[key] = json.loads(f.read_text())
+            calibrations[key] = read_json(f, "a calibrated layer file")
     runs = find_runs(out)
     if not runs:
         raise CompareError(f"{out / 'jack'}: no jacking runs (folders with jacking.csv)")
@@ -425,7 +458,7 @@ def band_sections(out: Path) -> dict[str, dict]:
     doc_file = out / "band" / "band.json"
     if not doc_file.is_file():
         return {}
-    doc = json.loads(doc_file.read_text())
+    doc = read_json(doc_file, "an uncertainty band (band.json)")
     return {name: {"text": band_text(doc, name),
                    "image": file_png(doc_file.with_name(f"band_{name}.png")),
                    "bins": entry["quantities"]["total_kN"]["bins"],
@@ -452,7 +485,7 @@ def discrepancy_sections(out: Path, shipped_root: Path | None = None) -> list[di
                if f.parent.name not in names]
     found = []
     for doc_file in own + shipped:
-        doc = json.loads(doc_file.read_text())
+        doc = read_json(doc_file, "a diagnosis (discrepancy.json)")
         note = ""
         if doc_file in shipped:
             doc = {**doc, "shipped": True}
@@ -499,6 +532,10 @@ def markdown_summary(ctx: dict) -> str:
              f"Made {h['date']} by jackdem {h['version']} ({h['commit']}) from "
              f"`{h['folder']}`. Calibration: `{h['command'] or 'not recorded'}`, "
              f"{h['calibration']}. Pile runs: preset {', '.join(h['pile_presets'])}."]
+    if h.get("unfinished"):
+        lines += ["", "**Unfinished pile runs left out**: " + ", ".join(
+            f"`{u['run']}`" for u in h["unfinished"]) + " (no run.json); `jackdem run` again "
+            "or `jackdem jack --resume` finishes them."]
     if h["tour"]:
         lines += ["", "**A tour at test size**: calibrations at "
                   f"{', '.join(map(str, h['verify_particles']))} discs are not expected to "
