@@ -164,6 +164,48 @@ def cases() -> list[Case]:
     add(Case("a settled-site cache cut short", "state", lambda d: _damage_cache(d), (),
              check=lambda d, p: None if "generated again" in p.stderr else
              "silent: no word that the cache was rebuilt"))
+    # ---- issue 46: errors that name their file, option or key; damage not silent ----
+    for what, name, raw, words in (
+            ("run.json not UTF-8", "run.json", b"\x00\x8a\x01", ("run.json", "UTF-8")),
+            ("run.json cut short", "run.json", b'{"rows": 3,\n', ("run.json", "line 2")),
+            ("jacking.csv empty", "jacking.csv", b"", ("jacking.csv", "empty")),
+            ("jacking.csv with a word", "jacking.csv", b"depth_m,total_kN\n0.1,abc\n",
+             ("jacking.csv", "abc"))):
+        add(Case(f"compare a run whose {what}", "reader",
+                 lambda d, name=name, raw=raw: ["compare", "--run", _damaged_run(d, name, raw)],
+                 words))
+    add(Case("compare a run with NaN rows", "reader", lambda d: ["compare", "--run",
+                                                                  _nan_rows(d)], (),
+             check=lambda d, p: None if "rows dropped" in p.stderr else
+             "silent: NaN rows dropped without a word"))
+    add(Case("report over an unfinished run", "reader", _unfinished_report, (),
+             check=lambda d, p: None if "unfinished pile run" in p.stderr else
+             "silent: an unfinished run left out without a word"))
+    add(Case("seed -1", "input", ["jack", "--preset", "test", "--seed", "-1"], ("--seed",)))
+    add(Case("config seed a word", "file", lambda d: [
+        "jack", "--config", str(_write(d / "c.json", json.dumps(
+            {"condition": "b", "preset": "test", "seed": "zero"})))], ("c.json", "seed", "zero")))
+    add(Case("config layer_radii a number", "file", lambda d: [
+        "jack", "--config", str(_write(d / "c.json", json.dumps(
+            {"condition": "b", "preset": "test", "layer_radii": 5})))], ("c.json", "layer_radii")))
+    add(Case("config speed a word", "file", lambda d: [
+        "jack", "--config", str(_write(d / "c.json", json.dumps(
+            {"condition": "b", "preset": "test", "speed": "fast"})))], ("c.json", "speed")))
+    add(Case("output file in a folder that cannot be written", "folder",
+             ["synth", "--model", "lab", "--layer", "3", "--noise", "0.02", "--seed", "1",
+              "--particles", "60", "--out", "/sys/jackdem-probe.csv"],
+             ("jackdem-probe.csv:",)))
+    add(Case("sand emod 201,800 'Pa' (kPa in an SI file)", "file", lambda d: [
+        "lab", "biaxial", "--layer", "5", "--params",
+        _params(d, "p.json", {"coarse_sand": {"fric": 2.21, "kratio": 3.16,
+                                              "emod": 201800}})], ("emod", "kPa")))
+    add(Case("band with one draw", "input", ["band", "--calibration", "x", "--draws", "1"],
+             ("--draws",)))
+    add(Case("band of a folder without table2.json", "input", lambda d: [
+        "band", "--calibration", str(_mkdir(d / "nocal"))], ("--calibration", "table2.json")))
+    add(Case("site folder with broken TOML", "file", lambda d: [
+        "site", "check", str(_write(d / "s" / "site.toml", "format = [").parent)],
+        ("site.toml",)))
     # ---- concurrency ---------------------------------------------------------------
     add(Case("a folder held by a live run", "concurrency", lambda d: _held(d, os.getpid()),
              ("in use by another jackdem run",)))
@@ -208,6 +250,8 @@ def _history_kept(d: Path, proc) -> str | None:
         return f"lost: {before - after} evaluations"
     if "kept aside" not in proc.stderr:
         return "silent: the damaged line was not reported"
+    if ".py:" in proc.stderr:
+        return "unclear-format: the warning printed Python's source line"
     return None
 
 
@@ -261,6 +305,34 @@ def _damage_cache(d: Path) -> list:
     (settled,) = (d / "cache").glob("settled-*.npz")
     settled.write_bytes(settled.read_bytes()[:2000])
     return _jack_args(d, str(d / "j2"))
+
+
+def _damaged_run(d: Path, name: str, raw: bytes) -> str:
+    out = d / "j"
+    _finished_jack(d, str(out))
+    (out / name).write_bytes(raw)
+    return str(out)
+
+
+def _nan_rows(d: Path) -> str:
+    out = d / "j"
+    _finished_jack(d, str(out))
+    lines = (out / "jacking.csv").read_text().splitlines()
+    cells = lines[3].split(",")
+    cells[1] = "nan"
+    lines[3] = ",".join(cells)
+    (out / "jacking.csv").write_text("\n".join(lines) + "\n")
+    return str(out)
+
+
+def _unfinished_report(d: Path) -> list:
+    import shutil
+    root = Path(__file__).resolve().parents[1] / "tests" / "data" / "run_test_preset"
+    for part in ("calibration", "jack"):
+        shutil.copytree(root / part, d / "run" / part)
+    killed = _mkdir(d / "run" / "jack" / "a-test-seed7" / "checkpoint")
+    (killed / "progress.json").write_text('{"rows": [[0.42, 1.0]]}')
+    return ["report", "--out", str(d / "run")]
 
 
 def _dead_pid() -> int:

@@ -45,8 +45,8 @@ def atomic_open(path, mode: str = "w"):
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     except OSError as exc:
         # name the file asked for, not the temporary file beside it
-        raise OSError(exc.errno, f"{path}: cannot write it ({exc.strerror} in "
-                                 f"{path.parent})") from None
+        raise type(exc)(f"{path}: cannot write it ({exc.strerror} in {path.parent})") \
+            from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         with os.fdopen(fd, mode) as fh:
@@ -60,7 +60,7 @@ def atomic_open(path, mode: str = "w"):
             os.unlink(tmp)
         if exc.filename is None or str(exc.filename) != tmp:
             raise
-        raise OSError(exc.errno, f"{path}: cannot write it ({exc.strerror})") from None
+        raise type(exc)(f"{path}: cannot write it ({exc.strerror})") from None
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

@@ -14,12 +14,12 @@ every layer. Tolerances on the verified mean: |Δφ| ≤ 1°, |Δc| ≤ max(2 kP
 """
 from __future__ import annotations
 
-import json
 import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from jackdem.dem.kit.read import read_json
 from jackdem.calib.biaxial import QUASI_STATIC, LoadingSettings
 from jackdem.calib.calibrate import Calibration, CalibrationConfig, run_evaluation, summarise
 from jackdem.calib.evaluate import LabEvaluator
@@ -245,7 +245,7 @@ def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
                 f"and {calibrated.name} is unchanged (another --out starts a new one; to "
                 f"check it again on other seeds: jackdem verify --layer {key} --params "
                 f"{portable_path(calibrated, Path.cwd())} --seeds 201-208)")
-        return json.loads(calibrated.read_text())
+        return read_json(calibrated, "a calibrated layer file")
     params = {**job.site.base_parameters(), **result.point}
     params = {k: float(v) for k, v in params.items()}
     doc = {

@@ -3,10 +3,10 @@ resumed), then written beside the paper's Table 2 and Table 1 as table2.csv, tab
 and table2.json (a ``--params`` file)."""
 from __future__ import annotations
 
-import json
 from dataclasses import replace
 from pathlib import Path
 
+from jackdem.dem.kit.read import read_json
 from jackdem.calib.calibrate import CalibrationError
 from jackdem.calib.odds import verification_odds
 from jackdem.dem.kit.provenance import provenance
@@ -229,7 +229,7 @@ def calibrate_layers(jobs, out: Path, pool, progress: bool = True, log=None) -> 
         pooled.append(str(out / f"history_{key}.jsonl"))
         done = out / f"calibrated_{key}.json"
         if done.is_file():  # reuse a finished calibration made with the same settings
-            docs[key] = json.loads(done.read_text())
+            docs[key] = read_json(done, "a calibrated layer file")
             from jackdem.calib.biaxial import protocol_of_record
             from jackdem.calib.evaluate import UNNAMED_PROTOCOL
             wanted = {"budget": job.budget, "search_particles": job.search_particles,

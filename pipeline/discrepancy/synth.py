@@ -13,12 +13,12 @@ seed-to-seed scatter as well.
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
+from jackdem.dem.kit.read import read_json
 from jackdem.calib.evaluate import DEFAULT_SIGMA3_KPA, versions
 from jackdem.calib.oedometer import DEFAULT_STAGES_KPA
 
@@ -147,4 +147,8 @@ def write_synth(path, frame, meta) -> None:
 def hidden_truth(path) -> dict:
     """The effects a synthetic file hides (for checking a diagnosis, never for making
     one)."""
-    return json.loads(Path(path).with_suffix(".json").read_text())["hidden_effects"]
+    record = Path(path).with_suffix(".json")
+    doc = read_json(record, "a synthetic data record (jackdem synth's .json)")
+    if "hidden_effects" not in doc:
+        raise ValueError(f"{record}: no hidden_effects (not a jackdem synth record)")
+    return doc["hidden_effects"]
