@@ -250,7 +250,7 @@ def _common(p, search: bool = True) -> None:
 
 
 def _search_options(p) -> None:
-    p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+    p.add_argument("--budget", type=positive_int, default=DEFAULT_BUDGET,
                    help="most lab evaluations in the search (per layer)")
     p.add_argument("--search-particles", type=specimen_discs, default=SEARCH_PARTICLES,
                    help="discs per search specimen")

@@ -30,6 +30,10 @@ def _floats(text: str, name: str) -> list[float]:
         raise ValueError(f"--{name} = {text!r}: expected comma-separated numbers") from None
     if not values or any(not math.isfinite(v) or v <= 0 for v in values):
         raise ValueError(f"--{name} = {text!r}: expected positive numbers")
+    repeated = sorted({v for v in values if values.count(v) > 1})
+    if repeated:
+        raise ValueError(f"--{name} = {text!r}: {', '.join(f'{v:g}' for v in repeated)} "
+                         "given more than once; each value once")
     return values
 
 

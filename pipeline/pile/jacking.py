@@ -43,6 +43,11 @@ CSV_COLUMNS = ["depth_m", "total_kN", "outer_kN", "inner_kN", "tip_kN",
 PROGRESS_FORMAT = "jackdem.jacking.progress/1"
 
 
+#: the `jackdem jack` option of each config field that has one (named in its errors)
+OPTION_OF_FIELD = {"pile_fric": "--pile-fric", "speed": "--speed",
+                   "density_scale": "--density-scale", "depth": "--depth"}
+
+
 @dataclass(frozen=True)
 class JackingConfig:
     """Everything that defines a pile run (written to run.json).
@@ -121,12 +126,14 @@ class JackingConfig:
         for name, value, lo, hi in checks:
             if value is None:
                 continue
+            option = OPTION_OF_FIELD.get(name)
+            said = f" ({option})" if option else ""
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"JackingConfig.{name} = {value!r}: expected a number in "
-                                 f"{lo:g}..{hi:g}")
+                                 f"{lo:g}..{hi:g}{said}")
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"JackingConfig.{name} = {value!r} is out of range: allowed "
-                                 f"{lo:g}..{hi:g}")
+                                 f"{lo:g}..{hi:g}{said}")
         for depth in self.snapshot_depths or ():
             final = self.depth if self.depth is not None else self.spec.penetration_m
             if isinstance(depth, bool) or not (isinstance(depth, (int, float))
