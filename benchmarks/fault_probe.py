@@ -10,8 +10,8 @@ would happen: every case runs the real command line in a subprocess and is class
 
     python benchmarks/fault_probe.py [--out DIR] [--only NAME,...] [--json]
 
-Prints one line per case and the totals. Takes about two minutes on 2 cores (a few cases
-run a 0.1 m test-preset push).
+Prints one line per case and the totals. Takes about three minutes on 2 cores (many cases
+run a 0.3 m test-preset push; 5.5 minutes beside another job).
 """
 from __future__ import annotations
 
@@ -181,6 +181,9 @@ def cases() -> list[Case]:
     add(Case("report over an unfinished run", "reader", _unfinished_report, (),
              check=lambda d, p: None if "unfinished pile run" in p.stderr else
              "silent: an unfinished run left out without a word"))
+    add(Case("sigma3 given twice", "input", ["lab", "biaxial", "--layer", "3", "--sigma3",
+                                             "50,50,100"], ("--sigma3", "more than once")))
+    add(Case("budget negative", "input", ["table2", "--budget", "-3"], ("--budget",)))
     add(Case("seed -1", "input", ["jack", "--preset", "test", "--seed", "-1"], ("--seed",)))
     add(Case("config seed a word", "file", lambda d: [
         "jack", "--config", str(_write(d / "c.json", json.dumps(

@@ -145,6 +145,9 @@ def _run_all(config: RunConfig, executor, progress: bool, log) -> dict:
             if _finished(run_dir, jack):
                 log(f"{run_dir}: finished, reused")
                 continue
+            if (run_dir / "checkpoint" / "progress.json").is_file():
+                log(f"{run_dir}: unfinished (a checkpoint, no run.json): resumed where it "
+                    "stopped if its options match, else started again")
             tasks.append((run_dir, jack))
     t1 = time.perf_counter()
     cache_dir = str(config.cache_dir) if config.cache_dir else None
