@@ -145,7 +145,7 @@ def run_band(config: BandConfig, executor, progress: bool = True, log=None) -> d
     from jackdem.dem.kit.log import LOG, progress_bar
 
     from .field import condition_names
-    from .run import jack_task
+    from .pile.jacking import run_or_reuse
     from .sites import using_site
 
     log = log or LOG.info
@@ -166,7 +166,7 @@ def run_band(config: BandConfig, executor, progress: bool = True, log=None) -> d
                 todo.append((run, jack))
     log(f"band: {len(band_runs(config, conditions))} runs, {len(todo)} to do")
     cache = str(config.cache_dir) if config.cache_dir else None
-    futures = [executor.submit(jack_task, jack, str(out / run.folder), cache)
+    futures = [executor.submit(run_or_reuse, jack, str(out / run.folder), cache)
                for run, jack in todo]
     with progress_bar(total=len(futures), desc="band runs", unit="run",
                       disable=not progress, file=sys.stderr) as bar:

@@ -12,7 +12,7 @@ LAYERS = [
     {"field", "soils", "effects", "io", "sites", "sitetemplate", "tables"},
     {"pile", "calibration"},
     {"discrepancy"},
-    {"report"},
+    {"report", "band"},  # the uncertainty band reads runs as the report does
     {"run"},
     {"cli"},
 ]
