@@ -20,7 +20,6 @@ import importlib.util
 import math
 import os
 import re
-import tomllib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -371,12 +370,11 @@ def _pair(w: _Where, table: dict, name: str, where: str, low: float, high: float
 def _read_site(root: Path) -> Site:
     path = root / SITE_FILE
     w = _Where(path)
+    from jackdem.dem.kit.read import InputFileError, read_toml
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise SiteError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SiteError(f"{path}: not valid TOML ({exc})") from None
+        data = read_toml(path, "a site description (site.toml)")
+    except InputFileError as exc:
+        raise SiteError(str(exc)) from None
     fmt = data.get("format")
     if fmt != SITE_FORMAT:
         w.fail("format", f"{fmt!r} is not a known site format: allowed {SITE_FORMAT!r}")

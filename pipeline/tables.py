@@ -30,10 +30,11 @@ def read_table(path: Path, columns) -> pd.DataFrame:
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
     if key not in _PARSED:
+        from jackdem.dem.kit.read import InputFileError, read_csv
         try:
-            _PARSED[key] = pd.read_csv(path)
-        except Exception as exc:  # pandas raises several parser error types
-            raise SiteError(f"{path}: not readable as CSV ({exc})") from None
+            _PARSED[key] = read_csv(path, "a site table (CSV)")
+        except InputFileError as exc:
+            raise SiteError(str(exc)) from None
     df = _PARSED[key].copy()
     missing = [c for c in columns if c not in df.columns]
     if missing:

@@ -77,10 +77,8 @@ def read_measured(path, model: str, condition: str | None = None) -> Measured:
         raise ValueError(f"--model {model!r}: allowed lab, pile")
     if not path.is_file():
         raise ValueError(f"--measured {path}: file not found")
-    try:
-        frame = pd.read_csv(path)
-    except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
-        raise ValueError(f"{path}: not a CSV file ({exc})") from None
+    from jackdem.dem.kit.read import read_csv
+    frame = read_csv(path, f"a measured {model} record (CSV)")
     need = LAB_COLUMNS if model == "lab" else PILE_COLUMNS[:4]
     missing = [c for c in need if c not in frame]
     if missing:
