@@ -35,10 +35,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from jackdem.dem.kit.provenance import portable_path, provenance
+from jackdem.dem.kit.provenance import provenance
 from jackdem.dem.kit.read import read_json
 
-from .io import save_figure, write_json
+from .io import recorded_path, save_figure, write_json
 from .pile.jacking import JackingConfig, finished_meta
 
 #: relative change of the pile speed in a chaos-control run (1 ppm: no physical effect)
@@ -216,8 +216,8 @@ def summarise_band(out: Path, config: BandConfig, conditions) -> dict:
     out = Path(out)
     # paths as seen from the band's folder, never this machine's (the cache is left out)
     record = {k: v for k, v in asdict(config).items() if k != "cache_dir"}
-    record.update(calibration=portable_path(Path(config.calibration), out), out=".",
-                  site=None if config.site is None else portable_path(Path(config.site), out))
+    record.update(calibration=recorded_path(Path(config.calibration), out), out=".",
+                  site=None if config.site is None else recorded_path(Path(config.site), out))
     result = {"format": BAND_FORMAT, "config": record,
               "what_is_sampled": "joint draws of every layer's ridge (jackdem draws): "
                                  "micro-parameter sets consistent with the layer's Table 1 "

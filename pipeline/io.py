@@ -41,6 +41,21 @@ def save_figure(path, fig, **kwargs) -> Path:
     return path
 
 
+def recorded_path(path, base) -> str:
+    """How an output records an input's path: relative to the output's folder ``base``,
+    except a file shipped with jackdem (under ``field_data/``) read from a folder outside
+    it, which is named from the project (``field_data/calibration/…``): a relative path
+    from a temporary folder would climb through this machine's tree."""
+    from jackdem.dem.kit.provenance import portable_path
+
+    from .field import FIELD_DATA
+    path, base = Path(path).resolve(), Path(base).resolve()
+    root = FIELD_DATA.resolve()
+    if path.is_relative_to(root) and not base.is_relative_to(root):
+        return (Path("field_data") / path.relative_to(root)).as_posix()
+    return portable_path(path, base)
+
+
 def file_png(path: Path) -> str | None:
     """A PNG file as a data URI for an HTML page (None when the file is missing)."""
     if not path.is_file():

@@ -46,7 +46,7 @@ def _climbing_words(text: str, folder: Path) -> list[str]:
 
 def test_shipped_records_climb_out_of_no_project():
     found = []
-    for root in (ROOT / "field_data", ROOT / "tests" / "data"):
+    for root in (ROOT / "field_data", ROOT / "tests" / "data", ROOT / "benchmarks" / "results"):
         for path in [*root.rglob("*.json"), *root.rglob("*.jsonl")]:
             lines = path.read_text().splitlines() if path.suffix == ".jsonl" else [
                 path.read_text()]

@@ -16,10 +16,10 @@ from pathlib import Path
 from jackdem.calib.calibrate import Calibration, CalibrationConfig, History
 from jackdem.calib.prior import load_prior
 from jackdem.calib.ridge import RIDGE_FRACTION, ridge_draws
-from jackdem.dem.kit.provenance import portable_path, provenance
+from jackdem.dem.kit.provenance import provenance
 from jackdem.dem.kit.read import read_json
 
-from ..io import write_json
+from ..io import recorded_path, write_json
 
 
 def draw_parameter_files(calibration: Path, n: int, out: Path, seed: int = 0,
@@ -50,12 +50,12 @@ def draw_parameter_files(calibration: Path, n: int, out: Path, seed: int = 0,
         params = {key: {**v["base"], **v["points"][k]} for key, v in layers.items()}
         name = f"draw_{k}.json"
         write_json(out / name, {"units": "SI", "layers": params, "draw": k,
-                                "calibration": portable_path(calibration / "table2.json", out),
+                                "calibration": recorded_path(calibration / "table2.json", out),
                                 "protocol": table.get("protocol")})
         files.append(name)
     summary = {"draws": count, "requested": n, "files": files, "seed": seed,
                "layers": {k: {x: v[x] for x in v if x != "base"} for k, v in layers.items()},
-               "calibration": portable_path(calibration / "table2.json", out),
+               "calibration": recorded_path(calibration / "table2.json", out),
                **provenance()}
     write_json(out / "draws.json", summary)
     return summary

@@ -198,16 +198,9 @@ def paper_units(params: dict) -> dict:
 
 
 def history_label(path, out) -> str:
-    """How a calibration records a prior history: relative to its own folder, except a
-    history shipped with jackdem read from a folder outside the shipped data, which is
-    named from the project (``field_data/calibration/…``): a relative path from a
-    temporary folder would climb through this machine's tree."""
-    from ..field import FIELD_DATA
-    path, out = Path(path).resolve(), Path(out).resolve()
-    root = FIELD_DATA.resolve()
-    if path.is_relative_to(root) and not out.is_relative_to(root):
-        return (Path("field_data") / path.relative_to(root)).as_posix()
-    return portable_path(path, out)
+    """How a calibration records a prior history (:func:`..io.recorded_path`)."""
+    from ..io import recorded_path
+    return recorded_path(path, out)
 
 
 def calibrate_layer(job: LayerCalibration, out, executor, resume: bool = False,
