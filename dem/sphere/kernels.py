@@ -1,0 +1,254 @@
+"""Njit kernels of the 3D sphere engine: the pair list, and the step loop (pair forces,
+plane walls, summation, leapfrog with local damping).
+
+Forces are summed without atomics and in an order that does not depend on the thread
+count: each pair's force is computed in parallel into the pair's own row, then added to
+its two particles in pair order by one thread; each particle's wall contacts are its
+own, and a wall's reaction is summed over particles in index order. The same numbers on
+one thread or many. (The 2D engine's blocked gather, which also parallelises the sum,
+is the step to take when the 3D engine needs its speed.)
+
+Time integration is PFC's centred difference, as in 2D: v(t+dt/2) = v(t−dt/2) +
+(F + F_damp)/m·dt, x(t+dt) = x(t) + v(t+dt/2)·dt, with local damping F_damp =
+−damp·|F|·sign(v) per degree of freedom (rotations too).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .laws import cross, linear_contact, pair_kn, wall_kn
+
+OK, NEEDS_REBUILD, ERR_NAN, ERR_ESCAPE = 0, 1, 2, 3
+GUARD_EVERY = 10
+P_EMOD, P_KRATIO, P_FRIC = range(3)
+
+
+@njit(cache=True)
+def build_pairs(x, r, skin, lo, hi):
+    """Candidate pairs i < j with centre distance < r_i + r_j + skin, by cell binning
+    (cell >= 2·r_max + skin), in ascending (i, j): arrays (pi, pj)."""
+    n = x.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, r[i])
+    cell = 2.0 * rmax + skin
+    nc = np.empty(3, np.int64)
+    for d in range(3):
+        nc[d] = max(1, int((hi[d] - lo[d]) / cell))
+    idx = np.empty((n, 3), np.int64)
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        for d in range(3):
+            c = int((x[i, d] - lo[d]) / cell)
+            idx[i, d] = min(max(c, 0), nc[d] - 1)
+        key[i] = (idx[i, 0] * nc[1] + idx[i, 1]) * nc[2] + idx[i, 2]
+    order = np.argsort(key, kind="mergesort")
+    ncell = nc[0] * nc[1] * nc[2]
+    start = np.full(ncell + 1, 0, np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    # count, then fill, so the arrays are exact (no growing lists)
+    counts = np.zeros(n, np.int64)
+    for phase in range(2):
+        if phase == 1:
+            total = counts.sum()
+            pi = np.empty(total, np.int64)
+            pj = np.empty(total, np.int64)
+            offset = np.zeros(n + 1, np.int64)
+            for i in range(n):
+                offset[i + 1] = offset[i] + counts[i]
+            fill = offset[:-1].copy()
+        for i in range(n):
+            for a in range(-1, 2):
+                ca = idx[i, 0] + a
+                if ca < 0 or ca >= nc[0]:
+                    continue
+                for b in range(-1, 2):
+                    cb = idx[i, 1] + b
+                    if cb < 0 or cb >= nc[1]:
+                        continue
+                    for e in range(-1, 2):
+                        ce = idx[i, 2] + e
+                        if ce < 0 or ce >= nc[2]:
+                            continue
+                        c = (ca * nc[1] + cb) * nc[2] + ce
+                        for k in range(start[c], start[c + 1]):
+                            j = order[k]
+                            if j <= i:
+                                continue
+                            dx = x[j, 0] - x[i, 0]
+                            dy = x[j, 1] - x[i, 1]
+                            dz = x[j, 2] - x[i, 2]
+                            reach = r[i] + r[j] + skin
+                            if dx * dx + dy * dy + dz * dz < reach * reach:
+                                if phase == 0:
+                                    counts[i] += 1
+                                else:
+                                    pi[fill[i]] = i
+                                    pj[fill[i]] = j
+                                    fill[i] += 1
+    # within a row, ascending j (cells are visited in no order of j)
+    for i in range(n):
+        a, b = offset[i], offset[i + 1]
+        if b - a > 1:
+            pj[a:b] = np.sort(pj[a:b])
+    return pi, pj
+
+
+@njit(cache=True)
+def carry_history(old_i, old_j, old_shear, new_i, new_j, n):
+    """The shear force of every new pair that was a pair before (keys i·n + j, both lists
+    ascending), zero for new ones."""
+    out = np.zeros((new_i.shape[0], 3))
+    old_key = old_i * n + old_j
+    for p in range(new_i.shape[0]):
+        k = new_i[p] * n + new_j[p]
+        q = np.searchsorted(old_key, k)
+        if q < old_key.shape[0] and old_key[q] == k:
+            out[p, 0] = old_shear[q, 0]
+            out[p, 1] = old_shear[q, 1]
+            out[p, 2] = old_shear[q, 2]
+    return out
+
+
+@njit(parallel=True, cache=True)
+def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
+              pi, pj, shear, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
+              wall_shear, wall_force, gravity, lo, hi):
+    """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
+    NEEDS_REBUILD when a particle moved more than skin/2 since the list was built, or an
+    error status (NaN, a particle outside [lo, hi]) naming the particle."""
+    n = x.shape[0]
+    npair = pi.shape[0]
+    nwall = wall_p.shape[0]
+    pf = np.zeros((npair, 3))
+    pti = np.zeros((npair, 3))
+    ptj = np.zeros((npair, 3))
+    f = np.zeros((n, 3))
+    t = np.zeros((n, 3))
+    wf = np.zeros((n, max(nwall, 1), 3))
+    half_skin2 = 0.25 * skin * skin
+    for step in range(nsteps):
+        for p in prange(npair):
+            i, j = pi[p], pj[p]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            overlap = r[i] + r[j] - d
+            if overlap <= 0.0 or d == 0.0:
+                shear[p, 0] = shear[p, 1] = shear[p, 2] = 0.0  # contact lost: history too
+                pf[p, 0] = pf[p, 1] = pf[p, 2] = 0.0
+                pti[p, 0] = pti[p, 1] = pti[p, 2] = 0.0
+                ptj[p, 0] = ptj[p, 1] = ptj[p, 2] = 0.0
+                continue
+            nx, ny, nz = dx / d, dy / d, dz / d
+            a = r[i] - 0.5 * overlap  # contact point c = x_i + a·n
+            ax, ay, az = a * nx, a * ny, a * nz
+            bx, by, bz = ax - dx, ay - dy, az - dz  # c − x_j
+            wix, wiy, wiz = cross(w[i, 0], w[i, 1], w[i, 2], ax, ay, az)
+            wjx, wjy, wjz = cross(w[j, 0], w[j, 1], w[j, 2], bx, by, bz)
+            vx = v[j, 0] + wjx - v[i, 0] - wix
+            vy = v[j, 1] + wjy - v[i, 1] - wiy
+            vz = v[j, 2] + wjz - v[i, 2] - wiz
+            mi, mj = mat[i], mat[j]
+            kn = pair_kn(pair_table[mi, mj, P_EMOD], r[i], r[j])
+            ks = kn / pair_table[mi, mj, P_KRATIO]
+            fx, fy, fz, sx, sy, sz = linear_contact(
+                overlap, kn, ks, pair_table[mi, mj, P_FRIC], nx, ny, nz, vx, vy, vz,
+                shear[p, 0], shear[p, 1], shear[p, 2], dt)
+            shear[p, 0], shear[p, 1], shear[p, 2] = sx, sy, sz
+            pf[p, 0], pf[p, 1], pf[p, 2] = fx, fy, fz
+            pti[p, 0], pti[p, 1], pti[p, 2] = cross(ax, ay, az, fx, fy, fz)
+            ptj[p, 0], ptj[p, 1], ptj[p, 2] = cross(bx, by, bz, -fx, -fy, -fz)
+        for i in range(n):
+            for d3 in range(3):
+                f[i, d3] = 0.0
+                t[i, d3] = 0.0
+        for p in range(npair):  # pair order: the same sums on any thread count
+            i, j = pi[p], pj[p]
+            for d3 in range(3):
+                f[i, d3] += pf[p, d3]
+                f[j, d3] -= pf[p, d3]
+                t[i, d3] += pti[p, d3]
+                t[j, d3] += ptj[p, d3]
+        for i in prange(n):
+            for k in range(nwall):
+                nwx, nwy, nwz = wall_n[k, 0], wall_n[k, 1], wall_n[k, 2]
+                dist = ((x[i, 0] - wall_p[k, 0]) * nwx + (x[i, 1] - wall_p[k, 1]) * nwy
+                        + (x[i, 2] - wall_p[k, 2]) * nwz)
+                overlap = r[i] - dist
+                wf[i, k, 0] = wf[i, k, 1] = wf[i, k, 2] = 0.0
+                if overlap <= 0.0:
+                    wall_shear[i, k, 0] = wall_shear[i, k, 1] = wall_shear[i, k, 2] = 0.0
+                    continue
+                # n from the particle to the wall; the contact point mid-overlap
+                nx, ny, nz = -nwx, -nwy, -nwz
+                a = r[i] - 0.5 * overlap
+                ax, ay, az = a * nx, a * ny, a * nz
+                wix, wiy, wiz = cross(w[i, 0], w[i, 1], w[i, 2], ax, ay, az)
+                vx = wall_v[k, 0] - v[i, 0] - wix
+                vy = wall_v[k, 1] - v[i, 1] - wiy
+                vz = wall_v[k, 2] - v[i, 2] - wiz
+                m = mat[i]
+                wm = wall_mat[k]
+                kn = wall_kn(wall_table[m, wm, P_EMOD], r[i])
+                ks = kn / wall_table[m, wm, P_KRATIO]
+                fx, fy, fz, sx, sy, sz = linear_contact(
+                    overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
+                    wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2], dt)
+                wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2] = sx, sy, sz
+                wf[i, k, 0], wf[i, k, 1], wf[i, k, 2] = fx, fy, fz
+                tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
+                f[i, 0] += fx
+                f[i, 1] += fy
+                f[i, 2] += fz
+                t[i, 0] += tx
+                t[i, 1] += ty
+                t[i, 2] += tz
+        for k in range(nwall):  # the wall's reaction, summed in particle order
+            for d3 in range(3):
+                acc = 0.0
+                for i in range(n):
+                    acc -= wf[i, k, d3]
+                wall_force[k, d3] = acc
+        for k in range(nwall):
+            for d3 in range(3):
+                wall_p[k, d3] += wall_v[k, d3] * dt
+        for i in prange(n):
+            if fixed[i]:
+                continue
+            for d3 in range(3):
+                fd = f[i, d3] + mass[i] * gravity[d3]
+                vd = v[i, d3]
+                # local damping acts on the out-of-balance force, against the motion
+                fd -= damp[i] * abs(fd) * (1.0 if vd > 0.0 else (-1.0 if vd < 0.0 else 0.0))
+                v[i, d3] = vd + fd / mass[i] * dt
+                x[i, d3] += v[i, d3] * dt
+                td = t[i, d3]
+                wd = w[i, d3]
+                td -= damp[i] * abs(td) * (1.0 if wd > 0.0 else (-1.0 if wd < 0.0 else 0.0))
+                w[i, d3] = wd + td / inertia[i] * dt
+        if (step + 1) % GUARD_EVERY == 0 or step == nsteps - 1:
+            for i in range(n):
+                for d3 in range(3):
+                    if not math.isfinite(x[i, d3]) or not math.isfinite(v[i, d3]):
+                        return ERR_NAN, step + 1, i
+                    if x[i, d3] < lo[d3] or x[i, d3] > hi[d3]:
+                        return ERR_ESCAPE, step + 1, i
+        moved = False
+        for i in range(n):
+            dx = x[i, 0] - x_ref[i, 0]
+            dy = x[i, 1] - x_ref[i, 1]
+            dz = x[i, 2] - x_ref[i, 2]
+            if dx * dx + dy * dy + dz * dz > half_skin2:
+                moved = True
+                break
+        if moved:
+            return NEEDS_REBUILD, step + 1, -1
+    return OK, nsteps, -1

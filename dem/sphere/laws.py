@@ -1,0 +1,69 @@
+"""Per-contact arithmetic of the 3D linear law (PFC3D ``linear``), on scalars and 3-vectors
+only (see :mod:`jackdem.dem.kernels` on why no arrays pass per contact).
+
+* kn = A·E*/L with A = π·R̄², R̄ = min(r1, r2), L = r1 + r2 (ball–facet: A = π·r², L = r):
+  PFC3D's deformability method, the 3D form of the 2D rule (A = 2·R̄·1 m);
+* ks = kn / kratio; the shear force is incremental, |Fs| <= fric·Fn (Coulomb);
+* between steps the contact plane turns with the particles: the stored shear force is
+  carried onto the new tangent plane by removing its component along the new normal and
+  rescaling it to its old length, so a rigidly rotating contact keeps |Fs| (the rotation
+  PFC3D and LIGGGHTS' ``tangential_history`` apply; a twist about the normal does not
+  change a vector in the plane, so it needs no term of its own).
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(inline="always", cache=True)
+def pair_kn(emod, r1, r2):
+    rbar = min(r1, r2)
+    return math.pi * rbar * rbar * emod / (r1 + r2)
+
+
+@njit(inline="always", cache=True)
+def wall_kn(emod, r):
+    return math.pi * r * emod
+
+
+@njit(inline="always", cache=True)
+def carry_shear(sx, sy, sz, nx, ny, nz):
+    """The stored shear force (sx, sy, sz) on the tangent plane of the new normal n,
+    with its old length."""
+    old = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if old == 0.0:
+        return 0.0, 0.0, 0.0
+    dot = sx * nx + sy * ny + sz * nz
+    px, py, pz = sx - dot * nx, sy - dot * ny, sz - dot * nz
+    new = math.sqrt(px * px + py * py + pz * pz)
+    if new == 0.0:
+        return 0.0, 0.0, 0.0  # the old shear lay along the new normal: nothing to carry
+    scale = old / new
+    return px * scale, py * scale, pz * scale
+
+
+@njit(inline="always", cache=True)
+def linear_contact(overlap, kn, ks, fric, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt):
+    """One linear contact, seen from particle i (n points from i to the other body, v is
+    the other body's velocity relative to i at the contact point, s the stored shear
+    force on i): the force on i and the new stored shear force."""
+    vn = vx * nx + vy * ny + vz * nz
+    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+    sx, sy, sz = carry_shear(sx, sy, sz, nx, ny, nz)
+    sx += ks * tx * dt
+    sy += ks * ty * dt
+    sz += ks * tz * dt
+    fn = kn * overlap
+    limit = fric * fn
+    s = math.sqrt(sx * sx + sy * sy + sz * sz)
+    if s > limit:
+        scale = limit / s if s > 0.0 else 0.0
+        sx, sy, sz = sx * scale, sy * scale, sz * scale
+    return -fn * nx + sx, -fn * ny + sy, -fn * nz + sz, sx, sy, sz
+
+
+@njit(inline="always", cache=True)
+def cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx

@@ -1,0 +1,244 @@
+"""The 3D sphere engine's driver: spheres, plane walls, materials, the step loop.
+
+The first slice of issue 43: PFC3D's linear law (:mod:`.laws`) between spheres and
+between spheres and planar walls (moving at a set velocity, each one a force gauge),
+gravity, local damping, a Verlet pair list with a skin and shear history carried across
+rebuilds, blow-up errors that say where, and a time step checked against the stability
+bound before any step runs. Not yet here (issue 43): contact bonds, rolling resistance,
+Hertz, cylindrical walls and annuli, servo control, checkpoints, VTK.
+
+Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
+micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ..constants import STANDARD_GRAVITY
+from ..errors import SimulationError
+from ..materials import Material
+from ..parameters import MICRO_PARAMETERS
+from . import kernels as K
+
+#: automatic dt = safety · min sqrt(m / k) over particles and their stiffest contact;
+#: leapfrog on one spring is stable below 2·sqrt(m/k), on a particle with z contacts of
+#: that stiffness below about 2·sqrt(m/(z·k)), so a dense packing (z <= 12) stays stable
+#: under 0.57·sqrt(m/k): the default 0.2 leaves room for the rotational stiffness
+DEFAULT_SAFETY = 0.2
+MAX_SAFETY = 0.5
+
+
+class SphereSimulation:
+    """Spheres with linear contacts in a box of plane walls.
+
+    ``lo``, ``hi``: the domain (m); a sphere leaving it stops the run with an error.
+    ``gravity``: acceleration vector (m/s²), default −9.81 along z. ``skin``: Verlet skin
+    (m; default 0.2 × the mean radius when the first step runs).
+    """
+
+    def __init__(self, lo, hi, gravity=(0.0, 0.0, -STANDARD_GRAVITY), skin=None):
+        self.lo = np.asarray(lo, float).reshape(3)
+        self.hi = np.asarray(hi, float).reshape(3)
+        if not np.all(self.hi > self.lo):
+            raise ValueError(f"SphereSimulation domain lo = {self.lo.tolist()}, hi = "
+                             f"{self.hi.tolist()}: allowed hi > lo on every axis")
+        self.gravity = np.asarray(gravity, float).reshape(3)
+        self.skin = skin
+        self.materials: list[Material] = []
+        self.x = np.zeros((0, 3))
+        self.v = np.zeros((0, 3))
+        self.w = np.zeros((0, 3))
+        self.r = np.zeros(0)
+        self.mat = np.zeros(0, np.int64)
+        self.fixed = np.zeros(0, np.bool_)
+        self.wall_p = np.zeros((0, 3))
+        self.wall_n = np.zeros((0, 3))
+        self.wall_v = np.zeros((0, 3))
+        self.wall_mat = np.zeros(0, np.int64)
+        self.wall_force = np.zeros((0, 3))
+        self.pi = np.zeros(0, np.int64)
+        self.pj = np.zeros(0, np.int64)
+        self.shear = np.zeros((0, 3))
+        self.wall_shear = np.zeros((0, 0, 3))
+        self.dt: float | None = None
+        self.time = 0.0
+        self.steps = 0
+        self.rebuilds = 0
+        self._x_ref = None
+
+    # ---- set-up -----------------------------------------------------------------------
+    def material(self, material: Material) -> int:
+        """Register a material; returns its index."""
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def add_spheres(self, x, r, material: int = 0, v=None, w=None) -> np.ndarray:
+        x = np.atleast_2d(np.asarray(x, float))
+        r = np.broadcast_to(np.asarray(r, float), (x.shape[0],)).copy()
+        if x.shape[1] != 3:
+            raise ValueError(f"add_spheres: positions of shape {x.shape}: allowed (n, 3)")
+        if np.any(~np.isfinite(r)) or np.any(r <= 0):
+            raise ValueError("add_spheres: every radius must be a finite number > 0")
+        if not 0 <= material < len(self.materials):
+            raise ValueError(f"add_spheres: material {material} is not registered "
+                             f"(0..{len(self.materials) - 1})")
+        if np.any(x - r[:, None] < self.lo) or np.any(x + r[:, None] > self.hi):
+            raise ValueError("add_spheres: a sphere lies outside the domain "
+                             f"{self.lo.tolist()}..{self.hi.tolist()}")
+        first = self.r.size
+        self.x = np.vstack([self.x, x])
+        self.v = np.vstack([self.v, np.zeros_like(x) if v is None else np.asarray(v, float)])
+        self.w = np.vstack([self.w, np.zeros_like(x) if w is None else np.asarray(w, float)])
+        self.r = np.concatenate([self.r, r])
+        self.mat = np.concatenate([self.mat, np.full(r.size, material, np.int64)])
+        self.fixed = np.concatenate([self.fixed, np.zeros(r.size, np.bool_)])
+        self._x_ref = None  # the pair list must be rebuilt
+        return np.arange(first, first + r.size)
+
+    def add_plane(self, point, normal, material: int = 0, velocity=(0.0, 0.0, 0.0)) -> int:
+        """A plane wall through ``point``; ``normal`` points into the domain (spheres on
+        that side touch it). Returns its index; ``wall_force[k]`` is the force the
+        spheres put on it."""
+        n = np.asarray(normal, float)
+        length = np.linalg.norm(n)
+        if not (np.isfinite(length) and length > 0):
+            raise ValueError(f"add_plane: normal {n.tolist()} has no direction")
+        self.wall_p = np.vstack([self.wall_p, np.asarray(point, float)])
+        self.wall_n = np.vstack([self.wall_n, n / length])
+        self.wall_v = np.vstack([self.wall_v, np.asarray(velocity, float)])
+        self.wall_mat = np.append(self.wall_mat, material)
+        self.wall_force = np.vstack([self.wall_force, np.zeros(3)])
+        self._x_ref = None
+        return self.wall_p.shape[0] - 1
+
+    # ---- derived quantities -----------------------------------------------------------
+    @property
+    def mass(self) -> np.ndarray:
+        rho = np.array([self.materials[m].density for m in self.mat])
+        return rho * 4.0 / 3.0 * math.pi * self.r ** 3
+
+    @property
+    def inertia(self) -> np.ndarray:
+        return 0.4 * self.mass * self.r ** 2
+
+    def _tables(self):
+        nm = len(self.materials)
+        table = np.zeros((nm, nm, 3))
+        for a, ma in enumerate(self.materials):
+            for b, mb in enumerate(self.materials):
+                table[a, b] = [MICRO_PARAMETERS[k].mix(getattr(ma, k), getattr(mb, k))
+                               for k in ("emod", "kratio", "fric")]
+        return table
+
+    def critical_timestep(self) -> float:
+        """min over spheres of sqrt(m/k) with k the stiffest contact it can have: with a
+        sphere of its own size (normal) or with a wall."""
+        if self.r.size == 0:
+            raise ValueError("critical_timestep: no spheres")
+        emod = np.array([self.materials[m].emod for m in self.mat])
+        k_pair = math.pi * self.r ** 2 * emod / (2 * self.r)
+        k_wall = math.pi * self.r * emod
+        return float(np.min(np.sqrt(self.mass / np.maximum(k_pair, k_wall))))
+
+    def set_timestep(self, dt: float | None = None, safety: float = DEFAULT_SAFETY) -> float:
+        """Fix the time step: ``dt`` (checked against ``MAX_SAFETY`` × the bound) or
+        ``safety`` × the bound."""
+        bound = self.critical_timestep()
+        if dt is None:
+            if not 0 < safety <= MAX_SAFETY:
+                raise ValueError(f"safety = {safety!r}: allowed (0, {MAX_SAFETY}]")
+            dt = safety * bound
+        if not (math.isfinite(dt) and 0 < dt <= MAX_SAFETY * bound):
+            raise ValueError(f"time step dt = {dt!r} s is above the stability bound: allowed "
+                             f"(0, {MAX_SAFETY * bound:.3g}] s ({MAX_SAFETY} × "
+                             f"sqrt(m/k)min = {bound:.3g} s)")
+        self.dt = float(dt)
+        return self.dt
+
+    # ---- running ----------------------------------------------------------------------
+    def _rebuild(self):
+        skin = self.skin if self.skin is not None else 0.2 * float(np.mean(self.r))
+        self.skin = skin
+        pi, pj = K.build_pairs(self.x, self.r, skin, self.lo, self.hi)
+        self.shear = K.carry_history(self.pi, self.pj, self.shear, pi, pj, self.r.size) \
+            if self.pi.size else np.zeros((pi.size, 3))
+        self.pi, self.pj = pi, pj
+        nw = max(self.wall_p.shape[0], 1)
+        if self.wall_shear.shape[:2] != (self.r.size, nw):
+            old = self.wall_shear
+            self.wall_shear = np.zeros((self.r.size, nw, 3))
+            if old.size:
+                a, b = min(old.shape[0], self.r.size), min(old.shape[1], nw)
+                self.wall_shear[:a, :b] = old[:a, :b]
+        self._x_ref = self.x.copy()
+        self.rebuilds += 1
+
+    def run(self, steps: int, threads: int | None = None) -> None:
+        """Advance ``steps`` time steps (the time step is fixed on the first call)."""
+        if self.r.size == 0:
+            raise ValueError("run: no spheres")
+        if not self.materials:
+            raise ValueError("run: no material registered")
+        if self.dt is None:
+            self.set_timestep()
+        if threads is not None:
+            numba.set_num_threads(threads)
+        mass, inertia = self.mass, self.inertia
+        damp = np.array([self.materials[m].damp for m in self.mat])
+        table = self._tables()
+        left = steps
+        while left > 0:
+            if self._x_ref is None:
+                self._rebuild()
+            status, done, where = K.run_steps(
+                left, self.dt, self.x, self.v, self.w, self.r, mass, inertia, damp,
+                self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj, self.shear,
+                table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
+                self.wall_shear, self.wall_force, self.gravity, self.lo, self.hi)
+            self.steps += done
+            self.time += done * self.dt
+            left -= done
+            if status == K.NEEDS_REBUILD:
+                self._x_ref = None
+            elif status == K.ERR_NAN:
+                raise SimulationError(
+                    f"step {self.steps}: sphere {where} has a non-finite position or "
+                    f"velocity; the time step {self.dt:.3g} s may be too large for its "
+                    "contacts (set_timestep with a smaller safety)")
+            elif status == K.ERR_ESCAPE:
+                raise SimulationError(
+                    f"step {self.steps}: sphere {where} left the domain at "
+                    f"{self.x[where].round(4).tolist()} ({self.lo.tolist()}.."
+                    f"{self.hi.tolist()}); check the walls and the time step")
+
+    # ---- measures ---------------------------------------------------------------------
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy (J) at the half step."""
+        return float(0.5 * np.sum(self.mass * np.sum(self.v ** 2, axis=1))
+                     + 0.5 * np.sum(self.inertia * np.sum(self.w ** 2, axis=1)))
+
+    def potential_energy(self) -> float:
+        """Gravitational potential energy (J) relative to the origin."""
+        return float(-np.sum(self.mass * (self.x @ self.gravity)))
+
+    def strain_energy(self) -> float:
+        """Elastic energy stored in the contacts' normal springs (J): ½·kn·δ² per contact
+        (the shear springs' ½|Fs|²/ks is left out: zero without friction)."""
+        table = self._tables()
+        energy = 0.0
+        for p in range(self.pi.size):
+            i, j = self.pi[p], self.pj[p]
+            overlap = self.r[i] + self.r[j] - np.linalg.norm(self.x[j] - self.x[i])
+            if overlap > 0:
+                kn = math.pi * min(self.r[i], self.r[j]) ** 2 * table[
+                    self.mat[i], self.mat[j], K.P_EMOD] / (self.r[i] + self.r[j])
+                energy += 0.5 * kn * overlap ** 2
+        for k in range(self.wall_p.shape[0]):
+            dist = (self.x - self.wall_p[k]) @ self.wall_n[k]
+            overlap = np.clip(self.r - dist, 0, None)
+            emod = table[self.mat, self.wall_mat[k], K.P_EMOD]
+            energy += float(np.sum(0.5 * math.pi * self.r * emod * overlap ** 2))
+        return energy

@@ -1,0 +1,188 @@
+"""The 3D sphere engine (issue 43, first slice) against known answers: linear normal
+impact, restitution under local damping, head-on collision, the shear force carried onto
+a turned contact plane, sliding into rolling on a plane, oblique impact in gross sliding
+(Chung & Ooi 2011's test 3 regime, here for the linear law), energy conservation, and sums
+independent of the thread count."""
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from jackdem.dem import Material, SimulationError
+from jackdem.dem.sphere import SphereSimulation
+from jackdem.dem.sphere.laws import carry_shear
+
+R = 0.01
+EMOD = 1e7
+
+
+def _one_sphere_on_floor(fric=0.0, damp=0.0, gravity=0.0, v=(0, 0, -1.0), w=(0, 0, 0),
+                         height=0.02, skin=None):
+    s = SphereSimulation([-2, -2, 0], [2, 2, 1], gravity=(0, 0, -gravity), skin=skin)
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=fric, damp=damp, density=2650))
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    s.add_spheres([[0, 0, height]], R, v=[v], w=[w])
+    return s
+
+
+def _bounce(s, max_steps=200_000):
+    """Run until the sphere leaves the floor; (time in contact, velocity, spin after).
+    The touching and leaving times are interpolated between steps."""
+    t_in = None
+    t_prev, z_prev = s.time, s.x[0, 2]
+    for _ in range(max_steps):
+        s.run(1)
+        z = s.x[0, 2]
+        crossed = t_prev + (R - z_prev) / (z - z_prev) * (s.time - t_prev) if z != z_prev \
+            else s.time
+        if t_in is None and z < R:
+            t_in = crossed
+        elif t_in is not None and z >= R:
+            return crossed - t_in, s.v[0].copy(), s.w[0].copy()
+        t_prev, z_prev = s.time, z
+    raise AssertionError("the sphere never left the floor")
+
+
+def test_normal_impact_is_elastic_and_lasts_half_a_period():
+    s = _one_sphere_on_floor()
+    s.set_timestep(safety=0.02)
+    duration, v, _ = _bounce(s)
+    kn = math.pi * R * EMOD  # ball-facet: A = pi r^2, L = r
+    assert v[2] == pytest.approx(1.0, rel=2e-3)
+    assert duration == pytest.approx(math.pi * math.sqrt(s.mass[0] / kn), rel=5e-3)
+
+
+@pytest.mark.parametrize("alpha", [0.1, 0.3, 0.7])
+def test_restitution_under_local_damping(alpha):
+    # damping adds alpha|F| against the motion: (1 + alpha) F while loading, (1 - alpha) F
+    # while unloading, so e = sqrt((1 - alpha) / (1 + alpha)) for a linear spring
+    s = _one_sphere_on_floor(damp=alpha)
+    s.set_timestep(safety=0.02)
+    _, v, _ = _bounce(s)
+    assert v[2] == pytest.approx(math.sqrt((1 - alpha) / (1 + alpha)), rel=5e-3)
+
+
+def test_head_on_equal_spheres_exchange_velocities():
+    s = SphereSimulation([-1, -1, -1], [1, 1, 1], gravity=(0, 0, 0))
+    s.material(Material(emod=EMOD, kratio=1.5, fric=0.3, damp=0.0))
+    s.add_spheres([[-0.02, 0, 0], [0.02, 0, 0]], R, v=[[0.5, 0, 0], [-0.5, 0, 0]])
+    s.set_timestep(safety=0.02)
+    p0 = (s.mass[:, None] * s.v).sum(axis=0)
+    s.run(8000)
+    assert s.v[0, 0] == pytest.approx(-0.5, rel=2e-3) and s.v[1, 0] == pytest.approx(0.5, rel=2e-3)
+    np.testing.assert_allclose((s.mass[:, None] * s.v).sum(axis=0), p0, atol=1e-15)
+
+
+def test_a_turned_contact_plane_keeps_the_shear_force_length():
+    # a rigid rotation by 30 degrees about y turns n = z and a shear force along x
+    theta = math.radians(30)
+    n_new = (math.sin(theta), 0.0, math.cos(theta))
+    sx, sy, sz = carry_shear(2.0, 1.0, 0.0, *n_new)
+    assert math.hypot(math.hypot(sx, sy), sz) == pytest.approx(math.sqrt(5.0), rel=1e-12)
+    assert sx * n_new[0] + sy * n_new[1] + sz * n_new[2] == pytest.approx(0.0, abs=1e-12)
+    # a twist about the normal leaves a vector in the plane as it is
+    assert carry_shear(2.0, 1.0, 0.0, 0.0, 0.0, 1.0) == pytest.approx((2.0, 1.0, 0.0))
+
+
+def test_a_sliding_sphere_rolls_at_five_sevenths_of_its_speed():
+    # Coulomb friction decelerates at mu g and spins the sphere up at (5/2) mu g / r
+    # until v = omega r: v = 5/7 v0 after t = 2 v0 / (7 mu g)
+    mu, g, v0 = 0.4, 9.81, 0.5
+    s = _one_sphere_on_floor(fric=mu, gravity=g, v=(v0, 0, 0), height=R, skin=0.002)
+    s.set_timestep(safety=0.05)
+    s.run(20_000)  # settle onto the floor while sliding
+    t_roll = 2 * v0 / (7 * mu * g)
+    s.run(int(2.5 * t_roll / s.dt))
+    assert s.v[0, 0] == pytest.approx(5 / 7 * v0, rel=1e-2)
+    assert s.w[0, 1] * R == pytest.approx(s.v[0, 0], rel=2e-2)  # rolling: v = omega r
+    assert s.rebuilds > 3  # the history survived pair-list rebuilds
+
+
+def test_oblique_impact_in_gross_sliding():
+    # a sphere that slides throughout its impact (tan of the incidence angle above
+    # (7/2) mu (1 + e)) loses mu (1 + e) v_n of its tangential speed and spins up by
+    # (5/2) mu (1 + e) v_n / r (the gross-sliding branch of Chung & Ooi's test 3); the
+    # spin within 1 %: the lever arm is r less half the overlap (1.9 % of r at most here)
+    mu, vn, vt = 0.3, 1.0, 5.0
+    s = _one_sphere_on_floor(fric=mu, v=(vt, 0, -vn), height=0.011)
+    s.set_timestep(safety=0.02)
+    _, v, w = _bounce(s)
+    e = v[2] / vn
+    assert e == pytest.approx(1.0, rel=3e-3)
+    assert v[0] == pytest.approx(vt - mu * (1 + e) * vn, rel=2e-3)
+    assert w[1] * R == pytest.approx(2.5 * mu * (1 + e) * vn, rel=1e-2)
+
+
+def _box(fric=0.0, damp=0.0, seed=0):
+    rng = np.random.default_rng(seed)
+    s = SphereSimulation([0, 0, 0], [0.2, 0.2, 0.4])
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=fric, damp=damp))
+    for point, normal in (([0, 0, 0], [0, 0, 1]), ([0, 0, 0], [1, 0, 0]),
+                          ([0.2, 0, 0], [-1, 0, 0]), ([0, 0, 0], [0, 1, 0]),
+                          ([0, 0.2, 0], [0, -1, 0])):
+        s.add_plane(point, normal, material=m)
+    grid = np.stack(np.meshgrid(*[np.arange(0.03, 0.18, 0.035)] * 2, np.arange(0.03, 0.3, 0.035),
+                                indexing="ij"), -1).reshape(-1, 3)
+    grid += rng.uniform(-0.004, 0.004, grid.shape)
+    s.add_spheres(grid, rng.uniform(0.008, 0.012, len(grid)), material=m,
+                  v=rng.normal(0, 0.3, grid.shape))
+    return s
+
+
+def test_energy_is_conserved_without_friction_and_damping():
+    s = _box()
+    s.set_timestep(safety=0.05)
+    e0 = s.kinetic_energy() + s.potential_energy()
+    s.run(30_000)
+    e1 = s.kinetic_energy() + s.potential_energy() + s.strain_energy()
+    assert s.strain_energy() > 0  # spheres are touching, so the check means something
+    # leapfrog's kinetic energy is at the half step: a small, bounded error
+    assert e1 == pytest.approx(e0, rel=2e-3)
+
+
+def test_the_same_numbers_on_one_thread_and_on_two():
+    runs = []
+    for threads in (1, 2):
+        s = _box(fric=0.5, damp=0.3, seed=3)
+        s.set_timestep(safety=0.1)
+        s.run(5000, threads=threads)
+        runs.append((s.x.copy(), s.w.copy(), s.wall_force.copy()))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)
+
+
+def test_the_floor_carries_the_weight_of_a_settled_stack():
+    # nine spheres side by side on the floor and four in the pockets above them: a stack
+    # that cannot rearrange, so it comes to rest and the floor carries its whole weight
+    s = SphereSimulation([-0.1, -0.1, 0], [0.1, 0.1, 0.2])
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.5, damp=0.7))
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    base = [[a * 2 * R, b * 2 * R, R] for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    top = [[a * R, b * R, R + math.sqrt(2) * R + 1e-4] for a in (-1, 1) for b in (-1, 1)]
+    s.add_spheres(base + top, R, material=m)
+    s.set_timestep(safety=0.1)
+    s.run(40_000)
+    weight = s.mass.sum() * 9.81
+    assert np.abs(s.v).max() < 1e-4
+    assert s.wall_force[0, 2] == pytest.approx(-weight, rel=1e-3)  # pushed down on the floor
+    assert np.abs(s.wall_force[0, :2]).max() < 1e-6 * weight  # and not sideways
+
+
+def test_bad_input_is_refused_before_any_step():
+    s = _one_sphere_on_floor()
+    bound = s.critical_timestep()
+    with pytest.raises(ValueError, match="above the stability bound"):
+        s.set_timestep(dt=bound)
+    with pytest.raises(ValueError, match="outside the domain"):
+        s.add_spheres([[0, 0, 0.995]], R)
+    with pytest.raises(ValueError, match="radius"):
+        s.add_spheres([[0, 0, 0.5]], -1.0)
+
+
+def test_a_blow_up_says_which_sphere_and_why():
+    s = _one_sphere_on_floor(v=(0, 0, -50.0))
+    s.dt = 5.0 * s.critical_timestep()  # bypass the check, as a careless caller could
+    with pytest.raises(SimulationError, match="sphere 0"):
+        s.run(2000)
