@@ -116,10 +116,49 @@ def carry_history(old_i, old_j, old_shear, new_i, new_j, n):
     return out
 
 
+@njit(inline="always", cache=True)
+def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
+    """A sphere (centre p, radius r) against a tube: the solid between radii ri and ro
+    about the vertical axis through (cx, cy), from z0 to z1 (ri = 0: a solid cylinder).
+    The contact is with the nearest point of the tube's cross-section, the rectangle
+    [ri, ro] × [z0, z1] in the (radius, z) half-plane through the centre: its inner or
+    outer face, an end annulus, or one of the four rim circles where they meet (the
+    edges act as rims of zero radius, as a 2D segment's rounded ends do). Returns
+    (overlap, n) with n the unit vector from the centre towards that point; overlap <= 0:
+    no contact. A centre inside the solid is pushed out through the nearest face."""
+    dx, dy = px - cx, py - cy
+    rho = math.sqrt(dx * dx + dy * dy)
+    if rho > 0.0:
+        ex, ey = dx / rho, dy / rho
+    else:
+        ex, ey = 1.0, 0.0  # on the axis: any radial direction
+    qr = min(max(rho, ri), ro)
+    qz = min(max(pz, z0), z1)
+    inside = qr == rho and qz == pz
+    if inside:
+        # the nearest face, and the way out through it
+        gaps = (rho - ri, ro - rho, pz - z0, z1 - pz)
+        k = 0
+        for m in range(1, 4):
+            if gaps[m] < gaps[k]:
+                k = m
+        if k == 0:
+            return r + gaps[0], ex, ey, 0.0  # n into the solid: pushed out towards the axis
+        if k == 1:
+            return r + gaps[1], -ex, -ey, 0.0
+        if k == 2:
+            return r + gaps[2], 0.0, 0.0, 1.0
+        return r + gaps[3], 0.0, 0.0, -1.0
+    dr, dz = qr - rho, qz - pz
+    dist = math.sqrt(dr * dr + dz * dz)
+    return r - dist, dr / dist * ex, dr / dist * ey, dz / dist
+
+
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
               pi, pj, shear, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
-              wall_shear, wall_force, gravity, lo, hi):
+              wall_shear, wall_force, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
+              gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
     NEEDS_REBUILD when a particle moved more than skin/2 since the list was built, or an
     error status (NaN, a particle outside [lo, hi]) naming the particle."""
@@ -132,6 +171,8 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
     f = np.zeros((n, 3))
     t = np.zeros((n, 3))
     wf = np.zeros((n, max(nwall, 1), 3))
+    ntube = tube_geom.shape[0]
+    tf = np.zeros((n, max(ntube, 1), 3))
     half_skin2 = 0.25 * skin * skin
     for step in range(nsteps):
         for p in prange(npair):
@@ -211,6 +252,49 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                 t[i, 0] += tx
                 t[i, 1] += ty
                 t[i, 2] += tz
+        for i in prange(n):
+            for k in range(ntube):
+                tf[i, k, 0] = tf[i, k, 1] = tf[i, k, 2] = 0.0
+                overlap, nx, ny, nz = tube_contact(x[i, 0], x[i, 1], x[i, 2], r[i],
+                                                   tube_geom[k, 0], tube_geom[k, 1],
+                                                   tube_geom[k, 2], tube_geom[k, 3],
+                                                   tube_geom[k, 4], tube_geom[k, 5])
+                if overlap <= 0.0:
+                    tube_shear[i, k, 0] = tube_shear[i, k, 1] = tube_shear[i, k, 2] = 0.0
+                    continue
+                a = r[i] - 0.5 * overlap
+                ax, ay, az = a * nx, a * ny, a * nz
+                wix, wiy, wiz = cross(w[i, 0], w[i, 1], w[i, 2], ax, ay, az)
+                vx = tube_v[k, 0] - v[i, 0] - wix
+                vy = tube_v[k, 1] - v[i, 1] - wiy
+                vz = tube_v[k, 2] - v[i, 2] - wiz
+                m = mat[i]
+                wm = tube_mat[k]
+                kn = wall_kn(wall_table[m, wm, P_EMOD], r[i])
+                ks = kn / wall_table[m, wm, P_KRATIO]
+                fx, fy, fz, sx, sy, sz = linear_contact(
+                    overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
+                    tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2], dt)
+                tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2] = sx, sy, sz
+                tf[i, k, 0], tf[i, k, 1], tf[i, k, 2] = fx, fy, fz
+                tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
+                f[i, 0] += fx
+                f[i, 1] += fy
+                f[i, 2] += fz
+                t[i, 0] += tx
+                t[i, 1] += ty
+                t[i, 2] += tz
+        for k in range(ntube):
+            for d3 in range(3):
+                acc = 0.0
+                for i in range(n):
+                    acc -= tf[i, k, d3]
+                tube_force[k, d3] = acc
+            # a tube moves as a rigid body: its axis (cx, cy) and its ends (z0, z1)
+            tube_geom[k, 0] += tube_v[k, 0] * dt
+            tube_geom[k, 1] += tube_v[k, 1] * dt
+            tube_geom[k, 4] += tube_v[k, 2] * dt
+            tube_geom[k, 5] += tube_v[k, 2] * dt
         for k in range(nwall):  # the wall's reaction, summed in particle order
             for d3 in range(3):
                 acc = 0.0

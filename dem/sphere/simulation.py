@@ -1,11 +1,12 @@
-"""The 3D sphere engine's driver: spheres, plane walls, materials, the step loop.
+"""The 3D sphere engine's driver: spheres, rigid walls, materials, the step loop.
 
 The first slice of issue 43: PFC3D's linear law (:mod:`.laws`) between spheres and
-between spheres and planar walls (moving at a set velocity, each one a force gauge),
-gravity, local damping, a Verlet pair list with a skin and shear history carried across
-rebuilds, blow-up errors that say where, and a time step checked against the stability
-bound before any step runs. Not yet here (issue 43): contact bonds, rolling resistance,
-Hertz, cylindrical walls and annuli, servo control, checkpoints, VTK.
+between spheres and rigid walls — planes and vertical tubes (a pile, a container), each
+moving at a set velocity and each one a force gauge — gravity, local damping, a Verlet
+pair list with a skin and shear history carried across rebuilds, blow-up errors that
+say where, and a time step checked against the stability bound before any step runs.
+Not yet here (issue 43): contact bonds, rolling resistance, Hertz, servo control,
+checkpoints, VTK.
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
@@ -59,6 +60,11 @@ class SphereSimulation:
         self.wall_v = np.zeros((0, 3))
         self.wall_mat = np.zeros(0, np.int64)
         self.wall_force = np.zeros((0, 3))
+        self.tube_geom = np.zeros((0, 6))
+        self.tube_v = np.zeros((0, 3))
+        self.tube_mat = np.zeros(0, np.int64)
+        self.tube_force = np.zeros((0, 3))
+        self.tube_shear = np.zeros((0, 0, 3))
         self.pi = np.zeros(0, np.int64)
         self.pj = np.zeros(0, np.int64)
         self.shear = np.zeros((0, 3))
@@ -113,6 +119,31 @@ class SphereSimulation:
         self.wall_force = np.vstack([self.wall_force, np.zeros(3)])
         self._x_ref = None
         return self.wall_p.shape[0] - 1
+
+    def add_tube(self, centre, inner_radius: float, outer_radius: float, bottom: float,
+                 top: float, material: int = 0, velocity=(0.0, 0.0, 0.0)) -> int:
+        """A rigid vertical tube: the solid between ``inner_radius`` and ``outer_radius``
+        about the axis through ``centre`` (x, y), from z = ``bottom`` to ``top``, moving at
+        ``velocity``. An open-ended pile is one (its inner face holds the plug, its outer
+        face the shaft, its lower end the annulus); a cylindrical container is one with
+        the spheres inside its inner radius (inner_radius = 0: a solid cylinder). A
+        sphere touches the nearest point of the tube's (radius, z) cross-section, so the
+        rims where faces meet are edges of zero radius (:func:`.kernels.tube_contact`).
+        Returns its index; ``tube_force[k]`` is the force the spheres put on it."""
+        cx, cy = (float(c) for c in centre)
+        ri, ro, z0, z1 = float(inner_radius), float(outer_radius), float(bottom), float(top)
+        if not (0.0 <= ri < ro and math.isfinite(ro)):
+            raise ValueError(f"add_tube: radii {ri!r}..{ro!r}: allowed 0 <= inner < outer")
+        if not (z0 < z1 and math.isfinite(z0) and math.isfinite(z1)):
+            raise ValueError(f"add_tube: bottom {z0!r}, top {z1!r}: allowed bottom < top")
+        if not 0 <= material < len(self.materials):
+            raise ValueError(f"add_tube: material {material} is not registered")
+        self.tube_geom = np.vstack([self.tube_geom, [cx, cy, ri, ro, z0, z1]])
+        self.tube_v = np.vstack([self.tube_v, np.asarray(velocity, float)])
+        self.tube_mat = np.append(self.tube_mat, material)
+        self.tube_force = np.vstack([self.tube_force, np.zeros(3)])
+        self._x_ref = None
+        return self.tube_geom.shape[0] - 1
 
     # ---- derived quantities -----------------------------------------------------------
     @property
@@ -173,6 +204,13 @@ class SphereSimulation:
             if old.size:
                 a, b = min(old.shape[0], self.r.size), min(old.shape[1], nw)
                 self.wall_shear[:a, :b] = old[:a, :b]
+        nt = max(self.tube_geom.shape[0], 1)
+        if self.tube_shear.shape[:2] != (self.r.size, nt):
+            old = self.tube_shear
+            self.tube_shear = np.zeros((self.r.size, nt, 3))
+            if old.size:
+                a, b = min(old.shape[0], self.r.size), min(old.shape[1], nt)
+                self.tube_shear[:a, :b] = old[:a, :b]
         self._x_ref = self.x.copy()
         self.rebuilds += 1
 
@@ -197,7 +235,9 @@ class SphereSimulation:
                 left, self.dt, self.x, self.v, self.w, self.r, mass, inertia, damp,
                 self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj, self.shear,
                 table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
-                self.wall_shear, self.wall_force, self.gravity, self.lo, self.hi)
+                self.wall_shear, self.wall_force, self.tube_geom, self.tube_v,
+                self.tube_mat, self.tube_shear, self.tube_force, self.gravity, self.lo,
+                self.hi)
             self.steps += done
             self.time += done * self.dt
             left -= done

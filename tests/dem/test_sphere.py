@@ -186,3 +186,87 @@ def test_a_blow_up_says_which_sphere_and_why():
     s.dt = 5.0 * s.critical_timestep()  # bypass the check, as a careless caller could
     with pytest.raises(SimulationError, match="sphere 0"):
         s.run(2000)
+
+
+# ---- tubes: a pile's faces, its annulus and rims, a container ---------------------------
+
+def _tube_sim(gravity=(0.0, 0.0, 0.0), fric=0.0):
+    s = SphereSimulation([-1, -1, -1], [1, 1, 1], gravity=gravity)
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=fric, damp=0.0))
+    return s, m
+
+
+def _leaves(s, k, steps):
+    s.run(steps)
+    return s.v[0].copy()
+
+
+def test_a_sphere_thrown_at_the_outer_face_bounces_back_radially():
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.5, material=m)  # the paper's 180 mm pipe
+    s.add_spheres([[0.0, 0.12, 0.0]], R, v=[[0, -1.0, 0]])
+    s.set_timestep(safety=0.02)
+    v = _leaves(s, 0, 12_000)
+    np.testing.assert_allclose(v, [0, 1.0, 0], atol=3e-3)
+
+
+def test_a_sphere_dropped_on_the_annulus_bounces_straight_up():
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.0, material=m)
+    s.add_spheres([[0.086, 0.0, 0.03]], R, v=[[0, 0, -1.0]])
+    s.set_timestep(safety=0.02)
+    v = _leaves(s, 0, 12_000)
+    np.testing.assert_allclose(v, [0, 0, 1.0], atol=3e-3)
+
+
+def test_a_sphere_aimed_at_a_rim_comes_back_along_its_path():
+    # the outer top rim is an edge of zero radius: a sphere aimed at it along 45 degrees
+    # in the (radius, z) plane meets it head on, so a frictionless elastic contact sends
+    # it straight back
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.0, material=m)
+    d = 0.03 / math.sqrt(2)
+    s.add_spheres([[0.09 + d, 0.0, d]], R, v=[[-math.sqrt(0.5), 0, -math.sqrt(0.5)]])
+    s.set_timestep(safety=0.02)
+    v = _leaves(s, 0, 20_000)
+    np.testing.assert_allclose(v, [math.sqrt(0.5), 0, math.sqrt(0.5)], atol=3e-3)
+
+
+def test_a_container_carries_a_sphere_leaning_on_its_inner_face():
+    # gravity along x: the sphere rests against the container's inner face at x = 0.2
+    g = 9.81
+    s, m = _tube_sim(gravity=(g, 0.0, 0.0))
+    s.materials[m] = Material(emod=EMOD, kratio=1.5, fric=0.0, damp=0.7)
+    s.add_tube((0, 0), 0.2, 0.3, -0.5, 0.5, material=m)
+    s.add_spheres([[0.15, 0.0, 0.0]], R)
+    s.set_timestep(safety=0.1)
+    s.run(40_000)
+    assert s.x[0, 0] == pytest.approx(0.2 - R, abs=1e-4)
+    np.testing.assert_allclose(s.tube_force[0], [s.mass[0] * g, 0, 0], rtol=1e-6, atol=1e-9)
+
+
+def test_a_centre_inside_the_tube_wall_is_pushed_out_through_the_nearest_face():
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.5, material=m)
+    s.add_spheres([[0.0, 0.0885, 0.0]], R)  # 1.5 mm inside the outer face
+    s.set_timestep(safety=0.02)
+    s.run(1000)  # out within half a contact period, fast (11.5 mm of overlap)
+    assert s.x[0, 1] > 0.09 + R and s.v[0, 1] > 0  # out through the outer face
+
+
+def test_a_moving_tube_moves_its_ends():
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.0, material=m, velocity=(0, 0, -0.02))
+    s.add_spheres([[0.5, 0.5, 0.5]], R)
+    s.set_timestep(safety=0.1)
+    s.run(1000)
+    assert s.tube_geom[0, 4] == pytest.approx(-0.5 - 0.02 * s.time)
+    assert s.tube_geom[0, 5] == pytest.approx(-0.02 * s.time)
+
+
+def test_a_tube_that_cannot_be_is_refused():
+    s, m = _tube_sim()
+    with pytest.raises(ValueError, match="inner < outer"):
+        s.add_tube((0, 0), 0.09, 0.082, -0.5, 0.0, material=m)
+    with pytest.raises(ValueError, match="bottom < top"):
+        s.add_tube((0, 0), 0.082, 0.09, 0.0, -0.5, material=m)
