@@ -19,11 +19,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .laws import cross, linear_contact, pair_kn, wall_kn
+from .laws import bonded_contact, cross, linear_contact, pair_kn, wall_kn
 
 OK, NEEDS_REBUILD, ERR_NAN, ERR_ESCAPE = 0, 1, 2, 3
 GUARD_EVERY = 10
-P_EMOD, P_KRATIO, P_FRIC = range(3)
+P_EMOD, P_KRATIO, P_FRIC, P_CBT, P_CBS = range(5)
 
 
 @njit(cache=True)
@@ -101,10 +101,11 @@ def build_pairs(x, r, skin, lo, hi):
 
 
 @njit(cache=True)
-def carry_history(old_i, old_j, old_shear, new_i, new_j, n):
-    """The shear force of every new pair that was a pair before (keys i·n + j, both lists
-    ascending), zero for new ones."""
+def carry_history(old_i, old_j, old_shear, old_bonded, new_i, new_j, n):
+    """The shear force and bond state of every new pair that was a pair before (keys
+    i·n + j, both lists ascending); zero for new ones."""
     out = np.zeros((new_i.shape[0], 3))
+    bonded = np.zeros(new_i.shape[0], np.int8)
     old_key = old_i * n + old_j
     for p in range(new_i.shape[0]):
         k = new_i[p] * n + new_j[p]
@@ -113,7 +114,8 @@ def carry_history(old_i, old_j, old_shear, new_i, new_j, n):
             out[p, 0] = old_shear[q, 0]
             out[p, 1] = old_shear[q, 1]
             out[p, 2] = old_shear[q, 2]
-    return out
+            bonded[p] = old_bonded[q]
+    return out, bonded
 
 
 @njit(inline="always", cache=True)
@@ -156,7 +158,7 @@ def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
 
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
-              pi, pj, shear, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
+              pi, pj, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
               wall_shear, wall_force, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
               gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
@@ -182,7 +184,7 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
             dz = x[j, 2] - x[i, 2]
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             overlap = r[i] + r[j] - d
-            if overlap <= 0.0 or d == 0.0:
+            if (overlap <= 0.0 and not bonded[p]) or d == 0.0:
                 shear[p, 0] = shear[p, 1] = shear[p, 2] = 0.0  # contact lost: history too
                 pf[p, 0] = pf[p, 1] = pf[p, 2] = 0.0
                 pti[p, 0] = pti[p, 1] = pti[p, 2] = 0.0
@@ -200,9 +202,23 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
             mi, mj = mat[i], mat[j]
             kn = pair_kn(pair_table[mi, mj, P_EMOD], r[i], r[j])
             ks = kn / pair_table[mi, mj, P_KRATIO]
-            fx, fy, fz, sx, sy, sz = linear_contact(
-                overlap, kn, ks, pair_table[mi, mj, P_FRIC], nx, ny, nz, vx, vy, vz,
-                shear[p, 0], shear[p, 1], shear[p, 2], dt)
+            holds = False
+            if bonded[p]:
+                rbar = min(r[i], r[j])
+                fx, fy, fz, sx, sy, sz, holds = bonded_contact(
+                    overlap, kn, ks, math.pi * rbar * rbar, pair_table[mi, mj, P_CBT],
+                    pair_table[mi, mj, P_CBS], nx, ny, nz, vx, vy, vz, shear[p, 0],
+                    shear[p, 1], shear[p, 2], dt)
+                if not holds:
+                    bonded[p] = 0  # broken for good: frictional from now on
+                    shear[p, 0] = shear[p, 1] = shear[p, 2] = 0.0
+            if not holds:
+                if overlap > 0.0:
+                    fx, fy, fz, sx, sy, sz = linear_contact(
+                        overlap, kn, ks, pair_table[mi, mj, P_FRIC], nx, ny, nz, vx, vy, vz,
+                        shear[p, 0], shear[p, 1], shear[p, 2], dt)
+                else:
+                    fx = fy = fz = sx = sy = sz = 0.0
             shear[p, 0], shear[p, 1], shear[p, 2] = sx, sy, sz
             pf[p, 0], pf[p, 1], pf[p, 2] = fx, fy, fz
             pti[p, 0], pti[p, 1], pti[p, 2] = cross(ax, ay, az, fx, fy, fz)
@@ -306,6 +322,9 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                 wall_p[k, d3] += wall_v[k, d3] * dt
         for i in prange(n):
             if fixed[i]:
+                # a kinematic sphere: it moves at its set velocity whatever the forces
+                for d3 in range(3):
+                    x[i, d3] += v[i, d3] * dt
                 continue
             for d3 in range(3):
                 fd = f[i, d3] + mass[i] * gravity[d3]

@@ -65,5 +65,26 @@ def linear_contact(overlap, kn, ks, fric, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt
 
 
 @njit(inline="always", cache=True)
+def bonded_contact(overlap, kn, ks, area, cb_tens, cb_shears, nx, ny, nz, vx, vy, vz,
+                   sx, sy, sz, dt):
+    """A linear contact bond (PFC3D ``linearcbond``), seen from particle i: the normal
+    spring carries tension (overlap < 0) and the shear spring is not capped by friction
+    until the bond breaks, in tension when kn·(−overlap) > cb_tens·A or in shear when
+    |Fs| > cb_shears·A (A = π·R̄²). Returns the force on i, the new shear force and
+    whether the bond still holds; a broken bond's force this step is the unbonded one
+    (the caller applies it)."""
+    vn = vx * nx + vy * ny + vz * nz
+    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+    sx, sy, sz = carry_shear(sx, sy, sz, nx, ny, nz)
+    sx += ks * tx * dt
+    sy += ks * ty * dt
+    sz += ks * tz * dt
+    fn = kn * overlap  # < 0: tension
+    if -fn > cb_tens * area or math.sqrt(sx * sx + sy * sy + sz * sz) > cb_shears * area:
+        return 0.0, 0.0, 0.0, sx, sy, sz, False
+    return -fn * nx + sx, -fn * ny + sy, -fn * nz + sz, sx, sy, sz, True
+
+
+@njit(inline="always", cache=True)
 def cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx

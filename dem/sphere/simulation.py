@@ -5,8 +5,8 @@ between spheres and rigid walls — planes and vertical tubes (a pile, a contain
 moving at a set velocity and each one a force gauge — gravity, local damping, a Verlet
 pair list with a skin and shear history carried across rebuilds, blow-up errors that
 say where, and a time step checked against the stability bound before any step runs.
-Not yet here (issue 43): contact bonds, rolling resistance, Hertz, servo control,
-checkpoints, VTK.
+Contact bonds (PFC3D ``linearcbond``) are installed with :meth:`bond_touching`.
+Not yet here (issue 43): rolling resistance, Hertz, servo control, checkpoints, VTK.
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
@@ -68,6 +68,7 @@ class SphereSimulation:
         self.pi = np.zeros(0, np.int64)
         self.pj = np.zeros(0, np.int64)
         self.shear = np.zeros((0, 3))
+        self.bonded = np.zeros(0, np.int8)
         self.wall_shear = np.zeros((0, 0, 3))
         self.dt: float | None = None
         self.time = 0.0
@@ -157,11 +158,11 @@ class SphereSimulation:
 
     def _tables(self):
         nm = len(self.materials)
-        table = np.zeros((nm, nm, 3))
+        table = np.zeros((nm, nm, 5))
         for a, ma in enumerate(self.materials):
             for b, mb in enumerate(self.materials):
                 table[a, b] = [MICRO_PARAMETERS[k].mix(getattr(ma, k), getattr(mb, k))
-                               for k in ("emod", "kratio", "fric")]
+                               for k in ("emod", "kratio", "fric", "cb_tens", "cb_shears")]
         return table
 
     def critical_timestep(self) -> float:
@@ -189,13 +190,47 @@ class SphereSimulation:
         self.dt = float(dt)
         return self.dt
 
+    def bond_touching(self, gap: float = 0.0) -> int:
+        """Install contact bonds (PFC3D ``linearcbond``) at every pair closer than touching
+        + ``gap`` whose materials both bond (cb_tens and cb_shears > 0, mixed by the
+        smaller); returns how many. A bond breaks for good in tension or in shear."""
+        if self._x_ref is None:
+            self._rebuild()
+        table = self._tables()
+        d = np.linalg.norm(self.x[self.pj] - self.x[self.pi], axis=1)
+        close = d <= self.r[self.pi] + self.r[self.pj] + gap
+        strong = (table[self.mat[self.pi], self.mat[self.pj], K.P_CBT] > 0) & \
+                 (table[self.mat[self.pi], self.mat[self.pj], K.P_CBS] > 0)
+        self.bonded[close & strong] = 1
+        # a bond holds to a gap of cb_tens·A/kn = cb_tens·(r1 + r2)/E*: the pair list's
+        # reach must cover it, or a rebuild would drop a bond that still holds
+        if np.any(self.bonded):
+            b = self.bonded.astype(bool)
+            reach = (table[self.mat[self.pi], self.mat[self.pj], K.P_CBT]
+                     * (self.r[self.pi] + self.r[self.pj])
+                     / table[self.mat[self.pi], self.mat[self.pj], K.P_EMOD])[b]
+            if 1.5 * reach.max() > self.skin:
+                self.skin = 1.5 * float(reach.max())
+                self._x_ref = None
+        return int(np.sum(self.bonded))
+
+    def fix_velocity(self, index, velocity=(0.0, 0.0, 0.0)) -> None:
+        """Make spheres kinematic: they move at ``velocity`` whatever the forces (a
+        platen, a boundary particle, a test's driver)."""
+        self.fixed[index] = True
+        self.v[index] = np.asarray(velocity, float)
+        self.w[index] = 0.0
+
     # ---- running ----------------------------------------------------------------------
     def _rebuild(self):
         skin = self.skin if self.skin is not None else 0.2 * float(np.mean(self.r))
         self.skin = skin
         pi, pj = K.build_pairs(self.x, self.r, skin, self.lo, self.hi)
-        self.shear = K.carry_history(self.pi, self.pj, self.shear, pi, pj, self.r.size) \
-            if self.pi.size else np.zeros((pi.size, 3))
+        if self.pi.size:
+            self.shear, self.bonded = K.carry_history(self.pi, self.pj, self.shear,
+                                                      self.bonded, pi, pj, self.r.size)
+        else:
+            self.shear, self.bonded = np.zeros((pi.size, 3)), np.zeros(pi.size, np.int8)
         self.pi, self.pj = pi, pj
         nw = max(self.wall_p.shape[0], 1)
         if self.wall_shear.shape[:2] != (self.r.size, nw):
@@ -234,7 +269,7 @@ class SphereSimulation:
             status, done, where = K.run_steps(
                 left, self.dt, self.x, self.v, self.w, self.r, mass, inertia, damp,
                 self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj, self.shear,
-                table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
+                self.bonded, table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
                 self.wall_shear, self.wall_force, self.tube_geom, self.tube_v,
                 self.tube_mat, self.tube_shear, self.tube_force, self.gravity, self.lo,
                 self.hi)

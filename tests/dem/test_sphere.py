@@ -270,3 +270,56 @@ def test_a_tube_that_cannot_be_is_refused():
         s.add_tube((0, 0), 0.09, 0.082, -0.5, 0.0, material=m)
     with pytest.raises(ValueError, match="bottom < top"):
         s.add_tube((0, 0), 0.082, 0.09, 0.0, -0.5, material=m)
+
+
+# ---- contact bonds (PFC3D linearcbond) ---------------------------------------------------
+
+CB = 2e5  # Pa, the strength of both bonds below
+
+
+def _bonded_pair(direction):
+    s = SphereSimulation([-1, -1, -1], [1, 1, 1], gravity=(0, 0, 0))
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.5, damp=0.0, cb_tens=CB,
+                            cb_shears=CB))
+    s.add_spheres([[0, 0, 0], [2 * R, 0, 0]], R, material=m)  # touching, no force
+    assert s.bond_touching() == 1
+    s.fix_velocity([0])
+    s.fix_velocity([1], direction)
+    s.set_timestep(safety=0.1)
+    return s
+
+
+def _moved_at_break(s, speed):
+    start = s.x[1].copy()
+    while s.bonded[0]:
+        s.run(1)
+        assert s.time < 1.0, "the bond never broke"
+    return np.linalg.norm(s.x[1] - start), speed * s.dt
+
+
+def test_a_bond_breaks_in_tension_at_its_strength():
+    # kn·gap = cb_tens·A  ->  gap = cb_tens·pi·R^2·(2R)/(pi·R^2·E*) = cb_tens·2R/E*
+    speed = 1e-3
+    s = _bonded_pair((speed, 0, 0))
+    moved, step = _moved_at_break(s, speed)
+    assert moved == pytest.approx(CB * 2 * R / EMOD, abs=2 * step)
+
+
+def test_a_bond_breaks_in_shear_at_its_strength():
+    # ks·u = cb_shears·A  ->  u = cb_shears·pi·R^2/ks, ks = kn/kratio
+    speed = 1e-3
+    s = _bonded_pair((0, speed, 0))
+    moved, step = _moved_at_break(s, speed)
+    kn = math.pi * R ** 2 * EMOD / (2 * R)
+    # moving along a straight line, the contact plane turns by u/2R (0.03 rad here), so
+    # the tangential path is cos(0.03) of the displacement: within 1e-3
+    assert moved == pytest.approx(CB * math.pi * R ** 2 / (kn / 1.5), rel=1e-3)
+    # broken, the pair slides on friction alone: no tension, Coulomb-capped shear
+    assert s.bonded[0] == 0
+
+
+def test_an_unbonded_pair_carries_no_tension():
+    s = _bonded_pair((1e-3, 0, 0))
+    s.bonded[:] = 0
+    s.run(10)
+    assert np.allclose(s.shear, 0)
