@@ -11,7 +11,10 @@ import pytest
 
 from jackdem.dem import Material, SimulationError
 from jackdem.dem.sphere import SphereSimulation
-from jackdem.dem.sphere.laws import carry_shear
+
+# every test here runs the step kernel: compiling it costs about a minute on 2 cores on a
+# fresh machine, so the module is in the full suite; test_sphere_laws.py is the fast part
+pytestmark = pytest.mark.slow
 
 R = 0.01
 EMOD = 1e7
@@ -72,17 +75,6 @@ def test_head_on_equal_spheres_exchange_velocities():
     s.run(8000)
     assert s.v[0, 0] == pytest.approx(-0.5, rel=2e-3) and s.v[1, 0] == pytest.approx(0.5, rel=2e-3)
     np.testing.assert_allclose((s.mass[:, None] * s.v).sum(axis=0), p0, atol=1e-15)
-
-
-def test_a_turned_contact_plane_keeps_the_shear_force_length():
-    # a rigid rotation by 30 degrees about y turns n = z and a shear force along x
-    theta = math.radians(30)
-    n_new = (math.sin(theta), 0.0, math.cos(theta))
-    sx, sy, sz = carry_shear(2.0, 1.0, 0.0, *n_new)
-    assert math.hypot(math.hypot(sx, sy), sz) == pytest.approx(math.sqrt(5.0), rel=1e-12)
-    assert sx * n_new[0] + sy * n_new[1] + sz * n_new[2] == pytest.approx(0.0, abs=1e-12)
-    # a twist about the normal leaves a vector in the plane as it is
-    assert carry_shear(2.0, 1.0, 0.0, 0.0, 0.0, 1.0) == pytest.approx((2.0, 1.0, 0.0))
 
 
 def test_a_sliding_sphere_rolls_at_five_sevenths_of_its_speed():
@@ -170,17 +162,6 @@ def test_the_floor_carries_the_weight_of_a_settled_stack():
     assert np.abs(s.wall_force[0, :2]).max() < 1e-6 * weight  # and not sideways
 
 
-def test_bad_input_is_refused_before_any_step():
-    s = _one_sphere_on_floor()
-    bound = s.critical_timestep()
-    with pytest.raises(ValueError, match="above the stability bound"):
-        s.set_timestep(dt=bound)
-    with pytest.raises(ValueError, match="outside the domain"):
-        s.add_spheres([[0, 0, 0.995]], R)
-    with pytest.raises(ValueError, match="radius"):
-        s.add_spheres([[0, 0, 0.5]], -1.0)
-
-
 def test_a_blow_up_says_which_sphere_and_why():
     s = _one_sphere_on_floor(v=(0, 0, -50.0))
     s.dt = 5.0 * s.critical_timestep()  # bypass the check, as a careless caller could
@@ -262,14 +243,6 @@ def test_a_moving_tube_moves_its_ends():
     s.run(1000)
     assert s.tube_geom[0, 4] == pytest.approx(-0.5 - 0.02 * s.time)
     assert s.tube_geom[0, 5] == pytest.approx(-0.02 * s.time)
-
-
-def test_a_tube_that_cannot_be_is_refused():
-    s, m = _tube_sim()
-    with pytest.raises(ValueError, match="inner < outer"):
-        s.add_tube((0, 0), 0.09, 0.082, -0.5, 0.0, material=m)
-    with pytest.raises(ValueError, match="bottom < top"):
-        s.add_tube((0, 0), 0.082, 0.09, 0.0, -0.5, material=m)
 
 
 # ---- contact bonds (PFC3D linearcbond) ---------------------------------------------------

@@ -1,0 +1,56 @@
+"""The 3D sphere engine's parts that need no step kernel (fast tier): the shear force
+carried onto a turned contact plane, and bad input refused before any step runs."""
+import math
+
+import pytest
+
+from jackdem.dem import Material
+from jackdem.dem.sphere import SphereSimulation
+from jackdem.dem.sphere.laws import carry_shear
+
+R = 0.01
+EMOD = 1e7
+
+
+def _one_sphere_on_floor():
+    s = SphereSimulation([-2, -2, 0], [2, 2, 1])
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.0, damp=0.0, density=2650))
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    s.add_spheres([[0, 0, 0.02]], R)
+    return s
+
+
+def _tube_sim():
+    s = SphereSimulation([-1, -1, -1], [1, 1, 1], gravity=(0.0, 0.0, 0.0))
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.0, damp=0.0))
+    return s, m
+
+
+def test_a_turned_contact_plane_keeps_the_shear_force_length():
+    # a rigid rotation by 30 degrees about y turns n = z and a shear force along x
+    theta = math.radians(30)
+    n_new = (math.sin(theta), 0.0, math.cos(theta))
+    sx, sy, sz = carry_shear(2.0, 1.0, 0.0, *n_new)
+    assert math.hypot(math.hypot(sx, sy), sz) == pytest.approx(math.sqrt(5.0), rel=1e-12)
+    assert sx * n_new[0] + sy * n_new[1] + sz * n_new[2] == pytest.approx(0.0, abs=1e-12)
+    # a twist about the normal leaves a vector in the plane as it is
+    assert carry_shear(2.0, 1.0, 0.0, 0.0, 0.0, 1.0) == pytest.approx((2.0, 1.0, 0.0))
+
+
+def test_bad_input_is_refused_before_any_step():
+    s = _one_sphere_on_floor()
+    bound = s.critical_timestep()
+    with pytest.raises(ValueError, match="above the stability bound"):
+        s.set_timestep(dt=bound)
+    with pytest.raises(ValueError, match="outside the domain"):
+        s.add_spheres([[0, 0, 0.995]], R)
+    with pytest.raises(ValueError, match="radius"):
+        s.add_spheres([[0, 0, 0.5]], -1.0)
+
+
+def test_a_tube_that_cannot_be_is_refused():
+    s, m = _tube_sim()
+    with pytest.raises(ValueError, match="inner < outer"):
+        s.add_tube((0, 0), 0.09, 0.082, -0.5, 0.0, material=m)
+    with pytest.raises(ValueError, match="bottom < top"):
+        s.add_tube((0, 0), 0.082, 0.09, 0.0, -0.5, material=m)
