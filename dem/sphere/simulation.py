@@ -6,7 +6,8 @@ moving at a set velocity and each one a force gauge — gravity, local damping, 
 pair list with a skin and shear history carried across rebuilds, blow-up errors that
 say where, and a time step checked against the stability bound before any step runs.
 Contact bonds (PFC3D ``linearcbond``) are installed with :meth:`bond_touching`.
-Not yet here (issue 43): rolling resistance, Hertz, servo control, checkpoints, VTK.
+ParaView snapshots: :mod:`.vtk`. Not yet here (issue 43): rolling resistance, Hertz,
+servo control, checkpoints.
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).

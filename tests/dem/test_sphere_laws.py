@@ -54,3 +54,27 @@ def test_a_tube_that_cannot_be_is_refused():
         s.add_tube((0, 0), 0.09, 0.082, -0.5, 0.0, material=m)
     with pytest.raises(ValueError, match="bottom < top"):
         s.add_tube((0, 0), 0.082, 0.09, 0.0, -0.5, material=m)
+
+
+def test_a_snapshot_for_paraview_holds_radii_and_walls(tmp_path):
+    import meshio
+
+    from jackdem.dem.sphere.vtk import SEGMENTS, record
+    s, m = _tube_sim()
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.0, material=m)
+    s.add_plane([0, 0, -0.9], [0, 0, 1], material=m)
+    s.add_spheres([[0.2, 0.0, 0.1], [0.0, 0.3, 0.1]], [0.01, 0.015], material=m)
+    files = record(tmp_path / "vtk", s, 0.5, time_name="tip depth (m)")
+    spheres = meshio.read(files[0])
+    assert spheres.point_data["radius"].tolist() == [0.01, 0.015]
+    assert spheres.points.shape == (2, 3) and spheres.points[1, 1] == 0.3
+    walls = meshio.read(files[1])
+    quads = walls.cells_dict["quad"]
+    assert len(quads) == 1 + 4 * SEGMENTS  # the plane, and the tube's two faces and ends
+    assert set(walls.cell_data_dict["kind"]["quad"].tolist()) == {0, 1}
+    # the tube's points lie on its two radii
+    rho = sorted({round(float(r), 6) for r in
+                  (walls.points[4:, 0] ** 2 + walls.points[4:, 1] ** 2) ** 0.5})
+    assert rho == [0.082, 0.09]
+    series = (tmp_path / "vtk" / "series.pvd").read_text()
+    assert "t_0000_spheres.vtu" in series and 'timestep="0.5"' in series
