@@ -19,11 +19,13 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .laws import bonded_contact, cross, linear_contact, pair_kn, wall_kn
+from .laws import bonded_contact, cross, linear_contact, pair_kn, rolling_moment, wall_kn
 
 OK, NEEDS_REBUILD, ERR_NAN, ERR_ESCAPE = 0, 1, 2, 3
 GUARD_EVERY = 10
-P_EMOD, P_KRATIO, P_FRIC, P_CBT, P_CBS = range(5)
+P_EMOD, P_KRATIO, P_FRIC, P_CBT, P_CBS, P_RR = range(6)
+#: a contact's history: shear force (0..2) and rolling moment (3..5), on particle i
+HISTORY = 6
 
 
 @njit(cache=True)
@@ -102,18 +104,17 @@ def build_pairs(x, r, skin, lo, hi):
 
 @njit(cache=True)
 def carry_history(old_i, old_j, old_shear, old_bonded, new_i, new_j, n):
-    """The shear force and bond state of every new pair that was a pair before (keys
-    i·n + j, both lists ascending); zero for new ones."""
-    out = np.zeros((new_i.shape[0], 3))
+    """The history (shear force, rolling moment) and bond state of every new pair that
+    was a pair before (keys i·n + j, both lists ascending); zero for new ones."""
+    out = np.zeros((new_i.shape[0], HISTORY))
     bonded = np.zeros(new_i.shape[0], np.int8)
     old_key = old_i * n + old_j
     for p in range(new_i.shape[0]):
         k = new_i[p] * n + new_j[p]
         q = np.searchsorted(old_key, k)
         if q < old_key.shape[0] and old_key[q] == k:
-            out[p, 0] = old_shear[q, 0]
-            out[p, 1] = old_shear[q, 1]
-            out[p, 2] = old_shear[q, 2]
+            for c in range(HISTORY):
+                out[p, c] = old_shear[q, c]
             bonded[p] = old_bonded[q]
     return out, bonded
 
@@ -185,7 +186,8 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
             d = math.sqrt(dx * dx + dy * dy + dz * dz)
             overlap = r[i] + r[j] - d
             if (overlap <= 0.0 and not bonded[p]) or d == 0.0:
-                shear[p, 0] = shear[p, 1] = shear[p, 2] = 0.0  # contact lost: history too
+                for c in range(HISTORY):
+                    shear[p, c] = 0.0  # contact lost: its history too
                 pf[p, 0] = pf[p, 1] = pf[p, 2] = 0.0
                 pti[p, 0] = pti[p, 1] = pti[p, 2] = 0.0
                 ptj[p, 0] = ptj[p, 1] = ptj[p, 2] = 0.0
@@ -221,8 +223,20 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     fx = fy = fz = sx = sy = sz = 0.0
             shear[p, 0], shear[p, 1], shear[p, 2] = sx, sy, sz
             pf[p, 0], pf[p, 1], pf[p, 2] = fx, fy, fz
-            pti[p, 0], pti[p, 1], pti[p, 2] = cross(ax, ay, az, fx, fy, fz)
-            ptj[p, 0], ptj[p, 1], ptj[p, 2] = cross(bx, by, bz, -fx, -fy, -fz)
+            tix, tiy, tiz = cross(ax, ay, az, fx, fy, fz)
+            tjx, tjy, tjz = cross(bx, by, bz, -fx, -fy, -fz)
+            rr = pair_table[mi, mj, P_RR]
+            if rr > 0.0 and overlap > 0.0:
+                reff = r[i] * r[j] / (r[i] + r[j])
+                mx, my, mz = rolling_moment(
+                    shear[p, 3], shear[p, 4], shear[p, 5], nx, ny, nz, w[j, 0] - w[i, 0],
+                    w[j, 1] - w[i, 1], w[j, 2] - w[i, 2], ks * reff * reff,
+                    rr * reff * kn * overlap, dt)
+                shear[p, 3], shear[p, 4], shear[p, 5] = mx, my, mz
+                tix, tiy, tiz = tix + mx, tiy + my, tiz + mz
+                tjx, tjy, tjz = tjx - mx, tjy - my, tjz - mz
+            pti[p, 0], pti[p, 1], pti[p, 2] = tix, tiy, tiz
+            ptj[p, 0], ptj[p, 1], ptj[p, 2] = tjx, tjy, tjz
         for i in range(n):
             for d3 in range(3):
                 f[i, d3] = 0.0
@@ -242,7 +256,8 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                 overlap = r[i] - dist
                 wf[i, k, 0] = wf[i, k, 1] = wf[i, k, 2] = 0.0
                 if overlap <= 0.0:
-                    wall_shear[i, k, 0] = wall_shear[i, k, 1] = wall_shear[i, k, 2] = 0.0
+                    for c in range(HISTORY):
+                        wall_shear[i, k, c] = 0.0
                     continue
                 # n from the particle to the wall; the contact point mid-overlap
                 nx, ny, nz = -nwx, -nwy, -nwz
@@ -260,6 +275,16 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
                     wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2], dt)
                 wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2] = sx, sy, sz
+                rr = wall_table[m, wm, P_RR]
+                if rr > 0.0:
+                    mx, my, mz = rolling_moment(
+                        wall_shear[i, k, 3], wall_shear[i, k, 4], wall_shear[i, k, 5],
+                        nx, ny, nz, -w[i, 0], -w[i, 1], -w[i, 2], ks * r[i] * r[i],
+                        rr * r[i] * kn * overlap, dt)
+                    wall_shear[i, k, 3], wall_shear[i, k, 4], wall_shear[i, k, 5] = mx, my, mz
+                    t[i, 0] += mx
+                    t[i, 1] += my
+                    t[i, 2] += mz
                 wf[i, k, 0], wf[i, k, 1], wf[i, k, 2] = fx, fy, fz
                 tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
                 f[i, 0] += fx
@@ -276,7 +301,8 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                                                    tube_geom[k, 2], tube_geom[k, 3],
                                                    tube_geom[k, 4], tube_geom[k, 5])
                 if overlap <= 0.0:
-                    tube_shear[i, k, 0] = tube_shear[i, k, 1] = tube_shear[i, k, 2] = 0.0
+                    for c in range(HISTORY):
+                        tube_shear[i, k, c] = 0.0
                     continue
                 a = r[i] - 0.5 * overlap
                 ax, ay, az = a * nx, a * ny, a * nz
@@ -292,6 +318,16 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
                     tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2], dt)
                 tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2] = sx, sy, sz
+                rr = wall_table[m, wm, P_RR]
+                if rr > 0.0:
+                    mx, my, mz = rolling_moment(
+                        tube_shear[i, k, 3], tube_shear[i, k, 4], tube_shear[i, k, 5],
+                        nx, ny, nz, -w[i, 0], -w[i, 1], -w[i, 2], ks * r[i] * r[i],
+                        rr * r[i] * kn * overlap, dt)
+                    tube_shear[i, k, 3], tube_shear[i, k, 4], tube_shear[i, k, 5] = mx, my, mz
+                    t[i, 0] += mx
+                    t[i, 1] += my
+                    t[i, 2] += mz
                 tf[i, k, 0], tf[i, k, 1], tf[i, k, 2] = fx, fy, fz
                 tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
                 f[i, 0] += fx

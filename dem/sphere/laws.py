@@ -86,5 +86,24 @@ def bonded_contact(overlap, kn, ks, area, cb_tens, cb_shears, nx, ny, nz, vx, vy
 
 
 @njit(inline="always", cache=True)
+def rolling_moment(mx, my, mz, nx, ny, nz, wx, wy, wz, kr, limit, dt):
+    """PFC3D's ``rrlinear`` rolling resistance, seen from particle i: the stored moment
+    (carried onto the new contact plane at its length, as the shear force is) grows by
+    kr·ω_b·dt, with ω_b the bending part of the other body's angular velocity relative
+    to i (normal part removed), and is capped at ``limit`` = rr_fric·R̄·Fn. Like PFC's
+    rrlinear it has no twisting term: spin about the normal meets no resistance."""
+    mx, my, mz = carry_shear(mx, my, mz, nx, ny, nz)
+    wn = wx * nx + wy * ny + wz * nz
+    mx += kr * (wx - wn * nx) * dt
+    my += kr * (wy - wn * ny) * dt
+    mz += kr * (wz - wn * nz) * dt
+    m = math.sqrt(mx * mx + my * my + mz * mz)
+    if m > limit:
+        scale = limit / m if m > 0.0 else 0.0
+        mx, my, mz = mx * scale, my * scale, mz * scale
+    return mx, my, mz
+
+
+@njit(inline="always", cache=True)
 def cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx

@@ -6,8 +6,9 @@ moving at a set velocity and each one a force gauge — gravity, local damping, 
 pair list with a skin and shear history carried across rebuilds, blow-up errors that
 say where, and a time step checked against the stability bound before any step runs.
 Contact bonds (PFC3D ``linearcbond``) are installed with :meth:`bond_touching`.
-ParaView snapshots: :mod:`.vtk`. Not yet here (issue 43): rolling resistance, Hertz,
-servo control, checkpoints.
+Rolling resistance (PFC3D ``rrlinear``, no twisting term, as PFC) acts where
+``rr_fric`` > 0. ParaView snapshots: :mod:`.vtk`. Not yet here (issue 43): Hertz, servo
+control, checkpoints, generation.
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
@@ -65,12 +66,12 @@ class SphereSimulation:
         self.tube_v = np.zeros((0, 3))
         self.tube_mat = np.zeros(0, np.int64)
         self.tube_force = np.zeros((0, 3))
-        self.tube_shear = np.zeros((0, 0, 3))
+        self.tube_shear = np.zeros((0, 0, K.HISTORY))
         self.pi = np.zeros(0, np.int64)
         self.pj = np.zeros(0, np.int64)
-        self.shear = np.zeros((0, 3))
+        self.shear = np.zeros((0, K.HISTORY))
         self.bonded = np.zeros(0, np.int8)
-        self.wall_shear = np.zeros((0, 0, 3))
+        self.wall_shear = np.zeros((0, 0, K.HISTORY))
         self.dt: float | None = None
         self.time = 0.0
         self.steps = 0
@@ -159,11 +160,12 @@ class SphereSimulation:
 
     def _tables(self):
         nm = len(self.materials)
-        table = np.zeros((nm, nm, 5))
+        table = np.zeros((nm, nm, 6))
         for a, ma in enumerate(self.materials):
             for b, mb in enumerate(self.materials):
                 table[a, b] = [MICRO_PARAMETERS[k].mix(getattr(ma, k), getattr(mb, k))
-                               for k in ("emod", "kratio", "fric", "cb_tens", "cb_shears")]
+                               for k in ("emod", "kratio", "fric", "cb_tens", "cb_shears",
+                                         "rr_fric")]
         return table
 
     def critical_timestep(self) -> float:
@@ -231,19 +233,20 @@ class SphereSimulation:
             self.shear, self.bonded = K.carry_history(self.pi, self.pj, self.shear,
                                                       self.bonded, pi, pj, self.r.size)
         else:
-            self.shear, self.bonded = np.zeros((pi.size, 3)), np.zeros(pi.size, np.int8)
+            self.shear = np.zeros((pi.size, K.HISTORY))
+            self.bonded = np.zeros(pi.size, np.int8)
         self.pi, self.pj = pi, pj
         nw = max(self.wall_p.shape[0], 1)
         if self.wall_shear.shape[:2] != (self.r.size, nw):
             old = self.wall_shear
-            self.wall_shear = np.zeros((self.r.size, nw, 3))
+            self.wall_shear = np.zeros((self.r.size, nw, K.HISTORY))
             if old.size:
                 a, b = min(old.shape[0], self.r.size), min(old.shape[1], nw)
                 self.wall_shear[:a, :b] = old[:a, :b]
         nt = max(self.tube_geom.shape[0], 1)
         if self.tube_shear.shape[:2] != (self.r.size, nt):
             old = self.tube_shear
-            self.tube_shear = np.zeros((self.r.size, nt, 3))
+            self.tube_shear = np.zeros((self.r.size, nt, K.HISTORY))
             if old.size:
                 a, b = min(old.shape[0], self.r.size), min(old.shape[1], nt)
                 self.tube_shear[:a, :b] = old[:a, :b]

@@ -296,3 +296,38 @@ def test_an_unbonded_pair_carries_no_tension():
     s.bonded[:] = 0
     s.run(10)
     assert np.allclose(s.shear, 0)
+
+
+# ---- rolling resistance (PFC3D rrlinear) ---------------------------------------------------
+
+def test_rolling_resistance_stops_a_rolling_sphere_at_five_sevenths_mu_r_g():
+    # rolling without slip against a full moment mu_r·r·m·g: (I + m r^2)·alpha = -M, so
+    # the sphere decelerates at (5/7)·mu_r·g and stops after v0^2 / (2·(5/7)·mu_r·g)
+    mu_r, g, v0 = 0.1, 9.81, 0.2
+    s = SphereSimulation([-2, -2, -1], [2, 2, 1], gravity=(0, 0, -g))
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.8, rr_fric=mu_r, damp=0.0))
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    s.add_spheres([[0, 0, R * 0.99]], R, material=m)
+    s.set_timestep(safety=0.05)
+    s.materials[m] = Material(emod=EMOD, kratio=1.5, fric=0.8, rr_fric=mu_r, damp=0.7)
+    s.run(20_000)  # settle onto the floor, damped
+    s.materials[m] = Material(emod=EMOD, kratio=1.5, fric=0.8, rr_fric=mu_r, damp=0.0)
+    x0 = s.x[0, 0]
+    s.v[0] = [v0, 0, 0]
+    s.w[0] = [0, v0 / R, 0]
+    a = 5 / 7 * mu_r * g
+    s.run(int(0.5 * v0 / a / s.dt))  # half-way in time: v = v0/2
+    assert s.v[0, 0] == pytest.approx(v0 / 2, rel=2e-2)
+    s.run(int(0.7 * v0 / a / s.dt))  # well past the stop: it rests
+    assert abs(s.v[0, 0]) < 0.02 * v0
+    assert s.x[0, 0] - x0 == pytest.approx(v0 ** 2 / (2 * a), rel=3e-2)
+
+
+def test_without_rolling_resistance_a_sphere_rolls_on():
+    s = SphereSimulation([-2, -2, -1], [2, 2, 1])
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.8, damp=0.0))
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    s.add_spheres([[0, 0, R * 0.99]], R, material=m, v=[[0.2, 0, 0]], w=[[0, 0.2 / R, 0]])
+    s.set_timestep(safety=0.05)
+    s.run(20_000)
+    assert s.v[0, 0] == pytest.approx(0.2, rel=2e-2)
