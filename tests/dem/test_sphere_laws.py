@@ -78,3 +78,22 @@ def test_a_snapshot_for_paraview_holds_radii_and_walls(tmp_path):
     assert rho == [0.082, 0.09]
     series = (tmp_path / "vtk" / "series.pvd").read_text()
     assert "t_0000_spheres.vtu" in series and 'timestep="0.5"' in series
+
+
+def test_a_random_packing_is_seeded_inside_its_box_and_overlaps_nothing():
+    import numpy as np
+    from scipy.spatial.distance import pdist, squareform
+
+    from jackdem.dem.sphere.generate import random_packing
+    lo, hi = [0, 0, 0], [0.2, 0.2, 0.3]
+    x, r = random_packing(lo, hi, 0.008, 0.012, solid_fraction=0.25, seed=4)
+    volume = 0.2 * 0.2 * 0.3
+    assert np.sum(4 / 3 * np.pi * r ** 3) / volume == pytest.approx(0.25, abs=0.01)
+    assert np.all(x - r[:, None] >= lo) and np.all(x + r[:, None] <= hi)
+    d = squareform(pdist(x))
+    np.fill_diagonal(d, np.inf)
+    assert np.all(d >= r[:, None] + r[None, :])
+    again = random_packing(lo, hi, 0.008, 0.012, solid_fraction=0.25, seed=4)
+    assert np.array_equal(again[0], x) and np.array_equal(again[1], r)
+    with pytest.raises(ValueError, match="jams"):
+        random_packing(lo, hi, 0.008, 0.012, solid_fraction=0.5)
