@@ -7,8 +7,9 @@ pair list with a skin and shear history carried across rebuilds, blow-up errors 
 say where, and a time step checked against the stability bound before any step runs.
 Contact bonds (PFC3D ``linearcbond``) are installed with :meth:`bond_touching`.
 Rolling resistance (PFC3D ``rrlinear``, no twisting term, as PFC) acts where
-``rr_fric`` > 0. ParaView snapshots: :mod:`.vtk`. Not yet here (issue 43): Hertz, servo
-control, checkpoints. Packings: :mod:`.generate` (random sequential addition).
+``rr_fric`` > 0. ParaView snapshots: :mod:`.vtk`. Checkpoints: :meth:`SphereSimulation.save` /
+:meth:`~SphereSimulation.load` (bit-identical continuation). Not yet here (issue 43): Hertz,
+servo control. Packings: :mod:`.generate` (random sequential addition).
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
@@ -292,6 +293,43 @@ class SphereSimulation:
                     f"step {self.steps}: sphere {where} left the domain at "
                     f"{self.x[where].round(4).tolist()} ({self.lo.tolist()}.."
                     f"{self.hi.tolist()}); check the walls and the time step")
+
+    # ---- checkpoints ------------------------------------------------------------------
+    #: the arrays a checkpoint holds: everything a step reads or carries
+    STATE_ARRAYS = ("x", "v", "w", "r", "mat", "fixed", "wall_p", "wall_n", "wall_v",
+                    "wall_mat", "wall_force", "tube_geom", "tube_v", "tube_mat",
+                    "tube_force", "pi", "pj", "shear", "bonded", "wall_shear", "tube_shear")
+
+    def save(self, path) -> None:
+        """Write the whole state (:mod:`jackdem.dem.checkpoint`, atomic): a run loaded from
+        it continues bit-identically, the pair list and its history included."""
+        from .. import checkpoint
+        if self._x_ref is None and self.r.size:
+            self._rebuild()  # the list a continued run must start from
+        arrays = {name: getattr(self, name) for name in self.STATE_ARRAYS}
+        arrays["x_ref"] = self._x_ref if self._x_ref is not None else np.zeros((0, 3))
+        meta = {"engine": "sphere3d", "lo": self.lo.tolist(), "hi": self.hi.tolist(),
+                "gravity": self.gravity.tolist(), "skin": self.skin, "dt": self.dt,
+                "time": self.time, "steps": self.steps, "rebuilds": self.rebuilds,
+                "materials": [m.to_dict() for m in self.materials]}
+        checkpoint.write(path, meta, arrays)
+
+    @classmethod
+    def load(cls, path) -> "SphereSimulation":
+        from .. import checkpoint
+        meta, arrays = checkpoint.read(path)
+        if meta.get("engine") != "sphere3d":
+            raise checkpoint.CheckpointError(
+                f"{path}: a checkpoint of the {meta.get('engine', '2D disc')} engine, not "
+                "of the 3D sphere engine")
+        sim = cls(meta["lo"], meta["hi"], gravity=meta["gravity"], skin=meta["skin"])
+        sim.materials = [Material(**m) for m in meta["materials"]]
+        for name in cls.STATE_ARRAYS:
+            setattr(sim, name, arrays[name])
+        sim._x_ref = arrays["x_ref"] if arrays["x_ref"].size else None
+        sim.dt, sim.time = meta["dt"], meta["time"]
+        sim.steps, sim.rebuilds = meta["steps"], meta["rebuilds"]
+        return sim
 
     # ---- measures ---------------------------------------------------------------------
     def kinetic_energy(self) -> float:

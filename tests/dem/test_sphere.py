@@ -331,3 +331,24 @@ def test_without_rolling_resistance_a_sphere_rolls_on():
     s.set_timestep(safety=0.05)
     s.run(20_000)
     assert s.v[0, 0] == pytest.approx(0.2, rel=2e-2)
+
+
+def test_a_run_continued_from_a_checkpoint_is_bit_identical(tmp_path):
+    def box():
+        s = _box(fric=0.5, damp=0.3, seed=5)
+        s.materials[0] = Material(emod=EMOD, kratio=1.5, fric=0.5, damp=0.3, cb_tens=1e5,
+                                  cb_shears=1e5, rr_fric=0.1)
+        s.set_timestep(safety=0.1)
+        s.run(500)
+        s.bond_touching()
+        return s
+    straight = box()
+    straight.run(3000)
+    first = box()
+    first.run(1000)
+    first.save(tmp_path / "state.npz")
+    resumed = SphereSimulation.load(tmp_path / "state.npz")
+    resumed.run(2000)
+    for name in ("x", "v", "w", "shear", "bonded", "wall_force"):
+        assert np.array_equal(getattr(resumed, name), getattr(straight, name)), name
+    assert resumed.steps == straight.steps

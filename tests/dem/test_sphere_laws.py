@@ -97,3 +97,10 @@ def test_a_random_packing_is_seeded_inside_its_box_and_overlaps_nothing():
     assert np.array_equal(again[0], x) and np.array_equal(again[1], r)
     with pytest.raises(ValueError, match="jams"):
         random_packing(lo, hi, 0.008, 0.012, solid_fraction=0.5)
+
+
+def test_a_2d_checkpoint_is_not_read_as_a_3d_one(tmp_path):
+    from jackdem.dem import checkpoint
+    checkpoint.write(tmp_path / "c.npz", {"time": 0.0}, {"x": __import__("numpy").zeros(3)})
+    with pytest.raises(checkpoint.CheckpointError, match="not of the 3D sphere engine"):
+        SphereSimulation.load(tmp_path / "c.npz")
