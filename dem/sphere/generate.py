@@ -63,3 +63,40 @@ def random_packing(lo, hi, rmin: float, rmax: float, solid_fraction: float = 0.3
         radii.append(r)
         solid += 4 / 3 * math.pi * r ** 3
     return np.array(centres).reshape(-1, 3), np.array(radii)
+
+
+def compressed_box(side: float, rmin: float, rmax: float, stress: float, material,
+                   seed: int = 0, fraction: float = 0.3, tolerance: float = 0.01,
+                   max_steps: int = 400_000, threads: int | None = None):
+    """A dense random packing: a random sequential addition in a cube of ``side`` (m)
+    squeezed by six servo-controlled planes to ``stress`` (Pa) on every face, run until
+    every face is within ``tolerance`` of it and the spheres are nearly still. Returns
+    the :class:`SphereSimulation` (no gravity), its planes 0–5 (x−, x+, y−, y+, z−, z+)."""
+    from .simulation import SphereSimulation
+    x, r = random_packing([0, 0, 0], [side] * 3, rmin, rmax, fraction, seed)
+    s = SphereSimulation([-side] * 3, [2 * side] * 3, gravity=(0.0, 0.0, 0.0))
+    m = s.material(material)
+    for axis in range(3):
+        for at, sign in ((0.0, 1.0), (side, -1.0)):
+            point, normal = np.zeros(3), np.zeros(3)
+            point[axis], normal[axis] = at, sign
+            s.add_plane(point, normal, material=m)
+    s.add_spheres(x, r, material=m)
+    s.set_timestep()
+    # the servo's top speed: a face closes at most 1 % of the sphere size per 100 steps
+    vmax = 0.01 * rmin / (100 * s.dt)
+    faces = [side * side] * 6
+    for k in range(6):
+        s.servo_plane(k, stress, faces[k], vmax)
+    while s.steps < max_steps:
+        s.run(2000, threads=threads)
+        length = [s.wall_p[2 * a + 1, a] - s.wall_p[2 * a, a] for a in range(3)]
+        faces = [length[(a + 1) % 3] * length[(a + 2) % 3] for a in range(3) for _ in (0, 1)]
+        for k in range(6):
+            s.servo[k, 2] = faces[k]  # the face shrinks as the box closes
+        errors = [abs(s.plane_stress(k, faces[k]) / stress - 1) for k in range(6)]
+        still = s.kinetic_energy() < 1e-6 * stress * float(np.prod(length))
+        if max(errors) < tolerance and still:
+            return s
+    raise RuntimeError(f"compressed_box: not at {stress:g} Pa within {tolerance:.0%} after "
+                       f"{max_steps} steps (face errors {', '.join(f'{e:.1%}' for e in errors)})")

@@ -24,6 +24,9 @@ from .laws import bonded_contact, cross, linear_contact, pair_kn, rolling_moment
 OK, NEEDS_REBUILD, ERR_NAN, ERR_ESCAPE = 0, 1, 2, 3
 GUARD_EVERY = 10
 P_EMOD, P_KRATIO, P_FRIC, P_CBT, P_CBS, P_RR = range(6)
+#: a plane's servo row: on (> 0), target stress (Pa, compressive), area (m²), vmax (m/s)
+S_ON, S_STRESS, S_AREA, S_VMAX = range(4)
+SERVO_ALPHA = 0.5
 #: a contact's history: shear force (0..2) and rolling moment (3..5), on particle i
 HISTORY = 6
 
@@ -160,7 +163,7 @@ def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
               pi, pj, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
-              wall_shear, wall_force, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
+              wall_shear, wall_force, servo, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
               gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
     NEEDS_REBUILD when a particle moved more than skin/2 since the list was built, or an
@@ -174,6 +177,7 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
     f = np.zeros((n, 3))
     t = np.zeros((n, 3))
     wf = np.zeros((n, max(nwall, 1), 3))
+    wk = np.zeros((n, max(nwall, 1)))  # each contact's kn, for the servo's gain
     ntube = tube_geom.shape[0]
     tf = np.zeros((n, max(ntube, 1), 3))
     half_skin2 = 0.25 * skin * skin
@@ -255,6 +259,7 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                         + (x[i, 2] - wall_p[k, 2]) * nwz)
                 overlap = r[i] - dist
                 wf[i, k, 0] = wf[i, k, 1] = wf[i, k, 2] = 0.0
+                wk[i, k] = 0.0
                 if overlap <= 0.0:
                     for c in range(HISTORY):
                         wall_shear[i, k, c] = 0.0
@@ -270,6 +275,7 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                 m = mat[i]
                 wm = wall_mat[k]
                 kn = wall_kn(wall_table[m, wm, P_EMOD], r[i])
+                wk[i, k] = kn
                 ks = kn / wall_table[m, wm, P_KRATIO]
                 fx, fy, fz, sx, sy, sz = linear_contact(
                     overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
@@ -354,6 +360,24 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     acc -= wf[i, k, d3]
                 wall_force[k, d3] = acc
         for k in range(nwall):
+            if servo[k, S_ON] > 0.0:
+                # PFC's servo: the wall moves along its normal at G·(target − measured)
+                # force, G = alpha·A/(Σkn·dt) (alpha = 0.5: half the correction a step
+                # could make), at most vmax
+                stiffness = 0.0
+                for i in range(n):
+                    stiffness += wk[i, k]
+                pushed = -(wall_force[k, 0] * wall_n[k, 0] + wall_force[k, 1] * wall_n[k, 1]
+                           + wall_force[k, 2] * wall_n[k, 2])
+                error = servo[k, S_STRESS] * servo[k, S_AREA] - pushed
+                vmax = servo[k, S_VMAX]
+                if stiffness > 0.0:
+                    speed = SERVO_ALPHA * error / (stiffness * dt)
+                    speed = min(max(speed, -vmax), vmax)
+                else:
+                    speed = vmax if error > 0.0 else -vmax
+                for d3 in range(3):
+                    wall_v[k, d3] = speed * wall_n[k, d3]
             for d3 in range(3):
                 wall_p[k, d3] += wall_v[k, d3] * dt
         for i in prange(n):

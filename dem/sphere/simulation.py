@@ -63,6 +63,7 @@ class SphereSimulation:
         self.wall_v = np.zeros((0, 3))
         self.wall_mat = np.zeros(0, np.int64)
         self.wall_force = np.zeros((0, 3))
+        self.servo = np.zeros((0, 4))
         self.tube_geom = np.zeros((0, 6))
         self.tube_v = np.zeros((0, 3))
         self.tube_mat = np.zeros(0, np.int64)
@@ -121,8 +122,29 @@ class SphereSimulation:
         self.wall_v = np.vstack([self.wall_v, np.asarray(velocity, float)])
         self.wall_mat = np.append(self.wall_mat, material)
         self.wall_force = np.vstack([self.wall_force, np.zeros(3)])
+        self.servo = np.vstack([self.servo, np.zeros(4)])
         self._x_ref = None
         return self.wall_p.shape[0] - 1
+
+    def servo_plane(self, k: int, stress: float, area: float, max_speed: float) -> None:
+        """Servo-control plane ``k``: it moves along its normal so that the spheres press
+        on it with ``stress`` (Pa, compressive) over ``area`` (m²; a plane has none of its
+        own: the face of the specimen it bounds), at most ``max_speed`` (m/s). The gain
+        is PFC's, 0.5·A/(Σkn·dt). ``stress`` = None switches the servo off (the plane
+        keeps its velocity)."""
+        if not 0 <= k < self.wall_p.shape[0]:
+            raise ValueError(f"servo_plane: plane {k} does not exist")
+        if stress is None:
+            self.servo[k, K.S_ON] = 0.0
+            return
+        for name, value in (("stress", stress), ("area", area), ("max_speed", max_speed)):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"servo_plane {name} = {value!r}: allowed > 0")
+        self.servo[k] = [1.0, stress, area, max_speed]
+
+    def plane_stress(self, k: int, area: float) -> float:
+        """The compressive stress (Pa) the spheres put on plane ``k`` over ``area``."""
+        return float(-self.wall_force[k] @ self.wall_n[k] / area)
 
     def add_tube(self, centre, inner_radius: float, outer_radius: float, bottom: float,
                  top: float, material: int = 0, velocity=(0.0, 0.0, 0.0)) -> int:
@@ -275,7 +297,7 @@ class SphereSimulation:
                 left, self.dt, self.x, self.v, self.w, self.r, mass, inertia, damp,
                 self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj, self.shear,
                 self.bonded, table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
-                self.wall_shear, self.wall_force, self.tube_geom, self.tube_v,
+                self.wall_shear, self.wall_force, self.servo, self.tube_geom, self.tube_v,
                 self.tube_mat, self.tube_shear, self.tube_force, self.gravity, self.lo,
                 self.hi)
             self.steps += done
@@ -297,7 +319,7 @@ class SphereSimulation:
     # ---- checkpoints ------------------------------------------------------------------
     #: the arrays a checkpoint holds: everything a step reads or carries
     STATE_ARRAYS = ("x", "v", "w", "r", "mat", "fixed", "wall_p", "wall_n", "wall_v",
-                    "wall_mat", "wall_force", "tube_geom", "tube_v", "tube_mat",
+                    "wall_mat", "wall_force", "servo", "tube_geom", "tube_v", "tube_mat",
                     "tube_force", "pi", "pj", "shear", "bonded", "wall_shear", "tube_shear")
 
     def save(self, path) -> None:

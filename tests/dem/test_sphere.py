@@ -352,3 +352,20 @@ def test_a_run_continued_from_a_checkpoint_is_bit_identical(tmp_path):
     for name in ("x", "v", "w", "shear", "bonded", "wall_force"):
         assert np.array_equal(getattr(resumed, name), getattr(straight, name)), name
     assert resumed.steps == straight.steps
+
+
+def test_servo_planes_squeeze_a_random_packing_to_its_target_stress():
+    from jackdem.dem.sphere.generate import compressed_box
+    stress = 50e3
+    s = compressed_box(0.1, 0.004, 0.006, stress,
+                       Material(emod=5e7, kratio=1.5, fric=0.3, damp=0.7), seed=1)
+    length = [s.wall_p[2 * a + 1, a] - s.wall_p[2 * a, a] for a in range(3)]
+    for a in range(3):
+        face = length[(a + 1) % 3] * length[(a + 2) % 3]
+        for k in (2 * a, 2 * a + 1):
+            assert s.plane_stress(k, face) == pytest.approx(stress, rel=0.01)
+    solid = np.sum(4 / 3 * np.pi * s.r ** 3) / np.prod(length)
+    # denser than random addition can place (0.38) and not above random close packing
+    # (0.64); friction 0.3 and the walls of a box only ten sphere sizes across keep it
+    # near 0.54
+    assert 0.5 < solid < 0.64
