@@ -8,8 +8,9 @@ say where, and a time step checked against the stability bound before any step r
 Contact bonds (PFC3D ``linearcbond``) are installed with :meth:`bond_touching`.
 Rolling resistance (PFC3D ``rrlinear``, no twisting term, as PFC) acts where
 ``rr_fric`` > 0. ParaView snapshots: :mod:`.vtk`. Checkpoints: :meth:`SphereSimulation.save` /
-:meth:`~SphereSimulation.load` (bit-identical continuation). Not yet here (issue 43): Hertz,
-servo control. Packings: :mod:`.generate` (random sequential addition).
+:meth:`~SphereSimulation.load` (bit-identical continuation). Servo-controlled planes:
+:meth:`SphereSimulation.servo_plane`. Not yet here (issue 43): the Hertz law. Packings:
+:mod:`.generate` (random sequential addition, and a box squeezed by servo planes).
 
 Materials are the 2D engine's :class:`jackdem.dem.Material` (one declaration of every
 micro-parameter); only the contact-area rule differs by dimension (A = π·R̄² here).
