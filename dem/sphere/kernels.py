@@ -2,11 +2,11 @@
 plane walls, summation, leapfrog with local damping).
 
 Forces are summed without atomics and in an order that does not depend on the thread
-count: each pair's force is computed in parallel into the pair's own row, then added to
-its two particles in pair order by one thread; each particle's wall contacts are its
-own, and a wall's reaction is summed over particles in index order. The same numbers on
-one thread or many. (The 2D engine's blocked gather, which also parallelises the sum,
-is the step to take when the 3D engine needs its speed.)
+count: each pair's force is computed in parallel into the pair's own row, then every
+particle adds the rows of its own pairs in pair order (CSR incidence, :func:`incidence`),
+in parallel over particles; each particle's wall contacts are its own, and a wall's
+reaction is summed over particles in index order. The same numbers on one thread or
+many.
 
 Time integration is PFC's centred difference, as in 2D: v(t+dt/2) = v(t−dt/2) +
 (F + F_damp)/m·dt, x(t+dt) = x(t) + v(t+dt/2)·dt, with local damping F_damp =
@@ -106,6 +106,28 @@ def build_pairs(x, r, skin, lo, hi):
 
 
 @njit(cache=True)
+def incidence(pi, pj, n):
+    """Each particle's pairs in pair order (CSR: ``ptr`` (n + 1), ``pair``, ``role`` 0 where
+    it is the pair's i, 1 where it is j), so that every particle sums its own contacts in
+    parallel, in an order that does not depend on the thread count."""
+    count = np.zeros(n + 1, np.int64)
+    for p in range(pi.shape[0]):
+        count[pi[p] + 1] += 1
+        count[pj[p] + 1] += 1
+    for i in range(n):
+        count[i + 1] += count[i]
+    fill = count[:-1].copy()
+    pair = np.empty(2 * pi.shape[0], np.int64)
+    role = np.empty(2 * pi.shape[0], np.int8)
+    for p in range(pi.shape[0]):
+        for who, k in ((0, pi[p]), (1, pj[p])):
+            pair[fill[k]] = p
+            role[fill[k]] = who
+            fill[k] += 1
+    return count, pair, role
+
+
+@njit(cache=True)
 def carry_history(old_i, old_j, old_shear, old_bonded, new_i, new_j, n):
     """The history (shear force, rolling moment) and bond state of every new pair that
     was a pair before (keys i·n + j, both lists ascending); zero for new ones."""
@@ -162,7 +184,7 @@ def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
 
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
-              pi, pj, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
+              pi, pj, inc_ptr, inc_pair, inc_role, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
               wall_shear, wall_force, servo, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
               gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
@@ -241,17 +263,20 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                 tjx, tjy, tjz = tjx - mx, tjy - my, tjz - mz
             pti[p, 0], pti[p, 1], pti[p, 2] = tix, tiy, tiz
             ptj[p, 0], ptj[p, 1], ptj[p, 2] = tjx, tjy, tjz
-        for i in range(n):
+        for i in prange(n):  # each particle sums its own pairs, in pair order
             for d3 in range(3):
                 f[i, d3] = 0.0
                 t[i, d3] = 0.0
-        for p in range(npair):  # pair order: the same sums on any thread count
-            i, j = pi[p], pj[p]
-            for d3 in range(3):
-                f[i, d3] += pf[p, d3]
-                f[j, d3] -= pf[p, d3]
-                t[i, d3] += pti[p, d3]
-                t[j, d3] += ptj[p, d3]
+            for q in range(inc_ptr[i], inc_ptr[i + 1]):
+                p = inc_pair[q]
+                if inc_role[q] == 0:
+                    for d3 in range(3):
+                        f[i, d3] += pf[p, d3]
+                        t[i, d3] += pti[p, d3]
+                else:
+                    for d3 in range(3):
+                        f[i, d3] -= pf[p, d3]
+                        t[i, d3] += ptj[p, d3]
         for i in prange(n):
             for k in range(nwall):
                 nwx, nwy, nwz = wall_n[k, 0], wall_n[k, 1], wall_n[k, 2]

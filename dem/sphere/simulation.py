@@ -80,6 +80,7 @@ class SphereSimulation:
         self.steps = 0
         self.rebuilds = 0
         self._x_ref = None
+        self._incidence = None  # each sphere's pairs (kernels.incidence), per pair list
 
     # ---- set-up -----------------------------------------------------------------------
     def material(self, material: Material) -> int:
@@ -260,6 +261,7 @@ class SphereSimulation:
             self.shear = np.zeros((pi.size, K.HISTORY))
             self.bonded = np.zeros(pi.size, np.int8)
         self.pi, self.pj = pi, pj
+        self._incidence = K.incidence(pi, pj, self.r.size)
         nw = max(self.wall_p.shape[0], 1)
         if self.wall_shear.shape[:2] != (self.r.size, nw):
             old = self.wall_shear
@@ -294,9 +296,12 @@ class SphereSimulation:
         while left > 0:
             if self._x_ref is None:
                 self._rebuild()
+            if self._incidence is None:  # a loaded checkpoint's list
+                self._incidence = K.incidence(self.pi, self.pj, self.r.size)
             status, done, where = K.run_steps(
                 left, self.dt, self.x, self.v, self.w, self.r, mass, inertia, damp,
-                self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj, self.shear,
+                self.mat, self.fixed, self._x_ref, self.skin, self.pi, self.pj,
+                *self._incidence, self.shear,
                 self.bonded, table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
                 self.wall_shear, self.wall_force, self.servo, self.tube_geom, self.tube_v,
                 self.tube_mat, self.tube_shear, self.tube_force, self.gravity, self.lo,
