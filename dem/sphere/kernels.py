@@ -185,7 +185,7 @@ def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
               pi, pj, inc_ptr, inc_pair, inc_role, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
-              wall_shear, wall_force, servo, tube_geom, tube_v, tube_mat, tube_shear, tube_force,
+              wall_shear, wall_force, servo, tube_geom, tube_v, tube_mat, tube_shear, tube_force, tf,
               gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
     NEEDS_REBUILD when a particle moved more than skin/2 since the list was built, or an
@@ -201,7 +201,6 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
     wf = np.zeros((n, max(nwall, 1), 3))
     wk = np.zeros((n, max(nwall, 1)))  # each contact's kn, for the servo's gain
     ntube = tube_geom.shape[0]
-    tf = np.zeros((n, max(ntube, 1), 3))
     half_skin2 = 0.25 * skin * skin
     for step in range(nsteps):
         for p in prange(npair):

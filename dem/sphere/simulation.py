@@ -70,6 +70,9 @@ class SphereSimulation:
         self.tube_mat = np.zeros(0, np.int64)
         self.tube_force = np.zeros((0, 3))
         self.tube_shear = np.zeros((0, 0, K.HISTORY))
+        #: (n, tubes, 3): the force each sphere puts on each tube in the last step (N),
+        #: so that a tube's force can be split by face (:meth:`tube_force_parts`)
+        self.tube_contact_force = np.zeros((0, 0, 3))
         self.pi = np.zeros(0, np.int64)
         self.pj = np.zeros(0, np.int64)
         self.shear = np.zeros((0, K.HISTORY))
@@ -193,6 +196,35 @@ class SphereSimulation:
                                          "rr_fric")]
         return table
 
+    def _tube_contacts(self) -> np.ndarray:
+        shape = (self.r.size, max(self.tube_geom.shape[0], 1), 3)
+        if self.tube_contact_force.shape != shape:
+            self.tube_contact_force = np.zeros(shape)
+        return self.tube_contact_force
+
+    def tube_force_parts(self, k: int) -> dict[str, np.ndarray]:
+        """Tube ``k``'s force (what the spheres put on it in the last step, N) split by the
+        part each sphere touches: ``inner`` and ``outer`` face, ``bottom`` and ``top``
+        annulus. A contact at a rim counts with the annulus it bounds (a pile's tip force
+        is its annulus and its rims). For a pile: inner shaft friction is
+        ``parts["inner"][2]``, outer ``parts["outer"][2]``, the tip ``parts["bottom"][2]``."""
+        cx, cy, ri, ro, z0, z1 = self.tube_geom[k]
+        rho = np.hypot(self.x[:, 0] - cx, self.x[:, 1] - cy)
+        z = self.x[:, 2]
+        force = -self.tube_contact_force[:, k]  # stored as the force on the sphere
+        below, above = z < z0, z > z1
+        side = ~below & ~above
+        parts = {"inner": side & (rho < ri), "outer": side & (rho > ro),
+                 "bottom": below, "top": above}
+        out = {name: force[mask].sum(axis=0) for name, mask in parts.items()}
+        # a centre inside the wall itself: with the nearest face's part
+        inside = side & (rho >= ri) & (rho <= ro)
+        for i in np.nonzero(inside)[0]:
+            gaps = {"inner": rho[i] - ri, "outer": ro - rho[i], "bottom": z[i] - z0,
+                    "top": z1 - z[i]}
+            out[min(gaps, key=gaps.get)] += force[i]
+        return out
+
     def critical_timestep(self) -> float:
         """min over spheres of sqrt(m/k) with k the stiffest contact it can have: with a
         sphere of its own size (normal) or with a wall."""
@@ -304,7 +336,8 @@ class SphereSimulation:
                 *self._incidence, self.shear,
                 self.bonded, table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
                 self.wall_shear, self.wall_force, self.servo, self.tube_geom, self.tube_v,
-                self.tube_mat, self.tube_shear, self.tube_force, self.gravity, self.lo,
+                self.tube_mat, self.tube_shear, self.tube_force, self._tube_contacts(),
+                self.gravity, self.lo,
                 self.hi)
             self.steps += done
             self.time += done * self.dt

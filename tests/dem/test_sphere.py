@@ -369,3 +369,22 @@ def test_servo_planes_squeeze_a_random_packing_to_its_target_stress():
     # (0.64); friction 0.3 and the walls of a box only ten sphere sizes across keep it
     # near 0.54
     assert 0.5 < solid < 0.64
+
+
+def test_a_tube_force_splits_into_its_faces_and_annuli():
+    # a pile 180 mm across: one sphere rests on its top annulus, another (kinematic, at
+    # rest) presses its inner face with a 0.1 mm overlap
+    g = 9.81
+    s, m = _tube_sim(gravity=(0.0, 0.0, -g))
+    s.materials[m] = Material(emod=EMOD, kratio=1.5, fric=0.5, damp=0.7)
+    s.add_tube((0, 0), 0.082, 0.09, -0.5, 0.0, material=m)
+    s.add_spheres([[0.086, 0.0, R], [0.082 - R + 1e-4, 0.0, -0.25]], R, material=m)
+    s.fix_velocity([1])
+    s.set_timestep(safety=0.1)
+    s.run(40_000)
+    parts = s.tube_force_parts(0)
+    np.testing.assert_allclose(parts["top"], [0, 0, -s.mass[0] * g], rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(parts["inner"], [math.pi * R * EMOD * 1e-4, 0, 0], rtol=1e-9)
+    for name in ("outer", "bottom"):
+        np.testing.assert_allclose(parts[name], 0.0, atol=1e-12)
+    np.testing.assert_allclose(sum(parts.values()), s.tube_force[0], rtol=1e-12, atol=1e-12)
