@@ -85,3 +85,12 @@ def test_small_band_end_to_end(tmp_path):
     # resumable: a second call reruns nothing
     again = run_band(config, make_executor(1, None), progress=False)
     assert again["timings_s"]["runs_done"] == 0
+
+
+def test_run_takes_a_band_of_two_or_more_draws():
+    from jackdem.pipeline.run import RunConfig
+    assert RunConfig(band_draws=4).band_draws == 4
+    with pytest.raises(ValueError, match="--band 1"):
+        RunConfig(band_draws=1)
+    with pytest.raises(ValueError, match="--band -2"):
+        RunConfig(band_draws=-2)
