@@ -129,8 +129,8 @@ def test_a_warning_prints_as_one_line_in_the_log_format():
         configure(NORMAL, stream=stream)
         warnings.warn("h.jsonl: line(s) 3 are not records;\nkept aside", JournalWarning)
     finally:
-        warnings.showwarning = saved
         configure(NORMAL)
+        warnings.showwarning = saved  # after configure, which installs the one-line form
     assert stream.getvalue() == ("warning (JournalWarning): h.jsonl: line(s) 3 are not records; "
                                  "kept aside\n")
 
