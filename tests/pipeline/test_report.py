@@ -215,8 +215,10 @@ def test_run_diagnose_gives_the_field_diagnosis_this_runs_calibration(tmp_path, 
         (c, "test", params, 2, str(out / "discrepancy" / f"field-{c}")) for c in "ab"]
     for a in calls:  # the measured curves it is given are the condition's field piles
         assert read_measured(a.measured, "pile", a.condition).condition == a.condition
-    assert main(["run", "--diagnose", "-1", "--out", str(out)]) == 2
-    assert "--diagnose -1" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as refused:  # refused by the option's own type
+        main(["run", "--diagnose", "-1", "--out", str(out)])
+    assert refused.value.code == 2
+    assert "argument --diagnose: must be >= 0, got -1" in capsys.readouterr().err
 
 
 def test_a_named_effect_on_its_range_bound_is_said_so_in_the_section():
