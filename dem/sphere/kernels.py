@@ -184,9 +184,9 @@ def tube_contact(px, py, pz, r, cx, cy, ri, ro, z0, z1):
 
 @njit(parallel=True, cache=True)
 def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, skin,
-              pi, pj, inc_ptr, inc_pair, inc_role, shear, bonded, pair_table, wall_p, wall_n, wall_v, wall_mat, wall_table,
-              wall_shear, wall_force, servo, tube_geom, tube_v, tube_mat, tube_shear, tube_force, tf,
-              gravity, lo, hi):
+              pi, pj, inc_ptr, inc_pair, inc_role, shear, bonded, pair_table,
+              wall_p, wall_n, wall_v, wall_mat, wall_table, wall_shear, wall_force, servo,
+              tube_geom, tube_v, tube_mat, tube_shear, tube_force, tf, gravity, lo, hi):
     """Advance ``nsteps``; returns (status, steps done, particle). Stops early with
     NEEDS_REBUILD when a particle moved more than skin/2 since the list was built, or an
     error status (NaN, a particle outside [lo, hi]) naming the particle."""
