@@ -375,7 +375,9 @@ def _add_band_parser(sub) -> None:
                       help="final tip depth in m (default: the preset's)")
     band.add_argument("--draw-seed", type=seed_int, default=0, help="seed of the ridge search")
     add_executor_options(band, "pile runs")
-    band.add_argument("--out", default="jackdem-out/band", help="output folder")
+    band.add_argument("--out", default="jackdem-out/band",
+                      help="output folder (RUN/band of a 'jackdem run' folder puts the split "
+                           "into that run's report)")
     band.add_argument("--cache", default=None,
                       help="settled-container cache folder (default: $JACKDEM_CACHE or "
                            "jackdem-out/cache)")
