@@ -19,7 +19,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .laws import bonded_contact, cross, linear_contact, pair_kn, rolling_moment, wall_kn
+from .laws import (bonded_contact, cross, linear_contact, pair_kn, rolling_moment,
+                   wall_contact)
 
 OK, NEEDS_REBUILD, ERR_NAN, ERR_ESCAPE = 0, 1, 2, 3
 GUARD_EVERY = 10
@@ -290,36 +291,26 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     continue
                 # n from the particle to the wall; the contact point mid-overlap
                 nx, ny, nz = -nwx, -nwy, -nwz
-                a = r[i] - 0.5 * overlap
-                ax, ay, az = a * nx, a * ny, a * nz
-                wix, wiy, wiz = cross(w[i, 0], w[i, 1], w[i, 2], ax, ay, az)
-                vx = wall_v[k, 0] - v[i, 0] - wix
-                vy = wall_v[k, 1] - v[i, 1] - wiy
-                vz = wall_v[k, 2] - v[i, 2] - wiz
-                m = mat[i]
-                wm = wall_mat[k]
-                kn = wall_kn(wall_table[m, wm, P_EMOD], r[i])
+                m, wm = mat[i], wall_mat[k]
+                (fx, fy, fz, tx, ty, tz, mx, my, mz, kn, h0, h1, h2, h3, h4,
+                 h5) = wall_contact(overlap, nx, ny, nz, r[i], v[i, 0], v[i, 1], v[i, 2],
+                                    w[i, 0], w[i, 1], w[i, 2], wall_v[k, 0], wall_v[k, 1],
+                                    wall_v[k, 2], wall_table[m, wm, P_EMOD],
+                                    wall_table[m, wm, P_KRATIO], wall_table[m, wm, P_FRIC],
+                                    wall_table[m, wm, P_RR], wall_shear[i, k, 0], wall_shear[i, k, 1],
+                                    wall_shear[i, k, 2], wall_shear[i, k, 3], wall_shear[i, k, 4],
+                                    wall_shear[i, k, 5], dt)
                 wk[i, k] = kn
-                ks = kn / wall_table[m, wm, P_KRATIO]
-                fx, fy, fz, sx, sy, sz = linear_contact(
-                    overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
-                    wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2], dt)
-                wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2] = sx, sy, sz
-                rr = wall_table[m, wm, P_RR]
-                if rr > 0.0:
-                    mx, my, mz = rolling_moment(
-                        wall_shear[i, k, 3], wall_shear[i, k, 4], wall_shear[i, k, 5],
-                        nx, ny, nz, -w[i, 0], -w[i, 1], -w[i, 2], ks * r[i] * r[i],
-                        rr * r[i] * kn * overlap, dt)
-                    wall_shear[i, k, 3], wall_shear[i, k, 4], wall_shear[i, k, 5] = mx, my, mz
-                    t[i, 0] += mx
-                    t[i, 1] += my
-                    t[i, 2] += mz
+                wall_shear[i, k, 0], wall_shear[i, k, 1], wall_shear[i, k, 2] = h0, h1, h2
+                wall_shear[i, k, 3], wall_shear[i, k, 4], wall_shear[i, k, 5] = h3, h4, h5
                 wf[i, k, 0], wf[i, k, 1], wf[i, k, 2] = fx, fy, fz
-                tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
+                # the rolling moment first, then the force's torque: the old sum order
                 f[i, 0] += fx
                 f[i, 1] += fy
                 f[i, 2] += fz
+                t[i, 0] += mx
+                t[i, 1] += my
+                t[i, 2] += mz
                 t[i, 0] += tx
                 t[i, 1] += ty
                 t[i, 2] += tz
@@ -334,35 +325,25 @@ def run_steps(nsteps, dt, x, v, w, r, mass, inertia, damp, mat, fixed, x_ref, sk
                     for c in range(HISTORY):
                         tube_shear[i, k, c] = 0.0
                     continue
-                a = r[i] - 0.5 * overlap
-                ax, ay, az = a * nx, a * ny, a * nz
-                wix, wiy, wiz = cross(w[i, 0], w[i, 1], w[i, 2], ax, ay, az)
-                vx = tube_v[k, 0] - v[i, 0] - wix
-                vy = tube_v[k, 1] - v[i, 1] - wiy
-                vz = tube_v[k, 2] - v[i, 2] - wiz
-                m = mat[i]
-                wm = tube_mat[k]
-                kn = wall_kn(wall_table[m, wm, P_EMOD], r[i])
-                ks = kn / wall_table[m, wm, P_KRATIO]
-                fx, fy, fz, sx, sy, sz = linear_contact(
-                    overlap, kn, ks, wall_table[m, wm, P_FRIC], nx, ny, nz, vx, vy, vz,
-                    tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2], dt)
-                tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2] = sx, sy, sz
-                rr = wall_table[m, wm, P_RR]
-                if rr > 0.0:
-                    mx, my, mz = rolling_moment(
-                        tube_shear[i, k, 3], tube_shear[i, k, 4], tube_shear[i, k, 5],
-                        nx, ny, nz, -w[i, 0], -w[i, 1], -w[i, 2], ks * r[i] * r[i],
-                        rr * r[i] * kn * overlap, dt)
-                    tube_shear[i, k, 3], tube_shear[i, k, 4], tube_shear[i, k, 5] = mx, my, mz
-                    t[i, 0] += mx
-                    t[i, 1] += my
-                    t[i, 2] += mz
+                m, wm = mat[i], tube_mat[k]
+                (fx, fy, fz, tx, ty, tz, mx, my, mz, kn, h0, h1, h2, h3, h4,
+                 h5) = wall_contact(overlap, nx, ny, nz, r[i], v[i, 0], v[i, 1], v[i, 2],
+                                    w[i, 0], w[i, 1], w[i, 2], tube_v[k, 0], tube_v[k, 1],
+                                    tube_v[k, 2], wall_table[m, wm, P_EMOD],
+                                    wall_table[m, wm, P_KRATIO], wall_table[m, wm, P_FRIC],
+                                    wall_table[m, wm, P_RR], tube_shear[i, k, 0], tube_shear[i, k, 1],
+                                    tube_shear[i, k, 2], tube_shear[i, k, 3], tube_shear[i, k, 4],
+                                    tube_shear[i, k, 5], dt)
+                tube_shear[i, k, 0], tube_shear[i, k, 1], tube_shear[i, k, 2] = h0, h1, h2
+                tube_shear[i, k, 3], tube_shear[i, k, 4], tube_shear[i, k, 5] = h3, h4, h5
                 tf[i, k, 0], tf[i, k, 1], tf[i, k, 2] = fx, fy, fz
-                tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
+                # the rolling moment first, then the force's torque: the old sum order
                 f[i, 0] += fx
                 f[i, 1] += fy
                 f[i, 2] += fz
+                t[i, 0] += mx
+                t[i, 1] += my
+                t[i, 2] += mz
                 t[i, 0] += tx
                 t[i, 1] += ty
                 t[i, 2] += tz

@@ -45,16 +45,24 @@ def carry_shear(sx, sy, sz, nx, ny, nz):
 
 
 @njit(inline="always", cache=True)
-def linear_contact(overlap, kn, ks, fric, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt):
-    """One linear contact, seen from particle i (n points from i to the other body, v is
-    the other body's velocity relative to i at the contact point, s the stored shear
-    force on i): the force on i and the new stored shear force."""
+def shear_increment(ks, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt):
+    """The stored shear force carried onto the plane of n, plus ks·v_t·dt (v_t: the
+    tangential part of the relative velocity v)."""
     vn = vx * nx + vy * ny + vz * nz
     tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
     sx, sy, sz = carry_shear(sx, sy, sz, nx, ny, nz)
     sx += ks * tx * dt
     sy += ks * ty * dt
     sz += ks * tz * dt
+    return sx, sy, sz
+
+
+@njit(inline="always", cache=True)
+def linear_contact(overlap, kn, ks, fric, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt):
+    """One linear contact, seen from particle i (n points from i to the other body, v is
+    the other body's velocity relative to i at the contact point, s the stored shear
+    force on i): the force on i and the new stored shear force."""
+    sx, sy, sz = shear_increment(ks, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt)
     fn = kn * overlap
     limit = fric * fn
     s = math.sqrt(sx * sx + sy * sy + sz * sz)
@@ -73,12 +81,7 @@ def bonded_contact(overlap, kn, ks, area, cb_tens, cb_shears, nx, ny, nz, vx, vy
     |Fs| > cb_shears·A (A = π·R̄²). Returns the force on i, the new shear force and
     whether the bond still holds; a broken bond's force this step is the unbonded one
     (the caller applies it)."""
-    vn = vx * nx + vy * ny + vz * nz
-    tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
-    sx, sy, sz = carry_shear(sx, sy, sz, nx, ny, nz)
-    sx += ks * tx * dt
-    sy += ks * ty * dt
-    sz += ks * tz * dt
+    sx, sy, sz = shear_increment(ks, nx, ny, nz, vx, vy, vz, sx, sy, sz, dt)
     fn = kn * overlap  # < 0: tension
     if -fn > cb_tens * area or math.sqrt(sx * sx + sy * sy + sz * sz) > cb_shears * area:
         return 0.0, 0.0, 0.0, sx, sy, sz, False
@@ -102,6 +105,31 @@ def rolling_moment(mx, my, mz, nx, ny, nz, wx, wy, wz, kr, limit, dt):
         scale = limit / m if m > 0.0 else 0.0
         mx, my, mz = mx * scale, my * scale, mz * scale
     return mx, my, mz
+
+
+@njit(inline="always", cache=True)
+def wall_contact(overlap, nx, ny, nz, r, vx, vy, vz, wx, wy, wz, wvx, wvy, wvz, emod, kratio,
+                 fric, rr, h0, h1, h2, h3, h4, h5, dt):
+    """A sphere (radius r, velocity v, spin w) against a rigid wall moving at wv, at the
+    contact of ``overlap`` and normal n (sphere to wall), with the stored history h
+    (shear force h0..h2, rolling moment h3..h5): the force on the sphere, the torque of
+    that force about its centre, the rolling moment (zero when rr = 0), kn and the new
+    history. One rule for planes and tubes."""
+    a = r - 0.5 * overlap  # the contact point is mid-overlap
+    ax, ay, az = a * nx, a * ny, a * nz
+    sx_, sy_, sz_ = cross(wx, wy, wz, ax, ay, az)
+    kn = wall_kn(emod, r)
+    ks = kn / kratio
+    fx, fy, fz, h0, h1, h2 = linear_contact(overlap, kn, ks, fric, nx, ny, nz,
+                                            wvx - vx - sx_, wvy - vy - sy_, wvz - vz - sz_,
+                                            h0, h1, h2, dt)
+    mx = my = mz = 0.0
+    if rr > 0.0:
+        mx, my, mz = rolling_moment(h3, h4, h5, nx, ny, nz, -wx, -wy, -wz, ks * r * r,
+                                    rr * r * kn * overlap, dt)
+        h3, h4, h5 = mx, my, mz
+    tx, ty, tz = cross(ax, ay, az, fx, fy, fz)
+    return fx, fy, fz, tx, ty, tz, mx, my, mz, kn, h0, h1, h2, h3, h4, h5
 
 
 @njit(inline="always", cache=True)

@@ -36,6 +36,19 @@ DEFAULT_SAFETY = 0.2
 MAX_SAFETY = 0.5
 
 
+def _resized(history: np.ndarray, spheres: int, walls: int) -> np.ndarray:
+    """A (spheres, walls, HISTORY) contact history, keeping what the old one held when
+    spheres or walls were added."""
+    shape = (spheres, max(walls, 1), K.HISTORY)
+    if history.shape == shape:
+        return history
+    out = np.zeros(shape)
+    if history.size:
+        a, b = min(history.shape[0], spheres), min(history.shape[1], shape[1])
+        out[:a, :b] = history[:a, :b]
+    return out
+
+
 class SphereSimulation:
     """Spheres with linear contacts in a box of plane walls.
 
@@ -294,20 +307,8 @@ class SphereSimulation:
             self.bonded = np.zeros(pi.size, np.int8)
         self.pi, self.pj = pi, pj
         self._incidence = K.incidence(pi, pj, self.r.size)
-        nw = max(self.wall_p.shape[0], 1)
-        if self.wall_shear.shape[:2] != (self.r.size, nw):
-            old = self.wall_shear
-            self.wall_shear = np.zeros((self.r.size, nw, K.HISTORY))
-            if old.size:
-                a, b = min(old.shape[0], self.r.size), min(old.shape[1], nw)
-                self.wall_shear[:a, :b] = old[:a, :b]
-        nt = max(self.tube_geom.shape[0], 1)
-        if self.tube_shear.shape[:2] != (self.r.size, nt):
-            old = self.tube_shear
-            self.tube_shear = np.zeros((self.r.size, nt, K.HISTORY))
-            if old.size:
-                a, b = min(old.shape[0], self.r.size), min(old.shape[1], nt)
-                self.tube_shear[:a, :b] = old[:a, :b]
+        self.wall_shear = _resized(self.wall_shear, self.r.size, self.wall_p.shape[0])
+        self.tube_shear = _resized(self.tube_shear, self.r.size, self.tube_geom.shape[0])
         self._x_ref = self.x.copy()
         self.rebuilds += 1
 
