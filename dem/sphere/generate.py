@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 #: random sequential addition of spheres jams near this solid fraction (Torquato 2006)
 RSA_JAMMING = 0.38
@@ -100,3 +101,122 @@ def compressed_box(side: float, rmin: float, rmax: float, stress: float, materia
             return s
     raise RuntimeError(f"compressed_box: not at {stress:g} Pa within {tolerance:.0%} after "
                        f"{max_steps} steps (face errors {', '.join(f'{e:.1%}' for e in errors)})")
+
+
+@njit(cache=True)
+def _rsa_annulus(centres, radii, count, head, nxt, lo, cell, dims, cx, cy, rho0, rho1,
+                 z0, z1, rmin, rmax, rlargest, volume_goal, seed, attempts):
+    """Random sequential addition into the ring rho0 <= ρ <= rho1, z0 <= z <= z1 (every
+    sphere wholly inside it), against the spheres already in ``centres`` (cell lists
+    ``head``/``nxt``; ``rlargest``: the largest radius any ring has); returns the new
+    count."""
+    np.random.seed(seed)
+    volume, misses = 0.0, 0
+    reach = int(math.ceil((rmax + rlargest) / cell))
+    while volume < volume_goal and misses < attempts and count < radii.size:
+        r = rmin + (rmax - rmin) * np.random.random()
+        # a point uniform in the ring's area: ρ² uniform
+        lo2, hi2 = (rho0 + r) ** 2 if rho0 > 0.0 else 0.0, (rho1 - r) ** 2
+        if hi2 <= lo2 or z1 - z0 <= 2.0 * r:
+            return count
+        rho = math.sqrt(lo2 + (hi2 - lo2) * np.random.random())
+        angle = 2.0 * math.pi * np.random.random()
+        px, py = cx + rho * math.cos(angle), cy + rho * math.sin(angle)
+        pz = z0 + r + (z1 - z0 - 2.0 * r) * np.random.random()
+        ix = int((px - lo[0]) / cell)
+        iy = int((py - lo[1]) / cell)
+        iz = int((pz - lo[2]) / cell)
+        clash = False
+        for a in range(max(ix - reach, 0), min(ix + reach + 1, dims[0])):
+            for b in range(max(iy - reach, 0), min(iy + reach + 1, dims[1])):
+                for c in range(max(iz - reach, 0), min(iz + reach + 1, dims[2])):
+                    k = head[(a * dims[1] + b) * dims[2] + c]
+                    while k >= 0:
+                        dx = centres[k, 0] - px
+                        dy = centres[k, 1] - py
+                        dz = centres[k, 2] - pz
+                        if dx * dx + dy * dy + dz * dz < (radii[k] + r) ** 2:
+                            clash = True
+                            break
+                        k = nxt[k]
+                    if clash:
+                        break
+                if clash:
+                    break
+            if clash:
+                break
+        if clash:
+            misses += 1
+            continue
+        misses = 0
+        centres[count, 0], centres[count, 1], centres[count, 2] = px, py, pz
+        radii[count] = r
+        key = (ix * dims[1] + iy) * dims[2] + iz
+        nxt[count] = head[key]
+        head[key] = count
+        count += 1
+        volume += 4.0 / 3.0 * math.pi * r ** 3
+    return count
+
+
+def ring_packing(rings, centre=(0.0, 0.0), seed: int = 0, attempts: int = 20_000):
+    """Non-overlapping spheres filling rings about a vertical axis, each ring to its own
+    solid fraction with its own radii: ``rings`` is a list of (rho0, rho1, z0, z1, rmin,
+    rmax, solid_fraction, label). Rings are filled in the order given (coarse ones first
+    leave the fine ones the gaps at their boundaries), each sphere checked against every
+    sphere placed before it. Returns (centres (n, 3), radii (n,), labels (n,)): a
+    cylindrical container's zoned site before it is compacted (:func:`expand_radii`)."""
+    rings = [tuple(float(v) for v in ring[:7]) + (int(ring[7]),) for ring in rings]
+    if not rings:
+        raise ValueError("ring_packing: no rings")
+    estimate = 0
+    for rho0, rho1, z0, z1, rmin, rmax, fraction, _ in rings:
+        if not (0 <= rho0 < rho1 and z0 < z1 and 0 < rmin <= rmax):
+            raise ValueError(f"ring_packing: ring {rho0, rho1, z0, z1, rmin, rmax}: allowed "
+                             "0 <= rho0 < rho1, z0 < z1, 0 < rmin <= rmax")
+        if not 0 < fraction < RSA_JAMMING:
+            raise ValueError(f"ring_packing solid_fraction = {fraction!r}: allowed "
+                             f"(0, {RSA_JAMMING})")
+        ring_volume = math.pi * (rho1 ** 2 - rho0 ** 2) * (z1 - z0)
+        estimate += int(1.2 * fraction * ring_volume / (4 / 3 * math.pi * rmin ** 3)) + 10
+    cx, cy = (float(c) for c in centre)
+    outer = max(ring[1] for ring in rings)
+    zlo, zhi = min(ring[2] for ring in rings), max(ring[3] for ring in rings)
+    lo = np.array([cx - outer, cy - outer, zlo])
+    cell = 2.0 * min(ring[5] for ring in rings)
+    largest = max(ring[5] for ring in rings)
+    dims = np.maximum(np.ceil((np.array([cx + outer, cy + outer, zhi]) - lo) / cell), 1
+                      ).astype(np.int64)
+    head = np.full(int(np.prod(dims)), -1, np.int64)
+    centres = np.zeros((estimate, 3))
+    radii = np.zeros(estimate)
+    nxt = np.full(estimate, -1, np.int64)
+    labels = np.zeros(estimate, np.int64)
+    count = 0
+    for k, (rho0, rho1, z0, z1, rmin, rmax, fraction, label) in enumerate(rings):
+        goal = fraction * math.pi * (rho1 ** 2 - rho0 ** 2) * (z1 - z0)
+        first = count
+        count = _rsa_annulus(centres, radii, count, head, nxt, lo, cell, dims, cx, cy,
+                             rho0, rho1, z0, z1, rmin, rmax, largest, goal,
+                             (seed * 7919 + k) % (2 ** 31), attempts)
+        labels[first:count] = label
+    return centres[:count].copy(), radii[:count].copy(), labels[:count].copy()
+
+
+def expand_radii(sim, factor: float, stages: int = 10, steps: int = 1500,
+                 threads: int | None = None) -> None:
+    """Grow every sphere's radius by ``factor`` in ``stages`` equal ratios, with ``steps``
+    of relaxation after each (PFC's radius expansion): a loose addition packing made
+    dense in place, so that its zones and layers stay where they were drawn. The time
+    step is fixed again for the grown spheres."""
+    if not (math.isfinite(factor) and factor >= 1.0):
+        raise ValueError(f"expand_radii factor = {factor!r}: allowed >= 1")
+    ratio = factor ** (1.0 / stages)
+    for _ in range(stages):
+        sim.r *= ratio
+        sim.v[:] = 0.0
+        sim.w[:] = 0.0
+        sim.skin = None  # the Verlet skin follows the new sizes
+        sim._x_ref = None
+        sim.set_timestep(safety=sim.dt_safety)
+        sim.run(steps, threads=threads)

@@ -55,6 +55,10 @@ class SphereSimulation:
     ``lo``, ``hi``: the domain (m); a sphere leaving it stops the run with an error.
     ``gravity``: acceleration vector (m/s²), default −9.81 along z. ``skin``: Verlet skin
     (m; default 0.2 × the mean radius when the first step runs).
+
+    ``density_scale`` f (as in 2D and PFC's density scaling): every sphere's inertia is f
+    times its mass while its weight stays m·g (the kernel is given f·m and g/f), so a
+    quasi-static run takes √f times larger time steps.
     """
 
     def __init__(self, lo, hi, gravity=(0.0, 0.0, -STANDARD_GRAVITY), skin=None):
@@ -91,7 +95,11 @@ class SphereSimulation:
         self.shear = np.zeros((0, K.HISTORY))
         self.bonded = np.zeros(0, np.int8)
         self.wall_shear = np.zeros((0, 0, K.HISTORY))
+        #: {(material a, material b): {parameter: value}}, over the mixing rule
+        self.pair_values: dict[tuple[int, int], dict[str, float]] = {}
+        self.density_scale = 1.0
         self.dt: float | None = None
+        self.dt_safety = DEFAULT_SAFETY
         self.time = 0.0
         self.steps = 0
         self.rebuilds = 0
@@ -189,11 +197,38 @@ class SphereSimulation:
         self._x_ref = None
         return self.tube_geom.shape[0] - 1
 
+    #: the micro-parameters a contact reads from the material table, in its column order
+    TABLE_COLUMNS = ("emod", "kratio", "fric", "cb_tens", "cb_shears", "rr_fric")
+
+    def set_pair(self, a: int, b: int, **values: float) -> None:
+        """Give the contacts between materials ``a`` and ``b`` (either order; a plane's or
+        tube's material counts as one) their own ``emod``, ``kratio``, ``fric``,
+        ``cb_tens``, ``cb_shears`` or ``rr_fric`` instead of the mixing rule's: a
+        calibrated pile–soil friction per layer, a bond-free interface."""
+        for k in (a, b):
+            if not 0 <= k < len(self.materials):
+                raise ValueError(f"set_pair: material {k} is not registered "
+                                 f"(0..{len(self.materials) - 1})")
+        for name, value in values.items():
+            if name not in self.TABLE_COLUMNS:
+                raise ValueError(f"set_pair {name} = {value!r}: allowed "
+                                 f"{', '.join(self.TABLE_COLUMNS)}")
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"set_pair {name} = {value!r}: allowed a number >= 0")
+        key = (min(a, b), max(a, b))
+        self.pair_values.setdefault(key, {}).update({k: float(v) for k, v in values.items()})
+
     # ---- derived quantities -----------------------------------------------------------
     @property
-    def mass(self) -> np.ndarray:
+    def real_mass(self) -> np.ndarray:
+        """Each sphere's mass (kg) from its material's density: what gravity pulls."""
         rho = np.array([self.materials[m].density for m in self.mat])
         return rho * 4.0 / 3.0 * math.pi * self.r ** 3
+
+    @property
+    def mass(self) -> np.ndarray:
+        """Each sphere's inertial mass: ``density_scale`` × its real mass."""
+        return self.density_scale * self.real_mass
 
     @property
     def inertia(self) -> np.ndarray:
@@ -204,9 +239,10 @@ class SphereSimulation:
         table = np.zeros((nm, nm, 6))
         for a, ma in enumerate(self.materials):
             for b, mb in enumerate(self.materials):
-                table[a, b] = [MICRO_PARAMETERS[k].mix(getattr(ma, k), getattr(mb, k))
-                               for k in ("emod", "kratio", "fric", "cb_tens", "cb_shears",
-                                         "rr_fric")]
+                own = self.pair_values.get((min(a, b), max(a, b)), {})
+                table[a, b] = [own[k] if k in own else
+                               MICRO_PARAMETERS[k].mix(getattr(ma, k), getattr(mb, k))
+                               for k in self.TABLE_COLUMNS]
         return table
 
     def _tube_contacts(self) -> np.ndarray:
@@ -261,6 +297,7 @@ class SphereSimulation:
                              f"(0, {MAX_SAFETY * bound:.3g}] s ({MAX_SAFETY} × "
                              f"sqrt(m/k)min = {bound:.3g} s)")
         self.dt = float(dt)
+        self.dt_safety = self.dt / bound  # what a later set_timestep keeps (radius growth)
         return self.dt
 
     def bond_touching(self, gap: float = 0.0) -> int:
@@ -338,7 +375,7 @@ class SphereSimulation:
                 self.bonded, table, self.wall_p, self.wall_n, self.wall_v, self.wall_mat, table,
                 self.wall_shear, self.wall_force, self.servo, self.tube_geom, self.tube_v,
                 self.tube_mat, self.tube_shear, self.tube_force, self._tube_contacts(),
-                self.gravity, self.lo,
+                self.gravity / self.density_scale, self.lo,
                 self.hi)
             self.steps += done
             self.time += done * self.dt
@@ -373,7 +410,9 @@ class SphereSimulation:
         meta = {"engine": "sphere3d", "lo": self.lo.tolist(), "hi": self.hi.tolist(),
                 "gravity": self.gravity.tolist(), "skin": self.skin, "dt": self.dt,
                 "time": self.time, "steps": self.steps, "rebuilds": self.rebuilds,
-                "materials": [m.to_dict() for m in self.materials]}
+                "materials": [m.to_dict() for m in self.materials],
+                "density_scale": self.density_scale,
+                "pair_values": [[a, b, v] for (a, b), v in sorted(self.pair_values.items())]}
         checkpoint.write(path, meta, arrays)
 
     @classmethod
@@ -386,6 +425,8 @@ class SphereSimulation:
                 "of the 3D sphere engine")
         sim = cls(meta["lo"], meta["hi"], gravity=meta["gravity"], skin=meta["skin"])
         sim.materials = [Material(**m) for m in meta["materials"]]
+        sim.density_scale = float(meta.get("density_scale", 1.0))
+        sim.pair_values = {(int(a), int(b)): dict(v) for a, b, v in meta.get("pair_values", [])}
         for name in cls.STATE_ARRAYS:
             setattr(sim, name, arrays[name])
         sim._x_ref = arrays["x_ref"] if arrays["x_ref"].size else None
@@ -395,13 +436,14 @@ class SphereSimulation:
 
     # ---- measures ---------------------------------------------------------------------
     def kinetic_energy(self) -> float:
-        """Translational + rotational kinetic energy (J) at the half step."""
+        """Translational + rotational kinetic energy (J) at the half step (of the inertial,
+        density-scaled masses)."""
         return float(0.5 * np.sum(self.mass * np.sum(self.v ** 2, axis=1))
                      + 0.5 * np.sum(self.inertia * np.sum(self.w ** 2, axis=1)))
 
     def potential_energy(self) -> float:
-        """Gravitational potential energy (J) relative to the origin."""
-        return float(-np.sum(self.mass * (self.x @ self.gravity)))
+        """Gravitational potential energy (J) relative to the origin (real masses)."""
+        return float(-np.sum(self.real_mass * (self.x @ self.gravity)))
 
     def strain_energy(self) -> float:
         """Elastic energy stored in the contacts' normal springs (J): ½·kn·δ² per contact

@@ -143,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .lab import add_lab_parser
     add_lab_parser(sub)
     _add_jack_parser(sub)
+    from .tube import add_tube_parser
+    add_tube_parser(sub)
     _add_band_parser(sub)
     from .calibrate import add_calibration_parsers
     add_calibration_parsers(sub)

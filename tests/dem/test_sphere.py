@@ -388,3 +388,55 @@ def test_a_tube_force_splits_into_its_faces_and_annuli():
     for name in ("outer", "bottom"):
         np.testing.assert_allclose(parts[name], 0.0, atol=1e-12)
     np.testing.assert_allclose(sum(parts.values()), s.tube_force[0], rtol=1e-12, atol=1e-12)
+
+
+def test_density_scaling_keeps_the_weight_and_scales_the_inertia():
+    """A resting sphere presses on the floor with m·g whatever the density scale f, and
+    its contact time grows as √f (inertia f·m against the same spring)."""
+    weights, periods = [], []
+    for scale in (1.0, 100.0):
+        s = _one_sphere_on_floor(damp=0.7, gravity=9.81, v=(0, 0, 0), height=R)
+        s.density_scale = scale
+        s.set_timestep(safety=0.05)
+        s.run(40_000)
+        weights.append(-s.wall_force[0, 2])
+        periods.append(math.sqrt(s.mass[0] / (math.pi * R * EMOD)))
+    real = _one_sphere_on_floor().real_mass[0] * 9.81
+    assert weights[0] == pytest.approx(real, rel=1e-3)
+    assert weights[1] == pytest.approx(real, rel=1e-3)
+    assert periods[1] / periods[0] == pytest.approx(10.0, rel=1e-12)
+
+
+def test_a_pair_value_overrides_the_mixing_rule():
+    """set_pair(soil, wall, fric=0): a sphere sliding on that floor keeps its speed (the
+    soil's own friction would stop its sliding within a few centimetres)."""
+    s = _one_sphere_on_floor(fric=0.5, gravity=9.81, v=(0.5, 0, 0), height=R)
+    wall = s.material(Material(emod=EMOD, kratio=1.5, fric=0.5, density=2650))
+    s.wall_mat[0] = wall
+    s.set_pair(0, wall, fric=0.0)
+    s.set_timestep(safety=0.05)
+    s.run(20_000)
+    assert s.v[0, 0] == pytest.approx(0.5, rel=1e-6)
+    assert abs(s.w[0, 1]) < 1e-9
+    with pytest.raises(ValueError, match="set_pair fric = -1"):
+        s.set_pair(0, wall, fric=-1.0)
+    with pytest.raises(ValueError, match="material 9 is not registered"):
+        s.set_pair(0, 9, fric=0.1)
+
+
+def test_radius_expansion_grows_a_packing_in_place():
+    from jackdem.dem.sphere.generate import expand_radii, ring_packing
+    x, r, _ = ring_packing([(0.0, 0.1, 0.0, 0.2, 0.008, 0.01, 0.3, 0)], seed=3)
+    s = SphereSimulation([-0.2, -0.2, -0.1], [0.2, 0.2, 0.4], gravity=(0, 0, 0))
+    m = s.material(Material(emod=EMOD, kratio=1.5, fric=0.3, damp=0.7, density=2650))
+    s.add_tube((0, 0), 0.1, 0.15, -0.1, 0.4, material=m)
+    s.add_plane([0, 0, 0], [0, 0, 1], material=m)
+    s.add_plane([0, 0, 0.2], [0, 0, -1], material=m)
+    s.add_spheres(x, r, material=m)
+    s.set_timestep(safety=0.3)
+    expand_radii(s, 1.2, stages=6, steps=400)
+    assert s.r == pytest.approx(1.2 * r, rel=1e-12)
+    # the centres stay near where they were drawn: the packing is grown, not poured
+    assert np.median(np.linalg.norm(s.x - x, axis=1)) < r.mean()
+    solid = np.sum(4 / 3 * math.pi * s.r ** 3) / (math.pi * 0.1 ** 2 * 0.2)
+    assert solid == pytest.approx(0.3 * 1.2 ** 3, rel=0.1)
