@@ -119,6 +119,7 @@ def load_prior(paths, config, label=None) -> Prior:
     sizes = {config.search_particles, config.verify_particles}
     outputs = [t.output for t in config.targets]
     rows, sources = [], []
+    seen: set[tuple] = set()  # an evaluation reached through two files counts once
     for path in paths:
         path = Path(path)
         if not path.is_file():
@@ -144,6 +145,11 @@ def load_prior(paths, config, label=None) -> Prior:
         used = 0
         for e in evaluations:
             why = reason or _row_problem(e, config, sizes, outputs)
+            same = (str(old.get("name", path.stem)), int(e.get("particles", 0)),
+                    e.get("seed"), tuple(sorted((k, float(v))
+                                                for k, v in e.get("point", {}).items())))
+            if why is None and same in seen:
+                why = "the same evaluation as in an earlier history"
             if why:
                 skipped[why] = skipped.get(why, 0) + 1
                 continue
@@ -152,6 +158,7 @@ def load_prior(paths, config, label=None) -> Prior:
                          "seed": int(e["seed"]) if e.get("seed") is not None else None,
                          "outputs": e["outputs"], "context": context,
                          "source": str(old.get("name", path.stem))})
+            seen.add(same)
             used += 1
         sources.append({"file": label(path), "name": old.get("name"), "used": used,
                         "skipped": skipped})

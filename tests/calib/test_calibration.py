@@ -427,6 +427,27 @@ def test_prior_skips_what_does_not_share_the_map(tmp_path):
     assert not prior.rows and "searches" in next(iter(prior.sources[0]["skipped"]))
 
 
+def test_an_evaluation_reached_through_two_histories_counts_once(tmp_path):
+    """A history given twice (or a copy of it: a calibration folder reused as a prior
+    beside the files it was made from) adds its evaluations once, and says what it left
+    out; the surrogates would otherwise hold each point twice, as noise-free repeats."""
+    import shutil
+
+    from jackdem.calib.prior import load_prior
+
+    ev = StandInEvaluator()
+    a = standin_config(seed=0, budget=12, evaluator=ev.describe())
+    Calibration(a, ev, tmp_path / "a.jsonl", SerialExecutor()).run()
+    shutil.copy(tmp_path / "a.jsonl", tmp_path / "copy.jsonl")
+    b = standin_config(name="B", targets=TARGETS_B, seed=1, budget=16, evaluator=ev.describe())
+    once = load_prior([tmp_path / "a.jsonl"], b)
+    twice = load_prior([tmp_path / "a.jsonl", tmp_path / "copy.jsonl"], b)
+    assert twice.rows == once.rows and len(once.rows) > 0
+    assert twice.sources[1]["used"] == 0
+    assert twice.sources[1]["skipped"]["the same evaluation as in an earlier history"] == \
+        len(once.rows)
+
+
 def test_prior_does_not_depend_on_the_order_evaluations_finished_in(tmp_path):
     """A batch's evaluations are appended as they complete, in an order no pool fixes: a
     prior history with its evaluation lines in another order gives the same rows, and
