@@ -216,6 +216,9 @@ def _generate(layers, mats, spec: TubePreset, seed, threads, max_settle_steps):
     rc, height = spec.container_radius_m, spec.depth_m
     shrink = 1.0 / EXPANSION
     x, r, label = ring_packing(rings_of(layers, spec, shrink), seed=seed)
+    LOG.info(f"3D site {spec.name}, seed {seed}: {r.size} spheres placed in "
+             f"{time.perf_counter() - t0:.1f} s; growing them {EXPANSION}× in place, then "
+             "settling under gravity")
     margin = 2 * spec.coarse_rmax
     sim = SphereSimulation([-rc - margin, -rc - margin, -margin],
                            [rc + margin, rc + margin, 2.5 * height])
@@ -284,15 +287,23 @@ def _settle(sim: SphereSimulation, max_steps: int, threads, floor: int = 0
     inertial masses in the scaled gravity: the same work as the real ones), and the floor
     carrying the weight within ``FLOOR_TOLERANCE`` (the wall is frictionless); or
     ``max_steps``. Returns (settled, the energy ratio)."""
+    from jackdem.dem.kit.log import progress_bar
+
     weight = float(np.sum(sim.real_mass) * STANDARD_GRAVITY)
     lift = float(np.sum(sim.real_mass * STANDARD_GRAVITY * sim.r))
     ratio = math.inf
-    while sim.steps < max_steps:
-        sim.run(2000, threads=threads)
-        ratio = sim.kinetic_energy() / lift
-        carried = -float(sim.wall_force[floor, 2]) / weight
-        if ratio < SETTLE_RATIO and abs(carried - 1.0) < FLOOR_TOLERANCE:
-            return True, ratio
+    start = sim.steps
+    with progress_bar(total=max_steps - start, desc="settling the 3D site", unit="step",
+                      leave=False) as bar:
+        while sim.steps < max_steps:
+            sim.run(2000, threads=threads)
+            bar.update(2000)
+            ratio = sim.kinetic_energy() / lift
+            carried = -float(sim.wall_force[floor, 2]) / weight
+            bar.set_postfix_str(f"kinetic {ratio:.1e} (goal {SETTLE_RATIO:.0e}), floor "
+                                f"{carried:.1%} of the weight")
+            if ratio < SETTLE_RATIO and abs(carried - 1.0) < FLOOR_TOLERANCE:
+                return True, ratio
     return False, ratio
 
 
