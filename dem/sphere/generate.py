@@ -16,6 +16,9 @@ from numba import njit
 
 #: random sequential addition of spheres jams near this solid fraction (Torquato 2006)
 RSA_JAMMING = 0.38
+#: a squeezed box is still when its translational kinetic energy is below this × stress ×
+#: volume (a sphere without contacts spins on: rotation is left out)
+STILL = 1e-6
 
 
 def random_packing(lo, hi, rmin: float, rmax: float, solid_fraction: float = 0.3,
@@ -72,16 +75,21 @@ def compressed_box(side: float, rmin: float, rmax: float, stress: float, materia
     """A dense random packing: a random sequential addition in a cube of ``side`` (m)
     squeezed by six servo-controlled planes to ``stress`` (Pa) on every face, run until
     every face is within ``tolerance`` of it and the spheres are nearly still. Returns
-    the :class:`SphereSimulation` (no gravity), its planes 0–5 (x−, x+, y−, y+, z−, z+)."""
+    the :class:`SphereSimulation` (no gravity), its planes 0–5 (x−, x+, y−, y+, z−, z+),
+    frictionless (material 1, the platens)."""
     from .simulation import SphereSimulation
     x, r = random_packing([0, 0, 0], [side] * 3, rmin, rmax, fraction, seed)
     s = SphereSimulation([-side] * 3, [2 * side] * 3, gravity=(0.0, 0.0, 0.0))
     m = s.material(material)
+    # the planes are frictionless rigid platens, as the 2D lab's walls: a rough platen
+    # would carry shear and let the specimen's ends differ in stress
+    platen = s.material(material)
+    s.set_pair(m, platen, fric=0.0, cb_tens=0.0, cb_shears=0.0, rr_fric=0.0)
     for axis in range(3):
         for at, sign in ((0.0, 1.0), (side, -1.0)):
             point, normal = np.zeros(3), np.zeros(3)
             point[axis], normal[axis] = at, sign
-            s.add_plane(point, normal, material=m)
+            s.add_plane(point, normal, material=platen)
     s.add_spheres(x, r, material=m)
     s.set_timestep()
     # the servo's top speed: a face closes at most 1 % of the sphere size per 100 steps
@@ -96,11 +104,13 @@ def compressed_box(side: float, rmin: float, rmax: float, stress: float, materia
         for k in range(6):
             s.servo[k, 2] = faces[k]  # the face shrinks as the box closes
         errors = [abs(s.plane_stress(k, faces[k]) / stress - 1) for k in range(6)]
-        still = s.kinetic_energy() < 1e-6 * stress * float(np.prod(length))
-        if max(errors) < tolerance and still:
+        kinetic = s.translational_energy() / (stress * float(np.prod(length)))
+        if max(errors) < tolerance and kinetic < STILL:
             return s
-    raise RuntimeError(f"compressed_box: not at {stress:g} Pa within {tolerance:.0%} after "
-                       f"{max_steps} steps (face errors {', '.join(f'{e:.1%}' for e in errors)})")
+    raise RuntimeError(f"compressed_box: not at {stress:g} Pa within {tolerance:.0%} and still "
+                       f"after {max_steps} steps (face errors "
+                       f"{', '.join(f'{e:.1%}' for e in errors)}; kinetic energy "
+                       f"{kinetic:.1e} × stress × volume, goal {STILL:.0e})")
 
 
 @njit(cache=True)

@@ -441,6 +441,12 @@ class SphereSimulation:
         return float(0.5 * np.sum(self.mass * np.sum(self.v ** 2, axis=1))
                      + 0.5 * np.sum(self.inertia * np.sum(self.w ** 2, axis=1)))
 
+    def translational_energy(self) -> float:
+        """Translational kinetic energy (J): what a test of rest should read. A sphere
+        with no contacts keeps its spin (local damping acts on forces and moments), so the
+        rotational part of a packing's energy need not decay."""
+        return float(0.5 * np.sum(self.mass * np.sum(self.v ** 2, axis=1)))
+
     def potential_energy(self) -> float:
         """Gravitational potential energy (J) relative to the origin (real masses)."""
         return float(-np.sum(self.real_mass * (self.x @ self.gravity)))

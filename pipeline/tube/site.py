@@ -298,7 +298,7 @@ def _settle(sim: SphereSimulation, max_steps: int, threads, floor: int = 0
         while sim.steps < max_steps:
             sim.run(2000, threads=threads)
             bar.update(2000)
-            ratio = sim.kinetic_energy() / lift
+            ratio = sim.translational_energy() / lift  # loose spheres spin on
             carried = -float(sim.wall_force[floor, 2]) / weight
             bar.set_postfix_str(f"kinetic {ratio:.1e} (goal {SETTLE_RATIO:.0e}), floor "
                                 f"{carried:.1%} of the weight")
