@@ -330,8 +330,9 @@ class TubeRun:
         if complete and len(frame):
             from ..io import save_figure
             from .plots import tube_figure
-            save_figure(self.out / "tube.png", tube_figure(frame, self.site.layers, meta),
-                        dpi=120)
+            # the layer boundaries where the settled column has them
+            layers = self.site.info.get("settled_layers") or self.site.layers
+            save_figure(self.out / "tube.png", tube_figure(frame, layers, meta), dpi=120)
         write_json(self.out / "run.json", meta)
         return meta
 

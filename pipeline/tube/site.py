@@ -40,7 +40,7 @@ from ..io import write_json
 from ..pile.site import default_cache_dir, profile_in_container
 from ..soils import layer_parameters, soil_sample
 
-GENERATOR_VERSION = "tube-site/1"  # bump when the recipe changes (invalidates caches)
+GENERATOR_VERSION = "tube-site/2"  # bump when the recipe changes (invalidates caches)
 #: random sequential addition fills each ring to this solid fraction at shrunken radii
 RSA_FRACTION = 0.30
 #: the radii grow by this factor in place: 0.30 × 1.22³ = 0.545 before gravity
@@ -80,12 +80,15 @@ class TubePreset:
     speed: float
     density_scale: float
     safety: float = 0.3
+    #: the column is drawn this many times the depth: it settles about so much (measured
+    #: per preset), so that the settled layers lie near the profile's depths
+    settlement_allowance: float = 1.0
     note: str = ""
 
     def __post_init__(self):
         for name in ("container_radius_m", "depth_m", "rmin", "rmax", "fine_radius_m",
                      "transition_m", "coarse_rmin", "coarse_rmax", "penetration_m",
-                     "speed", "density_scale", "safety"):
+                     "speed", "density_scale", "safety", "settlement_allowance"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"TubePreset.{name} = {value!r}: allowed a number > 0")
@@ -103,12 +106,12 @@ class TubePreset:
 
 TUBE_PRESETS = {
     "test3d": TubePreset("test3d", 0.25, 0.7, 0.014, 0.022, 0.14, 0.03, 0.022, 0.030,
-                         0.3, 0.1, 100.0,
-                         note="~2,500 spheres in a 0.5 m cylinder 0.7 m deep, a 0.3 m push: "
+                         0.3, 0.1, 100.0, settlement_allowance=1.2,
+                         note="~2,000 spheres in a 0.5 m cylinder 0.7 m deep, a 0.3 m push: "
                               "for tests and trying things"),
     "quick3d": TubePreset("quick3d", 0.45, 3.0, 0.010, 0.018, 0.16, 0.06, 0.025, 0.040,
-                          2.5, 0.02, 100.0,
-                          note="~27,000 spheres in a 0.9 m cylinder (5 pile diameters) 3.0 m "
+                          2.5, 0.02, 100.0, settlement_allowance=1.09,
+                          note="~28,000 spheres in a 0.9 m cylinder (5 pile diameters) 3.0 m "
                                "deep: the paper's 10-18 mm within 0.16 m of the axis (5.9 "
                                "spheres across the 164 mm bore, 2.5 diameters beyond the "
                                "shaft), 25-40 mm at the wall; a 2.5 m push through condition "
@@ -158,10 +161,18 @@ def rings_of(layers: list[dict], spec: TubePreset, shrink: float) -> list[tuple]
     rings = []
     for rho0, rho1, rmin, rmax in zones:
         for layer in layers:
-            z0, z1 = spec.depth_m - layer["bottom_m"], spec.depth_m - layer["top_m"]
+            z0, z1 = drawn_heights(layer, spec)
             rings.append((rho0, rho1, z0, z1, rmin * shrink, rmax * shrink, RSA_FRACTION,
                           layer["material"]))
     return rings
+
+
+def drawn_heights(layer: dict, spec: TubePreset) -> tuple[float, float]:
+    """Where a layer is drawn (z up from the floor): its profile depths in a column
+    ``spec.settlement_allowance`` times the preset's depth, so that the settled column has
+    its layers near the profile's depths and its surface near ``spec.depth_m``."""
+    k = spec.settlement_allowance
+    return k * (spec.depth_m - layer["bottom_m"]), k * (spec.depth_m - layer["top_m"])
 
 
 def cache_key(condition: str, spec: TubePreset, seed: int, meta: list[dict],
@@ -221,7 +232,7 @@ def _generate(layers, mats, spec: TubePreset, seed, threads, max_settle_steps):
              "settling under gravity")
     margin = 2 * spec.coarse_rmax
     sim = SphereSimulation([-rc - margin, -rc - margin, -margin],
-                           [rc + margin, rc + margin, 2.5 * height])
+                           [rc + margin, rc + margin, 2.5 * spec.settlement_allowance * height])
     for k, (material, _) in enumerate(mats):
         # a first density for the expected solid fraction; set from the measured one below
         sim.material(Material(**{**material.to_dict(), "density": density_for_unit_weight(
@@ -260,9 +271,10 @@ def _generate(layers, mats, spec: TubePreset, seed, threads, max_settle_steps):
     surface = column_surface(sim, 0.0, 0.5 * spec.container_radius_m)
     bonded = [layer["material"] for layer in layers if layer["bonded"]]
     bonds = sim.bond_touching(gap=BOND_GAP_FACTOR * float(sim.r.min())) if bonded else 0
-    fractions = _solid_fractions(sim, layers, spec, surface)
+    fractions = _solid_fractions(sim, layers, spec)
     for k, layer in enumerate(layers):
         layer["solid_fraction"] = fractions[k]
+    depths = settled_layers(sim, layers, surface)
     k0 = k0_on_wall(sim, layers, surface, container)
     zones = {"fine": int(np.sum(np.hypot(sim.x[:, 0], sim.x[:, 1]) < spec.fine_radius_m)),
              "all": int(sim.r.size)}
@@ -274,6 +286,7 @@ def _generate(layers, mats, spec: TubePreset, seed, threads, max_settle_steps):
             "bonds_installed": int(bonds), "generation_seconds": fill_s,
             "expansion_seconds": t1 - t0 - fill_s, "settle_seconds": time.perf_counter() - t1,
             "solid_fraction": {layer["key"]: layer["solid_fraction"] for layer in layers},
+            "settled_layers": depths,
             "in_situ": {"settled": k0},
             "timestep_s": sim.dt, "density_scale": sim.density_scale}
     sim.time, sim.steps = 0.0, 0
@@ -326,21 +339,37 @@ def column_surface(sim: SphereSimulation, rho0: float, rho1: float, above: float
     return float(np.mean(list(highest.values())))
 
 
-def _solid_fractions(sim, layers, spec: TubePreset, surface: float | None = None
-                     ) -> list[float]:
+def _solid_fractions(sim, layers, spec: TubePreset) -> list[float]:
     """Each layer's solid fraction inside the fine zone, away from its boundaries (one
-    coarse diameter), measured by the sphere centres in it (their volume)."""
-    top = spec.depth_m if surface is None else surface
+    fine diameter) and the surface, measured by the volume of the sphere centres in it;
+    the layer spans its own spheres' heights."""
     rho = np.hypot(sim.x[:, 0], sim.x[:, 1])
+    radius = spec.fine_radius_m - 2 * spec.rmax
     out = []
     for layer in layers:
-        margin = 2 * spec.rmax
-        z1 = min(spec.depth_m - layer["top_m"], top) - margin
-        z0 = spec.depth_m - layer["bottom_m"] + margin
-        radius = spec.fine_radius_m - margin
-        sel = (rho < radius) & (sim.x[:, 2] > z0) & (sim.x[:, 2] < z1)
+        mine = (sim.mat == layer["material"]) & (rho < radius)
+        z0, z1 = (float(np.quantile(sim.x[mine, 2], q)) for q in (0.01, 0.99))
+        z0, z1 = z0 + 2 * spec.rmax, z1 - 2 * spec.rmax
+        sel = mine & (sim.x[:, 2] > z0) & (sim.x[:, 2] < z1)
         volume = math.pi * radius ** 2 * max(z1 - z0, 1e-9)
         out.append(float(np.sum(4 / 3 * math.pi * sim.r[sel] ** 3) / volume))
+    return out
+
+
+def settled_layers(sim, layers, surface: float) -> list[dict]:
+    """Each layer's depths below the settled surface, read from its spheres: a boundary
+    lies halfway between the top 0.5 % of the layer below and the bottom 0.5 % of the
+    layer above."""
+    tops = [float(np.quantile(sim.x[sim.mat == la["material"], 2], 0.995)) for la in layers]
+    bottoms = [float(np.quantile(sim.x[sim.mat == la["material"], 2], 0.005))
+               for la in layers]
+    out = []
+    for k, layer in enumerate(layers):
+        top = surface if k == 0 else 0.5 * (bottoms[k - 1] + tops[k])
+        bottom = 0.0 if k == len(layers) - 1 else 0.5 * (bottoms[k] + tops[k + 1])
+        out.append({"key": layer["key"], "top_m": round(surface - top, 4),
+                    "bottom_m": round(surface - bottom, 4),
+                    "profile_top_m": layer["top_m"], "profile_bottom_m": layer["bottom_m"]})
     return out
 
 
