@@ -15,7 +15,6 @@ started again with ``resume`` goes on from it.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -28,6 +27,7 @@ import pandas as pd
 from jackdem.dem import Material
 from jackdem.dem.kit.log import LOG
 from jackdem.dem.kit.provenance import provenance
+from jackdem.dem.kit.read import read_json
 
 from ..field import site_of
 from ..io import recorded_path, write_csv, write_json
@@ -135,14 +135,21 @@ class TubeRun:
         self.setup_seconds = time.perf_counter() - self.t_start
         progress = self.ckpt / "progress.json"
         if resume and progress.is_file():
+            from jackdem.dem.checkpoint import CheckpointError
             from jackdem.dem.sphere import SphereSimulation
-            state = json.loads(progress.read_text())
-            if state.get("format") != PROGRESS_FORMAT or state.get("config") != cfg.record(
-                    self.out):
+            state = read_json(progress, "a 3D pile run's progress file")
+            if not isinstance(state, dict) or state.get("format") != PROGRESS_FORMAT:
+                raise ValueError(f"{progress}: not a jackdem 3D pile checkpoint; run "
+                                 "without --resume to start over")
+            if state.get("config") != cfg.record(self.out):
                 raise ValueError(f"{progress}: the checkpoint was made with another "
                                  f"configuration ({state.get('config')}); run without "
                                  "--resume or with the same options")
-            self.sim = SphereSimulation.load(self.ckpt / state["checkpoint"])
+            try:
+                self.sim = SphereSimulation.load(self.ckpt / str(state.get("checkpoint")))
+            except (CheckpointError, FileNotFoundError) as exc:
+                raise ValueError(f"{exc}; the run cannot be resumed from it: run without "
+                                 "--resume to start over") from None
             self.state = state["pile"]
             self.rows = state["rows"]
             self.resumed_from = len(self.rows)
@@ -150,7 +157,13 @@ class TubeRun:
             LOG.info(f"{self.out}: resumed at row {len(self.rows)} (tip depth "
                      f"{len(self.rows) * cfg.record_m:.2f} m)")
         else:
+            if resume:
+                LOG.warning(f"jackdem: no checkpoint in {self.ckpt}; starting from the "
+                            "settled site")
+            # a fresh run replaces an earlier one here: its record and its checkpoint go
+            # first, so that a later --resume never continues the run this one replaced
             (self.out / "run.json").unlink(missing_ok=True)
+            progress.unlink(missing_ok=True)
             self.sim, self.state = self._install_pile()
         self.d50, self.rho = self.state["d50_m"], self.state["density_kg_m3"]
 

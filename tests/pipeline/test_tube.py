@@ -110,3 +110,16 @@ def test_a_checkpoint_of_another_configuration_is_refused(cache, tmp_path):
 def test_bad_tube_settings_are_refused(field, value, allowed):
     with pytest.raises(ValueError, match=f"TubeConfig.{field} = .*{allowed}"):
         TubeConfig(preset="test3d", **{field: value})
+
+
+def test_a_damaged_checkpoint_is_refused_with_the_file_named(cache, tmp_path):
+    cfg = TubeConfig(condition="a", preset="test3d", depth=0.08, threads=1,
+                     checkpoint_m=0.04, params_file=PARAMS)
+    run_tube(cfg, tmp_path / "r", cache_dir=cache, progress=False, stop_after_rows=2)
+    progress = tmp_path / "r" / "checkpoint" / "progress.json"
+    progress.write_text('{"format": ')
+    with pytest.raises(ValueError, match="progress.json: line 1, column 12: not valid JSON"):
+        run_tube(cfg, tmp_path / "r", resume=True, cache_dir=cache, progress=False)
+    # started afresh (no --resume), the folder's old checkpoint is dropped first
+    meta = run_tube(cfg, tmp_path / "r", cache_dir=cache, progress=False)
+    assert meta["complete"] and meta["resumed_from_row"] is None
