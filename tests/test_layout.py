@@ -10,7 +10,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: pipeline's layers, bottom up; a module may import its own layer and those below
 LAYERS = [
     {"field", "soils", "effects", "io", "sites", "sitetemplate", "tables"},
-    {"pile", "calibration"},
+    {"pile", "calibration", "tube"},  # tube: the 3D pile, on the 2D pile's site inputs
     {"discrepancy"},
     {"report", "band"},  # the uncertainty band reads runs as the report does
     {"run"},
