@@ -184,11 +184,19 @@ class TubeRun:
             # no bonds and no rolling resistance, as the 2D pile's defaults
             sim.set_pair(layer["material"], pile, emod=mat.emod, kratio=mat.kratio,
                          fric=fric, cb_tens=0.0, cb_shears=0.0, rr_fric=0.0)
-        # the tip starts one largest radius above the surface, a whole number of rows up
-        gap = float(sim.r.max())
-        row_offset = int(math.ceil(gap / cfg.record_m))
-        tip0 = site.surface_z + row_offset * cfg.record_m
+        # the tip starts above every sphere it could touch (the surface is a mean: single
+        # spheres stand up to a diameter above it, and a tube placed into one throws it
+        # out), a whole number of rows above the surface, so that row k is at depth k·record
         ro, ri = 0.5 * self.d_out, 0.5 * self.d_in
+        near = np.hypot(sim.x[:, 0], sim.x[:, 1]) - sim.r < ro
+        highest = float(np.max(sim.x[near, 2] + sim.r[near])) if near.any() else 0.0
+        clearance = max(highest - site.surface_z, 0.0) + 0.1 * float(sim.r.min())
+        row_offset = max(1, int(math.ceil(clearance / cfg.record_m)))
+        tip0 = site.surface_z + row_offset * cfg.record_m
+        # a frictionless lid high above: a sphere thrown up falls back instead of leaving
+        # the domain (under density scaling it flies f times higher than it would)
+        sim.add_plane((0.0, 0.0, float(sim.hi[2]) - 2 * float(sim.r.max())), (0.0, 0.0, -1.0),
+                      material=site.wall_material)
         tube = sim.add_tube((0.0, 0.0), ri, ro, tip0, tip0 + cfg.push_depth + 1.0,
                             material=pile, velocity=(0.0, 0.0, -cfg.pile_speed))
         sim.density_scale = cfg.scale
