@@ -52,6 +52,24 @@ def bins(frame: pd.DataFrame, depth: float) -> list[dict]:
     return out
 
 
+def ratios(runs: dict) -> list[dict]:
+    """Per bin, the mean over the 3D runs of each force part over the mean over the 2D
+    runs (their kN after the 2D→3D mapping): how far the mapping was off."""
+    three = [r for r in runs.values() if r["dimension"] == 3]
+    two = [r for r in runs.values() if r["dimension"] == 2]
+    out = []
+    if not three or not two:
+        return out
+    for k, b in enumerate(three[0]["bins"]):
+        row = {"from_m": b["from_m"], "to_m": b["to_m"]}
+        for column in ("total_kN", "inner_kN", "outer_kN", "tip_kN"):
+            a = [r["bins"][k][column] for r in three if len(r["bins"]) > k]
+            c = [r["bins"][k][column] for r in two if len(r["bins"]) > k]
+            row[column] = float(np.mean(a) / np.mean(c)) if a and c and np.mean(c) else None
+        out.append(row)
+    return out
+
+
 def field_bins(condition: str, depth: float) -> list[dict]:
     curves = load_curves()
     curves = curves[curves["condition"] == condition]
@@ -106,7 +124,9 @@ def main(argv=None) -> int:
         frame = pd.read_csv(Path(folder) / "jacking.csv")
         runs[f"2d:{Path(folder).name}"] = {"dimension": 2, "bins": bins(frame, depth),
                                             "scorecard": scorecard(frame, args.condition)}
+    summary_ratio = ratios(runs)
     summary = {"condition": args.condition, "bin_m": BIN_M, "runs": runs,
+               "ratio_3d_to_2d": summary_ratio,
                "field_mean_total_kN": field_bins(args.condition, depth),
                "command": "python benchmarks/tube_runs.py " + " ".join(argv or sys.argv[1:]),
                **provenance()}
