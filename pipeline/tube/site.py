@@ -40,7 +40,7 @@ from ..io import write_json
 from ..pile.site import default_cache_dir, profile_in_container
 from ..soils import layer_parameters, soil_sample
 
-GENERATOR_VERSION = "tube-site/2"  # bump when the recipe changes (invalidates caches)
+GENERATOR_VERSION = "tube-site/3"  # bump when the recipe changes (invalidates caches)
 #: random sequential addition fills each ring to this solid fraction at shrunken radii
 RSA_FRACTION = 0.30
 #: the radii grow by this factor in place: 0.30 × 1.22³ = 0.545 before gravity
@@ -263,6 +263,15 @@ def _generate(layers, mats, spec: TubePreset, seed, threads, max_settle_steps):
     sim.set_timestep(safety=spec.safety)  # for the new masses
     t1 = time.perf_counter()
     settled, ratio = _settle(sim, max_settle_steps, threads)
+    # settling densified the column (0.576 → 0.600 in condition a's filling sand): the
+    # densities once more from the settled fractions, and the column settled again, so
+    # that it has Table 1's unit weight as it stands
+    fractions = _solid_fractions(sim, layers, spec)
+    for k, layer in enumerate(layers):
+        density = density_for_unit_weight(layer["unit_weight_kN_m3"], 1.0 - fractions[k])
+        sim.materials[k] = Material(**{**sim.materials[k].to_dict(), "density": density})
+    sim.set_timestep(safety=spec.safety)
+    settled, ratio = _settle(sim, sim.steps + max_settle_steps, threads)
     if not settled:
         LOG.warning(f"3D site {spec.name}, seed {seed}: not at rest after {sim.steps} steps "
                     f"(kinetic energy ratio {ratio:.1e}, floor carrying "
@@ -322,13 +331,18 @@ def _settle(sim: SphereSimulation, max_steps: int, threads, floor: int = 0
 
 def column_surface(sim: SphereSimulation, rho0: float, rho1: float, above: float = -math.inf,
                    cx: float = 0.0, cy: float = 0.0) -> float | None:
-    """Mean top of the highest sphere per square column (one largest diameter wide) of the
-    spheres whose centres lie in the ring rho0..rho1 and above ``above``; None if none."""
+    """The soil surface over the ring rho0..rho1 about (cx, cy): the median, over square
+    columns one median diameter wide whose centres lie in the ring, of the top of the
+    highest sphere in each (spheres above ``above`` only); None if there are none.
+
+    Columns are judged by their centres, and the median taken, because a column cut by
+    the ring's edge holds few spheres, and its highest one can lie far below the
+    surface: the mean over every cut column put condition b's surface 0.2 m low."""
     rho = np.hypot(sim.x[:, 0] - cx, sim.x[:, 1] - cy)
     sel = (rho >= rho0) & (rho < rho1) & (sim.x[:, 2] > above)
     if not sel.any():
         return None
-    width = 2.0 * float(sim.r[sel].max())
+    width = 2.0 * float(np.median(sim.r[sel]))
     ix = np.floor((sim.x[sel, 0] - cx) / width).astype(np.int64)
     iy = np.floor((sim.x[sel, 1] - cy) / width).astype(np.int64)
     top = sim.x[sel, 2] + sim.r[sel]
@@ -336,7 +350,9 @@ def column_surface(sim: SphereSimulation, rho0: float, rho1: float, above: float
     for a, b, t in zip(ix, iy, top):
         if t > highest.get((a, b), -math.inf):
             highest[(a, b)] = t
-    return float(np.mean(list(highest.values())))
+    inside = [t for (a, b), t in highest.items()
+              if rho0 <= math.hypot((a + 0.5) * width, (b + 0.5) * width) < rho1]
+    return float(np.median(inside if inside else list(highest.values())))
 
 
 def _solid_fractions(sim, layers, spec: TubePreset) -> list[float]:
