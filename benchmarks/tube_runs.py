@@ -35,6 +35,8 @@ BIN_M = 0.5
 def bins(frame: pd.DataFrame, depth: float) -> list[dict]:
     out = []
     edges = np.arange(0.0, depth + 1e-9, BIN_M)
+    if edges[-1] < depth - 1e-9:
+        edges = np.append(edges, depth)  # a push shorter than a bin ends in a partial one
     for lo, hi in zip(edges[:-1], edges[1:]):
         rows = frame[(frame["depth_m"] > lo + 1e-9) & (frame["depth_m"] <= hi + 1e-9)]
         if rows.empty:

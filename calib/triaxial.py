@@ -81,7 +81,6 @@ def run_triaxial(sample: SoilSample, sigma3_kPa: float, n: int = 2000, seed: int
     t0 = time.perf_counter()
     rate = strain_rate or (STRAIN_RATE_BONDED if sample.bonded else STRAIN_RATE_UNBONDED)
     sim, bonds = specimen(sample, n, sigma3_kPa, seed, threads)
-    sigma3 = sigma3_kPa * 1e3
     length0 = _lengths(sim)
     volume0 = float(np.prod(length0))
     speed = 0.5 * rate * length0[2]  # each platen
