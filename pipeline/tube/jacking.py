@@ -70,7 +70,7 @@ class TubeConfig:
             if value is not None and not (isinstance(value, (int, float))
                                           and math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"TubeConfig.{name} = {value!r}: allowed a number in "
-                                 f"{lo:g}..{hi:g}")
+                                 f"{lo:g}..{hi:g} (--{name.replace('_', '-')})")
         if not (isinstance(self.seed, int) and self.seed >= 0):
             raise ValueError(f"TubeConfig.seed = {self.seed!r}: allowed a whole number >= 0")
         for name in ("record_m", "checkpoint_m"):
