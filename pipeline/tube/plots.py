@@ -1,16 +1,13 @@
 """The figure of a 3D pile run: forces, plug and IFR, radial stress against depth."""
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from jackdem.calib.plots import subplots  # figures without pyplot: no backend switched
 
 
 def tube_figure(frame, layers, meta):
     """Three panels against tip depth (down): the forces (kN), the plug length and the
     IFR, the radial stress on the outer shaft; layer boundaries dashed."""
-    fig, axes = plt.subplots(1, 3, figsize=(12, 5.5), sharey=True)
+    fig, axes = subplots(1, 3, figsize=(12, 5.5), sharey=True)
     depth = frame["depth_m"]
     ax = axes[0]
     for column, label in (("total_kN", "total"), ("outer_kN", "outer shaft"),
