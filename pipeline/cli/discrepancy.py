@@ -91,6 +91,12 @@ def add_parsers(sub) -> None:
                           "faster is ruled out. auto: the test piles' 0.4 m/min "
                           "(field_data/test_setup.json, paper Sec. 2.3) when --measured is "
                           "field_data/piles/curves.csv, else unknown")
+    dis.add_argument("--noise-rule", default="replicates", choices=("replicates", "pointwise"),
+                     help="replicates: each measured unit (a lab test at one σ3, a "
+                          "condition's piles) its own specimens, their scatter against the "
+                          "model's, F tests for few replicates, a site's measured points "
+                          "only; pointwise: the rule before issue 45, to rebuild a diagnosis "
+                          "made with it (its discrepancy.json says which)")
     dis.add_argument("--cache", default=None, help="settled-container cache (pile)")
     dis.add_argument("--out", default="jackdem-out/discrepancy", help="output folder")
     dis.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -142,6 +148,7 @@ def diagnosis_config(args) -> DiagnosisConfig:
         condition=args.condition, params=args.params, candidates=args.candidates,
         preset=args.preset, particles=args.particles, seeds=parse_seeds(args.seeds),
         scatter_seeds=args.scatter_seeds, rounds=args.rounds, fit_calls=args.fit_calls, push_speed=args.push_speed,
+        noise_rule=args.noise_rule,
         cache=args.cache, workers=args.workers, scheduler=args.scheduler)
 
 

@@ -20,7 +20,7 @@ from second differences.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,12 @@ class Channel:
     quantity: str
     test: str = ""
     sigma3_kPa: float | None = None
+    #: the replicates' names (rows of y), and those resampled onto x (:func:`common_grid`)
+    specimens: list[str] | None = None
+    resampled: list[str] = field(default_factory=list)
+    #: (replicates, len(x)): True where a value was measured, not interpolated or
+    #: described (a pile file's provenance); None: every value was measured
+    measured_mask: np.ndarray | None = None
 
     @property
     def mean(self) -> np.ndarray:
@@ -88,6 +94,8 @@ def read_measured(path, model: str, condition: str | None = None) -> Measured:
         raise ValueError(f"{path}: no rows")
     _check_values(frame, path, ["x", "y"] if model == "lab" else ["depth_m", "total_kN"],
                   nonnegative=["x"] if model == "lab" else ["depth_m", "total_kN"])
+    if model == "lab":
+        frame = _lab_rows(frame, path)
     _check_increasing(frame, path, model)
     measured = _lab(frame, path) if model == "lab" else _pile(frame, path, condition)
     for channel in measured.channels:
@@ -136,18 +144,125 @@ def _check_values(frame: pd.DataFrame, path: Path, columns, nonnegative) -> None
 
 
 def _lab(frame: pd.DataFrame, path: Path) -> Measured:
+    """(``frame`` checked by :func:`_lab_rows`.) Channels per (test, σ3, quantity), one row per specimen. Replicates that were
+    logged on different grids are resampled onto one (:func:`common_grid`), never pivoted
+    into NaN; specimen counts may differ from one σ3 to another."""
     channels = []
-    frame = frame.assign(sigma3_kPa=frame["sigma3_kPa"].astype(float))
     for (test, s3, quantity), g in frame.groupby(["test", "sigma3_kPa", "quantity"],
                                                  dropna=False, sort=True):
-        if test not in ("biaxial", "oedometer"):
-            raise ValueError(f"{path}: test {test!r} is unknown: allowed biaxial, oedometer")
-        wide = g.pivot_table(index="x", columns="specimen", values="y", aggfunc="mean")
-        s3v = None if (isinstance(s3, float) and math.isnan(s3)) else float(s3)
-        channels.append(Channel(lab_channel_name(test, s3v, quantity),
-                                wide.index.to_numpy(float), wide.to_numpy(float).T,
-                                str(g["x_name"].iloc[0]), str(quantity), str(test), s3v))
+        s3v = None if test == "oedometer" else float(s3)
+        curves = {str(name): (c["x"].to_numpy(float), c["y"].to_numpy(float))
+                  for name, c in g.groupby("specimen", sort=True)}
+        name = lab_channel_name(str(test), s3v, str(quantity))
+        grid, resampled = common_grid(curves, f"{path}: {name}")
+        y = np.array([np.interp(grid, x, v) for x, v in curves.values()])
+        channels.append(Channel(name, grid, y, str(g["x_name"].iloc[0]), str(quantity),
+                                str(test), s3v, specimens=list(curves),
+                                resampled=resampled))
     return Measured("lab", channels, str(path))
+
+
+def common_grid(curves: dict[str, tuple[np.ndarray, np.ndarray]],
+                where: str) -> tuple[np.ndarray, list[str]]:
+    """The grid replicates are compared on, and which of them were resampled onto it.
+
+    One shared grid is kept as it is. Otherwise: the points of the densest specimen that
+    lie in the range every specimen covers, the others interpolated linearly onto them (a
+    lab's specimens are logged at their own strains; extrapolating one past its last point
+    would invent data)."""
+    grids = [x for x, _ in curves.values()]
+    if all(x.shape == grids[0].shape and np.array_equal(x, grids[0]) for x in grids):
+        return grids[0], []
+    lo = max(float(x[0]) for x in grids)
+    hi = min(float(x[-1]) for x in grids)
+    densest = max(grids, key=lambda x: np.sum((x >= lo) & (x <= hi)))
+    grid = densest[(densest >= lo - 1e-12) & (densest <= hi + 1e-12)]
+    if grid.size < MIN_POINTS:
+        spans = ", ".join(f"{k} {x[0]:g}..{x[-1]:g}" for k, (x, _) in curves.items())
+        raise ValueError(f"{where}: the specimens' ranges ({spans}) share {grid.size} "
+                         f"points of one grid; comparing replicates needs {MIN_POINTS}")
+    return grid, [k for k, (x, _) in curves.items() if not np.isin(grid, x).all()]
+
+
+#: a lab value beyond these is in another unit than the format's (row, column, the hint)
+_LAB_SCALE = {"q_kPa": (1e5, "kPa; this looks like Pa (an SI file): divide by 1000"),
+              "stress_kPa": (1e5, "kPa; this looks like Pa (an SI file): divide by 1000"),
+              "sigma3_kPa": (1e5, "kPa; this looks like Pa (an SI file): divide by 1000"),
+              "axial_strain": (1.0, "a fraction (0.01 = 1 %); this looks like percent"),
+              "volumetric_strain": (1.0, "a fraction; this looks like percent"),
+              "strain": (1.0, "a fraction (0.01 = 1 %); this looks like percent")}
+
+
+def _lab_rows(frame: pd.DataFrame, path: Path) -> pd.DataFrame:
+    """The lab rows checked one by one: a test named, a biaxial row's σ3 given, values in
+    the format's units, a specimen named once per curve. CSV row numbers count the header
+    as row 1."""
+    frame = frame.assign(_row=np.arange(len(frame)) + 2)
+    for column in ("specimen", "test", "quantity"):
+        empty = frame[column].isna() | (frame[column].astype(str).str.strip() == "")
+        if empty.any():
+            row = int(frame["_row"][empty].iloc[0])
+            raise ValueError(f"{path}: row {row}, {column} is empty: every row names its "
+                             "specimen, test (biaxial or oedometer) and quantity")
+    frame = frame.assign(test=frame["test"].astype(str).str.strip(),
+                         specimen=frame["specimen"].astype(str).str.strip())
+    unknown = ~frame["test"].isin(["biaxial", "oedometer"])
+    if unknown.any():
+        row = int(frame["_row"][unknown].iloc[0])
+        raise ValueError(f"{path}: row {row}, test = {frame['test'][unknown].iloc[0]!r}: "
+                         "allowed biaxial, oedometer")
+    s3 = pd.to_numeric(frame["sigma3_kPa"], errors="coerce")
+    missing = (frame["test"] == "biaxial") & ~np.isfinite(s3.to_numpy(float, na_value=np.nan))
+    if missing.any():
+        row = int(frame["_row"][missing].iloc[0])
+        cell = frame["sigma3_kPa"][missing].iloc[0]
+        cell = "is empty" if pd.isna(cell) else f"= {cell!r}"
+        raise ValueError(f"{path}: row {row}, sigma3_kPa {cell}: a biaxial row needs its "
+                         "confining stress in kPa (a finite number)")
+    frame = frame.assign(sigma3_kPa=s3.where(frame["test"] == "biaxial"),
+                         x=pd.to_numeric(frame["x"]), y=pd.to_numeric(frame["y"]))
+    checks = [("sigma3_kPa", "sigma3_kPa", frame["sigma3_kPa"])]
+    checks += [("x", n, frame["x"].where(frame["x_name"] == n))
+               for n in ("axial_strain", "stress_kPa")]
+    checks += [("y", n, frame["y"].where(frame["quantity"] == n))
+               for n in ("q_kPa", "volumetric_strain", "strain")]
+    for column, unit, values in checks:
+        limit, hint = _LAB_SCALE[unit]
+        big = values.abs() > limit
+        if big.any():
+            row = int(frame["_row"][big].iloc[0])
+            raise ValueError(f"{path}: row {row}, {column} = {float(values[big].iloc[0]):g}: "
+                             f"{unit} is in {hint}")
+    _check_specimens_once(frame, path)
+    return frame.drop_duplicates(["specimen", "test", "sigma3_kPa", "quantity", "x", "y"])
+
+
+def _check_specimens_once(frame: pd.DataFrame, path: Path) -> None:
+    """A specimen's curve is one block of rising x. A block that starts again from the
+    first block's first x or below is a second curve under the same specimen name (two
+    specimens named alike, or one pasted twice): with the same data it is dropped, with
+    different data it is refused, naming both blocks. A dip further on is a typing slip,
+    for :func:`_check_increasing`."""
+    keys = ["specimen", "test", "sigma3_kPa", "quantity"]
+    for key, g in frame.groupby(keys, dropna=False, sort=False):
+        x = g["x"].to_numpy(float)
+        starts = np.flatnonzero(np.r_[True, np.diff(x) <= 0])
+        starts = starts[(starts == 0) | (x[starts] <= x[0])]
+        if starts.size < 2:
+            continue
+        blocks = np.split(np.arange(len(g)), starts[1:])
+        first = g.iloc[blocks[0]][["x", "y"]].to_numpy(float)
+        for b in blocks[1:]:
+            other = g.iloc[b][["x", "y"]].to_numpy(float)
+            if other.shape == first.shape and np.array_equal(other, first):
+                continue
+            rows = [g["_row"].iloc[blk[0]] for blk in (blocks[0], b)]
+            ends = [g["_row"].iloc[blk[-1]] for blk in (blocks[0], b)]
+            raise ValueError(
+                f"{path}: specimen {key[0]!r} appears twice in {key[1]}"
+                f"{'' if key[1] == 'oedometer' else f' {key[2]:g} kPa'} {key[3]} with "
+                f"different data (rows {rows[0]}-{ends[0]} and {rows[1]}-{ends[1]}): name "
+                "each replicate once, or keep its x rising down the file")
 
 
 def _pile(frame: pd.DataFrame, path: Path, condition: str | None) -> Measured:
@@ -163,9 +278,21 @@ def _pile(frame: pd.DataFrame, path: Path, condition: str | None) -> Measured:
     wide = frame.pivot_table(index="depth_m", columns="pile", values="total_kN",
                              aggfunc="mean").sort_index()
     wide = wide[wide.index > 0]  # R(0) = 0 in every curve: no information
+    mask = None
+    if "provenance" in frame:
+        # what a site measured, as against read off a figure between its points or put
+        # in words (field_data/piles: "interpolated", "described"): only measured points
+        # are independent replicates of one another
+        measured = frame.assign(_m=(frame["provenance"].astype(str) != "interpolated")
+                                & (frame["provenance"].astype(str) != "described"))
+        mask = measured.pivot_table(index="depth_m", columns="pile", values="_m",
+                                    aggfunc="all").reindex(index=wide.index,
+                                                           columns=wide.columns)
+        mask = mask.fillna(False).to_numpy(bool).T
     return Measured("pile", [Channel("total_kN", wide.index.to_numpy(float),
                                      wide.to_numpy(float).T, "depth_m", "total_kN",
-                                     "jacking")], str(path), conditions[0])
+                                     "jacking", specimens=[str(c) for c in wide.columns],
+                                     measured_mask=mask)], str(path), conditions[0])
 
 
 def write_lab(channels: list[Channel]) -> pd.DataFrame:
@@ -199,28 +326,88 @@ def difference_sd(y: np.ndarray) -> float:
     return float(math.sqrt(np.median(d2 ** 2) / _MEDIAN_CHI2_1 / 6.0))
 
 
-def noise_sd(measured: Measured) -> tuple[dict[str, np.ndarray], dict[str, str]]:
-    """Standard error of each channel's mean curve, per point, and how it was found.
+@dataclass
+class ChannelNoise:
+    """A measured channel's noise: ``instrument_sd``, one curve's point-to-point noise
+    (second differences, pooled over its replicates' measured points; 0 where too few
+    points were measured to tell); ``replicate_sd``, the SD across replicates per point
+    (specimen or site scatter and instrument noise together; None with one replicate, or
+    fewer than two measured at any point); ``dof``, the degrees of freedom of its level
+    (inf: nothing estimated from replicates)."""
 
-    Replicates: the SD across them at each x (a running median over 5 points steadies
-    it, floored at a fifth of its median), over √replicates. One curve: the
-    second-difference SD. Channels too short for either use the median relative noise
+    instrument_sd: np.ndarray
+    replicate_sd: np.ndarray | None
+    replicates: int
+    dof: float
+    how: str
+    #: points where two or more replicates were measured (the replicate SD's support)
+    support: np.ndarray | None = None
+
+    @property
+    def mean_se(self) -> np.ndarray:
+        """The standard error of the replicates' mean, per point."""
+        if self.replicate_sd is not None:
+            return self.replicate_sd / math.sqrt(self.replicates)
+        return self.instrument_sd
+
+
+def channel_noise(channel: Channel, measured_only: bool = True) -> ChannelNoise:
+    """:class:`ChannelNoise` of one channel, from its measured points only (a site's
+    interpolated and described points are not independent measurements).
+
+    Replicate SD: where five or more points have two or more measured replicates, their
+    SD per point, steadied by a running median over 5 points and floored at a fifth of its
+    median (its level has replicates − 1 degrees of freedom); where fewer have, one SD
+    relative to the mean curve pooled over them (Σ(k − 1) degrees of freedom over points
+    measured k times), applied along the whole curve."""
+    y = np.asarray(channel.y, float)
+    mask = (np.ones(y.shape, bool) if channel.measured_mask is None or not measured_only
+            else np.asarray(channel.measured_mask, bool)) & np.isfinite(y)
+    variances = [difference_sd(row[m]) ** 2 for row, m in zip(y, mask)]
+    variances = [v for v in variances if math.isfinite(v)]
+    instrument = math.sqrt(float(np.mean(variances))) if variances else 0.0
+    instrument_sd = np.full(channel.x.size, instrument)
+    r = channel.replicates
+    counts = mask.sum(axis=0)
+    both = counts >= 2
+    if r < 2 or not both.any():
+        how = ("second-difference scatter of the curve" if variances else
+               "not estimable from one curve of so few measured points")
+        return ChannelNoise(instrument_sd, None, r, math.inf, how)
+    masked = np.where(mask, y, np.nan)
+    sd_at = np.full(channel.x.size, np.nan)
+    sd_at[both] = np.nanstd(masked[:, both], axis=0, ddof=1)
+    if both.sum() >= 5:
+        rolled = pd.Series(sd_at[both]).rolling(5, center=True, min_periods=1).median()
+        rolled = rolled.to_numpy()
+        floor = 0.2 * float(np.nanmedian(rolled))
+        sd = np.interp(channel.x, channel.x[both], np.maximum(rolled, floor))
+        return ChannelNoise(instrument_sd, sd, r, float(r - 1),
+                            f"SD of {r} replicates / sqrt({r})", both)
+    mean = np.nanmean(masked[:, both], axis=0)
+    k = counts[both]
+    rel2 = float(np.sum((k - 1) * (sd_at[both] / np.abs(mean)) ** 2) / np.sum(k - 1))
+    where = ", ".join(f"{v:g}" for v in channel.x[both])
+    return ChannelNoise(instrument_sd, math.sqrt(rel2) * np.abs(channel.mean), r,
+                        float(np.sum(k - 1)),
+                        f"SD of {r} replicates / sqrt({r}), relative to the mean curve "
+                        f"({100 * math.sqrt(rel2):.1f} %), pooled over the "
+                        f"{int(both.sum())} point(s) measured on two or more ({where}); "
+                        f"{int(np.sum(k - 1))} degrees of freedom", both)
+
+
+def noise_sd(measured: Measured, measured_only: bool = True
+             ) -> tuple[dict[str, np.ndarray], dict[str, str]]:
+    """Standard error of each channel's mean curve, per point, and how it was found
+    (:func:`channel_noise`; ``measured_only`` False: every point counts as measured, the
+    rule before issue 45). Channels too short for either use the median relative noise
     (SD / RMS of the curve) of the others."""
     out, how = {}, {}
     relative = []
     for c in measured.channels:
-        if c.replicates >= 2:
-            sd = pd.Series(np.nanstd(c.y, axis=0, ddof=1)).rolling(
-                5, center=True, min_periods=1).median().to_numpy()
-            floor = 0.2 * float(np.nanmedian(sd)) if np.isfinite(np.nanmedian(sd)) else 0.0
-            out[c.name] = np.maximum(sd, floor) / math.sqrt(c.replicates)
-            how[c.name] = f"SD of {c.replicates} replicates / sqrt({c.replicates})"
-        else:
-            sd = difference_sd(c.mean)
-            if math.isfinite(sd):
-                out[c.name] = np.full(c.x.size, sd)
-                how[c.name] = "second-difference scatter of the curve"
-        if c.name in out:
+        cn = channel_noise(c, measured_only)
+        if cn.replicate_sd is not None or cn.instrument_sd.any():
+            out[c.name], how[c.name] = cn.mean_se, cn.how
             rms = float(np.sqrt(np.nanmean(c.mean ** 2)))
             if rms > 0:
                 relative.append(float(np.nanmedian(out[c.name])) / rms)

@@ -109,17 +109,37 @@ class NoiseModel:
     model's mean + 1/specimens in the measurement's)."""
 
     def __init__(self, names: list[str], diag: dict[str, np.ndarray],
-                 scatter: SeedScatter | None = None, scale: float = 0.0):
+                 scatter: SeedScatter | None = None, scale: float = 0.0,
+                 weights: np.ndarray | None = None, dof: float = math.inf,
+                 replicates: dict | None = None):
         self.names = list(names)
         self.sizes = [int(np.size(diag[n])) for n in self.names]
         self.diag = np.concatenate([np.asarray(diag[n], float) for n in self.names])
         self.cov = np.diag(self.diag)
         self.scatter, self.scale = scatter, float(scale)
+        #: degrees of freedom of the noise's estimated level (inf: taken as known); a
+        #: level estimated from few replicates makes χ²/N an F(N, dof), not χ²(N)/N
+        self.dof = float(dof)
+        self.replicates = replicates or {}
         if scatter is not None:
             if scatter.names != self.names or scatter.sizes != self.sizes:
                 raise ValueError("specimen scatter was measured on another grid")
-            self.cov = self.cov + self.scale * scatter.cov
+            # weights: per pair of points, the specimen variance in units of one
+            # specimen's (specimen_weights); a scalar scale where the measurement's
+            # specimens are shared by every test
+            self.cov = self.cov + (self.scale if weights is None else weights) * scatter.cov
         self._chol: dict[bytes, np.ndarray] = {}
+
+    def p_value(self, chi2: float, points: int) -> float:
+        """P(a χ² this large | nothing missing) for ``points`` compared points: χ²(N), or
+        F(N, dof) for χ²/N where the noise level was estimated with ``dof``."""
+        from scipy import stats
+
+        if points < 1:
+            return 1.0
+        if math.isinf(self.dof):
+            return float(stats.chi2.sf(chi2, points))
+        return float(stats.f.sf(chi2 / points, points, self.dof))
 
     @property
     def correlated(self) -> bool:
@@ -166,10 +186,32 @@ class NoiseModel:
         return float(w @ w)
 
     def describe(self) -> dict:
-        doc = {"correlated": self.correlated}
+        doc = {"correlated": self.correlated,
+               "dof": None if math.isinf(self.dof) else self.dof,
+               "test": ("chi2(N)" if math.isinf(self.dof) else
+                        f"F(N, {self.dof:g}) for chi2/N: the noise level was estimated "
+                        "from replicates"), **self.replicates}
         if self.scatter is not None:
             doc["specimen_scatter"] = {**self.scatter.describe(), "scale": self.scale}
         return doc
+
+
+def specimen_weights(units: list[str], replicates: list[int], sizes: list[int],
+                     model_specimens: int, ratio: float = 1.0) -> np.ndarray:
+    """Specimen variance in (measured mean − model mean) per pair of points, in units of
+    one model specimen's: ``1/M`` everywhere (the model's mean averages M packings, each
+    shared by every test, so its tests covary) plus ``ratio/R`` between points of one
+    measured unit (a lab test at one σ3, whose channels come from the same R specimens;
+    a condition's piles), 0 between units (a lab shears every test on its own specimens).
+    ``ratio``: how much more a measured specimen varies than a model one. One entry per
+    channel in ``units``, ``replicates`` and ``sizes``."""
+    codes = {u: i for i, u in enumerate(dict.fromkeys(units))}
+    unit = np.repeat([codes[u] for u in units], sizes)
+    r = np.repeat(np.asarray(replicates, float), sizes)
+    # two channels of one unit measured on nested sets of specimens (q on three, εv on
+    # two of them) covary by 1/(the larger count)
+    within = (unit[:, None] == unit[None, :]) * ratio / np.maximum(r[:, None], r[None, :])
+    return 1.0 / max(1, model_specimens) + within
 
 
 def scatter_scale(model_specimens: int, measured_replicates: int) -> float:

@@ -50,6 +50,8 @@ class DiagnosisConfig:
     minutes: ``--scatter-seeds 3`` adds three).
     rounds: effects added at most. fit_calls: model runs of a named effect's fit.
     push_speed: pile: m/s the measured piles were pushed at, ``"unknown"`` or ``"auto"``.
+    noise_rule: how the noise is built (``workflow.NOISE_RULES``; "pointwise" rebuilds a
+    diagnosis made before issue 45).
     cache: settled-container cache (pile). out: output folder.
     workers / scheduler: the pool when the caller gives none.
     """
@@ -68,6 +70,7 @@ class DiagnosisConfig:
     rounds: int = 2
     fit_calls: int = 8
     push_speed: str = "auto"
+    noise_rule: str = "replicates"
     cache: str | None = None
     workers: int | None = None
     scheduler: str | None = None
@@ -75,6 +78,10 @@ class DiagnosisConfig:
     def __post_init__(self):
         if self.model not in ("lab", "pile"):
             raise ValueError(f"--model {self.model!r}: allowed lab, pile")
+        from .workflow import NOISE_RULES
+        if self.noise_rule not in NOISE_RULES:
+            raise ValueError(f"--noise-rule {self.noise_rule!r}: allowed "
+                             f"{', '.join(NOISE_RULES)}")
         if self.model == "lab" and not self.layer:
             raise ValueError("--model lab needs --layer")
         if not self.seeds:
@@ -263,7 +270,7 @@ def _diagnose_into(config, measured, model, out: Path, log, executor) -> dict:
     with pool as runner_pool:
         diagnosis = diagnose(measured, model, runner_pool, config.candidates,
                              rounds=config.rounds, fit_calls=config.fit_calls, out=out,
-                             log=log)
+                             log=log, noise_rule=config.noise_rule)
         for named in diagnosis.document.get("named_effects", []):
             if named["name"] == "layer_strength":  # what the factor means in lab terms
                 named["implied_macro"] = implied_macro(named["parameters"], config.params,

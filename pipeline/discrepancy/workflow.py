@@ -50,9 +50,9 @@ from jackdem.calib.fit import Dimension
 from jackdem.dem.kit.jsonsafe import json_ready
 
 from ..effects import EFFECTS, check_effects, merge
-from .measured import Measured, difference_sd, noise_sd
+from .measured import Measured, channel_noise as channel_noise_of, difference_sd, noise_sd
 from .detection import DETECTION_POWER, _with, detection_limits, probe_points
-from .noise import NoiseModel, SeedScatter, finite_mask, scatter_scale
+from .noise import NoiseModel, SeedScatter, finite_mask
 from .store import EvaluationStore, Runner
 
 ALPHA = 0.01
@@ -118,6 +118,8 @@ class Residual:
         return math.sqrt(self.chi2 / self.n) if self.n else math.nan
 
     def p_value(self) -> float:
+        if self.noise is not None:
+            return self.noise.p_value(self.chi2, self.n)
         from scipy.stats import chi2
         return float(chi2.sf(self.chi2, self.n))
 
@@ -128,17 +130,114 @@ def model_scatter(sim: dict) -> dict[str, float]:
     return {k: float(np.nan_to_num(difference_sd(v))) for k, v in sim.items()}
 
 
+def measured_unit(channel) -> str:
+    """The specimens a channel's replicates are: a lab test at one σ3 (its q and εv come
+    from the same specimens), the oedometer, or a condition's piles."""
+    if channel.test == "biaxial":
+        return f"biaxial {channel.sigma3_kPa:g}"
+    return channel.test or channel.name
+
+
+#: how the noise is built (recorded in every diagnosis, so that a shipped one rebuilds):
+#: "replicates" (issue 45: replicates per measured unit, their ratio to the model's
+#: scatter, F tests from their degrees of freedom, a site's measured points only);
+#: "pointwise" (before it: every point a measurement, one specimen's scatter shared by
+#: every test, χ² tests)
+NOISE_RULES = ("replicates", "pointwise")
+
+
 def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
-                specimens: SeedScatter | None = None, model_specimens: int = 1) -> NoiseModel:
-    """The covariance of (measured − model): measurement noise and model jitter per point,
-    plus the model's specimen scatter when it was measured (see :mod:`.noise`), for a
-    model that averages ``model_specimens`` specimens."""
+                specimens: SeedScatter | None = None, model_specimens: int = 1,
+                channel_noise: dict | None = None, rule: str = "replicates") -> NoiseModel:
+    """The covariance of (measured mean − model mean), see :mod:`.noise`.
+
+    Without the model's specimen scatter: the measurement's standard error per point
+    (``meas_sd``: replicates or one curve's noise) and the model's jitter, diagonal; where
+    replicates set that level, its degrees of freedom are the smallest channel's.
+
+    With it (``specimens``): the measured mean's specimen part is the model's specimen
+    covariance × ``ratio``/R per measured unit (:func:`.noise.specimen_weights`), the
+    model mean's is that covariance / M over the whole grid, and the diagonal keeps the
+    instrument noise / R and the jitter. ``ratio`` is how much more real specimens scatter
+    than the model's: measured on the replicates where there are any, shrunk toward 1
+    (:func:`replicate_ratio`), and its degrees of freedom set the test."""
+    from .noise import scatter_scale, specimen_weights
+
     names = [c.name for c in measured.channels]
-    diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
-            for c in measured.channels}
-    replicates = min(c.replicates for c in measured.channels)
+    if rule not in NOISE_RULES:
+        raise ValueError(f"noise rule {rule!r}: allowed {', '.join(NOISE_RULES)}")
+    if rule == "pointwise":
+        diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
+                for c in measured.channels}
+        replicates = min(c.replicates for c in measured.channels)
+        return NoiseModel(names, diag, specimens,
+                          scatter_scale(model_specimens, replicates) if specimens else 0.0)
+    channel_noise = channel_noise or {c.name: channel_noise_of(c) for c in measured.channels}
+    if specimens is None:
+        diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
+                for c in measured.channels}
+        dofs = [n.dof for n in channel_noise.values() if n.replicate_sd is not None]
+        return NoiseModel(names, diag, dof=min(dofs) if dofs else math.inf)
+    ratio = replicate_ratio(measured, channel_noise, specimens)
+    diag = {}
+    for c in measured.channels:
+        cn = channel_noise[c.name]
+        # with one replicate the instrument noise is the measured SE itself
+        own = cn.instrument_sd ** 2 / c.replicates if cn.replicate_sd is not None else \
+            meas_sd[c.name] ** 2
+        diag[c.name] = own + jitter.get(c.name, 0.0) ** 2
+    replicates = [c.replicates for c in measured.channels]
+    weights = specimen_weights([measured_unit(c) for c in measured.channels], replicates,
+                               [c.x.size for c in measured.channels], model_specimens,
+                               ratio["ratio"])
+    harmonic = len(replicates) / sum(1.0 / r for r in replicates)
     return NoiseModel(names, diag, specimens,
-                      scatter_scale(model_specimens, replicates) if specimens else 0.0)
+                      1.0 / max(1, model_specimens) + ratio["ratio"] / harmonic,
+                      weights=weights, dof=ratio["dof"], replicates={"replicates": ratio})
+
+
+def replicate_ratio(measured: Measured, channel_noise: dict, specimens: SeedScatter) -> dict:
+    """How much more a measured specimen varies than a model specimen, from the data's
+    replicates: per measured unit, ρ = Σ(s² − σ²_instrument) / Σ C over the points measured
+    on two or more replicates (s² their variance, C the model's specimen variance there),
+    averaged over the unit's channels and weighted across units by their degrees of freedom
+    ν = Σ(R − 1); then shrunk toward 1 by the model's own K − 1:
+    ρ̂ = (ν·ρ + K − 1)/(ν + K − 1). Three replicates have two degrees of freedom, too few to
+    stand alone; the model's scatter is the prior they correct. The test then compares
+    χ²/N with F(N, ν + K − 1) (conservative: the model part is known better than that).
+    Without replicates ρ̂ = 1 and the test is χ²(N)."""
+    k = len(specimens.seeds)
+    var = np.diag(specimens.cov)
+    blocks = dict(zip(specimens.names, np.split(var, np.cumsum(specimens.sizes)[:-1])))
+    units: dict[str, list] = {}
+    for c in measured.channels:
+        cn = channel_noise[c.name]
+        if cn.replicate_sd is None or cn.support is None:
+            continue
+        mask = (np.ones(c.y.shape, bool) if c.measured_mask is None else c.measured_mask)
+        y = np.where(mask, c.y, np.nan)[:, cn.support]
+        s2 = np.nanvar(y, axis=0, ddof=1)
+        model = blocks[c.name][cn.support]
+        ok = np.isfinite(s2) & (model > 0)
+        if not ok.any():
+            continue
+        excess = float(np.sum(s2[ok] - cn.instrument_sd[cn.support][ok] ** 2))
+        units.setdefault(measured_unit(c), []).append(
+            (max(0.0, excess) / float(np.sum(model[ok])), cn.dof))
+    if not units:
+        return {"ratio": 1.0, "dof": math.inf, "measured_ratio": None, "replicate_dof": 0,
+                "model_dof": k - 1, "what": "one specimen per test: the model's specimen "
+                "scatter stands for the measurement's"}
+    rho = {u: float(np.mean([r for r, _ in v])) for u, v in units.items()}
+    nu = {u: float(v[0][1]) for u, v in units.items()}
+    total = sum(nu.values())
+    measured_ratio = sum(rho[u] * nu[u] for u in rho) / total
+    shrunk = (total * measured_ratio + (k - 1)) / (total + k - 1)
+    return {"ratio": shrunk, "dof": total + k - 1, "measured_ratio": measured_ratio,
+            "replicate_dof": total, "model_dof": k - 1, "per_unit": rho,
+            "what": "measured specimens' variance over the model's, from the replicates "
+                    f"({total:g} degrees of freedom), shrunk toward 1 with the model's "
+                    f"{k - 1} (K - 1 scatter seeds)"}
 
 
 def residual(measured: Measured, sim: dict, noise: NoiseModel) -> Residual:
@@ -177,7 +276,8 @@ def segments(measured: Measured, res: Residual, label, alpha: float = ALPHA) -> 
                           "x_to": float(x[end - 1]), "points": int(seg.size),
                           "chi2": seg_chi2, "mean_z": float(np.mean(seg)),
                           "rms_z": float(np.sqrt(np.mean(seg ** 2))),
-                          "p": float(chi2.sf(seg_chi2, seg.size)),
+                          "p": (res.noise.p_value(seg_chi2, seg.size) if res.noise
+                                else float(chi2.sf(seg_chi2, seg.size))),
                           "label": label(c, float(x[start]), float(x[end - 1]))})
             start = end
     for s in found:
@@ -598,7 +698,7 @@ class Diagnosis:
 def diagnose(measured: Measured, model, executor, candidates="all", rounds: int = 2,
              fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
              seed: int = 0, base_effects: dict | None = None, log=None,
-             detection: bool | None = None) -> Diagnosis:
+             detection: bool | None = None, noise_rule: str = "replicates") -> Diagnosis:
     """Run the workflow (see the module docstring). ``detection``: report the detection
     limits of step 5 when the disagreement ends within the noise (None: for a model whose
     runs are cheap, a lab model)."""
@@ -618,17 +718,21 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                              "grid": [c.x.tolist() for c in measured.channels]})
     batch = int(getattr(executor, "workers", None) or getattr(executor, "_max_workers", 1) or 1)
     runner = Runner(model, measured, executor, store, log)
-    meas_sd, how = noise_sd(measured)
+    if noise_rule not in NOISE_RULES:
+        raise ValueError(f"--noise-rule {noise_rule!r}: allowed {', '.join(NOISE_RULES)}")
+    meas_sd, how = noise_sd(measured, measured_only=noise_rule == "replicates")
     current = check_effects(base_effects or {}, model.kind)
     sim0 = runner.outputs([current])[0]
     scatter = scatter_runner(model, measured, executor, out, log)
     specimens = specimen_scatter(scatter, measured, current, log)
     jitter, model_specimens = model_scatter(sim0), len(getattr(model, "seeds", (0,)))
-    noise = noise_model(measured, meas_sd, jitter, specimens, model_specimens)
+    noise = noise_model(measured, meas_sd, jitter, specimens, model_specimens,
+                        rule=noise_rule)
     res0 = residual(measured, sim0, noise)
     # what the model's own scatter takes out of the gap: the same start without it
     res0_diagonal = None if specimens is None else residual(
-        measured, sim0, noise_model(measured, meas_sd, jitter, None, model_specimens))
+        measured, sim0, noise_model(measured, meas_sd, jitter, None, model_specimens,
+                                    rule=noise_rule))
     segs0 = segments(measured, res0, model.label, alpha)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
@@ -760,6 +864,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "segments": segs0,
         "ranking": rounds_out[0]["ranking"] if rounds_out else [],
         "rounds": rounds_out, "noise": how, "noise_model": noise.describe(),
+        "noise_rule": noise_rule,
         **({"detection_limits": {
             "rows": limits, "power": DETECTION_POWER,
             "what": "the value from which each candidate alone would have made the "

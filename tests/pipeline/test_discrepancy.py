@@ -461,11 +461,14 @@ def test_a_shipped_field_diagnosis_is_rebuilt_without_a_model_run(tmp_path, monk
     argv[argv.index("--out") + 1] = str(folder)
     argv[argv.index("--params") + 1] = DIAGNOSIS_PARAMS
     argv[argv.index("--measured") + 1] = str(FIELD_DATA / "piles" / "curves.csv")
+    if "--noise-rule" not in argv:  # made before issue 45: rebuilt with the rule it used
+        argv += ["--noise-rule", doc.get("noise_rule", "pointwise")]
     assert main(argv + ["--json"]) == 0
     again = json.loads((folder / "discrepancy.json").read_text())
     assert again["runs"] == 0
     for key in ("verdict", "effects", "gap_before", "gap_after", "ranking"):
         assert again[key] == doc[key], key
+    assert again["noise_rule"] == "pointwise"
 
 
 def merge_named(doc: dict, round_doc: dict) -> dict:
