@@ -42,6 +42,12 @@ def add_parsers(sub) -> None:
     syn.add_argument("--noise", type=float, required=True,
                      help="noise SD relative to each curve's RMS (e.g. 0.02)")
     syn.add_argument("--seed", type=seed_int, required=True, help="noise seed")
+    syn.add_argument("--specimens", type=positive_int, default=None, metavar="N",
+                     help="lab: N replicate specimens of every test, each test of each "
+                          "replicate sheared on a specimen of its own (seeds the model never "
+                          "uses), as a laboratory has them; the tests run on a local pool. "
+                          "Default: one specimen of --model-seed shared by every test (a "
+                          "twin of the model's own)")
     syn.add_argument("--model-seed", type=seed_int, default=0,
                      help="specimen or site seed of the data (the diagnosis uses 0)")
     syn.add_argument("--cache", default=None, help="settled-container cache (pile)")
@@ -113,8 +119,15 @@ def cmd_synth(args) -> int:
     if args.model == "lab":
         if not args.layer:
             raise ValueError("--model lab needs --layer")
-        frame, meta = synth_lab(args.layer, effects, args.noise, args.seed, args.particles,
-                                args.params, args.model_seed)
+        if args.specimens is None:
+            frame, meta = synth_lab(args.layer, effects, args.noise, args.seed,
+                                    args.particles, args.params, args.model_seed)
+        else:
+            from jackdem.calib.executor import make_executor
+            with make_executor() as pool:
+                frame, meta = synth_lab(args.layer, effects, args.noise, args.seed,
+                                        args.particles, args.params, specimens=args.specimens,
+                                        executor=pool)
     else:
         if not args.condition:
             raise ValueError("--model pile needs --condition")

@@ -57,16 +57,22 @@ def probe_points(cand) -> list[tuple[int, np.ndarray]]:
 DETECTION_POWER = 0.9
 
 
-def required_noncentrality(points: int, alpha: float, power: float = DETECTION_POWER) -> float:
+def required_noncentrality(points: int, alpha: float, power: float = DETECTION_POWER,
+                           dof: float = math.inf) -> float:
     """λ such that a χ² of ``points`` degrees of freedom with non-centrality λ exceeds the
-    central χ²'s ``1 − alpha`` quantile with probability ``power``."""
+    central χ²'s ``1 − alpha`` quantile with probability ``power``; with ``dof`` finite
+    (a noise level estimated from replicates), the same for χ²/N against F(N, dof)."""
     from scipy.optimize import brentq
-    from scipy.stats import chi2, ncx2
+    from scipy.stats import chi2, f as f_dist, ncf, ncx2
 
     if points < 1:
         raise ValueError(f"points = {points}: need at least one compared point")
-    crit = chi2.isf(alpha, points)
-    f = lambda lam: float(ncx2.sf(crit, points, lam)) - power  # noqa: E731
+    if math.isinf(dof):
+        crit = chi2.isf(alpha, points)
+        f = lambda lam: float(ncx2.sf(crit, points, lam)) - power  # noqa: E731
+    else:
+        crit = f_dist.isf(alpha, points, dof)
+        f = lambda lam: float(ncf.sf(crit, points, dof, lam)) - power  # noqa: E731
     hi = 1.0
     while f(hi) < 0:
         hi *= 2.0
@@ -83,7 +89,8 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     signature (``lean``, see :func:`lean_along`)."""
     from .noise import apparent_effect, finite_mask, noise_sd_of_effect
 
-    lam = required_noncentrality(points, alpha, power)
+    lam = required_noncentrality(points, alpha, power, getattr(noise, "dof", math.inf))
+    counts = data_counts(runner)
     probes = [(cand, j, u) for cand in cands for j, u in probe_points(cand)]
     outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
     sim_all = noise.concat(sim_now)
@@ -114,17 +121,147 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             uf = u0.copy()
             uf[j] = u0[j] + min(fake, reach) * step
             row["specimen_fakes"] = cand.values(np.clip(uf, 0.0, 1.0))[name]
+        change = np.where(ok, v - sim_all, np.nan)
+        per_point = noise_sd_of_effect(noise, change)
         if residual is not None and fake is not None:
-            change = np.where(ok, v - sim_all, np.nan)
-            row["lean"] = lean_along(noise, residual, change, fake,
-                                     noise_sd_of_effect(noise, change))
+            row["lean"] = lean_along(noise, residual, change, fake, per_point)
             la = row["lean"]["amplitude"]
             if la > 0:  # along this side; a negative lean belongs to the other side
                 ul = u0.copy()
                 ul[j] = u0[j] + min(la, reach) * step
                 row["lean"]["value"] = cand.values(np.clip(ul, 0.0, 1.0))[name]
+        one = per_candidate_limit(fake or 0.0, per_point, alpha / max(1, len(probes)), power,
+                                  getattr(noise, "dof", math.inf))
+        one["detectable_from"] = None
+        if one["amplitude"] <= reach:
+            ua = u0.copy()
+            ua[j] = u0[j] + one["amplitude"] * step
+            one["detectable_from"] = cand.values(np.clip(ua, 0.0, 1.0))[name]
+        one["specimens_for"] = specimens_needed(
+            fake or 0.0, per_point, noise, counts, alpha / max(1, len(probes)), power,
+            min(reach, max(row.get("lean", {}).get("amplitude", 0.0), 0.0)) or None)
+        row["per_candidate"] = one
+        # the limit is the larger of the two: an effect is told from none when the
+        # omnibus test would flag the disagreement AND its own amplitude stands out of
+        # what a change of specimen fakes (both reported)
+        amps = {"omnibus": a if a <= reach else math.inf,
+                "per candidate": one["amplitude"] if one["amplitude"] <= reach else math.inf}
+        row["limit_from"] = max(amps, key=amps.get)
+        best = amps[row["limit_from"]]
+        row["limit"] = None if math.isinf(best) else (
+            row["detectable_from"] if row["limit_from"] == "omnibus"
+            else one["detectable_from"])
+        row["limit_amplitude"] = None if math.isinf(best) else best
+        model = getattr(runner, "model", None)
+        if model is not None:
+            row["in_lab_terms" if model.kind == "lab" else "in_kN"] = (
+                effect_terms(runner, out, sim_now, best) if not math.isinf(best) else None)
+        row["counts"] = counts
         rows.append(row)
     return rows
+
+
+def data_counts(runner) -> dict:
+    """The counts a limit depends on: data specimens per measured unit (lab: per test;
+    pile: the piles) and the model's seeds."""
+    measured = getattr(runner, "measured", None)
+    reps = [c.replicates for c in measured.channels] if measured is not None else [1]
+    model = getattr(runner, "model", None)
+    return {"data_specimens": sorted(set(reps)),
+            "data_specimens_mean": len(reps) / sum(1.0 / r for r in reps),
+            "model_seeds": len(getattr(model, "seeds", (0,))),
+            "model_scatter_seeds": len(getattr(model, "scatter_seeds", ()) or ())}
+
+
+def per_candidate_limit(specimen_sd: float, per_point_sd: float, alpha: float,
+                        power: float = DETECTION_POWER, dof: float = math.inf) -> dict:
+    """The test per candidate: the whitened one-parameter fit of the candidate's signature
+    to the residual (:func:`lean_along`) has an amplitude whose SD is a change of specimen
+    (measured on the model's scatter specimens) and the per-point noise together; it is
+    significant one-sided at ``alpha`` (already divided among the candidates' sides) and
+    reaches that with probability ``power`` at crit + z_power SDs. t quantiles where the
+    noise level was estimated with ``dof``. In probe units (1 = the probe's change)."""
+    from scipy import stats
+
+    sd = math.hypot(specimen_sd, per_point_sd)
+    dist = stats.norm if math.isinf(dof) else stats.t(dof)
+    crit, z_power = float(dist.isf(alpha)), float(dist.ppf(power))
+    return {"amplitude": (crit + z_power) * sd if sd > 0 else math.inf, "amplitude_sd": sd,
+            "critical_sd": crit, "what": "one-sided test of the candidate's own fitted "
+            "amplitude (Bonferroni over every candidate's probe sides), power "
+            f"{power:g}"}
+
+
+def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dict,
+                     alpha: float, power: float, target: float | None,
+                     most: int = 200) -> dict:
+    """How the per-candidate limit falls with more data specimens R′ per test: the specimen
+    part of the amplitude's variance scales as 1/M + ρ/R′ (over today's 1/M + ρ/R), the
+    per-point part as R/R′ (a first-order rule: the model's jitter is counted with it).
+    ``target``: the amplitude the data lean to (probe units); the smallest R′ at which the
+    limit reaches it (None: not within ``most``, or no lean)."""
+    r, m = counts["data_specimens_mean"], counts["model_seeds"]
+    rho = float((getattr(noise, "replicates", {}).get("replicates") or {}).get("ratio", 1.0))
+    now = 1.0 / max(1, m) + rho / r
+
+    def limit(r_new: float) -> float:
+        share = (1.0 / max(1, m) + rho / r_new) / now
+        sd = math.sqrt(specimen_sd ** 2 * share + per_point_sd ** 2 * r / r_new)
+        return per_candidate_limit(sd, 0.0, alpha, power, getattr(noise, "dof", math.inf))[
+            "amplitude"]
+
+    table = {str(k): limit(k) for k in (1, 3, 6, 12)}
+    need = None
+    if target:
+        need = next((k for k in range(1, most + 1) if limit(k) <= target), None)
+    return {"limit_amplitude_by_data_specimens": table, "target_amplitude": target,
+            "data_specimens_needed": need,
+            "floor_with_these_model_seeds": limit(1e12)}
+
+
+def effect_terms(runner, out: dict, sim_off: dict, amplitude: float) -> dict | None:
+    """The effect at ``amplitude`` probe steps in the terms its reader knows, linearised
+    from the probe's change: for a lab model Δc (kPa), Δφ (°) and ΔEs (MPa) from the model
+    curves' biaxial peaks (on the measured strains) and oedometer; for a pile the largest
+    change of resistance (kN) and its depth."""
+    channels = runner.measured.channels
+    if getattr(runner.model, "kind", "") == "pile":
+        c = channels[0]
+        change = amplitude * (np.asarray(out[c.name]) - np.asarray(sim_off[c.name]))
+        if not np.isfinite(change).any():
+            return None
+        k = int(np.nanargmax(np.abs(change)))
+        return {"largest_change_kN": float(change[k]), "at_depth_m": float(c.x[k])}
+    on, off = lab_macro(channels, out), lab_macro(channels, sim_off)
+    return {f"delta_{k}": amplitude * (on[k] - off[k]) for k in on
+            if on.get(k) is not None and off.get(k) is not None}
+
+
+def lab_macro(channels, curves: dict) -> dict:
+    """c (kPa), φ (°) and Es(1-2) (MPa) of model curves on the measured grid: the biaxial
+    peaks of q (the grid's largest) at each measured σ3, and the oedometer strains."""
+    from jackdem.calib.macro import mohr_coulomb, oedometer_modulus
+
+    s3, s1 = [], []
+    for c in channels:
+        if c.test == "biaxial" and c.quantity == "q_kPa":
+            q = np.asarray(curves[c.name], float)
+            if np.isfinite(q).any():
+                s3.append(float(c.sigma3_kPa))
+                s1.append(float(c.sigma3_kPa) + float(np.nanmax(q)))
+    out = {"c_kPa": None, "phi_deg": None, "es_MPa": None}
+    try:
+        fit = mohr_coulomb(s3, s1)
+        out.update(c_kPa=fit.c_kPa, phi_deg=fit.phi_deg)
+    except ValueError:
+        pass
+    oed = next((c for c in channels if c.test == "oedometer"), None)
+    if oed is not None:
+        try:
+            out["es_MPa"] = float(oedometer_modulus(oed.x, np.asarray(curves[oed.name])))
+        except ValueError:
+            pass
+    return out
 
 
 def lean_along(noise, residual: np.ndarray, change: np.ndarray, specimen_sd: float,
@@ -159,7 +296,40 @@ def describe_limit(row: dict) -> str:
     if lean.get("value") is not None and lean["z"] >= 2.0:
         fake += (f"; the data lean toward {lean['value']:.3g} (z {lean['z']:.1f} against "
                  f"specimen and noise, Δχ² {lean['delta_chi2']:.1f})")
+    fake += _terms_text(row)
+    if "limit" in row:  # the limit of both tests (issue 45)
+        counts = row.get("counts") or {}
+        count = (f" ({'/'.join(str(n) for n in counts.get('data_specimens', []))} data "
+                 f"specimen(s) per test, {counts.get('model_seeds', 1)} model seed(s))"
+                 if counts else "")
+        need = ((row.get("per_candidate") or {}).get("specimens_for") or {}).get(
+            "data_specimens_needed")
+        lean = row.get("lean") or {}
+        if need and lean.get("value") is not None:
+            fake += (f"; the data's lean to {lean['value']:.3g} would be told from none with "
+                     f"about {need} data specimens per test")
+        if row["limit"] is None:
+            return (f"{head}: none within its range with these data{count} (the probe at "
+                    f"{row['probe']:.3g} moves the curves by {row['probe_shift_rms_z']:.2f} "
+                    f"noise SD){fake}")
+        return (f"{head}: from about {row['limit']:.3g}{count}, by the "
+                f"{row['limit_from']} test{fake}")
     if row["detectable_from"] is None:
         return (f"{head}: not within its range (the probe at {row['probe']:.3g} moves the "
                 f"curves by {row['probe_shift_rms_z']:.2f} noise SD){fake}")
     return f"{head}: from about {row['detectable_from']:.3g}{fake}"
+
+
+def _terms_text(row: dict) -> str:
+    """The limit in a lab's or a site's terms, when known."""
+    lab, pile = row.get("in_lab_terms"), row.get("in_kN")
+    if lab:
+        names = {"delta_c_kPa": ("Δc", "kPa"), "delta_phi_deg": ("Δφ", "°"),
+                 "delta_es_MPa": ("ΔEs", "MPa")}
+        parts = [f"{names[k][0]} {v:+.2g} {names[k][1]}" for k, v in lab.items()
+                 if k in names and v is not None and math.isfinite(v)]
+        return f" ({', '.join(parts)} at the limit)" if parts else ""
+    if pile:
+        return (f" ({pile['largest_change_kN']:+.3g} kN at {pile['at_depth_m']:.1f} m at the "
+                "limit)")
+    return ""

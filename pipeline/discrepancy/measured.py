@@ -299,8 +299,9 @@ def write_lab(channels: list[Channel]) -> pd.DataFrame:
     rows = []
     for c in channels:
         for k in range(c.replicates):
+            name = c.specimens[k] if c.specimens else f"S{k + 1}"
             for x, y in zip(c.x, c.y[k]):
-                rows.append({"specimen": f"S{k + 1}", "test": c.test, "sigma3_kPa": c.sigma3_kPa,
+                rows.append({"specimen": name, "test": c.test, "sigma3_kPa": c.sigma3_kPa,
                              "quantity": c.quantity, "x_name": c.x_name, "x": x, "y": y})
     return pd.DataFrame(rows, columns=LAB_COLUMNS)
 

@@ -110,7 +110,7 @@ In lab terms, {{ key | replace('_', ' ') }} at {{ '%.2g' % m.factor }}× its str
 φ = {{ '%.1f' % m.phi_deg }}° (c = 0 fit {{ '%.1f' % m.phi_c0_deg }}°), Es = {{ '%.1f' % m.es_MPa }} MPa, against Table 1's
 c = {{ m.table1.c_kPa if m.table1.c_kPa is not none else '/' }} kPa, φ = {{ m.table1.phi_deg }}°, Es = {{ m.table1.es_MPa }} MPa ({{ m.particles }}-disc specimens, seeds {{ m.seeds | join(', ') }}).{% endfor %}{% endfor %}
 Gap (RMS standardised residual, 1 = noise): {{ '%.2f' % r.gap_before.rms_z }} before,
-{{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller);
+{{ '%.2f' % r.gap_after.rms_z }} after ({{ '%.0f' % (100 * r.gap_shrink) }} % smaller){% if r.gap_floor and r.gap_floor.rms_z %}, {{ '%.2f' % r.gap_floor.rms_z }} at the noise floor{% if r.gap_closed_above_floor is not none %}: the added effects closed {{ '%.0f' % (100 * r.gap_closed_above_floor) }} % of the χ² above it{% endif %}{% endif %};
 {{ r.runs }} model runs, {{ '%.0f' % r.seconds }} s{% if r.runs_reused %} (and {{ r.runs_reused }} reused from earlier diagnoses){% endif %}.
 {% if not r.found and r.ranking and r.ranking[0].delta_bic > 0 %}{% for row in r.ranking[:2] %}
 {{ 'Nearest' if loop.first else 'Next' }}: {{ row.name }} closes {{ '%.0f' % (100 * row.closes_excess) }} % of the χ² beyond the noise{% if row.at_bound %}, with {{ row.at_bound | join(' and ') }}{% endif %}.{% endfor %}
@@ -134,11 +134,12 @@ decides, and an estimate "not checked" was not worth a run.</p>
 {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
 (the field piles stand in one real site, never the model's){% else %}Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
 (a measured specimen is never the model's own){% endif %}; χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
-Significance: p &lt; {{ r.alpha }} (χ², Bonferroni over segments); an effect is added at
-ΔBIC &gt; {{ r.bic_threshold }}.</p>
-{% if r.detection_limits %}<p><b>What these data could not have seen.</b> Within the noise is not
-"no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) have made the disagreement
-significant from the value below; nearer "off" it passes as noise (linearised from one probe run per side: an order of magnitude).</p>
+Significance: p &lt; {{ r.alpha }} ({{ (r.noise_model or {}).test or 'χ²' }}, Bonferroni over segments); an effect is added at
+ΔBIC &gt; {{ r.bic_threshold }}{% if r.noise_rule == 'replicates' %} and only beyond its detection limit{% endif %}.</p>
+{% if r.detection_limits %}<p><b>What these data can tell from none.</b> Within the noise is not
+"no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) be told from none from the value below
+({{ r.detection_limits.against }}; the larger of the omnibus test's limit and that of a test of its own amplitude, whose spread holds a change of specimen;
+linearised from one probe run per side); nearer "off" it passes as noise and is not named.</p>
 <ul class="small">{% for row in r.detection_limits.rows %}<li>{{ row | limit_text }}</li>{% endfor %}</ul>{% endif %}
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
 <table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>

@@ -5,7 +5,8 @@ The hidden truth goes into a sidecar ``<file>.json`` that the workflow never rea
 this module and the tests that check a diagnosis against it do.
 
 Twin experiment: the data come from the specimen or site seeds the diagnosis uses (lab:
-``model_seed``, 0 by default; pile: one site seed per replicate pile, ``model_seed`` + 0, 1,
+``model_seed``, 0 by default, unless ``specimens`` asks for replicates on specimens of
+their own, :func:`synth_lab`; pile: one site seed per replicate pile, ``model_seed`` + 0, 1,
 2, which a diagnosis with ``--seeds 0,1,2`` averages). So the hidden effect and the noise
 are the whole difference, up to the chaotic divergence of DEM runs that differ in a
 parameter, and a diagnosis can be checked against a known answer. Other seeds add
@@ -64,34 +65,84 @@ def _noisy(y: np.ndarray, rel: float, rng) -> np.ndarray:
     return y + rng.normal(0.0, rel * rms, size=y.shape)
 
 
+#: data specimen seeds are drawn from here up: far above the model's seeds (0, 1, ...) and
+#: its scatter seeds (1000, ...), so that replicates are never a specimen the model has
+DATA_SEED_START = 100_000
+
+
+def data_specimen_seeds(seed: int, specimens: int, tests: int) -> list[list[int]]:
+    """Specimen seeds of ``specimens`` replicates of each of ``tests`` tests (one fresh
+    specimen per test, as a lab shears each on its own), drawn without repeats from the
+    noise ``seed``: the same case always gets the same specimens."""
+    rng = np.random.default_rng([int(seed), 45])
+    seeds = rng.choice(2 ** 31 - 1 - DATA_SEED_START, size=specimens * tests, replace=False)
+    return (seeds + DATA_SEED_START).reshape(tests, specimens).tolist()
+
+
 def synth_lab(layer: str, effects: dict, noise: float, seed: int, particles: int = 800,
               params_file=None, model_seed: int = 0, sigma3_kPa=DEFAULT_SIGMA3_KPA,
-              stages_kPa=DEFAULT_STAGES_KPA) -> tuple:
-    """(frame in the lab format, provenance) of one noisy specimen with ``effects``."""
+              stages_kPa=DEFAULT_STAGES_KPA, specimens: int | None = None,
+              executor=None) -> tuple:
+    """(frame in the lab format, provenance) of noisy lab curves with ``effects``.
+
+    ``specimens`` None: one specimen of seed ``model_seed`` shared by every test (a twin
+    of the model's own specimen when that is the diagnosis's seed). ``specimens`` N: N
+    replicates of every test, each test of each replicate on a specimen of its own whose
+    seed the model never uses (:func:`data_specimen_seeds`), as a laboratory has them;
+    the tests of one replicate are independent of one another. ``executor``: where the
+    tests run (default: one after another here)."""
     from ..field import layer_key
     from ..soils import layer_parameters, soil_sample
+    from .models import lab_test_task
 
     key = layer_key(layer)
     effects = check_effects(effects, LAB, "--effect")
+    if specimens is not None and (isinstance(specimens, bool) or not isinstance(specimens, int)
+                                  or specimens < 1):
+        raise ValueError(f"--specimens {specimens!r}: a whole number >= 1")
     params, source = layer_parameters(key, params_file)
     sample = soil_sample(key, params, n=particles)
-    raw = lab_task(sample, LAB_CURVE_SETTINGS, tuple(sigma3_kPa), tuple(stages_kPa),
-                   model_seed, effects, key)
     rng = np.random.default_rng(seed)
+    tests = [("biaxial", float(s3)) for s3 in sorted(sigma3_kPa)] + [
+        ("oedometer", tuple(stages_kPa))]
+    if specimens is None:
+        raw = lab_task(sample, LAB_CURVE_SETTINGS, tuple(sigma3_kPa), tuple(stages_kPa),
+                       model_seed, effects, key)
+        raws, seeds, names = [[raw] for _ in tests], [[model_seed]] * len(tests), None
+    else:
+        seeds = data_specimen_seeds(seed, specimens, len(tests))
+        from jackdem.calib.executor import SerialExecutor
+        pool = executor or SerialExecutor()
+        futures = [[pool.submit(lab_test_task, sample, LAB_CURVE_SETTINGS, test, level, s,
+                                effects, key) for s in row]
+                   for (test, level), row in zip(tests, seeds)]
+        raws = [[f.result() for f in row] for row in futures]
+        names = [[f"{'B' + format(level, 'g') if test == 'biaxial' else 'OED'}-{k + 1}"
+                  for k in range(specimens)] for test, level in tests]
     channels = []
-    for s3 in sorted(sigma3_kPa):
-        for q in ("q_kPa", "volumetric_strain"):
-            x, y = raw[lab_channel_name("biaxial", s3, q)]
-            clean = smooth_on(x, y, LAB_STRAIN_GRID)
-            channels.append(Channel(lab_channel_name("biaxial", s3, q), LAB_STRAIN_GRID,
-                                    _noisy(clean, noise, rng)[None, :], "axial_strain", q,
-                                    "biaxial", float(s3)))
-    x, y = raw[lab_channel_name("oedometer", None, "strain")]
-    channels.append(Channel(lab_channel_name("oedometer", None, "strain"), np.asarray(x),
-                            _noisy(np.asarray(y), noise, rng)[None, :], "stress_kPa",
-                            "strain", "oedometer", None))
+    for t, (test, level) in enumerate(tests):
+        quantities = ("q_kPa", "volumetric_strain") if test == "biaxial" else ("strain",)
+        for q in quantities:
+            name = lab_channel_name(test, level if test == "biaxial" else None, q)
+            rows = []
+            for raw in raws[t]:
+                x, y = raw[name]
+                clean = (smooth_on(x, y, LAB_STRAIN_GRID) if test == "biaxial"
+                         else np.asarray(y, float))
+                rows.append(_noisy(clean, noise, rng))
+            grid = LAB_STRAIN_GRID if test == "biaxial" else np.asarray(raws[t][0][name][0])
+            channels.append(Channel(name, grid, np.array(rows),
+                                    "axial_strain" if test == "biaxial" else "stress_kPa", q,
+                                    test, level if test == "biaxial" else None,
+                                    specimens=names[t] if names else None))
     meta = {"kind": "synthetic lab measurement", "layer": key, "hidden_effects": effects,
-            "noise_relative": noise, "noise_seed": seed, "model_seed": model_seed,
+            "noise_relative": noise, "noise_seed": seed,
+            "specimens": specimens or 1,
+            "specimen_seeds": {lab_channel_name(test, level if test == "biaxial" else None,
+                                                "").rstrip(": "): row
+                               for (test, level), row in zip(tests, seeds)},
+            "each_test_on_its_own_specimen": specimens is not None,
+            "model_seed": model_seed if specimens is None else None,
             "particles": particles, "parameters": params, "parameter_source": source,
             "loading": LAB_CURVE_SETTINGS.describe(), "versions": versions()}
     return write_lab(channels), meta

@@ -734,6 +734,16 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         measured, sim0, noise_model(measured, meas_sd, jitter, None, model_specimens,
                                     rule=noise_rule))
     segs0 = segments(measured, res0, model.label, alpha)
+    limits = None
+    if noise_rule == "replicates" and detection is not False:
+        # every candidate's detection limit against the model as it starts: what these
+        # data could tell from none (the probes are the ranking's own runs)
+        first, _ = candidate_list(model, names, current)
+        if first:
+            if log:
+                log("the detection limit of each candidate")
+            limits = detection_limits(runner, first, current, sim0, noise, res0.n, alpha,
+                                      residual=res0.vector())
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
     sim_now, res_now = sim0, res0
@@ -814,6 +824,15 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             verdict = "significant disagreement that no candidate explains (the best, " \
                       f"{cand.effect}, lost its evidence when fitted)"
             break
+        gate = above_limit(cand.effect, values, limits) if limits is not None else None
+        if gate is not None and not gate["above"]:
+            round_doc["decision"] = "fitted below its detection limit: not named"
+            round_doc["detection_gate"] = gate
+            verdict = ((f"{_names(named)} added; " if named else "") +
+                       f"{cand.effect} fits the disagreement, but its fitted size is "
+                       f"within what these data cannot tell from none: not detectable with "
+                       f"these data ({gate['text']})")
+            break
         rivals = [row["name"] for row in table[1:]
                   if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
@@ -837,10 +856,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                    f"{_names(named)} added; the remaining disagreement is within the noise")
     if verdict is None:
         verdict = "stopped"
-    limits = None
     if detection is None:
         detection = bool(getattr(model, "check_every_candidate", False))
-    if detection and res_now.p_value() >= alpha:
+    if noise_rule == "pointwise" and detection and res_now.p_value() >= alpha:
         left, _ = candidate_list(model, names, current)
         if left:
             if log:
@@ -859,6 +877,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
            if res0_diagonal is not None else {}),
         "gap_after": _gap(res_now),
         "gap_shrink": 1.0 - res_now.rms / res0.rms if res0.rms else 0.0,
+        **gap_against_floor(res0, res_now),
         "gap_definition": "RMS of the residual standardised by measurement noise and model "
                           "scatter (1 = within the noise)",
         "segments": segs0,
@@ -867,15 +886,68 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         "noise_rule": noise_rule,
         **({"detection_limits": {
             "rows": limits, "power": DETECTION_POWER,
+            "against": "the model as the diagnosis started" if noise_rule == "replicates"
+                       else "the model as the diagnosis ended",
             "what": "the value from which each candidate alone would have made the "
                     f"disagreement significant (p < {alpha:g}) with probability "
-                    f"{DETECTION_POWER:g}, linearised from its probe run; nearer 'off' "
-                    "it most likely passes as noise"}} if limits is not None else {}),
+                    f"{DETECTION_POWER:g}, linearised from its probe run, by the omnibus "
+                    "test over every point (detectable_from) and by a test of the "
+                    "candidate's own fitted amplitude, whose SD holds a change of specimen "
+                    "(per_candidate); 'limit' is the larger, 'limit_from' says which; "
+                    "null: not within the parameter's "
+                    "range. Nearer 'off' an effect most likely passes as noise, and is "
+                    "not named"}} if limits is not None else {}),
         "alpha": alpha, "bic_threshold": BIC_STRONG,
         "runs": runner.runs, "runs_reused": len(runner.reused),
         "seconds": time.perf_counter() - t0,
     }
     return Diagnosis(json_ready(result), sims)
+
+
+def gap_against_floor(before: Residual, after: Residual) -> dict:
+    """The gap at the noise floor, where nothing is missing: E[χ²] = N (χ² test) or N·ν/(ν
+    − 2) (F test with ν > 2 degrees of freedom; none below), and the share of the χ²
+    above that floor the added effects closed (1: down to the floor; negative: wider)."""
+    n, dof = before.n, getattr(before.noise, "dof", math.inf)
+    mean_f = 1.0 if math.isinf(dof) else (dof / (dof - 2.0) if dof > 2 else math.nan)
+    floor = {"rms_z": math.sqrt(mean_f) if math.isfinite(mean_f) else None,
+             "chi2": n * mean_f if math.isfinite(mean_f) else None,
+             "what": "the expected gap when nothing is missing"
+                     + ("" if math.isinf(dof) else f" (F test, {dof:g} degrees of freedom)")}
+    above = before.chi2 - floor["chi2"] if floor["chi2"] is not None else None
+    closed = ((before.chi2 - after.chi2) / above if above and above > 0 else None)
+    return {"gap_floor": floor, "gap_closed_above_floor": closed}
+
+
+def above_limit(effect: str, values: dict, limits: list[dict]) -> dict | None:
+    """Whether a fitted effect lies beyond its detection limit on the side it was fitted
+    (any of its parameters): None when no limit row speaks of it."""
+    rows = [r for r in limits if r["effect"] == effect]
+    if not rows:
+        return None
+    parts = []
+    for row in rows:
+        v = values.get(row["parameter"])
+        if v is None:
+            continue
+        side = row["probe"] - row["off"]
+        if (v - row["off"]) * side <= 0:
+            continue  # fitted on the other side of "off"
+        limit = row.get("limit")
+        parts.append({"parameter": row["parameter"], "fitted": v, "limit": limit,
+                      "above": limit is not None and abs(v - row["off"]) >= abs(
+                          limit - row["off"]),
+                      "data_specimens_needed": row["per_candidate"]["specimens_for"].get(
+                          "data_specimens_needed")})
+    if not parts:
+        return None
+    above = any(p["above"] for p in parts)
+    p = parts[0]
+    need = p["data_specimens_needed"]
+    text = (f"{p['parameter']} fitted {p['fitted']:.3g}, limit "
+            + ("none within its range" if p["limit"] is None else f"{p['limit']:.3g}")
+            + (f"; about {need} data specimens per test would tell it" if need else ""))
+    return {"above": above, "parts": parts, "text": text}
 
 
 def _gap(res: Residual) -> dict:

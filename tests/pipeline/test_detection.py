@@ -53,12 +53,19 @@ def test_limit_of_a_linear_effect_in_white_noise_is_its_closed_form():
     expected = math.sqrt(lam) * sd / (300.0 * np.linalg.norm(SIGNATURE))
     assert row["detectable_from"] == pytest.approx(expected, rel=1e-9)
     assert row["probe"] == pytest.approx(0.25) and row["off"] == 0.0
+    # the test per candidate: the fitted amplitude's SD is sd / |300·S| in rr_fric; one
+    # side tested at alpha, power 0.9: (z_0.99 + z_0.9) SDs
+    from scipy.stats import norm
+    one = (norm.isf(0.01) + norm.ppf(0.9)) * sd / (300.0 * np.linalg.norm(SIGNATURE))
+    assert row["per_candidate"]["detectable_from"] == pytest.approx(one, rel=1e-9)
+    assert row["limit"] == max(one, expected)
     assert "from about" in describe_limit(row)
     # a hundred times the noise: not within the range any more, and said so
     loud = NoiseModel(["q"], {"q": np.full(X.size, (100 * sd) ** 2)})
     far = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, loud,
                            X.size, 0.01)[0]
-    assert far["detectable_from"] is None and "not within its range" in describe_limit(far)
+    assert far["detectable_from"] is None and far["limit"] is None
+    assert "none within its range with these data" in describe_limit(far)
 
 
 def _curve(effects, seed=0):
@@ -85,7 +92,7 @@ def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
     null = _diagnose(_measured(0.0, 0))
     assert null["verdict"].startswith("no missing effect")
     (row,) = null["detection_limits"]["rows"]
-    limit = row["detectable_from"]
+    limit = row["limit"]
     assert 0.0 < limit < 0.05  # unit noise against a 300-unit signature
     found = [bool(_diagnose(_measured(2.0 * limit, s))["named_effects"]) for s in range(4)]
     missed = [bool(_diagnose(_measured(limit / 3.0, s))["named_effects"]) for s in range(4)]
@@ -94,9 +101,11 @@ def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
     from jackdem.pipeline.discrepancy.section import render_section
     html = render_section(null, "c.png", "g.png", "analytic", "analytic")
     assert "What these data could not have seen" in html
-    # once the only candidate is named, none is left whose limit could be reported
+    # every diagnosis reports the limits, against the model as it started; a named
+    # effect lies beyond its own
     named = _diagnose(_measured(0.2, 0))
-    assert named["named_effects"] and "detection_limits" not in named
+    (row,) = named["detection_limits"]["rows"]
+    assert named["named_effects"][0]["parameters"]["rr_fric"] > row["limit"]
 
 
 def test_a_specimen_offset_fakes_an_offset_effect_of_its_own_size():

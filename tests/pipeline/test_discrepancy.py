@@ -168,7 +168,13 @@ def test_a_bound_without_a_physical_limit_beyond_it_is_not_widened():
 def test_analytic_null_case_finds_nothing():
     r = run_analytic(analytic_curve({}))
     assert not r["found"] and r["verdict"].startswith("no missing effect found")
-    assert r["runs"] == 1  # nothing is tried when the gap is within the noise
+    # within the noise nothing is fitted; the probes say what these data could have seen
+    probes = r["detection_limits"]["rows"]
+    assert r["runs"] == 1 + len(probes) and r["rounds"] == []
+    assert {row["effect"] for row in probes} == set(SHAPES)
+    for row in probes:
+        assert row["limit_from"] in ("omnibus", "per candidate")
+        assert row["per_candidate"]["amplitude"] > 0 and row["counts"]["data_specimens"] == [1]
 
 
 def test_analytic_unexplained_disagreement_is_said_apart():
