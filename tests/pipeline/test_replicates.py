@@ -198,3 +198,29 @@ def test_a_noise_model_with_replicates_records_its_ratio_and_test():
     assert math.isinf(pointwise.dof)
     with pytest.raises(ValueError, match="noise rule 'other': allowed replicates, pointwise"):
         noise_model(measured, {"c": np.full(n, 0.5)}, {"c": 0.0}, scatter, 1, rule="other")
+
+
+def test_synthetic_replicates_are_specimens_of_their_own_never_the_models(tmp_path):
+    """`synth --specimens N`: every test of every replicate on a fresh specimen whose seed
+    no model uses; the file reads back with N replicates per test."""
+    from jackdem.pipeline.discrepancy.models import LAB_STRAIN_GRID
+    from jackdem.pipeline.discrepancy.synth import (DATA_SEED_START, data_specimen_seeds,
+                                                    synth_lab, write_synth)
+
+    seeds = data_specimen_seeds(3, 2, 3)
+    flat = [s for row in seeds for s in row]
+    assert len(set(flat)) == 6 and min(flat) >= DATA_SEED_START
+    assert data_specimen_seeds(3, 2, 3) == seeds and data_specimen_seeds(4, 2, 3) != seeds
+    frame, meta = synth_lab("medium_sand", {}, 0.02, 3, particles=60,
+                            sigma3_kPa=(50.0, 100.0), stages_kPa=(50.0, 100.0, 200.0, 300.0),
+                            specimens=2)
+    assert meta["each_test_on_its_own_specimen"] and meta["model_seed"] is None
+    assert meta["specimen_seeds"] == {"biaxial 50 kPa": seeds[0], "biaxial 100 kPa": seeds[1],
+                                      "oedometer": seeds[2]}
+    write_synth(tmp_path / "lab.csv", frame, meta)
+    measured = read_measured(tmp_path / "lab.csv", "lab")
+    q50 = next(c for c in measured.channels if c.name == "biaxial 50 kPa: q_kPa")
+    assert q50.specimens == ["B50-1", "B50-2"] and np.array_equal(q50.x, LAB_STRAIN_GRID)
+    assert not np.allclose(q50.y[0], q50.y[1])  # two packings, not one twice
+    with pytest.raises(ValueError, match="--specimens 0"):
+        synth_lab("medium_sand", {}, 0.02, 3, particles=60, specimens=0)
