@@ -183,7 +183,19 @@ def cmd_discrepancy(args) -> int:
           f"{doc['gap_after']['rms_z']:.2f} ({100 * doc['gap_shrink']:.0f} % smaller), "
           f"{doc['runs']} model runs, {doc['seconds']:.0f} s"
           + (f", {doc['runs_reused']} reused from the store" if doc.get("runs_reused") else ""))
+    floor = (doc.get("gap_floor") or {}).get("rms_z")
+    if floor is not None:
+        closed = doc.get("gap_closed_above_floor")
+        print(f"  noise floor: {floor:.2f}"
+              + ("" if closed is None else f"; the added effects closed {100 * closed:.0f} % of "
+                 "the χ² above it"))
     print("  ranking: " + "; ".join(f"{r['name']} ΔBIC {r['delta_bic']:.0f}"
                                     for r in doc["ranking"]))
+    limits = (doc.get("detection_limits") or {}).get("rows") or []
+    if limits:
+        from ..discrepancy.detection import describe_limit
+        print("  detection limits (what these data can tell from none):")
+        for row in limits:
+            print(f"    {describe_limit(row)}")
     print(f"written to {args.out}/")
     return 0

@@ -140,6 +140,11 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
         one["specimens_for"] = specimens_needed(
             fake or 0.0, per_point, noise, counts, alpha / max(1, len(probes)), power,
             min(reach, max(row.get("lean", {}).get("amplitude", 0.0), 0.0)) or None)
+        by = one["specimens_for"]["limit_amplitude_by_data_specimens"]
+        one["specimens_for"]["limit_by_data_specimens"] = {
+            k: (cand.values(np.clip(np.where(np.arange(u0.size) == j, u0[j] + amp * step, u0),
+                                    0.0, 1.0))[name] if amp <= reach else None)
+            for k, amp in by.items()}
         row["per_candidate"] = one
         # the limit is the larger of the two: an effect is told from none when the
         # omnibus test would flag the disagreement AND its own amplitude stands out of
@@ -309,6 +314,13 @@ def describe_limit(row: dict) -> str:
             fake += (f"; the data's lean to {lean['value']:.3g} would be told from none with "
                      f"about {need} data specimens per test")
         if row["limit"] is None:
+            more = ((row.get("per_candidate") or {}).get("specimens_for") or {}).get(
+                "limit_by_data_specimens") or {}
+            reach = [(int(k), v) for k, v in more.items() if v is not None]
+            if reach:
+                k, v = min(reach)
+                fake += (f"; with {k} data specimens per test its own test would tell it "
+                         f"from about {v:.3g}")
             return (f"{head}: none within its range with these data{count} (the probe at "
                     f"{row['probe']:.3g} moves the curves by {row['probe_shift_rms_z']:.2f} "
                     f"noise SD){fake}")
