@@ -641,6 +641,14 @@ def markdown_summary(ctx: dict) -> str:
         for e in d["named_effects"]:
             params = parameter_text(e["parameters"])
             lines.append(f"- named: {e['name']} ({params})")
+        floor = (d.get("gap_floor") or {}).get("rms_z")
+        if floor is not None:
+            closed = d.get("gap_closed_above_floor")
+            lines.append(f"- noise floor {floor:.2f}" + (
+                "" if closed is None else f"; closed {100 * closed:.0f} % of the χ² above it"))
+        from ..discrepancy.detection import describe_limit
+        for row in (d.get("detection_limits") or {}).get("rows") or []:
+            lines.append(f"- detection limit: {describe_limit(row)}")
         from ..discrepancy.section import next_step
         lines += ["", f"What to do next: {next_step(d)}"]
     return "\n".join(lines) + "\n"
