@@ -92,14 +92,24 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     lam = required_noncentrality(points, alpha, power, getattr(noise, "dof", math.inf))
     counts = data_counts(runner)
     probes = [(cand, j, u) for cand in cands for j, u in probe_points(cand)]
-    outs = runner.outputs([_with(current, c, u) for c, _, u in probes])
+    outs = runner.outputs([_with(current, c, u) for c, _, u in probes] + [chaos_effects(current)])
+    chaos_out = outs.pop()
     sim_all = noise.concat(sim_now)
+    vc = noise.concat(chaos_out) - sim_all
+    okc = finite_mask(vc)
+    chaos = noise.whiten(vc, okc) if okc.any() else np.zeros(0)
+    chaos_lam = float(chaos @ chaos)
     rows = []
     for (cand, j, u), out in zip(probes, outs):
         v = noise.concat(out)
         ok = finite_mask(v, sim_all)
         s = noise.whiten(v - sim_all, ok)
-        size = float(math.sqrt(float(s @ s)))
+        # the probe's change holds the model's chaotic divergence as well as the effect
+        # (a run that differs in anything diverges): its expected share, measured on a run
+        # that differs by nothing but 1 ppm of loading rate, is not signal
+        probe_lam = float(s @ s)
+        effect_lam = max(0.0, probe_lam - chaos_lam)
+        size = float(math.sqrt(effect_lam))
         u0 = cand.off_unit()
         step = float(u[j] - u0[j])
         reach = ((1.0 - u0[j]) if step > 0 else u0[j]) / abs(step)
@@ -107,7 +117,8 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
         name = cand.dims[j].name
         row = {"effect": cand.effect, "parameter": name,
                "off": cand.values(u0)[name], "probe": cand.values(u)[name],
-               "probe_shift_rms_z": size / math.sqrt(max(1, int(ok.sum()))),
+               "probe_shift_rms_z": math.sqrt(probe_lam / max(1, int(ok.sum()))),
+               "chaos_noncentrality": chaos_lam, "probe_noncentrality_raw": probe_lam,
                "probe_noncentrality": size * size, "required_noncentrality": lam}
         if a <= reach:
             ua = u0.copy()
@@ -132,6 +143,10 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
                 row["lean"]["value"] = cand.values(np.clip(ul, 0.0, 1.0))[name]
         one = per_candidate_limit(fake or 0.0, per_point, alpha / max(1, len(probes)), power,
                                   getattr(noise, "dof", math.inf))
+        # a fit along a probe change diluted by divergence finds kappa of a true effect
+        kappa = effect_lam / probe_lam if probe_lam > 0 else 0.0
+        one["amplitude"] = one["amplitude"] / kappa if kappa > 0 else math.inf
+        one["signal_share_of_probe"] = kappa
         one["detectable_from"] = None
         if one["amplitude"] <= reach:
             ua = u0.copy()
@@ -164,6 +179,17 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
         row["counts"] = counts
         rows.append(row)
     return rows
+
+
+#: the relative change of loading rate whose run measures the model's chaotic divergence
+CHAOS_RATE = 1e-6
+
+
+def chaos_effects(current: dict) -> dict:
+    """``current`` with its loading rate changed by :data:`CHAOS_RATE`: a run that differs
+    by nothing physical, whose difference from ``current``'s is the divergence alone."""
+    factor = float((current.get("loading_rate") or {}).get("factor", 1.0))
+    return merge(current, {"loading_rate": {"factor": factor * (1.0 + CHAOS_RATE)}})
 
 
 def data_counts(runner) -> dict:

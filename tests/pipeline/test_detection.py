@@ -68,6 +68,36 @@ def test_limit_of_a_linear_effect_in_white_noise_is_its_closed_form():
     assert "none within its range with these data" in describe_limit(far)
 
 
+class DivergingRunner(LinearRunner):
+    """As :class:`LinearRunner`, but every run that differs from the baseline in anything
+    (even 1 ppm of loading rate) also diverges by a fixed shape orthogonal to the signature,
+    as chaotic DEM runs do."""
+
+    DIVERGENCE = 3.0 * (np.cos(7 * np.pi * X) - np.cos(7 * np.pi * X) @ SIGNATURE
+                        / (SIGNATURE @ SIGNATURE) * SIGNATURE)
+
+    def outputs(self, effect_sets):
+        return [{"q": out["q"] + (self.DIVERGENCE if e else 0.0)}
+                for e, out in zip(effect_sets, super().outputs(effect_sets))]
+
+
+def test_the_models_own_divergence_is_not_counted_as_signal():
+    sd = 2.0
+    noise = NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)})
+    p = EFFECTS["rolling_resistance"].parameters[0]
+    cand = Candidate("rolling_resistance", [Dimension(p.name, p.low, p.high, p.log)])
+    clean = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                             X.size, 0.01)[0]
+    (row,) = detection_limits(DivergingRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                              X.size, 0.01)
+    lam_d = float(DivergingRunner.DIVERGENCE @ DivergingRunner.DIVERGENCE) / sd ** 2
+    assert row["chaos_noncentrality"] == pytest.approx(lam_d)
+    assert row["probe_noncentrality_raw"] == pytest.approx(
+        clean["probe_noncentrality"] + lam_d)
+    # without the subtraction the limit would be optimistic; with it, the clean one
+    assert row["detectable_from"] == pytest.approx(clean["detectable_from"], rel=1e-9)
+
+
 def _curve(effects, seed=0):
     """50 + 20x plus the rolling shape; one specimen, no scatter."""
     return 50 + 20 * X + 300 * effects.get("rolling_resistance", {}).get(

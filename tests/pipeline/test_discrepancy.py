@@ -170,7 +170,8 @@ def test_analytic_null_case_finds_nothing():
     assert not r["found"] and r["verdict"].startswith("no missing effect found")
     # within the noise nothing is fitted; the probes say what these data could have seen
     probes = r["detection_limits"]["rows"]
-    assert r["runs"] == 1 + len(probes) and r["rounds"] == []
+    # (and one run of 1 ppm more loading rate: the model's chaotic divergence alone)
+    assert r["runs"] == 2 + len(probes) and r["rounds"] == []
     assert {row["effect"] for row in probes} == set(SHAPES)
     for row in probes:
         assert row["limit_from"] in ("omnibus", "per candidate")
