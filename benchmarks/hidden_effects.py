@@ -63,7 +63,11 @@ def diagnose_case(layer, particles, specimens, effects, seed, work: Path, pool) 
     from jackdem.pipeline.discrepancy.synth import synth_lab, write_synth
     from jackdem.pipeline.discrepancy.workflow import diagnose
 
-    data = work / "data" / f"{layer}-{particles}-n{specimens}-s{seed}.csv"
+    from jackdem.pipeline.discrepancy.store import effects_key
+
+    # the case's effect is in the name: a rerun with other limits makes new data
+    data = work / "data" / (f"{layer}-{particles}-n{specimens}-s{seed}-"
+                            f"{effects_key(effects) if effects else 'none'}.csv")
     if not data.is_file():
         frame, meta = synth_lab(layer, effects, NOISE, seed, particles, str(PARAMS),
                                 specimens=specimens, executor=pool)
