@@ -130,7 +130,7 @@ def test_an_effect_above_the_limit_is_found_and_one_below_passes_as_noise():
     assert sum(missed) <= 1
     from jackdem.pipeline.discrepancy.section import render_section
     html = render_section(null, "c.png", "g.png", "analytic", "analytic")
-    assert "What these data could not have seen" in html
+    assert "What these data can tell from none" in html
     # every diagnosis reports the limits, against the model as it started; a named
     # effect lies beyond its own
     named = _diagnose(_measured(0.2, 0))
