@@ -229,8 +229,9 @@ def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dic
     """How the per-candidate limit falls with more data specimens R′ per test: the specimen
     part of the amplitude's variance scales as 1/M + ρ/R′ (over today's 1/M + ρ/R), the
     per-point part as R/R′ (a first-order rule: the model's jitter is counted with it).
-    ``target``: the amplitude the data lean to (probe units); the smallest R′ at which the
-    limit reaches it (None: not within ``most``, or no lean)."""
+    ``target``: the amplitude the data lean to (probe units); the smallest R′ above today's
+    R at which the limit reaches it (None: not within ``most``, no lean, or reached already:
+    then the other test's limit, not the count, holds it)."""
     r, m = counts["data_specimens_mean"], counts["model_seeds"]
     rho = float((getattr(noise, "replicates", {}).get("replicates") or {}).get("ratio", 1.0))
     now = 1.0 / max(1, m) + rho / r
@@ -243,8 +244,9 @@ def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dic
 
     table = {str(k): limit(k) for k in (1, 3, 6, 12)}
     need = None
-    if target:
-        need = next((k for k in range(1, most + 1) if limit(k) <= target), None)
+    if target:  # more specimens than these data have (fewer would not help)
+        need = next((k for k in range(int(math.floor(r)) + 1, most + 1)
+                     if limit(k) <= target), None)
     return {"limit_amplitude_by_data_specimens": table, "target_amplitude": target,
             "data_specimens_needed": need,
             "floor_with_these_model_seeds": limit(1e12)}
