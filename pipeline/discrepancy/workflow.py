@@ -28,9 +28,11 @@ effect explains it, add that effect, and show the gap shrink.
 4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
    Significant, but no candidate clears the bar: "unexplained", with where, how large,
    and how much each candidate would have closed.
-5. **What it could not see.** A diagnosis that ends within the noise reports, for a model
-   whose runs are cheap (lab), each remaining candidate's detection limit: the size from
-   which that effect would most likely have shown (:mod:`.detection`).
+5. **What it can see.** Every diagnosis reports each candidate's detection limit against
+   the model as it starts: the size from which that effect would most likely be told from
+   none, by the omnibus test and by a test of its own amplitude (:mod:`.detection`). An
+   effect fitted below its limit is not named (noise rule "replicates"; the rule before
+   it, "pointwise", gave limits only within the noise).
 
 Every model run is stored as a line of ``evaluations.jsonl`` in the output folder (fsynced)
 and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
@@ -699,9 +701,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
              fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
              seed: int = 0, base_effects: dict | None = None, log=None,
              detection: bool | None = None, noise_rule: str = "replicates") -> Diagnosis:
-    """Run the workflow (see the module docstring). ``detection``: report the detection
-    limits of step 5 when the disagreement ends within the noise (None: for a model whose
-    runs are cheap, a lab model)."""
+    """Run the workflow (see the module docstring). ``detection``: the detection limits of
+    step 5. Under ``noise_rule`` "replicates" they are computed for every diagnosis unless
+    ``detection`` is False, against the model as it starts, and an effect fitted below its
+    limit is not named; under "pointwise" (the rule before issue 45) only when the
+    disagreement ends within the noise (None: for a model whose runs are cheap, a lab
+    model)."""
     if rounds < 1:
         raise ValueError(f"rounds = {rounds}: must be >= 1")
     if candidates in ("all", None):
