@@ -154,7 +154,8 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             one["detectable_from"] = cand.values(np.clip(ua, 0.0, 1.0))[name]
         one["specimens_for"] = specimens_needed(
             fake or 0.0, per_point, noise, counts, alpha / max(1, len(probes)), power,
-            min(reach, max(row.get("lean", {}).get("amplitude", 0.0), 0.0)) or None)
+            min(reach, max(row.get("lean", {}).get("amplitude", 0.0), 0.0)) or None,
+            signal_share=kappa)
         by = one["specimens_for"]["limit_amplitude_by_data_specimens"]
         one["specimens_for"]["limit_by_data_specimens"] = {
             k: (cand.values(np.clip(np.where(np.arange(u0.size) == j, u0[j] + amp * step, u0),
@@ -225,13 +226,14 @@ def per_candidate_limit(specimen_sd: float, per_point_sd: float, alpha: float,
 
 def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dict,
                      alpha: float, power: float, target: float | None,
-                     most: int = 200) -> dict:
+                     most: int = 200, signal_share: float = 1.0) -> dict:
     """How the per-candidate limit falls with more data specimens R′ per test: the specimen
     part of the amplitude's variance scales as 1/M + ρ/R′ (over today's 1/M + ρ/R), the
     per-point part as R/R′ (a first-order rule: the model's jitter is counted with it).
     ``target``: the amplitude the data lean to (probe units); the smallest R′ above today's
     R at which the limit reaches it (None: not within ``most``, no lean, or reached already:
-    then the other test's limit, not the count, holds it)."""
+    then the other test's limit, not the count, holds it). ``signal_share``: the effect's
+    share of the probe's change (the rest is the model's divergence)."""
     r, m = counts["data_specimens_mean"], counts["model_seeds"]
     rho = float((getattr(noise, "replicates", {}).get("replicates") or {}).get("ratio", 1.0))
     now = 1.0 / max(1, m) + rho / r
@@ -239,8 +241,10 @@ def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dic
     def limit(r_new: float) -> float:
         share = (1.0 / max(1, m) + rho / r_new) / now
         sd = math.sqrt(specimen_sd ** 2 * share + per_point_sd ** 2 * r / r_new)
+        if signal_share <= 0:
+            return math.inf
         return per_candidate_limit(sd, 0.0, alpha, power, getattr(noise, "dof", math.inf))[
-            "amplitude"]
+            "amplitude"] / signal_share
 
     table = {str(k): limit(k) for k in (1, 3, 6, 12)}
     need = None
