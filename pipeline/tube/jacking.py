@@ -104,6 +104,27 @@ class TubeConfig:
         return d
 
 
+def check_tube_fits(spec, d_out: float, d_in: float) -> None:
+    """Before any sphere is made: the tube fits its container with room for the soil
+    around it, it stands inside the fine zone, and the fine spheres can enter its bore."""
+    r_out = d_out / 2.0
+    if spec.container_radius_m < 2.0 * r_out:
+        raise ValueError(f"TubePreset.container_radius_m = {spec.container_radius_m:g} m: the "
+                         f"tube (outer diameter {d_out:g} m) does not fit; allowed at least "
+                         f"one pile diameter ({2.0 * r_out:g} m)")
+    if spec.fine_radius_m <= r_out:
+        raise ValueError(f"TubePreset.fine_radius_m = {spec.fine_radius_m:g} m: allowed above "
+                         f"the tube's outer radius ({r_out:g} m), so that the tube stands in "
+                         "the fine zone")
+    if d_in <= 0:
+        raise ValueError(f"the pile's wall ({(d_out - d_in) / 2:g} m) leaves no bore in a "
+                         f"{d_out:g} m tube")
+    if 2.0 * spec.rmax >= d_in:
+        raise ValueError(f"TubePreset.rmax = {spec.rmax:g} m: spheres {2 * spec.rmax:g} m "
+                         f"across are larger than the bore ({d_in:g} m) and cannot enter it; "
+                         f"allowed below {d_in / 2:g} m")
+
+
 class TubeRun:
     """One 3D pile run: :meth:`set_up` (the settled site and the pile, or a checkpoint),
     :meth:`push`, :meth:`finish` (jacking.csv, run.json, figures)."""
@@ -120,6 +141,7 @@ class TubeRun:
         pile = site_of(None).pile
         self.d_out, self.thickness = pile.outer_diameter_m, pile.wall_thickness_m
         self.d_in = self.d_out - 2 * self.thickness
+        check_tube_fits(config.spec, self.d_out, self.d_in)
         self.n_rows = int(round(config.push_depth / config.record_m))
         self.rows: list[dict] = []
         self.resumed_from: int | None = None
