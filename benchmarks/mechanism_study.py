@@ -235,12 +235,13 @@ def main(argv=None) -> int:
             if args.rescore or (r["variant"], r["condition"], r["seed"]) not in set(jobs)]
 
     def save():
-        # another invocation may have added runs since this one started: keep them
+        # another invocation may have added or rerun runs since this one started: the
+        # file's rows stand, except those this invocation has run itself
         nonlocal rows
         if out.is_file() and not args.rescore:
-            mine = {(r["variant"], r["condition"], r["seed"]) for r in rows} | set(jobs)
-            rows = rows + [r for r in json.loads(out.read_text()).get("runs", [])
-                           if (r["variant"], r["condition"], r["seed"]) not in mine]
+            mine = {(r["variant"], r["condition"], r["seed"]) for r in fresh}
+            rows = fresh + [r for r in json.loads(out.read_text()).get("runs", [])
+                            if (r["variant"], r["condition"], r["seed"]) not in mine]
         by_variant = {}
         for v in VARIANTS:
             mine = [r for r in rows if r["variant"] == v]
@@ -268,12 +269,14 @@ def main(argv=None) -> int:
                                 / "jacking.csv")
             row["scorecard"] = scorecard(frame, row["condition"])
         jobs = []
+    fresh: list[dict] = []  # the runs this invocation made (or reused) itself
     with ProcessPoolExecutor(args.workers) as pool:
         futures = {pool.submit(one_run, v, c, s, str(work), cache): (v, c, s)
                    for v, c, s in jobs}
         for f in as_completed(futures):
             row = f.result()
             rows.append(row)
+            fresh.append(row)
             save()
             card = row["scorecard"]
             print(f"{row['variant']} {row['condition']} s{row['seed']}: "

@@ -116,10 +116,9 @@ def test_the_report_says_which_horizontal_stress_the_pile_met():
 
 
 def test_the_shipped_mechanism_variant_is_a_params_file_of_what_it_says():
-    """field_data/mechanism/calibrated_interface.json: the soils of the calibration it was
-    made with (2026-12-15, kept as field_data/diagnosis/table2_2026-12-15.json when issue 44
-    replaced the shipped one) and the calibrated interface's pile friction, readable as a
-    jacking --params file."""
+    """field_data/mechanism/calibrated_interface.json: the soils of the shipped calibration
+    (rebuilt by issue 44, 2026-12-24) and the calibrated interface's pile friction made on
+    it, readable as a jacking --params file."""
     from pathlib import Path
 
     from jackdem.pipeline.field import layer_keys
@@ -130,7 +129,7 @@ def test_the_shipped_mechanism_variant_is_a_params_file_of_what_it_says():
     assert (root / "mechanism" / "README.md").is_file()
     for key in layer_keys():
         assert layer_parameters(key, variant)[0] == layer_parameters(
-            key, root / "diagnosis" / "table2_2026-12-15.json")[0]
+            key, root / "calibration" / "table2.json")[0]
     assert read_pile_friction(variant) == read_pile_friction(
         root / "calibration" / "interface.json")
     assert read_effects(variant, "pile") == {}
