@@ -28,6 +28,8 @@ def main() -> None:
     coarse = frame["specimen"].str.endswith("-3") & (frame["test"] == "biaxial")
     odd = frame.groupby(["specimen", "quantity"]).cumcount() % 2 == 0
     frame = frame[~(coarse & odd)].reset_index(drop=True)
+    from jackdem.dem.kit.provenance import provenance
+    meta.update(provenance(), made_by="docs/examples/make_lab_replicates.py")
     meta["logged"] = ("the third specimen of each biaxial test every 0.5 % of axial strain, "
                       "the others every 0.25 %")
     write_synth(HERE / "lab_replicates.csv", frame, meta)
