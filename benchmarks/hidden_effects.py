@@ -199,6 +199,55 @@ def run(args) -> dict:
     return result
 
 
+#: issue 24's three lab cases that one data specimen could not settle (its note): bond ratio
+#: 0.5 and strength factor 2 in filling sand, rolling resistance 0.2 in medium sand
+ISSUE24_CASES = [("filling_sand", {"bond_strength_ratio": {"shear_to_tension": 0.5}}, 4601),
+                 ("filling_sand", {"layer_strength": {"filling_sand": 2.0}}, 4602),
+                 ("medium_sand", {"rolling_resistance": {"rr_fric": 0.2}}, 4603)]
+
+
+def run_issue24(args) -> dict:
+    """Issue 24's three cases from ``--specimens`` (first value) data specimens at
+    ``--particles``: each either recovered within 20 % or reported below its limit?"""
+    from jackdem.calib.executor import make_executor
+    from jackdem.dem.kit.provenance import provenance
+    from jackdem.pipeline.io import write_json
+
+    work = Path(args.work).resolve()
+    (work / "cases").mkdir(parents=True, exist_ok=True)
+    n = int(args.specimens.split(",")[0])
+    rows, t0 = [], time.perf_counter()
+    with make_executor(args.workers) as pool:
+        for layer, truth, seed in ISSUE24_CASES:
+            (effect, values), = truth.items()
+            name = f"{effect}-{layer}-{args.particles}-n{n}-s{seed}"
+            path = work / "cases" / f"{name}.json"
+            if path.is_file():
+                doc = json.loads(path.read_text())
+            else:
+                doc = diagnose_case(layer, args.particles, n, truth, seed, work, pool)
+                write_json(path, doc)
+            (param, value), = values.items()
+            side = +1 if value > effect_off(effect, param) else -1
+            row = limit_row(doc, effect, param, side)
+            rows.append({"case": name, "layer": layer, "specimens": n, "truth": truth,
+                         "limit": row.get("limit") if row else None,
+                         "limit_from": row.get("limit_from") if row else None,
+                         "named_parameters": [e["parameters"] for e in doc["named_effects"]],
+                         **score(doc, truth)})
+            print(f"{name}: {rows[-1]['verdict']}", flush=True)
+    result = {"what": run_issue24.__doc__.split("\n")[0], "particles": args.particles,
+              "noise_relative": NOISE, "params": "field_data/calibration/table2.json",
+              "cases": rows, "seconds": time.perf_counter() - t0, **provenance()}
+    write_json(Path(args.out), result)
+    return result
+
+
+def effect_off(effect: str, parameter: str) -> float:
+    from jackdem.pipeline.effects import EFFECTS
+    return EFFECTS[effect].parameter(parameter).off
+
+
 def markdown(result: dict) -> str:
     lines = ["| case | specimens | multiple | value | limit (from) | verdict | named first | "
              "fit error | closed above floor |", "|---|---|---|---|---|---|---|---|---|"]
@@ -240,6 +289,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                              "hidden_effects.json"))
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--issue24", action="store_true",
+                        help="only issue 24's three lab cases (bond ratio 0.5, strength 2, "
+                             "rolling 0.2) from the first --specimens count")
     args = parser.parse_args(argv)
     if args.markdown:
         print(markdown(json.loads(Path(args.out).read_text())))
@@ -247,6 +299,11 @@ def main(argv=None) -> int:
     unknown = [e for e in (args.effects or "").split(",") if e and e not in LAB_CASES]
     if unknown:
         parser.error(f"--effects: unknown {unknown}; allowed {', '.join(LAB_CASES)}")
+    if args.issue24:
+        for r in run_issue24(args)["cases"]:
+            print(f"{r['case']}: limit {r['limit']} ({r['limit_from']}); named "
+                  f"{r['named'] or 'none'} {r['named_parameters']}")
+        return 0
     print(markdown(run(args)))
     return 0
 
