@@ -84,6 +84,19 @@ def diagnose_case(layer, particles, specimens, effects, seed, work: Path, pool) 
     return doc
 
 
+def cached_case(work: Path, name: str, make) -> dict:
+    """A finished case's document from ``work/cases/NAME.json``, else ``make()``'s, kept
+    there (the suite resumes case by case)."""
+    from jackdem.pipeline.io import write_json
+
+    path = work / "cases" / f"{name}.json"
+    if path.is_file():
+        return json.loads(path.read_text())
+    doc = make()
+    write_json(path, doc)
+    return doc
+
+
 def limit_row(doc: dict, effect: str, parameter: str, side: int) -> dict | None:
     for row in (doc.get("detection_limits") or {}).get("rows", []):
         if row["effect"] == effect and row["parameter"] == parameter and \
@@ -140,12 +153,7 @@ def run(args) -> dict:
     t0 = time.perf_counter()
 
     def cached(name, make):
-        path = work / "cases" / f"{name}.json"
-        if path.is_file():
-            return json.loads(path.read_text())
-        doc = make()
-        write_json(path, doc)
-        return doc
+        return cached_case(work, name, make)
 
     with make_executor(args.workers) as pool:
         layers = sorted({LAB_CASES[e][0] for e in effects})
@@ -221,12 +229,8 @@ def run_issue24(args) -> dict:
         for layer, truth, seed in ISSUE24_CASES:
             (effect, values), = truth.items()
             name = f"{effect}-{layer}-{args.particles}-n{n}-s{seed}"
-            path = work / "cases" / f"{name}.json"
-            if path.is_file():
-                doc = json.loads(path.read_text())
-            else:
-                doc = diagnose_case(layer, args.particles, n, truth, seed, work, pool)
-                write_json(path, doc)
+            doc = cached_case(work, name, lambda: diagnose_case(
+                layer, args.particles, n, truth, seed, work, pool))
             (param, value), = values.items()
             side = +1 if value > effect_off(effect, param) else -1
             row = limit_row(doc, effect, param, side)

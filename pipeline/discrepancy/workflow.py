@@ -168,26 +168,24 @@ def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
     names = [c.name for c in measured.channels]
     if rule not in NOISE_RULES:
         raise ValueError(f"noise rule {rule!r}: allowed {', '.join(NOISE_RULES)}")
+    # the measured SE and the jitter per point: the whole noise without specimen scatter
+    se_diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
+               for c in measured.channels}
     if rule == "pointwise":
-        diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
-                for c in measured.channels}
         replicates = min(c.replicates for c in measured.channels)
-        return NoiseModel(names, diag, specimens,
+        return NoiseModel(names, se_diag, specimens,
                           scatter_scale(model_specimens, replicates) if specimens else 0.0)
     channel_noise = channel_noise or {c.name: channel_noise_of(c) for c in measured.channels}
     if specimens is None:
-        diag = {c.name: meas_sd[c.name] ** 2 + jitter.get(c.name, 0.0) ** 2
-                for c in measured.channels}
         dofs = [n.dof for n in channel_noise.values() if n.replicate_sd is not None]
-        return NoiseModel(names, diag, dof=min(dofs) if dofs else math.inf)
+        return NoiseModel(names, se_diag, dof=min(dofs) if dofs else math.inf)
     ratio = replicate_ratio(measured, channel_noise, specimens)
     diag = {}
     for c in measured.channels:
         cn = channel_noise[c.name]
         # with one replicate the instrument noise is the measured SE itself
-        own = cn.instrument_sd ** 2 / c.replicates if cn.replicate_sd is not None else \
-            meas_sd[c.name] ** 2
-        diag[c.name] = own + jitter.get(c.name, 0.0) ** 2
+        diag[c.name] = (cn.instrument_sd ** 2 / c.replicates + jitter.get(c.name, 0.0) ** 2
+                        if cn.replicate_sd is not None else se_diag[c.name])
     replicates = [c.replicates for c in measured.channels]
     weights = specimen_weights([measured_unit(c) for c in measured.channels], replicates,
                                [c.x.size for c in measured.channels], model_specimens,

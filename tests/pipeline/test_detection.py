@@ -40,11 +40,16 @@ class LinearRunner:
             "rr_fric", 0.0) * SIGNATURE} for e in effect_sets]
 
 
+def _white_noise_and_rolling(sd: float):
+    """White noise of SD ``sd`` on X, and the rolling-resistance candidate over its range."""
+    p = EFFECTS["rolling_resistance"].parameters[0]
+    return (NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)}),
+            Candidate("rolling_resistance", [Dimension(p.name, p.low, p.high, p.log)]))
+
+
 def test_limit_of_a_linear_effect_in_white_noise_is_its_closed_form():
     sd = 2.0
-    noise = NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)})
-    p = EFFECTS["rolling_resistance"].parameters[0]
-    cand = Candidate("rolling_resistance", [Dimension(p.name, p.low, p.high, p.log)])
+    noise, cand = _white_noise_and_rolling(sd)
     rows = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
                             X.size, 0.01)
     (row,) = rows  # "off" is the bottom of the range: one side only
@@ -83,9 +88,7 @@ class DivergingRunner(LinearRunner):
 
 def test_the_models_own_divergence_is_not_counted_as_signal():
     sd = 2.0
-    noise = NoiseModel(["q"], {"q": np.full(X.size, sd ** 2)})
-    p = EFFECTS["rolling_resistance"].parameters[0]
-    cand = Candidate("rolling_resistance", [Dimension(p.name, p.low, p.high, p.log)])
+    noise, cand = _white_noise_and_rolling(sd)
     clean = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
                              X.size, 0.01)[0]
     (row,) = detection_limits(DivergingRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
