@@ -207,6 +207,70 @@ def run(args) -> dict:
     return result
 
 
+def run_paired(args) -> dict:
+    """The detection rate at each data set's own limit: per layer and data-specimen count,
+    ``--paired`` data seeds; for each, the null case (the data without the effect) reports
+    the limits, and the same seed (the same specimens and noise) hides each effect at each
+    multiple of its own limit. The nulls count as null cases too."""
+    from jackdem.calib.executor import make_executor
+    from jackdem.dem.kit.provenance import provenance
+    from jackdem.pipeline.effects import EFFECTS
+    from jackdem.pipeline.io import write_json
+
+    work = Path(args.work).resolve()
+    (work / "cases").mkdir(parents=True, exist_ok=True)
+    specimens = [int(s) for s in args.specimens.split(",")]
+    multiples = [float(m) for m in args.multiples.split(",")]
+    effects = [e for e in (args.effects.split(",") if args.effects else LAB_CASES)]
+    rows, t0, seed = [], time.perf_counter(), SEED_START + 500
+    with make_executor(args.workers) as pool:
+        for layer in sorted({LAB_CASES[e][0] for e in effects}):
+            for n in specimens:
+                for _ in range(args.paired):
+                    seed += 1
+                    name = f"null-{layer}-{args.particles}-n{n}-s{seed}"
+                    null = cached_case(work, name, lambda: diagnose_case(
+                        layer, args.particles, n, {}, seed, work, pool))
+                    rows.append({"case": name, "layer": layer, "specimens": n,
+                                 "truth": None, **score(null, None)})
+                    print(f"{name}: {rows[-1]['verdict']}", flush=True)
+                    for effect in effects:
+                        if LAB_CASES[effect][0] != layer:
+                            continue
+                        _, parameter, side = LAB_CASES[effect]
+                        row = limit_row(null, effect, parameter, side)
+                        spec = EFFECTS[effect].parameter(parameter)
+                        limit = row.get("limit") if row else None
+                        for m in multiples:
+                            case = f"{effect}-{layer}-{args.particles}-n{n}-x{m:g}-s{seed}"
+                            base = {"case": case, "layer": layer, "specimens": n,
+                                    "effect": effect, "parameter": parameter, "multiple": m,
+                                    "limit": limit, "paired": True,
+                                    "limit_from": row.get("limit_from") if row else None,
+                                    "decision_level": row.get("decision_level")
+                                    if row else None}
+                            if limit is None:
+                                rows.append({**base, "skipped": "no limit within the range"})
+                                continue
+                            value = case_value(spec.off, limit, m, spec.log)
+                            if not spec.low <= value <= spec.high:
+                                rows.append({**base, "value": value,
+                                             "skipped": "beyond the parameter's range"})
+                                continue
+                            truth = {effect: {parameter: value}}
+                            doc = cached_case(work, case, lambda: diagnose_case(
+                                layer, args.particles, n, truth, seed, work, pool))
+                            rows.append({**base, "value": value, "truth": truth,
+                                         **score(doc, truth)})
+                            print(f"{case}: {rows[-1]['verdict']}", flush=True)
+                    result = {"what": run_paired.__doc__.split("\n\n")[0].replace("\n", " "),
+                              "particles": args.particles, "noise_relative": NOISE,
+                              "params": "field_data/calibration/table2.json", "cases": rows,
+                              "seconds": time.perf_counter() - t0, **provenance()}
+                    write_json(Path(args.out), result)
+    return result
+
+
 #: issue 24's three lab cases that one data specimen could not settle (its note): bond ratio
 #: 0.5 and strength factor 2 in filling sand, rolling resistance 0.2 in medium sand
 ISSUE24_CASES = [("filling_sand", {"bond_strength_ratio": {"shear_to_tension": 0.5}}, 4601),
@@ -293,6 +357,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=str(ROOT / "benchmarks" / "results" /
                                              "hidden_effects.json"))
     parser.add_argument("--markdown", action="store_true")
+    parser.add_argument("--paired", type=int, default=0, metavar="K",
+                        help="K data seeds per layer and specimen count, each effect hidden "
+                             "at multiples of the limit that seed's own null reports (the "
+                             "detection rate at the reported limit)")
     parser.add_argument("--issue24", action="store_true",
                         help="only issue 24's three lab cases (bond ratio 0.5, strength 2, "
                              "rolling 0.2) from the first --specimens count")
@@ -308,7 +376,7 @@ def main(argv=None) -> int:
             print(f"{r['case']}: limit {r['limit']} ({r['limit_from']}); named "
                   f"{r['named'] or 'none'} {r['named_parameters']}")
         return 0
-    print(markdown(run(args)))
+    print(markdown(run_paired(args) if args.paired else run(args)))
     return 0
 
 

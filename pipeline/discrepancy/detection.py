@@ -16,9 +16,19 @@ that shape a change of specimen alone fakes (:func:`.noise.apparent_effect`, mea
 the specimens, 1 SD): the covariance is right in total but too confident along smooth
 shapes, so that figure is the honest floor for a single measured specimen.
 
+Two levels, as Currie (1968) defines them for a measurement: the *decision level* (L_C),
+beyond which a fitted effect is told from none (its own test's critical value), and the
+*detection limit* (L_D), the true effect whose fit passes L_C with the detection power
+(0.9). An effect is named once its fit passes L_C, so that one at L_D is named nine times
+in ten; gating at L_D itself would name it half the time. Both levels are computed in the
+units of an estimated noise level, and a limit is as uncertain as its level: the power is
+averaged over that level's sampling scatter (its degrees of freedom: the replicates' and
+the model seeds', or a single curve's second differences), so the rate holds over data
+sets, not only for one whose level happens to be right.
+
 The limit is linearised from one probe run per side (a saturating effect, such as weaker
-bonds that all break anyway, is detectable later than the line says) and the probe's
-change includes the DEM's chaotic jitter, so read it as an order of magnitude.
+bonds that all break anyway, is detectable later than the line says), and the probe's
+change is cleaned of the model's chaotic divergence (:func:`chaos_effects`).
 """
 from __future__ import annotations
 
@@ -57,22 +67,46 @@ def probe_points(cand) -> list[tuple[int, np.ndarray]]:
 DETECTION_POWER = 0.9
 
 
+#: quantile points of the noise level's sampling distribution the power is averaged over
+LEVEL_QUANTILES = 64
+
+
+def level_draws(level_dof: float) -> np.ndarray:
+    """σ̂²/σ² at evenly spaced quantiles of its distribution, χ²(ν)/ν (1 where the level
+    is known)."""
+    from scipy.stats import chi2
+
+    if math.isinf(level_dof):
+        return np.ones(1)
+    q = (np.arange(LEVEL_QUANTILES) + 0.5) / LEVEL_QUANTILES
+    return chi2.ppf(q, level_dof) / level_dof
+
+
 def required_noncentrality(points: int, alpha: float, power: float = DETECTION_POWER,
-                           dof: float = math.inf) -> float:
+                           dof: float = math.inf, level_dof: float | None = None) -> float:
     """λ such that a χ² of ``points`` degrees of freedom with non-centrality λ exceeds the
     central χ²'s ``1 − alpha`` quantile with probability ``power``; with ``dof`` finite
-    (a noise level estimated from replicates), the same for χ²/N against F(N, dof)."""
+    (a noise level estimated from replicates), the same for χ²/N against F(N, dof).
+
+    ``level_dof`` (default ``dof``): the degrees of freedom of the estimated level that λ
+    itself is measured in. A limit computed with a level X = σ̂²/σ² off has the true
+    non-centrality λ·X, and the test's statistic is the true one / X: the power is
+    averaged over X ~ χ²(ν)/ν, so that an effect at the limit is told from none with
+    ``power`` over data sets, not only when their level estimate happens to be right."""
     from scipy.optimize import brentq
-    from scipy.stats import chi2, f as f_dist, ncf, ncx2
+    from scipy.stats import chi2, f as f_dist, ncx2
 
     if points < 1:
         raise ValueError(f"points = {points}: need at least one compared point")
-    if math.isinf(dof):
-        crit = chi2.isf(alpha, points)
+    level_dof = dof if level_dof is None else level_dof
+    # the critical χ² (in the estimated level's units)
+    crit = (chi2.isf(alpha, points) if math.isinf(dof)
+            else points * f_dist.isf(alpha, points, dof))
+    if math.isinf(level_dof):
         f = lambda lam: float(ncx2.sf(crit, points, lam)) - power  # noqa: E731
     else:
-        crit = f_dist.isf(alpha, points, dof)
-        f = lambda lam: float(ncf.sf(crit, points, dof, lam)) - power  # noqa: E731
+        x = level_draws(level_dof)
+        f = lambda lam: float(np.mean(ncx2.sf(crit * x, points, lam * x))) - power  # noqa: E731
     hi = 1.0
     while f(hi) < 0:
         hi *= 2.0
@@ -89,7 +123,9 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     signature (``lean``, see :func:`lean_along`)."""
     from .noise import apparent_effect, finite_mask, noise_sd_of_effect
 
-    lam = required_noncentrality(points, alpha, power, getattr(noise, "dof", math.inf))
+    dof = getattr(noise, "dof", math.inf)
+    level_dof = getattr(noise, "level_dof", dof)
+    lam = required_noncentrality(points, alpha, power, dof, level_dof)
     counts = data_counts(runner)
     probes = [(cand, j, u) for cand in cands for j, u in probe_points(cand)]
     outs = runner.outputs([_with(current, c, u) for c, _, u in probes] + [chaos_effects(current)])
@@ -142,16 +178,22 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
                 ul[j] = u0[j] + min(la, reach) * step
                 row["lean"]["value"] = cand.values(np.clip(ul, 0.0, 1.0))[name]
         one = per_candidate_limit(fake or 0.0, per_point, alpha / max(1, len(probes)), power,
-                                  getattr(noise, "dof", math.inf))
+                                  dof, level_dof)
         # a fit along a probe change diluted by divergence finds kappa of a true effect
         kappa = effect_lam / probe_lam if probe_lam > 0 else 0.0
         one["amplitude"] = one["amplitude"] / kappa if kappa > 0 else math.inf
+        one["decision_amplitude"] = (one["decision_amplitude"] / kappa if kappa > 0
+                                     else math.inf)
         one["signal_share_of_probe"] = kappa
-        one["detectable_from"] = None
+        one["detectable_from"] = one["decision_from"] = None
         if one["amplitude"] <= reach:
             ua = u0.copy()
             ua[j] = u0[j] + one["amplitude"] * step
             one["detectable_from"] = cand.values(np.clip(ua, 0.0, 1.0))[name]
+        if one["decision_amplitude"] <= reach:
+            ud = u0.copy()
+            ud[j] = u0[j] + one["decision_amplitude"] * step
+            one["decision_from"] = cand.values(np.clip(ud, 0.0, 1.0))[name]
         one["specimens_for"] = specimens_needed(
             fake or 0.0, per_point, noise, counts, alpha / max(1, len(probes)), power,
             min(reach, max(row.get("lean", {}).get("amplitude", 0.0), 0.0)) or None,
@@ -173,6 +215,10 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             row["detectable_from"] if row["limit_from"] == "omnibus"
             else one["detectable_from"])
         row["limit_amplitude"] = None if math.isinf(best) else best
+        # Currie's two levels: a fit is told from none once it passes the decision level
+        # (its own test's critical value; the omnibus test is passed already where a
+        # round fits at all); the limit is the effect that passes it with ``power``
+        row["decision_level"] = one["decision_from"]
         model = getattr(runner, "model", None)
         if model is not None:
             row["in_lab_terms" if model.kind == "lab" else "in_kN"] = (
@@ -206,22 +252,30 @@ def data_counts(runner) -> dict:
 
 
 def per_candidate_limit(specimen_sd: float, per_point_sd: float, alpha: float,
-                        power: float = DETECTION_POWER, dof: float = math.inf) -> dict:
+                        power: float = DETECTION_POWER, dof: float = math.inf,
+                        level_dof: float | None = None) -> dict:
     """The test per candidate: the whitened one-parameter fit of the candidate's signature
     to the residual (:func:`lean_along`) has an amplitude whose SD is a change of specimen
     (measured on the model's scatter specimens) and the per-point noise together; it is
     significant one-sided at ``alpha`` (already divided among the candidates' sides) and
-    reaches that with probability ``power`` at crit + z_power SDs. t quantiles where the
-    noise level was estimated with ``dof``. In probe units (1 = the probe's change)."""
+    reaches that with probability ``power`` at crit + z_power SDs. The critical value is a
+    t quantile where the test allows for a level estimated with ``dof``; z_power is one
+    of t(``level_dof``) (default ``dof``) wherever the SD's level was estimated: a fit at
+    a + e·SD_true passes crit·SD_est with probability Φ((a − crit)·√X), X = SD_est²/SD²,
+    which over X ~ χ²(ν)/ν is t(ν)'s. In probe units (1 = the probe's change)."""
     from scipy import stats
 
     sd = math.hypot(specimen_sd, per_point_sd)
+    level_dof = dof if level_dof is None else level_dof
     dist = stats.norm if math.isinf(dof) else stats.t(dof)
-    crit, z_power = float(dist.isf(alpha)), float(dist.ppf(power))
+    spread = stats.norm if math.isinf(level_dof) else stats.t(level_dof)
+    crit, z_power = float(dist.isf(alpha)), float(spread.ppf(power))
     return {"amplitude": (crit + z_power) * sd if sd > 0 else math.inf, "amplitude_sd": sd,
-            "critical_sd": crit, "what": "one-sided test of the candidate's own fitted "
+            "critical_sd": crit,
+            "decision_amplitude": crit * sd if sd > 0 else math.inf,
+            "what": "one-sided test of the candidate's own fitted "
             "amplitude (Bonferroni over every candidate's probe sides), power "
-            f"{power:g}"}
+            f"{power:g}; a fit beyond the decision amplitude is told from none"}
 
 
 def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dict,
@@ -243,7 +297,9 @@ def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dic
         sd = math.sqrt(specimen_sd ** 2 * share + per_point_sd ** 2 * r / r_new)
         if signal_share <= 0:
             return math.inf
-        return per_candidate_limit(sd, 0.0, alpha, power, getattr(noise, "dof", math.inf))[
+        dof = getattr(noise, "dof", math.inf)
+        return per_candidate_limit(sd, 0.0, alpha, power, dof,
+                                   getattr(noise, "level_dof", dof))[
             "amplitude"] / signal_share
 
     table = {str(k): limit(k) for k in (1, 3, 6, 12)}
@@ -356,8 +412,10 @@ def describe_limit(row: dict) -> str:
             return (f"{head}: none within its range with these data{count} (the probe at "
                     f"{row['probe']:.3g} moves the curves by {row['probe_shift_rms_z']:.2f} "
                     f"noise SD){fake}")
+        level = row.get("decision_level")
+        told = f"; a fit beyond {level:.3g} is told from none" if level is not None else ""
         return (f"{head}: from about {row['limit']:.3g}{count}, by the "
-                f"{row['limit_from']} test{fake}")
+                f"{row['limit_from']} test{told}{fake}")
     if row["detectable_from"] is None:
         return (f"{head}: not within its range (the probe at {row['probe']:.3g} moves the "
                 f"curves by {row['probe_shift_rms_z']:.2f} noise SD){fake}")

@@ -30,6 +30,11 @@ LAB_COLUMNS = ["specimen", "test", "sigma3_kPa", "quantity", "x_name", "x", "y"]
 PILE_COLUMNS = ["pile", "condition", "depth_m", "total_kN", "provenance"]
 # median of chi-square(1): turns a median of squares into a variance (robust to the peak)
 _MEDIAN_CHI2_1 = 0.454936
+#: degrees of freedom per point of :func:`difference_sd`'s variance (a median of squared,
+#: overlapping second differences is far less efficient than a sum of squares), measured
+#: on white noise: 2·mean²/var of the estimate over 4000 curves gives 0.257–0.269·(n − 2)
+#: at 40, 120 and 400 points
+DIFFERENCE_DOF_PER_POINT = 0.26
 
 
 @dataclass
@@ -343,6 +348,8 @@ class ChannelNoise:
     how: str
     #: points where two or more replicates were measured (the replicate SD's support)
     support: np.ndarray | None = None
+    #: degrees of freedom of the instrument level (its second differences, every curve)
+    instrument_dof: float = math.inf
 
     @property
     def mean_se(self) -> np.ndarray:
@@ -365,8 +372,12 @@ def channel_noise(channel: Channel, measured_only: bool = True) -> ChannelNoise:
     mask = (np.ones(y.shape, bool) if channel.measured_mask is None or not measured_only
             else np.asarray(channel.measured_mask, bool)) & np.isfinite(y)
     variances = [difference_sd(row[m]) ** 2 for row, m in zip(y, mask)]
+    points = [int(m.sum()) for row, m in zip(y, mask)
+              if math.isfinite(difference_sd(row[m]))]
     variances = [v for v in variances if math.isfinite(v)]
     instrument = math.sqrt(float(np.mean(variances))) if variances else 0.0
+    instrument_dof = (DIFFERENCE_DOF_PER_POINT * sum(k - 2 for k in points) if points
+                      else math.inf)
     instrument_sd = np.full(channel.x.size, instrument)
     r = channel.replicates
     counts = mask.sum(axis=0)
@@ -374,7 +385,8 @@ def channel_noise(channel: Channel, measured_only: bool = True) -> ChannelNoise:
     if r < 2 or not both.any():
         how = ("second-difference scatter of the curve" if variances else
                "not estimable from one curve of so few measured points")
-        return ChannelNoise(instrument_sd, None, r, math.inf, how)
+        return ChannelNoise(instrument_sd, None, r, math.inf, how,
+                            instrument_dof=instrument_dof)
     masked = np.where(mask, y, np.nan)
     sd_at = np.full(channel.x.size, np.nan)
     sd_at[both] = np.nanstd(masked[:, both], axis=0, ddof=1)

@@ -111,7 +111,7 @@ class NoiseModel:
     def __init__(self, names: list[str], diag: dict[str, np.ndarray],
                  scatter: SeedScatter | None = None, scale: float = 0.0,
                  weights: np.ndarray | None = None, dof: float = math.inf,
-                 replicates: dict | None = None):
+                 replicates: dict | None = None, level_dof: float | None = None):
         self.names = list(names)
         self.sizes = [int(np.size(diag[n])) for n in self.names]
         self.diag = np.concatenate([np.asarray(diag[n], float) for n in self.names])
@@ -120,6 +120,10 @@ class NoiseModel:
         #: degrees of freedom of the noise's estimated level (inf: taken as known); a
         #: level estimated from few replicates makes χ²/N an F(N, dof), not χ²(N)/N
         self.dof = float(dof)
+        #: degrees of freedom of the level's estimate, whether or not the test allows for
+        #: it (a one-curve noise estimate is taken as known by the test, but a limit
+        #: computed from it is as uncertain as it): the detection limits allow for it
+        self.level_dof = float(dof if level_dof is None else level_dof)
         self.replicates = replicates or {}
         if scatter is not None:
             if scatter.names != self.names or scatter.sizes != self.sizes:
@@ -190,7 +194,9 @@ class NoiseModel:
                "dof": None if math.isinf(self.dof) else self.dof,
                "test": ("chi2(N)" if math.isinf(self.dof) else
                         f"F(N, {self.dof:g}) for chi2/N: the noise level was estimated "
-                        "from replicates"), **self.replicates}
+                        "from replicates"),
+               "level_dof": None if math.isinf(self.level_dof) else self.level_dof,
+               **self.replicates}
         if self.scatter is not None:
             doc["specimen_scatter"] = {**self.scatter.describe(), "scale": self.scale}
         return doc

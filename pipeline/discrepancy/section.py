@@ -135,11 +135,11 @@ decides, and an estimate "not checked" was not worth a run.</p>
 (the field piles stand in one real site, never the model's){% else %}Plus the model's specimen-to-specimen scatter: {{ r.noise_model.specimen_scatter.what }}, × {{ '%.2f' % r.noise_model.specimen_scatter.scale }}
 (a measured specimen is never the model's own){% endif %}; χ² is rᵀΣ⁻¹r with those correlations.{% endif %}
 Significance: p &lt; {{ r.alpha }} ({{ (r.noise_model or {}).test or 'χ²' }}, Bonferroni over segments); an effect is added at
-ΔBIC &gt; {{ r.bic_threshold }}{% if r.noise_rule == 'replicates' %} and only beyond its detection limit{% endif %}.</p>
+ΔBIC &gt; {{ r.bic_threshold }}{% if r.noise_rule == 'replicates' %} and only once its fit passes its own test (its decision level; an effect at its detection limit passes it 90 % of the time){% endif %}.</p>
 {% if r.detection_limits %}<p><b>What these data can tell from none.</b> Within the noise is not
 "no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) be told from none from the value below
 ({{ r.detection_limits.against }}; the larger of the omnibus test's limit and that of a test of its own amplitude, whose spread holds a change of specimen;
-linearised from one probe run per side); nearer "off" it passes as noise and is not named.</p>
+linearised from one probe run per side; the power averaged over the scatter of the estimated noise level); nearer "off" it most likely passes as noise.</p>
 <ul class="small">{% for row in r.detection_limits.rows %}<li>{{ row | limit_text }}</li>{% endfor %}</ul>{% endif %}
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
 <table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>

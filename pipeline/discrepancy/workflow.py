@@ -31,8 +31,10 @@ effect explains it, add that effect, and show the gap shrink.
 5. **What it can see.** Every diagnosis reports each candidate's detection limit against
    the model as it starts: the size from which that effect would most likely be told from
    none, by the omnibus test and by a test of its own amplitude (:mod:`.detection`). An
-   effect fitted below its limit is not named (noise rule "replicates"; the rule before
-   it, "pointwise", gave limits only within the noise).
+   effect whose fit does not pass its own test (its decision level, Currie's L_C; an
+   effect at the limit L_D passes it with the detection power 0.9) is not named; the
+   runner-up is then fitted (noise rule "replicates"; the rule before it, "pointwise",
+   gave limits only within the noise).
 
 Every model run is stored as a line of ``evaluations.jsonl`` in the output folder (fsynced)
 and reused on a rerun, so an interrupted diagnosis keeps its finished runs.
@@ -178,7 +180,11 @@ def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
     channel_noise = channel_noise or {c.name: channel_noise_of(c) for c in measured.channels}
     if specimens is None:
         dofs = [n.dof for n in channel_noise.values() if n.replicate_sd is not None]
-        return NoiseModel(names, se_diag, dof=min(dofs) if dofs else math.inf)
+        # one curve's noise: its second differences' level, pooled over the channels
+        level = (min(dofs) if dofs else
+                 sum(n.instrument_dof for n in channel_noise.values()))
+        return NoiseModel(names, se_diag, dof=min(dofs) if dofs else math.inf,
+                          level_dof=level)
     ratio = replicate_ratio(measured, channel_noise, specimens)
     diag = {}
     for c in measured.channels:
@@ -191,9 +197,13 @@ def noise_model(measured: Measured, meas_sd: dict, jitter: dict,
                                [c.x.size for c in measured.channels], model_specimens,
                                ratio["ratio"])
     harmonic = len(replicates) / sum(1.0 / r for r in replicates)
+    # the specimen part's level: the replicates' and the model's K − 1 (one data specimen:
+    # the model's K − 1 alone, which the χ² test takes as known)
     return NoiseModel(names, diag, specimens,
                       1.0 / max(1, model_specimens) + ratio["ratio"] / harmonic,
-                      weights=weights, dof=ratio["dof"], replicates={"replicates": ratio})
+                      weights=weights, dof=ratio["dof"], replicates={"replicates": ratio},
+                      level_dof=(ratio["dof"] if math.isfinite(ratio["dof"])
+                                 else ratio["model_dof"]))
 
 
 def replicate_ratio(measured: Measured, channel_noise: dict, specimens: SeedScatter) -> dict:
@@ -695,6 +705,52 @@ class Diagnosis:
     curves: dict
 
 
+def fit_candidate(runner, cand, current, noise, measured, model, res_now, fit_calls,
+                  batch, seed, alpha, log) -> dict:
+    """Fit one candidate (widened once to its physical limit where the fit ends on a
+    bound), run the fitted model, and measure what it closed: a dict of the candidate, its
+    values, the run, its residual, Δ BIC and the segments it closes most."""
+    values, chi2_fit = fit_effect(runner, cand, current, noise, fit_calls, batch, seed)
+    widening = None
+    wide = widened(cand, values)
+    if wide is not None:
+        # the fit ended on a bound: the effect may need more than the range allows.
+        # Once, the range grows to the parameter's physical limit and the fit goes on
+        # from the same runs; both fits are reported
+        first = {"parameters": values, "chi2": chi2_fit,
+                 "at_bound": at_bound(cand.effect, values)}
+        values_w, chi2_w = fit_effect(runner, wide, current, noise, fit_calls, batch,
+                                      seed + 100)
+        widening = {"first_fit": first, "range": {d.name: [d.low, d.high]
+                                                  for d in wide.dims},
+                    "why": {d.name: EFFECTS[cand.effect].parameter(d.name).limit_why
+                            for d in wide.dims},
+                    "widened_fit": {"parameters": values_w, "chi2": chi2_w,
+                                    "at_bound": at_bound(cand.effect, values_w,
+                                                         wide.dims)}}
+        if log:
+            log(f"  {cand.effect} ended on a bound; range widened to its physical "
+                f"limit: chi2 {chi2_fit:.1f} -> {chi2_w:.1f}")
+        if chi2_w < chi2_fit:
+            values, cand = values_w, wide
+    trial = merge(current, {cand.effect: values})
+    sim_new = runner.outputs([trial])[0]
+    res_new = residual(measured, sim_new, noise)
+    dbic = res_now.chi2 - (res_new.chi2 + cand.k * math.log(res_now.n))
+    segs = segments(measured, res_now, model.label, alpha)
+    after = segment_gaps(measured, segs, res_new)
+    for s, a in zip(segs, after):
+        s["rms_z_after"] = a
+    # where the effect closes most of the gap: the largest drops in segment χ²
+    where = sorted(segs, key=lambda s: -s["points"] * (
+        s["rms_z"] ** 2 - (s["rms_z_after"] or 0.0) ** 2))[:3]
+    return {"cand": cand, "values": values, "widening": widening,
+            "wide_dims": wide.dims if wide is not None else None, "trial": trial,
+            "sim": sim_new, "res": res_new, "dbic": dbic, "segments": segs, "where": where,
+            "trace": [{"parameters": cand.values(u), "chi2": c}
+                      for u, c in sorted(cand.tried, key=lambda t: t[1])]}
+
+
 def diagnose(measured: Measured, model, executor, candidates="all", rounds: int = 2,
              fit_calls: int = 8, alpha: float = ALPHA, out: Path | None = None,
              seed: int = 0, base_effects: dict | None = None, log=None,
@@ -781,60 +837,51 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             verdict = ((f"{_names(named)} added; " if named else "") +
                        "significant disagreement that no candidate explains")
             break
-        cand = next(c for c in cands if c.effect == best["name"])
-        values, chi2_fit = fit_effect(runner, cand, current, noise, fit_calls,
-                                      batch, seed + r)
-        widening = None
-        wide = widened(cand, values)
-        if wide is not None:
-            # the fit ended on a bound: the effect may need more than the range allows.
-            # Once, the range grows to the parameter's physical limit and the fit goes on
-            # from the same runs; both fits are reported
-            first = {"parameters": values, "chi2": chi2_fit,
-                     "at_bound": at_bound(cand.effect, values)}
-            values_w, chi2_w = fit_effect(runner, wide, current, noise, fit_calls, batch,
-                                          seed + r + 100)
-            widening = {"first_fit": first, "range": {d.name: [d.low, d.high]
-                                                      for d in wide.dims},
-                        "why": {d.name: EFFECTS[cand.effect].parameter(d.name).limit_why
-                                for d in wide.dims},
-                        "widened_fit": {"parameters": values_w, "chi2": chi2_w,
-                                        "at_bound": at_bound(cand.effect, values_w,
-                                                             wide.dims)}}
-            if log:
-                log(f"  {cand.effect} ended on a bound; range widened to its physical "
-                    f"limit: chi2 {chi2_fit:.1f} -> {chi2_w:.1f}")
-            if chi2_w < chi2_fit:
-                values, cand = values_w, wide
-        trial = merge(current, {cand.effect: values})
-        sim_new = runner.outputs([trial])[0]
-        res_new = residual(measured, sim_new, noise)
-        dbic = res_now.chi2 - (res_new.chi2 + cand.k * math.log(res_now.n))
-        segs = segments(measured, res_now, model.label, alpha)
-        after = segment_gaps(measured, segs, res_new)
-        for s, a in zip(segs, after):
-            s["rms_z_after"] = a
-        # where the effect closes most of the gap: the largest drops in segment χ²
-        where = sorted(segs, key=lambda s: -s["points"] * (
-            s["rms_z"] ** 2 - (s["rms_z_after"] or 0.0) ** 2))[:3]
+        tried = []
+        for row in table:  # the best, then (gated out) the runner-up that clears the bar
+            if row is not best and (row["delta_bic"] <= BIC_STRONG
+                                    or row["closes_excess"] < MIN_EXCESS_CLOSED):
+                break
+            cand = next(c for c in cands if c.effect == row["name"])
+            fit = fit_candidate(runner, cand, current, noise, measured, model, res_now,
+                                fit_calls, batch, seed + r + 1000 * len(tried), alpha, log)
+            gate = (above_limit(cand.effect, fit["values"], limits)
+                    if limits is not None else None)
+            fit["gate"] = gate
+            tried.append(fit)
+            if fit["dbic"] <= BIC_STRONG or gate is None or gate["above"]:
+                break
+            if len(tried) == 2:
+                break
+        fit = tried[-1]
+        cand, values, widening = fit["cand"], fit["values"], fit["widening"]
+        trial, sim_new, res_new, dbic = fit["trial"], fit["sim"], fit["res"], fit["dbic"]
+        segs, where = fit["segments"], fit["where"]
         round_doc.update({"decision": f"add {cand.effect}", "fitted": values,
-                          "fit_trace": [{"parameters": cand.values(u), "chi2": c}
-                                        for u, c in sorted(cand.tried, key=lambda t: t[1])],
-                          "chi2_after": res_new.chi2, "delta_bic_fitted": dbic,
-                          "segments": segs})
+                          "fit_trace": fit["trace"], "chi2_after": res_new.chi2,
+                          "delta_bic_fitted": dbic, "segments": segs})
+        if len(tried) > 1:
+            first = tried[0]
+            round_doc["gated_first"] = {
+                "effect": first["cand"].effect, "fitted": first["values"],
+                "chi2_after": first["res"].chi2, "detection_gate": first["gate"],
+                "decision": "fitted within its decision level: not named; the runner-up "
+                            "was fitted"}
         rounds_out.append(round_doc)
         if dbic <= BIC_STRONG:
             verdict = "significant disagreement that no candidate explains (the best, " \
                       f"{cand.effect}, lost its evidence when fitted)"
             break
-        gate = above_limit(cand.effect, values, limits) if limits is not None else None
+        gate = fit["gate"]
         if gate is not None and not gate["above"]:
-            round_doc["decision"] = "fitted below its detection limit: not named"
+            round_doc["decision"] = "fitted within its decision level: not named"
             round_doc["detection_gate"] = gate
+            others = "".join(f"; so was {t['cand'].effect} ({t['gate']['text']})"
+                             for t in tried[:-1] if t["gate"] is not None)
             verdict = ((f"{_names(named)} added; " if named else "") +
                        f"{cand.effect} fits the disagreement, but its fitted size is "
                        f"within what these data cannot tell from none: not detectable with "
-                       f"these data ({gate['text']})")
+                       f"these data ({gate['text']}{others})")
             break
         rivals = [row["name"] for row in table[1:]
                   if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
@@ -845,8 +892,7 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                                                      noise, log)),
                       # a fit that ends on its bound would have gone further: the size
                       # of the effect is then a floor, and the mechanism less certain
-                      "at_bound": at_bound(cand.effect, values,
-                                           wide.dims if widening else None),
+                      "at_bound": at_bound(cand.effect, values, fit["wide_dims"]),
                       **({"widened": widening} if widening else {}),
                       "where": [{k: s[k] for k in ("label", "channel", "x_from", "x_to",
                                                    "rms_z", "rms_z_after", "significant")}
@@ -923,8 +969,9 @@ def gap_against_floor(before: Residual, after: Residual) -> dict:
 
 
 def above_limit(effect: str, values: dict, limits: list[dict]) -> dict | None:
-    """Whether a fitted effect lies beyond its detection limit on the side it was fitted
-    (any of its parameters): None when no limit row speaks of it."""
+    """Whether a fitted effect is told from none: beyond its decision level on the side it
+    was fitted (any of its parameters; Currie's L_C, below the detection limit L_D that an
+    effect passes with the detection power). None when no limit row speaks of it."""
     rows = [r for r in limits if r["effect"] == effect]
     if not rows:
         return None
@@ -937,9 +984,12 @@ def above_limit(effect: str, values: dict, limits: list[dict]) -> dict | None:
         if (v - row["off"]) * side <= 0:
             continue  # fitted on the other side of "off"
         limit = row.get("limit")
+        # told from none: beyond the decision level (rows from before it: the limit)
+        level = row.get("decision_level", limit)
         parts.append({"parameter": row["parameter"], "fitted": v, "limit": limit,
-                      "above": limit is not None and abs(v - row["off"]) >= abs(
-                          limit - row["off"]),
+                      "decision_level": level,
+                      "above": level is not None and abs(v - row["off"]) >= abs(
+                          level - row["off"]),
                       "data_specimens_needed": row["per_candidate"]["specimens_for"].get(
                           "data_specimens_needed")})
     if not parts:
@@ -947,8 +997,10 @@ def above_limit(effect: str, values: dict, limits: list[dict]) -> dict | None:
     above = any(p["above"] for p in parts)
     p = parts[0]
     need = p["data_specimens_needed"]
-    text = (f"{p['parameter']} fitted {p['fitted']:.3g}, limit "
-            + ("none within its range" if p["limit"] is None else f"{p['limit']:.3g}")
+    text = (f"{p['parameter']} fitted {p['fitted']:.3g}, "
+            + ("told from none nowhere within its range" if p["decision_level"] is None
+               else f"told from none beyond {p['decision_level']:.3g}")
+            + (f" (detection limit {p['limit']:.3g})" if p["limit"] is not None else "")
             + (f"; about {need} data specimens per test would tell it" if need else ""))
     return {"above": above, "parts": parts, "text": text}
 

@@ -175,3 +175,58 @@ def test_lean_finds_a_signatures_amplitude_and_its_one_parameter_evidence():
     assert lean["amplitude"] == pytest.approx(0.3)
     assert lean["delta_chi2"] == pytest.approx((0.3 * 10.0 / sd) ** 2 * np.sum(SIGNATURE ** 2))
     assert lean["z"] == pytest.approx(3.0)
+
+
+def test_a_limit_from_an_estimated_level_is_told_from_none_with_its_power():
+    # the limit is computed in the estimated level's units (σ̂² = σ²·X, X ~ χ²(ν)/ν), and
+    # the test too: simulated on Gaussian vectors, an effect at the reported limit is
+    # significant in 90 % of data sets; ignoring the level's scatter falls short of that
+    from scipy.stats import chi2
+    rng = np.random.default_rng(11)
+    points, nu, alpha, draws = 40, 6.0, 0.01, 20000
+    crit = chi2.isf(alpha, points)
+
+    def rate(lam):
+        x = rng.chisquare(nu, draws) / nu
+        shift = np.sqrt(lam * x)  # |s|/σ: the reported λ is |s|²/σ̂²
+        noise = rng.normal(size=(draws, points))
+        noise[:, 0] += shift
+        return float(np.mean(np.sum(noise ** 2, axis=1) / x > crit))
+
+    allowed = required_noncentrality(points, alpha, 0.9, level_dof=nu)
+    known = required_noncentrality(points, alpha, 0.9)
+    assert allowed > known
+    assert rate(allowed) == pytest.approx(0.9, abs=0.01)
+    assert rate(known) < 0.87
+
+
+def test_a_candidates_own_test_at_its_limit_passes_with_its_power():
+    # the fit ~ N(A, SD), tested against crit·SD_est with SD_est² = SD²·X: t(ν)'s quantile
+    # for the power makes the pass rate 0.9 whatever X does
+    from jackdem.pipeline.discrepancy.detection import per_candidate_limit
+    rng = np.random.default_rng(5)
+    nu, draws = 6.0, 200000
+    x = rng.chisquare(nu, draws) / nu
+    sd_est = np.sqrt(x)  # the true SD is 1
+    one = per_candidate_limit(1.0, 0.0, 0.01, 0.9, level_dof=nu)
+    limit = one["amplitude"] * sd_est  # what each data set reports
+    fit = limit + rng.normal(size=draws)
+    assert np.mean(fit > one["decision_amplitude"] * sd_est) == pytest.approx(0.9, abs=0.005)
+    # a known level: the plain normal quantiles
+    from scipy.stats import norm
+    assert per_candidate_limit(1.0, 0.0, 0.01, 0.9)["amplitude"] == pytest.approx(
+        norm.isf(0.01) + norm.ppf(0.9))
+
+
+@pytest.mark.slow
+def test_an_effect_at_its_reported_limit_is_named_nine_times_in_ten():
+    # Currie's two levels: an effect is named once its fit passes the decision level, and
+    # the limit reported for data without it is where that happens with power 0.9. Each
+    # case's limit is the one its own noise reports (the same data without the effect);
+    # naming only fits beyond the limit itself would find about half of these
+    hits = []
+    for s in range(40):
+        (row,) = _diagnose(_measured(0.0, 100 + s))["detection_limits"]["rows"]
+        assert row["decision_level"] < row["limit"]
+        hits.append(bool(_diagnose(_measured(row["limit"], 100 + s))["named_effects"]))
+    assert 0.8 <= np.mean(hits) <= 0.98

@@ -513,3 +513,37 @@ def test_section_joints_are_no_candidate_for_a_push_that_ends_before_the_first_j
     assert "before the first section joint (2 m" in short.not_applicable("section_joints")
     assert PileModel("a", "quick", PARAMS, str(tmp_path / "runs")).not_applicable(
         "section_joints") is None
+
+
+def test_a_first_fit_within_its_decision_level_gives_way_to_the_runner_up(monkeypatch):
+    # two effects hidden at once, so that both clear the ranking's bar; the first-ranked
+    # is held within its decision level (as a shape the data cannot tell apart would be):
+    # the runner-up is fitted and named, and the gated first is recorded
+    import jackdem.pipeline.discrepancy.workflow as wf
+    truth = analytic_curve({}) + SHAPES["rolling_resistance"]({"rr_fric": 0.03}) + \
+        SHAPES["loading_rate"]({"factor": 8.0})
+    real = wf.above_limit
+    held = {}
+
+    def gate(effect, values, limits):
+        out = real(effect, values, limits)
+        if not held:
+            held["effect"] = effect
+        if effect == held["effect"] and out is not None:
+            out = {**out, "above": False}
+        return out
+
+    monkeypatch.setattr(wf, "above_limit", gate)
+    r = run_analytic(truth, rounds=1)
+    first, second = r["ranking"][0]["name"], r["ranking"][1]["name"]
+    assert held["effect"] == first
+    (round1,) = r["rounds"]
+    assert round1["gated_first"]["effect"] == first
+    assert "runner-up" in round1["gated_first"]["decision"]
+    assert [e["name"] for e in r["named_effects"]] == [second]
+    # both held: nothing is named, and the verdict says both were within their levels
+    monkeypatch.setattr(wf, "above_limit", lambda e, v, lim: (
+        None if real(e, v, lim) is None else {**real(e, v, lim), "above": False}))
+    r = run_analytic(truth, rounds=1)
+    assert r["named_effects"] == []
+    assert "not detectable with these data" in r["verdict"] and "so was" in r["verdict"]
