@@ -115,13 +115,20 @@ def required_noncentrality(points: int, alpha: float, power: float = DETECTION_P
 
 def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points: int,
                      alpha: float, power: float = DETECTION_POWER,
-                     residual: np.ndarray | None = None) -> list[dict]:
+                     residual: np.ndarray | None = None, scatter=None) -> list[dict]:
     """One row per candidate parameter and probe side: the parameter value at which the
     effect alone would most likely (``power``) have made the disagreement significant,
     or ``None`` where even the end of its range would not. With ``residual`` (measured −
     model on the concatenated grid), also where the data lean along that side's
-    signature (``lean``, see :func:`lean_along`)."""
-    from .noise import apparent_effect, finite_mask, noise_sd_of_effect
+    signature (``lean``, see :func:`lean_along`).
+
+    ``scatter`` (a runner of the model's scatter specimens, :func:`.workflow.scatter_runner`):
+    each probe is run on those specimens too, and its signature is the mean change over
+    them and the model's own: an effect lifts one packing more than another, and measured
+    specimens are not the model's (in medium sand at 150 discs the model's specimen
+    changed with rolling resistance by 1.6× the eight scatter specimens' mean, in χ²), so
+    one specimen's change makes a limit that is too optimistic about the others."""
+    from .noise import apparent_effect, finite_mask, noise_sd_of_effect, rows_on_grid
 
     dof = getattr(noise, "dof", math.inf)
     level_dof = getattr(noise, "level_dof", dof)
@@ -135,9 +142,23 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     okc = finite_mask(vc)
     chaos = noise.whiten(vc, okc) if okc.any() else np.zeros(0)
     chaos_lam = float(chaos @ chaos)
+    # the mean change over every specimen: the model's own (a mean of M seeds) and the
+    # scatter specimens', weighted by their counts; each one's divergence averages down
+    # with them, so the divergence share taken off is the model's / (M + K)
+    own = len(getattr(getattr(runner, "model", None), "seeds", (0,)))
+    changes, weight = None, 1.0
+    if scatter is not None:
+        sets = scatter.outputs([current] + [_with(current, c, u) for c, _, u in probes])
+        base = rows_on_grid(noise, sets[0])
+        changes = [rows_on_grid(noise, on) - base for on in sets[1:]]
+        weight = own / (own + base.shape[0])
+        chaos_lam *= weight
     rows = []
-    for (cand, j, u), out in zip(probes, outs):
+    for k, ((cand, j, u), out) in enumerate(zip(probes, outs)):
         v = noise.concat(out)
+        if changes is not None:
+            mean = weight * (v - sim_all) + (1.0 - weight) * np.nanmean(changes[k], axis=0)
+            v = sim_all + mean
         ok = finite_mask(v, sim_all)
         s = noise.whiten(v - sim_all, ok)
         # the probe's change holds the model's chaotic divergence as well as the effect
@@ -155,7 +176,8 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
                "off": cand.values(u0)[name], "probe": cand.values(u)[name],
                "probe_shift_rms_z": math.sqrt(probe_lam / max(1, int(ok.sum()))),
                "chaos_noncentrality": chaos_lam, "probe_noncentrality_raw": probe_lam,
-               "probe_noncentrality": size * size, "required_noncentrality": lam}
+               "probe_noncentrality": size * size, "required_noncentrality": lam,
+               "probe_specimens": own + (0 if changes is None else changes[k].shape[0])}
         if a <= reach:
             ua = u0.copy()
             ua[j] = u0[j] + a * step

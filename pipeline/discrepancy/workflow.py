@@ -25,6 +25,9 @@ effect explains it, add that effect, and show the gap shrink.
    exceeds :data:`BIC_STRONG` and the best candidate closes at least half of the χ²
    beyond the noise (:data:`MIN_EXCESS_CLOSED`), its parameters are fitted with
    scikit-optimize. The GP starts from the runs already made. The effect is then kept.
+   A lab model, whose runs are cheap, fits up to :data:`FIT_CONTENDERS` candidates of
+   ΔBIC above the bar and keeps the one of largest fitted ΔBIC that passes its own test
+   (step 5): the ranking's linear estimates misjudge effects whose response bends.
 4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
    Significant, but no candidate clears the bar: "unexplained", with where, how large,
    and how much each candidate would have closed.
@@ -68,6 +71,8 @@ MIN_EXCESS_CLOSED = 0.5
 #: a runner-up within this ΔBIC of the best is not told apart from it by the data
 #: (Kass & Raftery: differences below 6 are at most "positive" evidence)
 AMBIGUITY_BIC = 6.0
+#: the most candidates a lab model's round fits before the fitted ΔBIC picks one
+FIT_CONTENDERS = 3
 #: a check run is spent on a candidate only when its linear estimate closes at least this
 #: fraction of the excess χ² (half the bar: the linear model may be off by that much);
 #: the best linear estimate is always checked. Pile runs take minutes each.
@@ -801,8 +806,10 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         if first:
             if log:
                 log("the detection limit of each candidate")
-            limits = detection_limits(runner, first, current, sim0, noise, res0.n, alpha,
-                                      residual=res0.vector())
+            # a lab model's runs are cheap: each probe on the scatter specimens too
+            limits = detection_limits(
+                runner, first, current, sim0, noise, res0.n, alpha, residual=res0.vector(),
+                scatter=scatter if getattr(model, "check_every_candidate", False) else None)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
     sim_now, res_now = sim0, res0
@@ -838,9 +845,16 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                        "significant disagreement that no candidate explains")
             break
         tried = []
-        for row in table:  # the best, then (gated out) the runner-up that clears the bar
-            if row is not best and (row["delta_bic"] <= BIC_STRONG
-                                    or row["closes_excess"] < MIN_EXCESS_CLOSED):
+        # a lab model's runs are cheap: its contenders are all fitted and the fitted ΔBIC
+        # decides (a linear ranking misjudges an effect whose response is not linear,
+        # such as a strength factor below its probe); otherwise the best is fitted, and
+        # the runner-up only where the best is gated out
+        by_fit = bool(getattr(model, "check_every_candidate", False))
+        contenders = ([row for row in table if row["delta_bic"] > BIC_STRONG][:FIT_CONTENDERS]
+                      if by_fit else table)
+        for row in contenders:
+            if not by_fit and row is not best and (row["delta_bic"] <= BIC_STRONG
+                                                   or row["closes_excess"] < MIN_EXCESS_CLOSED):
                 break
             cand = next(c for c in cands if c.effect == row["name"])
             fit = fit_candidate(runner, cand, current, noise, measured, model, res_now,
@@ -849,10 +863,15 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                     if limits is not None else None)
             fit["gate"] = gate
             tried.append(fit)
-            if fit["dbic"] <= BIC_STRONG or gate is None or gate["above"]:
+            if not by_fit and (fit["dbic"] <= BIC_STRONG or gate is None or gate["above"]
+                               or len(tried) == 2):
                 break
-            if len(tried) == 2:
-                break
+        if by_fit:
+            order = sorted(tried, key=lambda t: -t["dbic"])
+            told = [t for t in order if t["dbic"] > BIC_STRONG
+                    and (t["gate"] is None or t["gate"]["above"])]
+            fit = told[0] if told else order[0]
+            tried = [t for t in order if t is not fit] + [fit]
         fit = tried[-1]
         cand, values, widening = fit["cand"], fit["values"], fit["widening"]
         trial, sim_new, res_new, dbic = fit["trial"], fit["sim"], fit["res"], fit["dbic"]
@@ -860,7 +879,15 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         round_doc.update({"decision": f"add {cand.effect}", "fitted": values,
                           "fit_trace": fit["trace"], "chi2_after": res_new.chi2,
                           "delta_bic_fitted": dbic, "segments": segs})
-        if len(tried) > 1:
+        if by_fit:
+            round_doc["contenders"] = [
+                {"effect": t["cand"].effect, "fitted": t["values"], "chi2_after": t["res"].chi2,
+                 "delta_bic_fitted": t["dbic"],
+                 "told_from_none": None if t["gate"] is None else t["gate"]["above"]}
+                for t in sorted(tried, key=lambda t: -t["dbic"])]
+            round_doc["picked_by"] = ("the largest fitted ΔBIC among the contenders told "
+                                      "from none")
+        elif len(tried) > 1:
             first = tried[0]
             round_doc["gated_first"] = {
                 "effect": first["cand"].effect, "fitted": first["values"],
@@ -877,14 +904,16 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             round_doc["decision"] = "fitted within its decision level: not named"
             round_doc["detection_gate"] = gate
             others = "".join(f"; so was {t['cand'].effect} ({t['gate']['text']})"
-                             for t in tried[:-1] if t["gate"] is not None)
+                             for t in tried[:-1]
+                             if t["gate"] is not None and not t["gate"]["above"])
             verdict = ((f"{_names(named)} added; " if named else "") +
                        f"{cand.effect} fits the disagreement, but its fitted size is "
                        f"within what these data cannot tell from none: not detectable with "
                        f"these data ({gate['text']}{others})")
             break
-        rivals = [row["name"] for row in table[1:]
-                  if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC]
+        rivals = ([t["cand"].effect for t in tried[:-1] if dbic - t["dbic"] < AMBIGUITY_BIC]
+                  if by_fit else [row["name"] for row in table[1:]
+                                  if best["delta_bic"] - row["delta_bic"] < AMBIGUITY_BIC])
         named.append({"name": cand.effect, "parameters": values, "delta_bic": dbic,
                       "indistinguishable_from": rivals,
                       **specimen_range(cand, values, sim_new, sim_now, noise,

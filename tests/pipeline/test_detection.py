@@ -230,3 +230,30 @@ def test_an_effect_at_its_reported_limit_is_named_nine_times_in_ten():
         assert row["decision_level"] < row["limit"]
         hits.append(bool(_diagnose(_measured(row["limit"], 100 + s))["named_effects"]))
     assert 0.8 <= np.mean(hits) <= 0.98
+
+
+class ScatterRunner:
+    """Eight scatter specimens on which the same rolling resistance lifts the curve half
+    as much as on the model's own (``LinearRunner``): the per-seed curves {q: (8, n)}."""
+
+    class model:
+        seeds = tuple(range(1, 9))
+
+    def outputs(self, effect_sets):
+        return [{"q": np.tile(0.5 * LinearRunner().outputs([e])[0]["q"], (8, 1))}
+                for e in effect_sets]
+
+
+def test_a_probe_is_the_mean_change_over_every_specimen_not_the_models_own():
+    # the model's specimen changes by 300·rr·S, the eight others by 150·rr·S: the mean
+    # change over the nine is (300 + 8·150)/9 = 166.7·rr·S, so the limit is 300/166.7 =
+    # 1.8 times the one a single specimen's change gives
+    sd = 2.0
+    noise, cand = _white_noise_and_rolling(sd)
+    one = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                           X.size, 0.01)[0]
+    nine = detection_limits(LinearRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                            X.size, 0.01, scatter=ScatterRunner())[0]
+    assert nine["probe_specimens"] == 9 and one["probe_specimens"] == 1
+    assert nine["detectable_from"] / one["detectable_from"] == pytest.approx(1.8, rel=1e-9)
+    assert nine["limit"] / one["limit"] == pytest.approx(1.8, rel=1e-9)

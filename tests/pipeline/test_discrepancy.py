@@ -547,3 +547,35 @@ def test_a_first_fit_within_its_decision_level_gives_way_to_the_runner_up(monkey
     r = run_analytic(truth, rounds=1)
     assert r["named_effects"] == []
     assert "not detectable with these data" in r["verdict"] and "so was" in r["verdict"]
+
+
+def test_a_lab_model_fits_its_contenders_and_keeps_the_best_fit_whatever_the_ranking(
+        monkeypatch):
+    # a lab model (cheap runs) fits every candidate above the bar; the fitted ΔBIC, not the
+    # ranking's linear estimate, picks: the same effect is named with the ranking's first
+    # two swapped (both clear its bar)
+    import jackdem.pipeline.discrepancy.workflow as wf
+    truth = analytic_curve({}) + SHAPES["rolling_resistance"]({"rr_fric": 0.03}) + \
+        SHAPES["loading_rate"]({"factor": 8.0})
+
+    def run():
+        return diagnose(measured_from(truth), CurveModel(analytic_curve,
+                                                         check_every_candidate=True),
+                        SerialExecutor(), candidates=list(SHAPES), rounds=1).document
+
+    plain = run()
+    (round1,) = plain["rounds"]
+    fitted = round1["contenders"]
+    assert len(fitted) >= 2
+    assert [c["delta_bic_fitted"] for c in fitted] == sorted(
+        (c["delta_bic_fitted"] for c in fitted), reverse=True)
+    assert plain["named_effects"][0]["name"] == fitted[0]["effect"]
+    real_rank = wf.rank
+    def swapped(*a, **k):
+        table = real_rank(*a, **k)
+        return [table[1], table[0], *table[2:]]
+
+    monkeypatch.setattr(wf, "rank", swapped)
+    other = run()
+    assert other["ranking"][0]["name"] == plain["ranking"][1]["name"]
+    assert other["named_effects"][0]["name"] == plain["named_effects"][0]["name"]
