@@ -47,6 +47,13 @@ LAB_CASES = {
 }
 NOISE = 0.02  # relative to each curve's RMS, as the README's example
 SEED_START = 4500  # noise and specimen seeds of the cases (never a model seed)
+#: the model's own seeds (its mean is the model), set by --model-seeds
+MODEL_SEEDS: tuple[int, ...] = (0,)
+
+
+def seeds_tag() -> str:
+    """A suffix for the names of cases and stores made with other model seeds than 0."""
+    return "" if MODEL_SEEDS == (0,) else "-m" + "-".join(str(s) for s in MODEL_SEEDS)
 
 
 def case_value(off: float, limit: float, multiple: float, log: bool) -> float:
@@ -74,9 +81,9 @@ def diagnose_case(layer, particles, specimens, effects, seed, work: Path, pool) 
         write_synth(data, frame, meta)
     measured = read_measured(data, "lab")
     config = DiagnosisConfig(measured=str(data), model="lab", out=str(work), layer=layer,
-                             params=str(PARAMS), particles=particles)
+                             params=str(PARAMS), particles=particles, seeds=MODEL_SEEDS)
     model = build_model(config, measured)
-    store = work / f"store-{layer}-{particles}"
+    store = work / f"store-{layer}-{particles}{seeds_tag()}"
     store.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     doc = diagnose(measured, model, pool, out=store).document
@@ -228,7 +235,7 @@ def run_paired(args) -> dict:
             for n in specimens:
                 for _ in range(args.paired):
                     seed += 1
-                    name = f"null-{layer}-{args.particles}-n{n}-s{seed}"
+                    name = f"null-{layer}-{args.particles}-n{n}-s{seed}{seeds_tag()}"
                     null = cached_case(work, name, lambda: diagnose_case(
                         layer, args.particles, n, {}, seed, work, pool))
                     rows.append({"case": name, "layer": layer, "specimens": n,
@@ -242,7 +249,8 @@ def run_paired(args) -> dict:
                         spec = EFFECTS[effect].parameter(parameter)
                         limit = row.get("limit") if row else None
                         for m in multiples:
-                            case = f"{effect}-{layer}-{args.particles}-n{n}-x{m:g}-s{seed}"
+                            case = (f"{effect}-{layer}-{args.particles}-n{n}-x{m:g}-s{seed}"
+                                    f"{seeds_tag()}")
                             base = {"case": case, "layer": layer, "specimens": n,
                                     "effect": effect, "parameter": parameter, "multiple": m,
                                     "limit": limit, "paired": True,
@@ -265,6 +273,7 @@ def run_paired(args) -> dict:
                             print(f"{case}: {rows[-1]['verdict']}", flush=True)
                     result = {"what": run_paired.__doc__.split("\n\n")[0].replace("\n", " "),
                               "particles": args.particles, "noise_relative": NOISE,
+                              "model_seeds": list(MODEL_SEEDS),
                               "params": "field_data/calibration/table2.json", "cases": rows,
                               "seconds": time.perf_counter() - t0, **provenance()}
                     write_json(Path(args.out), result)
@@ -361,10 +370,15 @@ def main(argv=None) -> int:
                         help="K data seeds per layer and specimen count, each effect hidden "
                              "at multiples of the limit that seed's own null reports (the "
                              "detection rate at the reported limit)")
+    parser.add_argument("--model-seeds", default="0",
+                        help="the model's own seeds, comma-separated (its mean is the model; "
+                             "more of them average out how one packing takes an effect)")
     parser.add_argument("--issue24", action="store_true",
                         help="only issue 24's three lab cases (bond ratio 0.5, strength 2, "
                              "rolling 0.2) from the first --specimens count")
     args = parser.parse_args(argv)
+    global MODEL_SEEDS
+    MODEL_SEEDS = tuple(int(x) for x in args.model_seeds.split(","))
     if args.markdown:
         print(markdown(json.loads(Path(args.out).read_text())))
         return 0
