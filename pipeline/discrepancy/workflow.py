@@ -849,7 +849,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         # decides (a linear ranking misjudges an effect whose response is not linear,
         # such as a strength factor below its probe); otherwise the best is fitted, and
         # the runner-up only where the best is gated out
-        by_fit = bool(getattr(model, "check_every_candidate", False))
+        by_fit = (bool(getattr(model, "check_every_candidate", False))
+                  and noise_rule == "replicates")  # "pointwise" rebuilds as it was
         contenders = ([row for row in table if row["delta_bic"] > BIC_STRONG][:FIT_CONTENDERS]
                       if by_fit else table)
         for row in contenders:
