@@ -144,10 +144,33 @@ def score(doc: dict, truth: dict | None) -> dict:
     return out
 
 
+def hidden_case(effect, layer, n, multiple, row, name, seed, args, work, pool,
+                **extra) -> dict:
+    """One case: ``effect`` hidden at ``multiple`` × the limit of ``row`` (a null's limit
+    row), diagnosed (or kept from ``work/cases``) and scored; skipped, and said why, where
+    there is no limit or the value lies beyond the parameter's range."""
+    from jackdem.pipeline.effects import EFFECTS
+
+    parameter = LAB_CASES[effect][1]
+    spec = EFFECTS[effect].parameter(parameter)
+    limit = row.get("limit") if row else None
+    base = {"case": name, "layer": layer, "specimens": n, "effect": effect,
+            "parameter": parameter, "multiple": multiple, "limit": limit,
+            "limit_from": row.get("limit_from") if row else None, **extra}
+    if limit is None:
+        return {**base, "skipped": "no limit within the range"}
+    value = case_value(spec.off, limit, multiple, spec.log)
+    if not spec.low <= value <= spec.high:
+        return {**base, "value": value, "skipped": "beyond the parameter's range"}
+    truth = {effect: {parameter: value}}
+    doc = cached_case(work, name, lambda: diagnose_case(layer, args.particles, n, truth,
+                                                         seed, work, pool))
+    return {**base, "value": value, "truth": truth, **score(doc, truth)}
+
+
 def run(args) -> dict:
     from jackdem.calib.executor import make_executor
     from jackdem.dem.kit.provenance import provenance
-    from jackdem.pipeline.effects import EFFECTS
     from jackdem.pipeline.io import write_json
 
     work = Path(args.work).resolve()
@@ -181,31 +204,14 @@ def run(args) -> dict:
                 for effect in effects:
                     if LAB_CASES[effect][0] != layer:
                         continue
-                    _, parameter, side = LAB_CASES[effect]
-                    row = limit_row(reference, effect, parameter, side)
-                    spec = EFFECTS[effect].parameter(parameter)
-                    limit = row.get("limit") if row else None
+                    row = limit_row(reference, effect, *LAB_CASES[effect][1:])
                     for m in multiples:
                         seed += 1
                         name = (f"{effect}-{layer}-{args.particles}-n{n}-x{m:g}-s{seed}")
-                        base = {"case": name, "layer": layer, "specimens": n,
-                                "effect": effect, "parameter": parameter, "multiple": m,
-                                "limit": limit, "limit_from": row.get("limit_from")
-                                if row else None}
-                        if limit is None:
-                            rows.append({**base, "skipped": "no limit within the range"})
-                            continue
-                        value = case_value(spec.off, limit, m, spec.log)
-                        if not spec.low <= value <= spec.high:
-                            rows.append({**base, "value": value,
-                                         "skipped": "beyond the parameter's range"})
-                            continue
-                        truth = {effect: {parameter: value}}
-                        doc = cached(name, lambda: diagnose_case(
-                            layer, args.particles, n, truth, seed, work, pool))
-                        rows.append({**base, "value": value, "truth": truth,
-                                     **score(doc, truth)})
-                        print(f"{name}: {rows[-1]['verdict']}", flush=True)
+                        rows.append(hidden_case(effect, layer, n, m, row, name, seed, args,
+                                                work, pool))
+                        print(f"{name}: {rows[-1].get('verdict', rows[-1].get('skipped'))}",
+                              flush=True)
                 result = {"what": __doc__.split("\n\n")[0], "particles": args.particles,
                           "noise_relative": NOISE, "params": "field_data/calibration/"
                           "table2.json", "cases": rows,
@@ -221,7 +227,6 @@ def run_paired(args) -> dict:
     multiple of its own limit. The nulls count as null cases too."""
     from jackdem.calib.executor import make_executor
     from jackdem.dem.kit.provenance import provenance
-    from jackdem.pipeline.effects import EFFECTS
     from jackdem.pipeline.io import write_json
 
     work = Path(args.work).resolve()
@@ -244,33 +249,16 @@ def run_paired(args) -> dict:
                     for effect in effects:
                         if LAB_CASES[effect][0] != layer:
                             continue
-                        _, parameter, side = LAB_CASES[effect]
-                        row = limit_row(null, effect, parameter, side)
-                        spec = EFFECTS[effect].parameter(parameter)
-                        limit = row.get("limit") if row else None
+                        row = limit_row(null, effect, *LAB_CASES[effect][1:])
                         for m in multiples:
                             case = (f"{effect}-{layer}-{args.particles}-n{n}-x{m:g}-s{seed}"
                                     f"{seeds_tag()}")
-                            base = {"case": case, "layer": layer, "specimens": n,
-                                    "effect": effect, "parameter": parameter, "multiple": m,
-                                    "limit": limit, "paired": True,
-                                    "limit_from": row.get("limit_from") if row else None,
-                                    "decision_level": row.get("decision_level")
-                                    if row else None}
-                            if limit is None:
-                                rows.append({**base, "skipped": "no limit within the range"})
-                                continue
-                            value = case_value(spec.off, limit, m, spec.log)
-                            if not spec.low <= value <= spec.high:
-                                rows.append({**base, "value": value,
-                                             "skipped": "beyond the parameter's range"})
-                                continue
-                            truth = {effect: {parameter: value}}
-                            doc = cached_case(work, case, lambda: diagnose_case(
-                                layer, args.particles, n, truth, seed, work, pool))
-                            rows.append({**base, "value": value, "truth": truth,
-                                         **score(doc, truth)})
-                            print(f"{case}: {rows[-1]['verdict']}", flush=True)
+                            rows.append(hidden_case(
+                                effect, layer, n, m, row, case, seed, args, work, pool,
+                                paired=True, decision_level=row.get("decision_level")
+                                if row else None))
+                            print(f"{case}: {rows[-1].get('verdict', rows[-1].get('skipped'))}",
+                                  flush=True)
                     result = {"what": run_paired.__doc__.split("\n\n")[0].replace("\n", " "),
                               "particles": args.particles, "noise_relative": NOISE,
                               "model_seeds": list(MODEL_SEEDS),
