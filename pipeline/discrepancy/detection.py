@@ -326,7 +326,9 @@ def specimens_needed(specimen_sd: float, per_point_sd: float, noise, counts: dic
 
     table = {str(k): limit(k) for k in (1, 3, 6, 12)}
     need = None
-    if target:  # more specimens than these data have (fewer would not help)
+    # more specimens than these data have (fewer would not help); none where these data
+    # reach the lean already
+    if target and limit(r) > target:
         need = next((k for k in range(int(math.floor(r)) + 1, most + 1)
                      if limit(k) <= target), None)
     return {"limit_amplitude_by_data_specimens": table, "target_amplitude": target,

@@ -257,3 +257,19 @@ def test_a_probe_is_the_mean_change_over_every_specimen_not_the_models_own():
     assert nine["probe_specimens"] == 9 and one["probe_specimens"] == 1
     assert nine["detectable_from"] / one["detectable_from"] == pytest.approx(1.8, rel=1e-9)
     assert nine["limit"] / one["limit"] == pytest.approx(1.8, rel=1e-9)
+
+
+def test_more_specimens_are_asked_for_only_where_these_data_fall_short_of_the_lean():
+    # the per-point part of the amplitude's SD falls as 1/sqrt(R'); with no specimen part
+    # the limit at R' specimens is today's × sqrt(R/R')
+    from jackdem.pipeline.discrepancy.detection import specimens_needed
+    noise = NoiseModel(["q"], {"q": np.ones(3)})
+    counts = {"data_specimens_mean": 3.0, "model_seeds": 1}
+    now = specimens_needed(0.0, 1.0, noise, counts, 0.01, 0.9, None)
+    today = now["limit_amplitude_by_data_specimens"]["3"]
+    assert now["limit_amplitude_by_data_specimens"]["12"] == pytest.approx(today / 2)
+    # a lean beyond today's limit needs no more specimens; one at half of it needs 12
+    assert specimens_needed(0.0, 1.0, noise, counts, 0.01, 0.9,
+                            1.5 * today)["data_specimens_needed"] is None
+    assert specimens_needed(0.0, 1.0, noise, counts, 0.01, 0.9,
+                            0.5 * today)["data_specimens_needed"] == 12
