@@ -127,6 +127,9 @@ decides, and an estimate "not checked" was not worth a run.</p>
 <td>{{ '%.0f' % (100 * row.closes) }} %</td><td>{{ '%.1f' % row.delta_bic }}</td>
 <td>{{ row.runs }}</td>
 <td>{% if row.at_bound %}<b>{{ row.at_bound | join('; ') }}</b>; {% endif %}{% if row.estimate_linear %}{{ row.estimate_linear | parameter_text }}{% if row.checked is defined %} ({{ 'checked by a run' if row.checked else 'not checked: closes under a quarter of the excess' }}){% endif %}{% endif %}{% if row.estimate_secant %}; secant step {{ row.estimate_secant | parameter_text }}{% endif %}</td></tr>{% endfor %}</table>
+{% if r.rounds and r.rounds[0].contenders %}<p>Then each contender was fitted in full, and the largest fitted ΔBIC among those told from none was named:
+{% for c in r.rounds[0].contenders %}{{ c.effect }} ({{ c.fitted | parameter_text }}, ΔBIC {{ '%.1f' % c.delta_bic_fitted }}{% if c.told_from_none == false %}, within its decision level{% endif %}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
+{% if r.rounds and r.rounds[0].gated_first %}<p>{{ r.rounds[0].gated_first.effect }} was fitted first, at {{ r.rounds[0].gated_first.fitted | parameter_text }}: within its decision level, so the runner-up was fitted.</p>{% endif %}
 {% if r.rounds and r.rounds[0].not_applicable %}<p>Not applicable:
 {% for k, v in r.rounds[0].not_applicable.items() %}{{ k }} ({{ v }}){% if not loop.last %}; {% endif %}{% endfor %}.</p>{% endif %}
 <p>Noise: {% for k, v in r.noise.items() %}{{ k }}: {{ v }}{% if not loop.last %}; {% endif %}{% endfor %}.{% if r.noise_model and r.noise_model.specimen_scatter %}

@@ -570,6 +570,10 @@ def test_a_lab_model_fits_its_contenders_and_keeps_the_best_fit_whatever_the_ran
     assert [c["delta_bic_fitted"] for c in fitted] == sorted(
         (c["delta_bic_fitted"] for c in fitted), reverse=True)
     assert plain["named_effects"][0]["name"] == fitted[0]["effect"]
+    from jackdem.pipeline.discrepancy.section import render_section
+    html = render_section(plain, "c.png", "g.png", "analytic", "analytic")
+    assert "each contender was fitted in full" in html
+    assert f"{fitted[1]['effect']} (" in html
     real_rank = wf.rank
     def swapped(*a, **k):
         table = real_rank(*a, **k)
