@@ -26,7 +26,7 @@ effect explains it, add that effect, and show the gap shrink.
    beyond the noise (:data:`MIN_EXCESS_CLOSED`), its parameters are fitted with
    scikit-optimize. The GP starts from the runs already made. The effect is then kept.
    A lab model, whose runs are cheap, fits up to :data:`FIT_CONTENDERS` candidates of
-   ΔBIC above the bar and keeps the one of largest fitted ΔBIC that passes its own test
+   ΔBIC above the bar and above :data:`CONTENDER_SHARE` of the best's, and keeps the one of largest fitted ΔBIC that passes its own test
    (step 5): the ranking's linear estimates misjudge effects whose response bends.
 4. **Repeat** for up to ``rounds`` rounds. Within the noise: "no missing effect found".
    Significant, but no candidate clears the bar: "unexplained", with where, how large,
@@ -71,8 +71,12 @@ MIN_EXCESS_CLOSED = 0.5
 #: a runner-up within this ΔBIC of the best is not told apart from it by the data
 #: (Kass & Raftery: differences below 6 are at most "positive" evidence)
 AMBIGUITY_BIC = 6.0
-#: the most candidates a lab model's round fits before the fitted ΔBIC picks one
+#: the most candidates a lab model's round fits before the fitted ΔBIC picks one, and the
+#: share of the best's ranking ΔBIC a contender needs. Measured on 22 paired DEM cases at
+#: 150 discs: a fit moved a contender's ΔBIC by up to 9× (loading rate in medium sand) but
+#: never past the best's; half of the best's keeps the close ones, at a fit each
 FIT_CONTENDERS = 3
+CONTENDER_SHARE = 0.5
 #: a check run is spent on a candidate only when its linear estimate closes at least this
 #: fraction of the excess χ² (half the bar: the linear model may be off by that much);
 #: the best linear estimate is always checked. Pile runs take minutes each.
@@ -851,7 +855,8 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         # the runner-up only where the best is gated out
         by_fit = (bool(getattr(model, "check_every_candidate", False))
                   and noise_rule == "replicates")  # "pointwise" rebuilds as it was
-        contenders = ([row for row in table if row["delta_bic"] > BIC_STRONG][:FIT_CONTENDERS]
+        bar = max(BIC_STRONG, CONTENDER_SHARE * best["delta_bic"])
+        contenders = ([row for row in table if row["delta_bic"] > bar][:FIT_CONTENDERS]
                       if by_fit else table)
         for row in contenders:
             if not by_fit and row is not best and (row["delta_bic"] <= BIC_STRONG
