@@ -234,7 +234,7 @@ def run_paired(args) -> dict:
     specimens = [int(s) for s in args.specimens.split(",")]
     multiples = [float(m) for m in args.multiples.split(",")]
     effects = [e for e in (args.effects.split(",") if args.effects else LAB_CASES)]
-    rows, t0, seed = [], time.perf_counter(), SEED_START + 500
+    rows, t0, seed = [], time.perf_counter(), SEED_START + 500 + args.seed_offset
     with make_executor(args.workers) as pool:
         for layer in sorted({LAB_CASES[e][0] for e in effects}):
             for n in specimens:
@@ -358,6 +358,9 @@ def main(argv=None) -> int:
                         help="K data seeds per layer and specimen count, each effect hidden "
                              "at multiples of the limit that seed's own null reports (the "
                              "detection rate at the reported limit)")
+    parser.add_argument("--seed-offset", type=int, default=0,
+                        help="--paired: data seeds from 5001 + this (100: fresh seeds, none "
+                             "of the runs before, which used 5001-5012)")
     parser.add_argument("--model-seeds", default="0",
                         help="the model's own seeds, comma-separated (its mean is the model; "
                              "more of them average out how one packing takes an effect)")

@@ -26,9 +26,12 @@ averaged over that level's sampling scatter (its degrees of freedom: the replica
 the model seeds', or a single curve's second differences), so the rate holds over data
 sets, not only for one whose level happens to be right.
 
-The limit is linearised from one probe run per side (a saturating effect, such as weaker
-bonds that all break anyway, is detectable later than the line says), and the probe's
-change is cleaned of the model's chaotic divergence (:func:`chaos_effects`).
+The limit is linearised from one probe run per side, and the probe's change is cleaned
+of the model's chaotic divergence (:func:`chaos_effects`). A response that bends (a
+saturating effect, such as weaker bonds that all break anyway, or one that grows faster
+than its amplitude) is detectable later or earlier than the line says: where runs are
+cheap (a lab model), :func:`follow_curvature` runs the model at the linear limit and
+moves the limit to where the measured response reaches what the line promised.
 """
 from __future__ import annotations
 
@@ -115,7 +118,8 @@ def required_noncentrality(points: int, alpha: float, power: float = DETECTION_P
 
 def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points: int,
                      alpha: float, power: float = DETECTION_POWER,
-                     residual: np.ndarray | None = None, scatter=None) -> list[dict]:
+                     residual: np.ndarray | None = None, scatter=None,
+                     curvature: bool = False) -> list[dict]:
     """One row per candidate parameter and probe side: the parameter value at which the
     effect alone would most likely (``power``) have made the disagreement significant,
     or ``None`` where even the end of its range would not. With ``residual`` (measured −
@@ -127,7 +131,10 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     them and the model's own: an effect lifts one packing more than another, and measured
     specimens are not the model's (in medium sand at 150 discs the model's specimen
     changed with rolling resistance by 1.6× the eight scatter specimens' mean, in χ²), so
-    one specimen's change makes a limit that is too optimistic about the others."""
+    one specimen's change makes a limit that is too optimistic about the others.
+
+    ``curvature``: follow a bending response with up to :data:`CURVATURE_PROBES` more runs
+    per row (:func:`follow_curvature`); the linear values stay in ``linear``."""
     from .noise import apparent_effect, finite_mask, noise_sd_of_effect, rows_on_grid
 
     dof = getattr(noise, "dof", math.inf)
@@ -246,8 +253,119 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
             row["in_lab_terms" if model.kind == "lab" else "in_kN"] = (
                 effect_terms(runner, out, sim_now, best) if not math.isinf(best) else None)
         row["counts"] = counts
+        if curvature and row["limit_amplitude"] is not None:
+            follow_curvature(runner, cand, j, u, current, noise, sim_all, v_own=noise.concat(out),
+                             row=row, reach=reach)
         rows.append(row)
     return rows
+
+
+#: the most runs per candidate side that follow a bending response
+CURVATURE_PROBES = 2
+#: a run whose response is this close (relative) to the line's promise ends the search
+CURVATURE_TOLERANCE = 0.1
+
+
+def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
+                     sim_all: np.ndarray, v_own: np.ndarray, row: dict, reach: float) -> None:
+    """Move ``row``'s limit (and decision level) from the line through its probe to where
+    the model's response reaches the same signal.
+
+    The response is the change of the model's own runs projected on the probe's change,
+    whitened: R(x) at x probe steps (R(1) = the probe's). The linear limit at amplitude a
+    assumes R(a) = a·R(1). A run at a measures R(a); between measured points R is taken
+    as a power law (exact for R ∝ xⁿ, and a line through the origin has n = 1), the
+    amplitude where it reaches a·R(1) is run next, until a run lands within
+    :data:`CURVATURE_TOLERANCE` of it or :data:`CURVATURE_PROBES` runs are spent. The
+    decision level and the limits by data-specimen count move along the same curve.
+    The ratio is measured on the model's own specimen(s) and applied to the signature
+    the limit was computed from (a mean over the scatter specimens where they ran)."""
+    from .noise import finite_mask
+
+    u0 = cand.off_unit()
+    step = float(u[j] - u0[j])
+    ok = finite_mask(v_own, sim_all)
+    w1 = noise.whiten(v_own - sim_all, ok)
+    r1 = float(np.linalg.norm(w1))
+    a = float(row["limit_amplitude"])
+    if r1 <= 0 or not math.isfinite(a):
+        return
+    points = [(1.0, r1)]
+    target = a * r1
+    runs = []
+    x = a
+    for _ in range(CURVATURE_PROBES):
+        if x > reach or abs(x - 1.0) < 1e-9 or any(abs(x - p) < 1e-9 for p, _ in points):
+            break
+        ux = u0.copy()
+        ux[j] = u0[j] + x * step
+        vx = noise.concat(runner.outputs([_with(current, cand, ux)])[0])
+        okx = finite_mask(vx, sim_all) & ok
+        rx = 0.0
+        if okx.any():
+            wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_own - sim_all, okx)
+            n1 = float(np.linalg.norm(w1x))
+            rx = float(wx @ w1x) / n1 * (r1 / n1) if n1 > 0 else 0.0
+        runs.append({"value": cand.values(np.clip(ux, 0.0, 1.0))[cand.dims[j].name],
+                     "amplitude": x, "response_ratio": rx / (x * r1)})
+        if rx <= 0:
+            break  # the run's change is not along the probe's: keep the line
+        points.append((x, rx))
+        if abs(rx - target) <= CURVATURE_TOLERANCE * target:
+            break
+        x = power_law_inverse(points, target)
+    if not runs or len(points) < 2:
+        return
+
+    def along(amp):
+        """The amplitude on the curve where the response is ``amp``·R(1); None beyond
+        the range."""
+        if amp is None or not math.isfinite(amp):
+            return None
+        xa = power_law_inverse(points, amp * r1)
+        return xa if xa <= reach else None
+
+    name = cand.dims[j].name
+
+    def value(xa):
+        if xa is None:
+            return None
+        ua = u0.copy()
+        ua[j] = u0[j] + xa * step
+        return cand.values(np.clip(ua, 0.0, 1.0))[name]
+
+    one = row["per_candidate"]
+    row["linear"] = {"limit": row["limit"], "limit_amplitude": a,
+                     "decision_level": row["decision_level"]}
+    new = along(a)
+    row["limit_amplitude"] = new
+    row["limit"] = value(new)
+    row["decision_level"] = value(along(one.get("decision_amplitude")))
+    by = one["specimens_for"]["limit_amplitude_by_data_specimens"]
+    one["specimens_for"]["limit_by_data_specimens"] = {
+        k: value(along(amp)) for k, amp in by.items()}
+    row["curvature"] = {"runs": runs, "what": "runs at the linear limit and on along the "
+                        "measured response (a power law between measured points): the "
+                        "limit is where the model's response reaches what the line "
+                        "through the probe promised"}
+
+
+def power_law_inverse(points: list[tuple[float, float]], target: float) -> float:
+    """The x where a response through ``points`` ((x, R) with R > 0), power-law between
+    neighbours and beyond the ends with its nearest segment's exponent, reaches
+    ``target``. A segment that does not rise is read as a line through the origin."""
+    pts = sorted(points)
+    if len(pts) == 1:
+        x1, r1 = pts[0]
+        return x1 * target / r1
+    k = next((i for i in range(len(pts) - 1) if pts[i + 1][1] >= target), len(pts) - 2)
+    k = 0 if target < pts[0][1] else k
+    (xa, ra), (xb, rb) = pts[k], pts[k + 1]
+    if rb <= ra or xb <= xa:
+        xn, rn = min(pts, key=lambda p: abs(math.log(p[1] / target)))
+        return xn * target / rn
+    n = math.log(rb / ra) / math.log(xb / xa)
+    return xa * (target / ra) ** (1.0 / n)
 
 
 #: the relative change of loading rate whose run measures the model's chaotic divergence

@@ -417,12 +417,14 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
         cand.tried.append((u, residual(measured, out, noise).chi2))
         cand.evidence["checked"] = True
         u_next = secant_step(cand, u, noise.concat(out), sim_all, r_now,
-                             frames[cand.effect], noise)
+                             frames[cand.effect], noise,
+                             line=_on_the_line(cand, u, sig[cand.effect], noise))
         if u_next is not None:
             refine.append((cand, u_next))
     # a strongly nonlinear effect (a strength factor that saturates) is misjudged by the
-    # probes' straight line; one secant step through the check run corrects the estimate
-    # before the candidates are compared
+    # probes' straight line; one step through the check run (a power law through it and
+    # a probe on the same line, else the secant) corrects the estimate before the
+    # candidates are compared
     outs = runner.outputs([_with(current, c, u) for c, u in refine])
     for (cand, u), out in zip(refine, outs):
         cand.tried.append((u, residual(measured, out, noise).chi2))
@@ -449,10 +451,32 @@ def rank(runner: Runner, cands: list[Candidate], current: dict, sim_now: dict,
 SECANT_MIN_CHANGE = 0.1
 
 
-def secant_step(cand: Candidate, u_check, out_check, sim_all, r_now, ok, noise):
+def _on_the_line(cand: Candidate, u_check, probes, noise) -> list[tuple[float, np.ndarray]]:
+    """(t, output) of the probes that lie on the line from "off" through the check point
+    (t: the probe's distance along it, 1 = the check): a one-parameter candidate's probe
+    on the side it was fitted."""
+    u0 = cand.off_unit()
+    d = np.asarray(u_check, float) - u0
+    out = []
+    for j, u, v in probes:
+        e = np.asarray(u, float) - u0
+        if np.count_nonzero(np.abs(d) > 1e-12) == 1 and abs(d[j]) > 1e-12 \
+                and e[j] * d[j] > 0 and np.allclose(np.delete(e, j), 0.0):
+            out.append((float(e[j] / d[j]), noise.concat(v)))
+    return out
+
+
+def secant_step(cand: Candidate, u_check, out_check, sim_all, r_now, ok, noise,
+                line: list[tuple[float, np.ndarray]] = ()):
     """The point on the line from "off" through the check run that fits the residual
     best when the model's change along it is taken as that run's change scaled (the
-    secant), or None when it lies within :data:`SECANT_MIN_CHANGE` of the check."""
+    secant), or None when it lies within :data:`SECANT_MIN_CHANGE` of the check.
+
+    ``line``: other runs on that line ((t, output), t = 1 at the check): the size of the
+    change along the check's shape is then a power law through them and the check (an
+    effect whose response grows as its square, or saturates, is misjudged by a secant
+    through the origin: from a check at a tenth of the effect it would land ten times too
+    far)."""
     u0 = cand.off_unit()
     d = np.asarray(u_check, float) - u0
     if not np.any(np.abs(d) > 1e-9):
@@ -466,7 +490,19 @@ def secant_step(cand: Candidate, u_check, out_check, sim_all, r_now, ok, noise):
     # how far the unit cube lets the line go
     with np.errstate(divide="ignore", invalid="ignore"):
         room = np.where(d > 0, (1.0 - u0) / d, np.where(d < 0, -u0 / d, np.inf))
-    t = float(np.clip((col @ zz) / denom, 0.0, float(np.min(room))))
+    t = (col @ zz) / denom
+    if t > 0 and line:
+        from .detection import power_law_inverse
+        size = math.sqrt(denom)
+        points = [(1.0, size)]
+        for tl, v in line:
+            if tl > 0 and np.isfinite(v[mask]).all():
+                along = float(noise.whiten(v - sim_all, mask) @ col) / size
+                if along > 0:
+                    points.append((tl, along))
+        if len(points) > 1:
+            t = power_law_inverse(points, t * size)
+    t = float(np.clip(t, 0.0, float(np.min(room))))
     if abs(t - 1.0) <= SECANT_MIN_CHANGE:
         return None
     return np.clip(u0 + t * d, 0.0, 1.0)
@@ -810,10 +846,12 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
         if first:
             if log:
                 log("the detection limit of each candidate")
-            # a lab model's runs are cheap: each probe on the scatter specimens too
+            # a lab model's runs are cheap: each probe on the scatter specimens too, and
+            # a bending response followed past the line through the probe
+            cheap = bool(getattr(model, "check_every_candidate", False))
             limits = detection_limits(
                 runner, first, current, sim0, noise, res0.n, alpha, residual=res0.vector(),
-                scatter=scatter if getattr(model, "check_every_candidate", False) else None)
+                scatter=scatter if cheap else None, curvature=cheap)
     sims = {"before": sim0}
     named, rounds_out, verdict = [], [], None
     sim_now, res_now = sim0, res0
@@ -948,7 +986,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
             if log:
                 log("within the noise: the detection limit of each candidate")
             limits = detection_limits(runner, left, current, sim_now, noise, res_now.n,
-                                      alpha, residual=res_now.vector())
+                                      alpha, residual=res_now.vector(),
+                                      curvature=bool(getattr(model, "check_every_candidate",
+                                                             False)))
     final_after = segment_gaps(measured, segs0, res_now)
     for s, a in zip(segs0, final_after):
         s["rms_z_after"] = a
@@ -974,7 +1014,9 @@ def diagnose(measured: Measured, model, executor, candidates="all", rounds: int 
                        else "the model as the diagnosis ended",
             "what": "the value from which each candidate alone would have made the "
                     f"disagreement significant (p < {alpha:g}) with probability "
-                    f"{DETECTION_POWER:g}, linearised from its probe run, by the omnibus "
+                    f"{DETECTION_POWER:g}, linearised from its probe run (where runs are "
+                    "cheap, followed along the measured response: 'curvature'), by the "
+                    "omnibus "
                     "test over every point (detectable_from) and by a test of the "
                     "candidate's own fitted amplitude, whose SD holds a change of specimen "
                     "(per_candidate); 'limit' is the larger, 'limit_from' says which; "

@@ -273,3 +273,83 @@ def test_more_specimens_are_asked_for_only_where_these_data_fall_short_of_the_le
                             1.5 * today)["data_specimens_needed"] is None
     assert specimens_needed(0.0, 1.0, noise, counts, 0.01, 0.9,
                             0.5 * today)["data_specimens_needed"] == 12
+
+
+class BentRunner:
+    """A response that grows as the square of its parameter, 1200·rr²·SIGNATURE: the same
+    change as :class:`LinearRunner`'s at the probe (rr 0.25), far less below it."""
+
+    def outputs(self, effect_sets):
+        return [{"q": 1200.0 * check_effects(e, "lab").get("rolling_resistance", {}).get(
+            "rr_fric", 0.0) ** 2 * SIGNATURE} for e in effect_sets]
+
+
+def test_a_bending_response_moves_the_limit_to_where_the_model_reaches_the_lines_signal():
+    # the line through the probe promises at rr = L the signal the square law gives at
+    # rr = sqrt(0.25·L): there is the limit, found with two runs (the first, at L, shows
+    # the exponent between it and the probe; the second lands on the target)
+    sd = 2.0
+    noise, cand = _white_noise_and_rolling(sd)
+    args = ([cand], {}, {"q": np.zeros(X.size)}, noise, X.size, 0.01)
+    linear = detection_limits(BentRunner(), *args)[0]
+    (row,) = detection_limits(BentRunner(), *args, curvature=True)
+    assert row["linear"]["limit"] == pytest.approx(linear["limit"], rel=1e-12)
+    assert row["limit"] == pytest.approx(math.sqrt(0.25 * linear["limit"]), rel=1e-6)
+    assert row["decision_level"] == pytest.approx(
+        math.sqrt(0.25 * linear["decision_level"]), rel=1e-6)
+    runs = row["curvature"]["runs"]
+    assert len(runs) == 2 and runs[0]["value"] == pytest.approx(linear["limit"])
+    assert runs[0]["response_ratio"] == pytest.approx(linear["limit"] / 0.25, rel=1e-6)
+    assert runs[1]["response_ratio"] == pytest.approx(
+        math.sqrt(linear["limit"] / 0.25), rel=1e-6)
+    # more data specimens lower the limit along the same curve
+    by = row["per_candidate"]["specimens_for"]["limit_by_data_specimens"]
+    lin = linear["per_candidate"]["specimens_for"]["limit_by_data_specimens"]
+    assert by["12"] == pytest.approx(math.sqrt(0.25 * lin["12"]), rel=1e-6)
+    # a straight response: one run confirms the line, and nothing moves
+    (straight,) = detection_limits(LinearRunner(), *args, curvature=True)
+    assert straight["limit"] == pytest.approx(straight["linear"]["limit"], rel=1e-9)
+    assert [r["response_ratio"] for r in straight["curvature"]["runs"]] == pytest.approx([1.0])
+
+
+def testpower_law_inverse_is_exact_for_a_power_law_and_a_line():
+    from jackdem.pipeline.discrepancy.detection import power_law_inverse
+    cube = [(0.2, 0.2 ** 3), (1.0, 1.0)]
+    for target in (0.001, 0.02, 0.5, 3.0):  # below, between and beyond the points
+        assert power_law_inverse(cube, target) == pytest.approx(target ** (1 / 3))
+    assert power_law_inverse([(1.0, 4.0)], 2.0) == pytest.approx(0.5)
+    # a segment that falls (noise) is read as a line through the origin and the point
+    # whose response is nearest the target
+    assert power_law_inverse([(0.5, 2.0), (1.0, 1.9)], 1.0) == pytest.approx(1 / 1.9)
+
+
+def _bent_curve(effects, seed=0):
+    """50 + 20x plus the rolling shape growing as rr²; one specimen, no scatter."""
+    return 50 + 20 * X + 1200 * effects.get("rolling_resistance", {}).get(
+        "rr_fric", 0.0) ** 2 * SIGNATURE
+
+
+@pytest.mark.slow
+def test_an_effect_whose_response_bends_is_named_nine_times_in_ten_at_its_limit():
+    # the same rule as for a straight response, on the square law: the line through the
+    # probe would put the limit at about a fifth of where the square law reaches its
+    # signal, and an effect there would hardly ever be named
+    def diagnose_bent(rr, seed):
+        rng = np.random.default_rng(seed)
+        y = _bent_curve({"rolling_resistance": {"rr_fric": rr}}) + rng.normal(0, 1, X.size)
+        m = Measured("lab", [Channel("q", X, y[None, :], "x", "q", "biaxial", 100.0)],
+                     "analytic")
+        return diagnose(m, CurveModel(_bent_curve, check_every_candidate=True),
+                        SerialExecutor(), candidates=["rolling_resistance"],
+                        fit_calls=3).document
+
+    hits, linear_hits = [], []
+    for s in range(30):
+        (row,) = diagnose_bent(0.0, 300 + s)["detection_limits"]["rows"]
+        assert row["linear"]["limit"] < 0.5 * row["limit"]
+        hits.append(bool(diagnose_bent(row["limit"], 300 + s)["named_effects"]))
+        if s < 10:
+            linear_hits.append(bool(diagnose_bent(row["linear"]["limit"],
+                                                  300 + s)["named_effects"]))
+    assert 0.8 <= np.mean(hits) <= 0.98
+    assert np.mean(linear_hits) <= 0.2
