@@ -99,11 +99,16 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--cache", default="jackdem-out/cache")
     ap.add_argument("--compare-2d", nargs="*", default=[])
+    ap.add_argument("--params", default=None,
+                    help="parameter file (default: the site's 3D calibration, else its 2D "
+                         "one, on purpose)")
+    ap.add_argument("--2d-params", dest="allow_2d_params", action="store_true",
+                    help="accept a 2D parameter file in these 3D runs on purpose")
     ap.add_argument("--out", default="benchmarks/results/tube_quick3d")
     args = ap.parse_args(argv)
     out = Path(args.out)
-    # no 3D calibration shipped yet when these runs were made: the 2D one, on purpose
-    params, allow_2d = tube_params(None, allow_2d=False)
+    # no 3D calibration ships yet: the 2D one, on purpose, unless --params names a file
+    params, allow_2d = tube_params(args.params, allow_2d=args.allow_2d_params)
     runs = {}
     for seed in (int(s) for s in args.seeds.split(",")):
         cfg = TubeConfig(condition=args.condition, preset=args.preset, params_file=params,
@@ -123,6 +128,8 @@ def main(argv=None) -> int:
                       "scorecard": scorecard(frame, args.condition),
                       "bore": meta["bore"], "k0": meta["site"]["in_situ"]["settled"],
                       "particles": meta["particles"], "timings_s": meta["timings_s"],
+                      "params_file": meta["config"].get("params_file"),
+                      "params_dim": meta["config"].get("params_dim"),
                       "sector": meta.get("sector"),
                       "speed_m_s": meta["speed_m_s"], "density_scale": meta["density_scale"]}
         print(f"{name}: {meta['timings_s']['total']:.0f} s", file=sys.stderr)
