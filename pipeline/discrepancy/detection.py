@@ -351,21 +351,23 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
 
 
 def power_law_inverse(points: list[tuple[float, float]], target: float) -> float:
-    """The x where a response through ``points`` ((x, R) with R > 0), power-law between
-    neighbours and beyond the ends with its nearest segment's exponent, reaches
-    ``target``. A segment that does not rise is read as a line through the origin."""
+    """The x where a response through ``points`` ((x, R) with R > 0) reaches ``target``:
+    a power law between the neighbouring points that bracket it, and beyond the measured
+    span a line through the origin and the nearest end (an exponent read from two points
+    that lie close together is mostly noise, and would be extrapolated far). A segment
+    that does not rise is read the same way, from the point nearest the target."""
     pts = sorted(points)
-    if len(pts) == 1:
+    for (xa, ra), (xb, rb) in zip(pts[:-1], pts[1:]):
+        if ra <= target <= rb and rb > ra and xb > xa:
+            n = math.log(rb / ra) / math.log(xb / xa)
+            return xa * (target / ra) ** (1.0 / n)
+    if target < pts[0][1]:
         x1, r1 = pts[0]
-        return x1 * target / r1
-    k = next((i for i in range(len(pts) - 1) if pts[i + 1][1] >= target), len(pts) - 2)
-    k = 0 if target < pts[0][1] else k
-    (xa, ra), (xb, rb) = pts[k], pts[k + 1]
-    if rb <= ra or xb <= xa:
-        xn, rn = min(pts, key=lambda p: abs(math.log(p[1] / target)))
-        return xn * target / rn
-    n = math.log(rb / ra) / math.log(xb / xa)
-    return xa * (target / ra) ** (1.0 / n)
+    elif target > pts[-1][1]:
+        x1, r1 = pts[-1]
+    else:  # within the span but on no rising segment: noise
+        x1, r1 = min(pts, key=lambda p: abs(math.log(p[1] / target)))
+    return x1 * target / r1
 
 
 #: the relative change of loading rate whose run measures the model's chaotic divergence

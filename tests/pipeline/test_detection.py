@@ -312,15 +312,21 @@ def test_a_bending_response_moves_the_limit_to_where_the_model_reaches_the_lines
     assert [r["response_ratio"] for r in straight["curvature"]["runs"]] == pytest.approx([1.0])
 
 
-def testpower_law_inverse_is_exact_for_a_power_law_and_a_line():
+def test_power_law_inverse_is_exact_between_points_and_a_line_beyond_them():
     from jackdem.pipeline.discrepancy.detection import power_law_inverse
     cube = [(0.2, 0.2 ** 3), (1.0, 1.0)]
-    for target in (0.001, 0.02, 0.5, 3.0):  # below, between and beyond the points
+    for target in (0.02, 0.5):  # between the points: the power law through them
         assert power_law_inverse(cube, target) == pytest.approx(target ** (1 / 3))
+    # beyond the measured span: a line through the origin and the nearest end, not the
+    # exponent of two points that may lie close together (from 1.0 and 1.1 with 1 % of
+    # noise an exponent anywhere from 0 to 2 could be read)
+    assert power_law_inverse(cube, 0.001) == pytest.approx(0.2 * 0.001 / 0.008)
+    assert power_law_inverse(cube, 3.0) == pytest.approx(3.0)
+    assert power_law_inverse([(1.0, 1.0), (1.1, 1.001)], 0.01) == pytest.approx(0.01)
     assert power_law_inverse([(1.0, 4.0)], 2.0) == pytest.approx(0.5)
     # a segment that falls (noise) is read as a line through the origin and the point
     # whose response is nearest the target
-    assert power_law_inverse([(0.5, 2.0), (1.0, 1.9)], 1.0) == pytest.approx(1 / 1.9)
+    assert power_law_inverse([(0.5, 2.0), (1.0, 1.9)], 1.95) == pytest.approx(0.5 * 1.95 / 2.0)
 
 
 def _bent_curve(effects, seed=0):
