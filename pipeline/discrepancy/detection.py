@@ -148,7 +148,7 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     vc = noise.concat(chaos_out) - sim_all
     okc = finite_mask(vc)
     chaos = noise.whiten(vc, okc) if okc.any() else np.zeros(0)
-    chaos_lam = float(chaos @ chaos)
+    chaos_lam = chaos_own = float(chaos @ chaos)
     # the mean change over every specimen: the model's own (a mean of M seeds) and the
     # scatter specimens', weighted by their counts; each one's divergence averages down
     # with them, so the divergence share taken off is the model's / (M + K)
@@ -255,7 +255,7 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
         row["counts"] = counts
         if curvature and row["limit_amplitude"] is not None:
             follow_curvature(runner, cand, j, u, current, noise, sim_all, v_own=noise.concat(out),
-                             row=row, reach=reach)
+                             row=row, reach=reach, chaos=chaos_own)
         rows.append(row)
     return rows
 
@@ -267,27 +267,35 @@ CURVATURE_TOLERANCE = 0.1
 
 
 def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
-                     sim_all: np.ndarray, v_own: np.ndarray, row: dict, reach: float) -> None:
+                     sim_all: np.ndarray, v_own: np.ndarray, row: dict, reach: float,
+                     chaos: float = 0.0) -> None:
     """Move ``row``'s limit (and decision level) from the line through its probe to where
     the model's response reaches the same signal.
 
     The response is the change of the model's own runs projected on the probe's change,
-    whitened: R(x) at x probe steps (R(1) = the probe's). The linear limit at amplitude a
+    whitened: R(x) at x probe steps (R(1): the probe's, its divergence taken off, below).
+    The linear limit at amplitude a
     assumes R(a) = a·R(1). A run at a measures R(a); between measured points R is taken
     as a power law (exact for R ∝ xⁿ, and a line through the origin has n = 1), the
     amplitude where it reaches a·R(1) is run next, until a run lands within
     :data:`CURVATURE_TOLERANCE` of it or :data:`CURVATURE_PROBES` runs are spent. The
     decision level and the limits by data-specimen count move along the same curve.
     The ratio is measured on the model's own specimen(s) and applied to the signature
-    the limit was computed from (a mean over the scatter specimens where they ran)."""
+    the limit was computed from (a mean over the scatter specimens where they ran).
+
+    ``chaos``: the non-centrality of the model's own divergence (:func:`chaos_effects`).
+    A run's divergence does not repeat in another run, so the probe's own divergence is
+    no part of another run's projection on it: the probe's response is its effect part,
+    (|w₁|² − chaos)/|w₁|."""
     from .noise import finite_mask
 
     u0 = cand.off_unit()
     step = float(u[j] - u0[j])
     ok = finite_mask(v_own, sim_all)
     w1 = noise.whiten(v_own - sim_all, ok)
-    r1 = float(np.linalg.norm(w1))
+    norm1 = float(np.linalg.norm(w1))
     a = float(row["limit_amplitude"])
+    r1 = max(0.0, norm1 * norm1 - chaos) / norm1 if norm1 > 0 else 0.0
     if r1 <= 0 or not math.isfinite(a):
         return
     points = [(1.0, r1)]
@@ -305,7 +313,7 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
         if okx.any():
             wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_own - sim_all, okx)
             n1 = float(np.linalg.norm(w1x))
-            rx = float(wx @ w1x) / n1 * (r1 / n1) if n1 > 0 else 0.0
+            rx = float(wx @ w1x) / n1 * (norm1 / n1) if n1 > 0 else 0.0
         runs.append({"value": cand.values(np.clip(ux, 0.0, 1.0))[cand.dims[j].name],
                      "amplitude": x, "response_ratio": rx / (x * r1)})
         if rx <= 0:

@@ -312,6 +312,43 @@ def test_a_bending_response_moves_the_limit_to_where_the_model_reaches_the_lines
     assert [r["response_ratio"] for r in straight["curvature"]["runs"]] == pytest.approx([1.0])
 
 
+class FreshDivergenceRunner(LinearRunner):
+    """As :class:`LinearRunner`, but every run that differs from the baseline diverges by a
+    shape of its own, as chaotic DEM runs do: no two runs share their divergence (one of
+    a set of orthonormal shapes, all orthogonal to the signature, per effect set, all of
+    the same size)."""
+
+    SHAPES = np.linalg.qr(np.column_stack(
+        [SIGNATURE, np.random.default_rng(0).normal(size=(X.size, 12))]))[0][:, 1:]
+
+    def __init__(self):
+        self.modes = {}
+
+    def outputs(self, effect_sets):
+        out = []
+        for e, o in zip(effect_sets, super().outputs(effect_sets)):
+            if e:
+                k = self.modes.setdefault(repr(sorted(e.items())), len(self.modes))
+                o = {"q": o["q"] + 300.0 * self.SHAPES[:, k]}
+            out.append(o)
+        return out
+
+
+def test_following_a_straight_response_does_not_mistake_the_probes_divergence_for_a_bend():
+    # a run at the limit shares none of the probe's divergence: measured against the
+    # probe's whole change it would read a straight response as bending (by the effect's
+    # share of the probe, here 0.79) and move the limit out by as much
+    sd = 2.0
+    noise, cand = _white_noise_and_rolling(sd)
+    (row,) = detection_limits(FreshDivergenceRunner(), [cand], {}, {"q": np.zeros(X.size)},
+                              noise, X.size, 0.01, curvature=True)
+    share = row["probe_noncentrality"] / row["probe_noncentrality_raw"]
+    assert share < 0.8
+    (ratio,) = [r["response_ratio"] for r in row["curvature"]["runs"]]
+    assert ratio == pytest.approx(1.0, abs=0.05)
+    assert row["limit"] == pytest.approx(row["linear"]["limit"], rel=0.05)
+
+
 def test_power_law_inverse_is_exact_between_points_and_a_line_beyond_them():
     from jackdem.pipeline.discrepancy.detection import power_law_inverse
     cube = [(0.2, 0.2 ** 3), (1.0, 1.0)]
