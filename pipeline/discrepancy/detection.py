@@ -272,8 +272,11 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
     """Move ``row``'s limit (and decision level) from the line through its probe to where
     the model's response reaches the same signal.
 
-    The response is the change of the model's own runs projected on the probe's change,
-    whitened: R(x) at x probe steps (R(1): the probe's, its divergence taken off, below).
+    The response is the size of the model's own change, whitened: R(x) at x probe steps,
+    each with its divergence taken off (below). The size, not the part along the probe's
+    change: the omnibus test sees the whole change, and the candidate's own test fits the
+    candidate itself, whose shape changes with it (a strength factor of 2.6 changes other
+    parts of the curves than one of 4.5; ``along_probe_ratio`` records the projection).
     The linear limit at amplitude a
     assumes R(a) = a·R(1). A run at a measures R(a); between measured points R is taken
     as a power law (exact for R ∝ xⁿ, and a line through the origin has n = 1), the
@@ -284,9 +287,7 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
     the limit was computed from (a mean over the scatter specimens where they ran).
 
     ``chaos``: the non-centrality of the model's own divergence (:func:`chaos_effects`).
-    A run's divergence does not repeat in another run, so the probe's own divergence is
-    no part of another run's projection on it: the probe's response is its effect part,
-    (|w₁|² − chaos)/|w₁|."""
+    Every run diverges anew, so each size is its effect part, √(|w|² − chaos)."""
     from .noise import finite_mask
 
     u0 = cand.off_unit()
@@ -295,7 +296,7 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
     w1 = noise.whiten(v_own - sim_all, ok)
     norm1 = float(np.linalg.norm(w1))
     a = float(row["limit_amplitude"])
-    r1 = max(0.0, norm1 * norm1 - chaos) / norm1 if norm1 > 0 else 0.0
+    r1 = math.sqrt(max(0.0, norm1 * norm1 - chaos))
     if r1 <= 0 or not math.isfinite(a):
         return
     points = [(1.0, r1)]
@@ -309,13 +310,17 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
         ux[j] = u0[j] + x * step
         vx = noise.concat(runner.outputs([_with(current, cand, ux)])[0])
         okx = finite_mask(vx, sim_all) & ok
-        rx = 0.0
+        rx, along = 0.0, 0.0
         if okx.any():
             wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_own - sim_all, okx)
             n1 = float(np.linalg.norm(w1x))
-            rx = float(wx @ w1x) / n1 * (norm1 / n1) if n1 > 0 else 0.0
+            # on the same points as the probe (a point lost to NaN would read as a bend)
+            scale = norm1 / n1 if n1 > 0 else 0.0
+            rx = math.sqrt(max(0.0, float(wx @ wx) * scale ** 2 - chaos))
+            along = float(wx @ w1x) / n1 * scale if n1 > 0 else 0.0
         runs.append({"value": cand.values(np.clip(ux, 0.0, 1.0))[cand.dims[j].name],
-                     "amplitude": x, "response_ratio": rx / (x * r1)})
+                     "amplitude": x, "response_ratio": rx / (x * r1),
+                     "along_probe_ratio": along / (x * r1)})
         if rx <= 0:
             break  # the run's change is not along the probe's: keep the line
         points.append((x, rx))
