@@ -571,6 +571,11 @@ def describe_limit(row: dict) -> str:
                     f"noise SD){fake}")
         level = row.get("decision_level")
         told = f"; a fit beyond {level:.3g} is told from none" if level is not None else ""
+        linear = (row.get("linear") or {}).get("limit")
+        if linear is not None and abs(linear - row["limit"]) > 0.05 * abs(linear - row["off"]):
+            runs = len((row.get("curvature") or {}).get("runs", []))
+            told += (f" (the line through the probe said {linear:.3g}; {runs} run(s) along "
+                     "the response moved it)")
         return (f"{head}: from about {row['limit']:.3g}{count}, by the "
                 f"{row['limit_from']} test{told}{fake}")
     if row["detectable_from"] is None:

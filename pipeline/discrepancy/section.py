@@ -142,7 +142,7 @@ Significance: p &lt; {{ r.alpha }} ({{ (r.noise_model or {}).test or 'χ²' }}, 
 {% if r.detection_limits %}<p><b>What these data can tell from none.</b> Within the noise is not
 "no effect". Each candidate alone would most likely ({{ '%.0f' % (100 * r.detection_limits.power) }} %) be told from none from the value below
 ({{ r.detection_limits.against }}; the larger of the omnibus test's limit and that of a test of its own amplitude, whose spread holds a change of specimen;
-linearised from one probe run per side; the power averaged over the scatter of the estimated noise level); nearer "off" it most likely passes as noise.</p>
+linearised from one probe run per side, and for a lab model followed along its measured response; the power averaged over the scatter of the estimated noise level); nearer "off" it most likely passes as noise.</p>
 <ul class="small">{% for row in r.detection_limits.rows %}<li>{{ row | limit_text }}</li>{% endfor %}</ul>{% endif %}
 <p><b>Where the gap comes from</b> (share of the χ² before, by segment):</p>
 <table><tr><th>segment</th><th>points</th><th>share of χ²</th><th>direction</th></tr>

@@ -299,6 +299,7 @@ def test_a_bending_response_moves_the_limit_to_where_the_model_reaches_the_lines
         math.sqrt(0.25 * linear["decision_level"]), rel=1e-6)
     runs = row["curvature"]["runs"]
     assert len(runs) == 2 and runs[0]["value"] == pytest.approx(linear["limit"])
+    assert f"the line through the probe said {linear['limit']:.3g}" in describe_limit(row)
     assert runs[0]["response_ratio"] == pytest.approx(linear["limit"] / 0.25, rel=1e-6)
     assert runs[1]["response_ratio"] == pytest.approx(
         math.sqrt(linear["limit"] / 0.25), rel=1e-6)
