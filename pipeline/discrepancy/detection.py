@@ -148,12 +148,12 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
     vc = noise.concat(chaos_out) - sim_all
     okc = finite_mask(vc)
     chaos = noise.whiten(vc, okc) if okc.any() else np.zeros(0)
-    chaos_lam = chaos_own = float(chaos @ chaos)
+    chaos_lam = float(chaos @ chaos)
     # the mean change over every specimen: the model's own (a mean of M seeds) and the
     # scatter specimens', weighted by their counts; each one's divergence averages down
     # with them, so the divergence share taken off is the model's / (M + K)
     own = len(getattr(getattr(runner, "model", None), "seeds", (0,)))
-    changes, weight = None, 1.0
+    changes, weight, base = None, 1.0, None
     if scatter is not None:
         sets = scatter.outputs([current] + [_with(current, c, u) for c, _, u in probes])
         base = rows_on_grid(noise, sets[0])
@@ -254,8 +254,11 @@ def detection_limits(runner, cands, current: dict, sim_now: dict, noise, points:
                 effect_terms(runner, out, sim_now, best) if not math.isinf(best) else None)
         row["counts"] = counts
         if curvature and row["limit_amplitude"] is not None:
-            follow_curvature(runner, cand, j, u, current, noise, sim_all, v_own=noise.concat(out),
-                             row=row, reach=reach, chaos=chaos_own)
+            # the bend of the signature the limit came from: the mean over every specimen
+            # where the scatter specimens ran (the model's own may bend otherwise)
+            follow_curvature(runner, cand, j, u, current, noise, sim_all, v_probe=v, row=row,
+                             reach=reach, chaos=chaos_lam,
+                             scatter=(scatter, base, weight) if changes is not None else None)
         rows.append(row)
     return rows
 
@@ -267,8 +270,8 @@ CURVATURE_TOLERANCE = 0.1
 
 
 def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
-                     sim_all: np.ndarray, v_own: np.ndarray, row: dict, reach: float,
-                     chaos: float = 0.0) -> None:
+                     sim_all: np.ndarray, v_probe: np.ndarray, row: dict, reach: float,
+                     chaos: float = 0.0, scatter=None) -> None:
     """Move ``row``'s limit (and decision level) from the line through its probe to where
     the model's response reaches the same signal.
 
@@ -283,17 +286,23 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
     amplitude where it reaches a·R(1) is run next, until a run lands within
     :data:`CURVATURE_TOLERANCE` of it or :data:`CURVATURE_PROBES` runs are spent. The
     decision level and the limits by data-specimen count move along the same curve.
-    The ratio is measured on the model's own specimen(s) and applied to the signature
-    the limit was computed from (a mean over the scatter specimens where they ran).
+    ``v_probe``: the probe's outputs as the limit used them. ``scatter`` (runner,
+    baseline rows, weight of the model's own): each run is made on the scatter specimens
+    too and its change is the same weighted mean over every specimen as the probe's
+    (in medium sand at 150 discs the model's own specimen bent by 1.09–1.17 where the
+    data's did not follow).
 
-    ``chaos``: the non-centrality of the model's own divergence (:func:`chaos_effects`).
-    Every run diverges anew, so each size is its effect part, √(|w|² − chaos)."""
+    ``chaos``: the non-centrality of the divergence in that change (:func:`chaos_effects`;
+    its share in a mean). Every run diverges anew, so each size is its effect part,
+    √(|w|² − chaos)."""
     from .noise import finite_mask
 
     u0 = cand.off_unit()
     step = float(u[j] - u0[j])
-    ok = finite_mask(v_own, sim_all)
-    w1 = noise.whiten(v_own - sim_all, ok)
+    from .noise import rows_on_grid
+
+    ok = finite_mask(v_probe, sim_all)
+    w1 = noise.whiten(v_probe - sim_all, ok)
     norm1 = float(np.linalg.norm(w1))
     a = float(row["limit_amplitude"])
     r1 = math.sqrt(max(0.0, norm1 * norm1 - chaos))
@@ -308,11 +317,16 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
             break
         ux = u0.copy()
         ux[j] = u0[j] + x * step
-        vx = noise.concat(runner.outputs([_with(current, cand, ux)])[0])
+        effects = _with(current, cand, ux)
+        vx = noise.concat(runner.outputs([effects])[0])
+        if scatter is not None:
+            spec, base, weight = scatter
+            others = rows_on_grid(noise, spec.outputs([effects])[0]) - base
+            vx = sim_all + weight * (vx - sim_all) + (1.0 - weight) * np.nanmean(others, axis=0)
         okx = finite_mask(vx, sim_all) & ok
         rx, along = 0.0, 0.0
         if okx.any():
-            wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_own - sim_all, okx)
+            wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_probe - sim_all, okx)
             n1 = float(np.linalg.norm(w1x))
             # on the same points as the probe (a point lost to NaN would read as a bend)
             scale = norm1 / n1 if n1 > 0 else 0.0

@@ -350,6 +350,21 @@ def test_following_a_straight_response_does_not_mistake_the_probes_divergence_fo
     assert row["limit"] == pytest.approx(row["linear"]["limit"], rel=0.05)
 
 
+def test_the_bend_is_measured_on_every_specimen_where_the_scatter_specimens_ran():
+    # the model's own specimen responds as the square of rr, the eight scatter specimens
+    # straight and half as strongly: the mean change over the nine is (75·x² + 8·37.5·x)/9
+    # at x probe steps, so a run at amplitude a reads (75·a + 300)/375 of the line, not
+    # the own specimen's a
+    sd = 2.0
+    noise, cand = _white_noise_and_rolling(sd)
+    (row,) = detection_limits(BentRunner(), [cand], {}, {"q": np.zeros(X.size)}, noise,
+                              X.size, 0.01, scatter=ScatterRunner(), curvature=True)
+    first = row["curvature"]["runs"][0]
+    a = first["amplitude"]
+    assert first["response_ratio"] == pytest.approx((75 * a + 300) / 375, rel=1e-6)
+    assert first["response_ratio"] > 0.8  # the own specimen alone: a, a few hundredths
+
+
 def test_power_law_inverse_is_exact_between_points_and_a_line_beyond_them():
     from jackdem.pipeline.discrepancy.detection import power_law_inverse
     cube = [(0.2, 0.2 ** 3), (1.0, 1.0)]
