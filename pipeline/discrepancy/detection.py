@@ -275,32 +275,30 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
     """Move ``row``'s limit (and decision level) from the line through its probe to where
     the model's response reaches the same signal.
 
-    The response is the size of the model's own change, whitened: R(x) at x probe steps,
-    each with its divergence taken off (below). The size, not the part along the probe's
-    change: the omnibus test sees the whole change, and the candidate's own test fits the
-    candidate itself, whose shape changes with it (a strength factor of 2.6 changes other
-    parts of the curves than one of 4.5; ``along_probe_ratio`` records the projection).
-    The linear limit at amplitude a
-    assumes R(a) = a·R(1). A run at a measures R(a); between measured points R is taken
-    as a power law (exact for R ∝ xⁿ, and a line through the origin has n = 1), the
-    amplitude where it reaches a·R(1) is run next, until a run lands within
-    :data:`CURVATURE_TOLERANCE` of it or :data:`CURVATURE_PROBES` runs are spent. The
-    decision level and the limits by data-specimen count move along the same curve.
-    ``v_probe``: the probe's outputs as the limit used them. ``scatter`` (runner,
-    baseline rows, weight of the model's own): each run is made on the scatter specimens
-    too and its change is the same weighted mean over every specimen as the probe's
-    (in medium sand at 150 discs the model's own specimen bent by 1.09–1.17 where the
-    data's did not follow).
+    The response R(x) at x probe steps is the size of the model's whitened change, its
+    divergence taken off (below); R(1) is the probe's (``v_probe``: its outputs as the
+    limit used them). The size, not the part along the probe's change: the omnibus test
+    sees the whole change, and the candidate's own test fits the candidate itself, whose
+    shape changes with it (a strength factor of 2.6 changes other parts of the curves than
+    one of 4.5; ``along_probe_ratio`` records the projection).
 
-    ``chaos``: the non-centrality of the divergence in that change (:func:`chaos_effects`;
-    its share in a mean). Every run diverges anew, so each size is its effect part,
-    √(|w|² − chaos)."""
-    from .noise import finite_mask
+    The linear limit at amplitude a assumes R(a) = a·R(1). A run at a measures R(a);
+    between measured points R is taken as a power law (exact for R ∝ xⁿ; a line through
+    the origin has n = 1), and the amplitude where it reaches a·R(1) is run next, until a
+    run lands within :data:`CURVATURE_TOLERANCE` of it or :data:`CURVATURE_PROBES` runs
+    are spent. The decision level and the limits by data-specimen count move along the
+    same curve.
+
+    ``scatter`` (runner, baseline rows, weight of the model's own): each run is made on
+    the scatter specimens too, and its change is the same weighted mean over every
+    specimen as the probe's (in medium sand at 150 discs the model's own specimen bent by
+    1.09–1.17). ``chaos``: the non-centrality of the divergence in that change
+    (:func:`chaos_effects`; its share in a mean). Every run diverges anew, so each size is
+    its effect part, √(|w|² − chaos)."""
+    from .noise import finite_mask, rows_on_grid
 
     u0 = cand.off_unit()
     step = float(u[j] - u0[j])
-    from .noise import rows_on_grid
-
     ok = finite_mask(v_probe, sim_all)
     w1 = noise.whiten(v_probe - sim_all, ok)
     norm1 = float(np.linalg.norm(w1))
@@ -324,19 +322,19 @@ def follow_curvature(runner, cand, j: int, u: np.ndarray, current: dict, noise,
             others = rows_on_grid(noise, spec.outputs([effects])[0]) - base
             vx = sim_all + weight * (vx - sim_all) + (1.0 - weight) * np.nanmean(others, axis=0)
         okx = finite_mask(vx, sim_all) & ok
-        rx, along = 0.0, 0.0
+        rx, projected = 0.0, 0.0
         if okx.any():
             wx, w1x = noise.whiten(vx - sim_all, okx), noise.whiten(v_probe - sim_all, okx)
             n1 = float(np.linalg.norm(w1x))
             # on the same points as the probe (a point lost to NaN would read as a bend)
             scale = norm1 / n1 if n1 > 0 else 0.0
             rx = math.sqrt(max(0.0, float(wx @ wx) * scale ** 2 - chaos))
-            along = float(wx @ w1x) / n1 * scale if n1 > 0 else 0.0
+            projected = float(wx @ w1x) / n1 * scale if n1 > 0 else 0.0
         runs.append({"value": cand.values(np.clip(ux, 0.0, 1.0))[cand.dims[j].name],
                      "amplitude": x, "response_ratio": rx / (x * r1),
-                     "along_probe_ratio": along / (x * r1)})
+                     "along_probe_ratio": projected / (x * r1)})
         if rx <= 0:
-            break  # the run's change is not along the probe's: keep the line
+            break  # the run's change is lost in the divergence: keep the line
         points.append((x, rx))
         if abs(rx - target) <= CURVATURE_TOLERANCE * target:
             break
